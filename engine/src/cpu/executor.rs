@@ -1,0 +1,129 @@
+//! Runs a [`Graph`] on the CPU with the planner's buffers.
+
+use std::time::Instant;
+
+use crate::cpu::ops;
+use crate::error::{EngineError, Result};
+use crate::graph::{Graph, Op};
+use crate::planner::BufferPlan;
+
+pub struct CpuGraph {
+    graph: Graph,
+    plan: BufferPlan,
+    buffers: Vec<Vec<f32>>,
+}
+
+impl CpuGraph {
+    pub fn new(graph: Graph) -> Self {
+        let plan = BufferPlan::new(&graph);
+        let buffers = plan.slot_len.iter().map(|&n| vec![0.0; n]).collect();
+        Self { graph, plan, buffers }
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    /// Runs the graph; `inputs[i]` holds the bytes of graph input `i`
+    /// (f32 little-endian, or packed RGBA8 for a letterbox input).
+    pub fn run(&mut self, inputs: &[&[u8]]) -> Result<Vec<Vec<f32>>> {
+        check_inputs(&self.graph, inputs)?;
+        for (v, bytes) in self.graph.inputs.iter().zip(inputs) {
+            let buf = &mut self.buffers[self.plan.slot_of[v.0]];
+            bytemuck::cast_slice_mut::<f32, u8>(buf)[..bytes.len()].copy_from_slice(bytes);
+        }
+        let mut timings = Vec::new();
+        for node in &self.graph.nodes {
+            let start = Instant::now();
+            let out_slot = self.plan.slot_of[node.output.0];
+            let mut out = std::mem::take(&mut self.buffers[out_slot]);
+            let os = self.graph.shape(node.output);
+            let o = &mut out[..os.numel()];
+            let arg = |i: usize| {
+                let v = node.inputs[i];
+                let s = self.graph.shape(v);
+                (&self.buffers[self.plan.slot_of[v.0]][..s.numel()], s)
+            };
+            match &node.op {
+                Op::Input => {}
+                Op::Pad { top, left, bottom, right, value } => {
+                    let (x, s) = arg(0);
+                    ops::pad(x, s, (*top, *left, *bottom, *right), *value, o);
+                }
+                Op::Conv2d(c) => {
+                    let (x, s) = arg(0);
+                    ops::conv2d(x, s, c, os, o);
+                }
+                Op::MaxPool { kernel, stride, padding } => {
+                    let (x, s) = arg(0);
+                    ops::maxpool(x, s, *kernel, *stride, *padding, os, o);
+                }
+                Op::Upsample { scale_h, scale_w } => {
+                    let (x, s) = arg(0);
+                    ops::upsample(x, s, *scale_h, *scale_w, os, o);
+                }
+                Op::Concat => {
+                    let mut c0 = 0;
+                    for i in 0..node.inputs.len() {
+                        let (x, s) = arg(i);
+                        ops::copy_channels(x, s, 0, os, c0, s.c, o);
+                        c0 += s.c;
+                    }
+                }
+                Op::SliceChannels { start, len } => {
+                    let (x, s) = arg(0);
+                    ops::copy_channels(x, s, *start, os, 0, *len, o);
+                }
+                Op::ChannelShuffle { groups } => {
+                    let (x, s) = arg(0);
+                    ops::channel_shuffle(x, s, *groups, o);
+                }
+                Op::Add => ops::add(arg(0).0, arg(1).0, o),
+                Op::Mul => ops::mul(arg(0).0, arg(1).0, o),
+                Op::Activation(a) => ops::activation(arg(0).0, *a, o),
+                Op::SoftmaxChannels => {
+                    let (x, s) = arg(0);
+                    ops::softmax_channels(x, s, o);
+                }
+                Op::Letterbox { images, size, pad_value } => {
+                    let (x, _) = arg(0);
+                    ops::letterbox(bytemuck::cast_slice(x), images, *size, *pad_value, o);
+                }
+                Op::Yolov8Decode { strides, reg_max, num_classes } => {
+                    let levels: Vec<_> = (0..node.inputs.len()).map(arg).collect();
+                    ops::yolov8_decode(&levels, strides, *reg_max, *num_classes, os, o);
+                }
+            }
+            self.buffers[out_slot] = out;
+            timings.push((node.label.as_str(), start.elapsed()));
+        }
+        if tracing::enabled!(tracing::Level::TRACE) {
+            for (label, t) in &timings {
+                tracing::trace!(node = label, ms = t.as_secs_f64() * 1e3, "cpu node time");
+            }
+        }
+        Ok(self
+            .graph
+            .outputs
+            .iter()
+            .map(|v| self.buffers[self.plan.slot_of[v.0]][..self.graph.shape(*v).numel()].to_vec())
+            .collect())
+    }
+}
+
+pub(crate) fn check_inputs(graph: &Graph, inputs: &[&[u8]]) -> Result<()> {
+    if inputs.len() != graph.inputs.len() {
+        return Err(EngineError::Input(format!("graph takes {} input(s), got {}", graph.inputs.len(), inputs.len())));
+    }
+    for (i, (v, bytes)) in graph.inputs.iter().zip(inputs).enumerate() {
+        let want = graph.shape(*v).numel() * 4;
+        if bytes.len() != want {
+            return Err(EngineError::Input(format!(
+                "input {i} has {} bytes, its shape {} needs {want}",
+                bytes.len(),
+                graph.shape(*v)
+            )));
+        }
+    }
+    Ok(())
+}

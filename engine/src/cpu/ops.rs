@@ -1,0 +1,309 @@
+//! CPU reference kernels over NCHW f32 slices. Each function mirrors one
+//! WGSL kernel in `shaders/`; the GPU tests compare against these.
+
+use rayon::prelude::*;
+
+use crate::graph::{Activation, Conv2d, ImageSize, LetterboxPlacement, Shape};
+
+/// Output pixels per im2col + GEMM task: small enough that a task's column
+/// block (K x CHUNK floats) stays in L2, large enough to amortise packing.
+const CONV_CHUNK: usize = 192;
+
+pub fn pad(x: &[f32], s: Shape, (top, left, bottom, right): (usize, usize, usize, usize), value: f32, out: &mut [f32]) {
+    let (oh, ow) = (s.h + top + bottom, s.w + left + right);
+    out.par_chunks_mut(oh * ow).enumerate().for_each(|(plane, o)| {
+        o.fill(value);
+        let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
+        for y in 0..s.h {
+            o[(y + top) * ow + left..(y + top) * ow + left + s.w].copy_from_slice(&src[y * s.w..(y + 1) * s.w]);
+        }
+    });
+}
+
+/// 2-D convolution with fused bias and activation.
+pub fn conv2d(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
+    let g = c.groups;
+    let icpg = s.c / g;
+    let ocpg = c.out_channels / g;
+    if icpg == 1 && ocpg == 1 {
+        return depthwise(x, s, c, os, out);
+    }
+    let (kh, kw) = c.kernel;
+    let k = icpg * kh * kw;
+    let ohw = os.hw();
+    let pointwise = kh == 1 && kw == 1 && c.stride == (1, 1) && c.padding == (0, 0, 0, 0);
+    // Tasks: (batch, group, pixel chunk). Each writes a disjoint column block
+    // of one group's output rows; the raw pointer makes that expressible.
+    let chunks = ohw.div_ceil(CONV_CHUNK);
+    let out_ptr = SendPtr(out.as_mut_ptr());
+    (0..s.n * g * chunks).into_par_iter().for_each_init(Vec::new, |col, task| {
+        let (ng, chunk) = (task / chunks, task % chunks);
+        let (n, gi) = (ng / g, ng % g);
+        let p0 = chunk * CONV_CHUNK;
+        let cols = CONV_CHUNK.min(ohw - p0);
+        let x_g = &x[(n * s.c + gi * icpg) * s.hw()..(n * s.c + (gi + 1) * icpg) * s.hw()];
+        let (b_ptr, rsb) = if pointwise {
+            (x_g[p0..].as_ptr(), s.hw() as isize)
+        } else {
+            col.resize(k * cols, 0.0);
+            im2col(x_g, s, c, os, p0, cols, col);
+            (col.as_ptr(), cols as isize)
+        };
+        let w = &c.weight[gi * ocpg * k..(gi + 1) * ocpg * k];
+        let o = out_ptr.get().wrapping_add((n * os.c + gi * ocpg) * ohw + p0);
+        // SAFETY: every task writes rows gi*ocpg..(gi+1)*ocpg, columns
+        // p0..p0+cols of batch n: disjoint between tasks and inside `out`.
+        unsafe {
+            matrixmultiply::sgemm(ocpg, k, cols, 1.0, w.as_ptr(), k as isize, 1, b_ptr, rsb, 1, 0.0, o, ohw as isize, 1);
+        }
+        for oc in 0..ocpg {
+            let bias = c.bias.as_ref().map_or(0.0, |b| b[gi * ocpg + oc]);
+            // SAFETY: as above, this task's own block.
+            let row = unsafe { std::slice::from_raw_parts_mut(o.wrapping_add(oc * ohw), cols) };
+            for v in row {
+                *v = c.activation.apply(*v + bias);
+            }
+        }
+    });
+}
+
+#[derive(Clone, Copy)]
+struct SendPtr(*mut f32);
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+impl SendPtr {
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// Columns `p0..p0+cols` of the im2col matrix of one group: row
+/// `(ic*kh + ky)*kw + kx`, column `p - p0`.
+fn im2col(x_g: &[f32], s: Shape, c: &Conv2d, os: Shape, p0: usize, cols: usize, col: &mut [f32]) {
+    let (kh, kw) = c.kernel;
+    let (pt, pl, _, _) = c.padding;
+    let icpg = x_g.len() / s.hw();
+    for ic in 0..icpg {
+        let plane = &x_g[ic * s.hw()..(ic + 1) * s.hw()];
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let row = &mut col[((ic * kh + ky) * kw + kx) * cols..][..cols];
+                for (j, v) in row.iter_mut().enumerate() {
+                    let p = p0 + j;
+                    let (oy, ox) = (p / os.w, p % os.w);
+                    let iy = (oy * c.stride.0 + ky * c.dilation.0) as isize - pt as isize;
+                    let ix = (ox * c.stride.1 + kx * c.dilation.1) as isize - pl as isize;
+                    *v = if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                        plane[iy as usize * s.w + ix as usize]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+    }
+}
+
+fn depthwise(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
+    let (kh, kw) = c.kernel;
+    let (pt, pl, _, _) = c.padding;
+    out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
+        let ch = plane % s.c;
+        let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
+        let w = &c.weight[ch * kh * kw..(ch + 1) * kh * kw];
+        let bias = c.bias.as_ref().map_or(0.0, |b| b[ch]);
+        for oy in 0..os.h {
+            for ox in 0..os.w {
+                let mut acc = 0.0f32;
+                for ky in 0..kh {
+                    let iy = (oy * c.stride.0 + ky * c.dilation.0) as isize - pt as isize;
+                    if iy < 0 || iy as usize >= s.h {
+                        continue;
+                    }
+                    for kx in 0..kw {
+                        let ix = (ox * c.stride.1 + kx * c.dilation.1) as isize - pl as isize;
+                        if ix >= 0 && (ix as usize) < s.w {
+                            acc += src[iy as usize * s.w + ix as usize] * w[ky * kw + kx];
+                        }
+                    }
+                }
+                o[oy * os.w + ox] = c.activation.apply(acc + bias);
+            }
+        }
+    });
+}
+
+pub fn maxpool(x: &[f32], s: Shape, kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize), os: Shape, out: &mut [f32]) {
+    out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
+        let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
+        for oy in 0..os.h {
+            for ox in 0..os.w {
+                let mut m = f32::NEG_INFINITY;
+                for ky in 0..kernel.0 {
+                    let iy = (oy * stride.0 + ky) as isize - padding.0 as isize;
+                    if iy < 0 || iy as usize >= s.h {
+                        continue;
+                    }
+                    for kx in 0..kernel.1 {
+                        let ix = (ox * stride.1 + kx) as isize - padding.1 as isize;
+                        if ix >= 0 && (ix as usize) < s.w {
+                            m = m.max(src[iy as usize * s.w + ix as usize]);
+                        }
+                    }
+                }
+                o[oy * os.w + ox] = m;
+            }
+        }
+    });
+}
+
+pub fn upsample(x: &[f32], s: Shape, scale_h: usize, scale_w: usize, os: Shape, out: &mut [f32]) {
+    out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
+        let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
+        for oy in 0..os.h {
+            for ox in 0..os.w {
+                o[oy * os.w + ox] = src[(oy / scale_h) * s.w + ox / scale_w];
+            }
+        }
+    });
+}
+
+/// Copies `count` channels from `x` (starting at `src_c0`) into `out` (at `dst_c0`).
+pub fn copy_channels(x: &[f32], s: Shape, src_c0: usize, os: Shape, dst_c0: usize, count: usize, out: &mut [f32]) {
+    let hw = s.hw();
+    for n in 0..s.n {
+        let src = &x[(n * s.c + src_c0) * hw..(n * s.c + src_c0 + count) * hw];
+        out[(n * os.c + dst_c0) * hw..(n * os.c + dst_c0 + count) * hw].copy_from_slice(src);
+    }
+}
+
+/// ShuffleNet shuffle: output channel `i*groups + j` is input channel `j*(c/groups) + i`.
+pub fn channel_shuffle(x: &[f32], s: Shape, groups: usize, out: &mut [f32]) {
+    let per = s.c / groups;
+    let hw = s.hw();
+    for n in 0..s.n {
+        for co in 0..s.c {
+            let ci = (co % groups) * per + co / groups;
+            out[(n * s.c + co) * hw..(n * s.c + co + 1) * hw].copy_from_slice(&x[(n * s.c + ci) * hw..(n * s.c + ci + 1) * hw]);
+        }
+    }
+}
+
+pub fn add(a: &[f32], b: &[f32], out: &mut [f32]) {
+    out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = a + b);
+}
+
+pub fn mul(a: &[f32], b: &[f32], out: &mut [f32]) {
+    out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = a * b);
+}
+
+pub fn activation(x: &[f32], act: Activation, out: &mut [f32]) {
+    out.par_iter_mut().zip(x).for_each(|(o, &v)| *o = act.apply(v));
+}
+
+pub fn softmax_channels(x: &[f32], s: Shape, out: &mut [f32]) {
+    let hw = s.hw();
+    for n in 0..s.n {
+        let base = n * s.c * hw;
+        for p in 0..hw {
+            let m = (0..s.c).map(|c| x[base + c * hw + p]).fold(f32::NEG_INFINITY, f32::max);
+            let mut sum = 0.0;
+            for c in 0..s.c {
+                let e = (x[base + c * hw + p] - m).exp();
+                out[base + c * hw + p] = e;
+                sum += e;
+            }
+            for c in 0..s.c {
+                out[base + c * hw + p] /= sum;
+            }
+        }
+    }
+}
+
+/// Letterbox: bilinear resize (half-pixel centres, as OpenCV's INTER_LINEAR),
+/// rounded to 8 bits like the u8 image Ultralytics resizes, padded with
+/// `pad_value`, scaled to [0, 1], planar RGB.
+pub fn letterbox(rgba: &[u8], images: &[ImageSize], size: usize, pad_value: f32, out: &mut [f32]) {
+    let mut offset = 0;
+    for (i, img) in images.iter().enumerate() {
+        let px = &rgba[offset * 4..(offset + img.width * img.height) * 4];
+        offset += img.width * img.height;
+        let place = LetterboxPlacement::compute(*img, size);
+        let o = &mut out[i * 3 * size * size..(i + 1) * 3 * size * size];
+        for y in 0..size {
+            for x in 0..size {
+                let rgb = letterbox_pixel(px, *img, &place, x, y, pad_value);
+                for ch in 0..3 {
+                    o[ch * size * size + y * size + x] = rgb[ch];
+                }
+            }
+        }
+    }
+}
+
+fn letterbox_pixel(px: &[u8], img: ImageSize, place: &LetterboxPlacement, x: usize, y: usize, pad_value: f32) -> [f32; 3] {
+    let (u, v) = (x as isize - place.pad_x as isize, y as isize - place.pad_y as isize);
+    if u < 0 || v < 0 || u as usize >= place.new_width || v as usize >= place.new_height {
+        return [pad_value; 3];
+    }
+    let (x0, x1, fx) = bilinear_taps(u as usize, img.width, place.new_width);
+    let (y0, y1, fy) = bilinear_taps(v as usize, img.height, place.new_height);
+    let at = |xx: usize, yy: usize, ch: usize| px[(yy * img.width + xx) * 4 + ch] as f32;
+    let mut rgb = [0.0; 3];
+    for (ch, out) in rgb.iter_mut().enumerate() {
+        let top = at(x0, y0, ch) * (1.0 - fx) + at(x1, y0, ch) * fx;
+        let bottom = at(x0, y1, ch) * (1.0 - fx) + at(x1, y1, ch) * fx;
+        *out = (top * (1.0 - fy) + bottom * fy).round() / 255.0;
+    }
+    rgb
+}
+
+/// Source taps and weight for output coordinate `d` of a resize `src -> dst`.
+pub fn bilinear_taps(d: usize, src: usize, dst: usize) -> (usize, usize, f32) {
+    let scale = src as f32 / dst as f32;
+    let s = ((d as f32 + 0.5) * scale - 0.5).max(0.0);
+    let i0 = (s.floor() as usize).min(src - 1);
+    let i1 = (i0 + 1).min(src - 1);
+    let f = if i0 == src - 1 { 0.0 } else { s - i0 as f32 };
+    (i0, i1, f)
+}
+
+/// YOLOv8 Detect decode (DFL softmax expectation, dist2bbox, class sigmoid).
+pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usize, nc: usize, os: Shape, out: &mut [f32]) {
+    let anchors = os.w;
+    for n in 0..os.n {
+        let mut a0 = 0;
+        for ((x, s), &stride) in levels.iter().zip(strides) {
+            let hw = s.hw();
+            let base = n * s.c * hw;
+            for p in 0..hw {
+                let ax = (p % s.w) as f32 + 0.5;
+                let ay = (p / s.w) as f32 + 0.5;
+                let mut dist = [0.0f32; 4];
+                for (side, d) in dist.iter_mut().enumerate() {
+                    let bin = |b: usize| x[base + (side * reg_max + b) * hw + p];
+                    let m = (0..reg_max).map(bin).fold(f32::NEG_INFINITY, f32::max);
+                    let (mut sum, mut expect) = (0.0f32, 0.0f32);
+                    for b in 0..reg_max {
+                        let e = (bin(b) - m).exp();
+                        sum += e;
+                        expect += e * b as f32;
+                    }
+                    *d = expect / sum;
+                }
+                let (x1, y1, x2, y2) = (ax - dist[0], ay - dist[1], ax + dist[2], ay + dist[3]);
+                let a = a0 + p;
+                let row = |r: usize| (n * os.c + r) * anchors + a;
+                let st = stride as f32;
+                out[row(0)] = (x1 + x2) * 0.5 * st;
+                out[row(1)] = (y1 + y2) * 0.5 * st;
+                out[row(2)] = (x2 - x1) * st;
+                out[row(3)] = (y2 - y1) * st;
+                for k in 0..nc {
+                    out[row(4 + k)] = Activation::Sigmoid.apply(x[base + (4 * reg_max + k) * hw + p]);
+                }
+            }
+            a0 += hw;
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! Backend choice: a GPU adapter through wgpu, or the CPU reference.
+//! `--backend` wins over `SHEEPDOG_BACKEND`; the default is `auto`.
+
+use std::str::FromStr;
+use std::sync::Arc;
+
+use crate::cpu::CpuGraph;
+use crate::error::{EngineError, Result};
+use crate::gpu::{GpuContext, GpuGraph};
+use crate::graph::Graph;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BackendKind {
+    /// The best GPU adapter, else the CPU with a warning.
+    #[default]
+    Auto,
+    /// A GPU adapter or an error.
+    Gpu,
+    Cpu,
+}
+
+impl FromStr for BackendKind {
+    type Err = EngineError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Self::Auto),
+            "gpu" => Ok(Self::Gpu),
+            "cpu" => Ok(Self::Cpu),
+            other => Err(EngineError::UnknownBackend(other.to_string())),
+        }
+    }
+}
+
+impl BackendKind {
+    /// The explicit choice if any, else `SHEEPDOG_BACKEND`, else auto.
+    pub fn resolve(explicit: Option<&str>) -> Result<Self> {
+        match explicit {
+            Some(s) => s.parse(),
+            None => match std::env::var("SHEEPDOG_BACKEND") {
+                Ok(s) if !s.is_empty() => s.parse(),
+                _ => Ok(Self::Auto),
+            },
+        }
+    }
+}
+
+#[derive(Clone)]
+pub enum Device {
+    Gpu(Arc<GpuContext>),
+    Cpu,
+}
+
+impl Device {
+    pub fn new(kind: BackendKind) -> Result<Self> {
+        match kind {
+            BackendKind::Cpu => Ok(Device::Cpu),
+            BackendKind::Gpu => Ok(Device::Gpu(GpuContext::new()?)),
+            BackendKind::Auto => match GpuContext::new() {
+                Ok(ctx) => Ok(Device::Gpu(ctx)),
+                Err(err) => {
+                    tracing::warn!("{err}; falling back to the CPU backend");
+                    Ok(Device::Cpu)
+                }
+            },
+        }
+    }
+
+    /// `gpu` or `cpu`.
+    pub fn backend_name(&self) -> &'static str {
+        match self {
+            Device::Gpu(_) => "gpu",
+            Device::Cpu => "cpu",
+        }
+    }
+
+    /// The adapter in use, as every computing command prints it.
+    pub fn adapter_name(&self) -> String {
+        match self {
+            Device::Gpu(ctx) => ctx.adapter_name(),
+            Device::Cpu => format!("cpu ({} threads)", rayon::current_num_threads()),
+        }
+    }
+
+    pub fn compile(&self, graph: &Graph) -> Result<CompiledGraph> {
+        Ok(match self {
+            Device::Gpu(ctx) => CompiledGraph::Gpu(Box::new(GpuGraph::new(ctx.clone(), graph)?)),
+            Device::Cpu => CompiledGraph::Cpu(CpuGraph::new(graph.clone())),
+        })
+    }
+}
+
+/// A graph ready to run on one backend.
+pub enum CompiledGraph {
+    Gpu(Box<GpuGraph>),
+    Cpu(CpuGraph),
+}
+
+impl CompiledGraph {
+    /// Runs once: `inputs[i]` are the bytes of graph input `i`; returns every output.
+    pub fn run(&mut self, inputs: &[&[u8]]) -> Result<Vec<Vec<f32>>> {
+        match self {
+            CompiledGraph::Gpu(g) => g.run(inputs),
+            CompiledGraph::Cpu(g) => g.run(inputs),
+        }
+    }
+}

@@ -1,0 +1,276 @@
+//! Compiles a [`Graph`] for the GPU once (lowering, buffer plan, weights
+//! upload, one bind group per dispatch) and runs it as one compute pass in
+//! one submission per call.
+
+use std::sync::Arc;
+
+use crate::cpu::executor::check_inputs;
+use crate::error::{EngineError, Result};
+use crate::gpu::context::{flat_workgroups, GpuContext};
+use crate::graph::{Conv2d, Graph, LetterboxPlacement, Node, Op, Shape};
+use crate::planner::BufferPlan;
+use crate::shaders::{self, Kernel};
+
+struct Dispatch {
+    pipeline: Arc<wgpu::ComputePipeline>,
+    bind_group: wgpu::BindGroup,
+    workgroups: (u32, u32, u32),
+}
+
+pub struct GpuGraph {
+    ctx: Arc<GpuContext>,
+    graph: Graph,
+    plan: BufferPlan,
+    buffers: Vec<wgpu::Buffer>,
+    dispatches: Vec<Dispatch>,
+    /// Weights, biases and uniforms, kept alive for the bind groups.
+    _constants: Vec<wgpu::Buffer>,
+}
+
+/// GPU lowering: convolutions read pre-padded inputs, so a padded conv
+/// becomes pad + conv. Everything else maps one to one.
+pub fn lower(graph: &Graph) -> Result<Graph> {
+    let mut out = Graph::new();
+    let mut map = vec![None; graph.shapes.len()];
+    let get = |map: &Vec<Option<crate::graph::ValueId>>, v: crate::graph::ValueId| map[v.0].expect("topological order");
+    for node in &graph.nodes {
+        let new_value = match &node.op {
+            Op::Input => out.input(graph.shape(node.output)),
+            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) => {
+                let (top, left, bottom, right) = c.padding;
+                let x = get(&map, node.inputs[0]);
+                let padded = out.push(Op::Pad { top, left, bottom, right, value: 0.0 }, &[x], format!("{}.pad", node.label))?;
+                let conv = Conv2d { padding: (0, 0, 0, 0), ..c.clone() };
+                out.push(Op::Conv2d(conv), &[padded], node.label.clone())?
+            }
+            op => {
+                let inputs: Vec<_> = node.inputs.iter().map(|&v| get(&map, v)).collect();
+                out.push(op.clone(), &inputs, node.label.clone())?
+            }
+        };
+        map[node.output.0] = Some(new_value);
+    }
+    for v in &graph.outputs {
+        out.mark_output(get(&map, *v));
+    }
+    Ok(out)
+}
+
+impl GpuGraph {
+    pub fn new(ctx: Arc<GpuContext>, graph: &Graph) -> Result<Self> {
+        let graph = lower(graph)?;
+        let plan = BufferPlan::new(&graph);
+        let buffers: Vec<wgpu::Buffer> =
+            plan.slot_len.iter().enumerate().map(|(i, &n)| ctx.storage_buffer(&format!("slot{i}"), (n * 4) as u64)).collect();
+        let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new() };
+        let nodes = this.graph.nodes.clone();
+        for node in &nodes {
+            this.record(node).map_err(|e| match e {
+                EngineError::Gpu(reason) => EngineError::Graph { node: node.label.clone(), op: node.op.name(), reason },
+                other => other,
+            })?;
+        }
+        Ok(this)
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    pub fn context(&self) -> &Arc<GpuContext> {
+        &self.ctx
+    }
+
+    fn buf(&self, v: crate::graph::ValueId) -> &wgpu::Buffer {
+        &self.buffers[self.plan.slot_of[v.0]]
+    }
+
+    fn push(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], workgroups: (u32, u32, u32)) -> Result<()> {
+        let pipeline = self.ctx.pipeline(kernel)?;
+        let uniform = self.ctx.uniform_buffer(label, params);
+        let mut all: Vec<&wgpu::Buffer> = bindings.iter().collect();
+        all.push(&uniform);
+        let bind_group = self.ctx.bind_group(&pipeline, label, &all);
+        self._constants.push(uniform);
+        self.dispatches.push(Dispatch { pipeline, bind_group, workgroups });
+        Ok(())
+    }
+
+    fn flat(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], threads: usize) -> Result<()> {
+        let (x, y) = flat_workgroups(threads);
+        self.push(kernel, label, bindings, params, (x, y, 1))
+    }
+
+    fn record(&mut self, node: &Node) -> Result<()> {
+        let os = self.graph.shape(node.output);
+        let out = self.buf(node.output).clone();
+        let ins: Vec<(wgpu::Buffer, Shape)> =
+            node.inputs.iter().map(|&v| (self.buf(v).clone(), self.graph.shape(v))).collect();
+        let input = |i: usize| ins[i].clone();
+        let u = |x: usize| x as u32;
+        let label = node.label.as_str();
+        match &node.op {
+            Op::Input => Ok(()),
+            Op::Pad { top, left, value, .. } => {
+                let (x, s) = input(0);
+                let params = [u(s.h), u(s.w), u(os.h), u(os.w), u(*top), u(*left), u(os.numel()), value.to_bits()];
+                self.flat(shaders::PAD, label, vec![x, out], &params, os.numel())
+            }
+            Op::Conv2d(c) => {
+                let (x, s) = input(0);
+                self.record_conv(label, c, x, s, out, os)
+            }
+            Op::MaxPool { kernel, stride, padding } => {
+                let (x, s) = input(0);
+                let params = [
+                    u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
+                    u(padding.0), u(padding.1), u(os.numel()), 0,
+                ];
+                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.numel())
+            }
+            Op::Upsample { scale_h, scale_w } => {
+                let (x, s) = input(0);
+                let params = [u(s.h), u(s.w), u(*scale_h), u(*scale_w), u(os.numel()), 0, 0, 0];
+                self.flat(shaders::UPSAMPLE, label, vec![x, out], &params, os.numel())
+            }
+            Op::Concat => {
+                let mut c0 = 0;
+                for i in 0..node.inputs.len() {
+                    let (x, s) = input(i);
+                    let params = [u(s.n), u(s.hw()), u(s.c), 0, u(os.c), u(c0), u(s.c), 0];
+                    self.flat(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.numel())?;
+                    c0 += s.c;
+                }
+                Ok(())
+            }
+            Op::SliceChannels { start, len } => {
+                let (x, s) = input(0);
+                let params = [u(s.n), u(s.hw()), u(s.c), u(*start), u(os.c), 0, u(*len), 0];
+                self.flat(shaders::COPY_CHANNELS, label, vec![x, out], &params, os.numel())
+            }
+            Op::ChannelShuffle { groups } => {
+                let (x, s) = input(0);
+                let params = [u(s.n), u(s.hw()), u(s.c), 0, u(s.c), 0, u(s.c), u(*groups)];
+                self.flat(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, os.numel())
+            }
+            Op::Add | Op::Mul => {
+                let kernel = if matches!(node.op, Op::Add) { shaders::ADD } else { shaders::MUL };
+                let (a, _) = input(0);
+                let (b, _) = input(1);
+                self.flat(kernel, label, vec![a, b, out], &[u(os.numel()), 0, 0, 0], os.numel())
+            }
+            Op::Activation(act) => {
+                let (x, _) = input(0);
+                let (code, alpha) = act.code();
+                self.flat(shaders::ACTIVATION_OP, label, vec![x, out], &[u(os.numel()), code, alpha.to_bits(), 0], os.numel())
+            }
+            Op::SoftmaxChannels => {
+                let (x, s) = input(0);
+                self.flat(shaders::SOFTMAX, label, vec![x, out], &[u(s.n), u(s.c), u(s.hw()), 0], s.n * s.hw())
+            }
+            Op::Letterbox { images, size, pad_value } => {
+                let (x, _) = input(0);
+                let mut table = Vec::with_capacity(images.len() * 8);
+                let mut offset = 0;
+                for img in images {
+                    let place = LetterboxPlacement::compute(*img, *size);
+                    table.extend([
+                        u(offset), u(img.width), u(img.height), u(place.new_width),
+                        u(place.new_height), u(place.pad_x), u(place.pad_y), 0,
+                    ]);
+                    offset += img.width * img.height;
+                }
+                let table_buf = self.ctx.storage_buffer_init(label, bytemuck::cast_slice(&table));
+                self._constants.push(table_buf.clone());
+                let params = [u(*size), u(images.len()), pad_value.to_bits(), 0];
+                self.flat(shaders::LETTERBOX, label, vec![x, table_buf, out], &params, images.len() * size * size)
+            }
+            Op::Yolov8Decode { strides, reg_max, num_classes } => {
+                let mut bufs = Vec::new();
+                let mut dims = [0u32; 9];
+                for i in 0..3 {
+                    let level = i.min(node.inputs.len() - 1);
+                    let (b, s) = input(level);
+                    bufs.push(b);
+                    if i < node.inputs.len() {
+                        dims[i * 3..i * 3 + 3].copy_from_slice(&[u(s.w), u(s.h), u(strides[i])]);
+                    }
+                }
+                bufs.push(out);
+                let mut params = vec![u(os.n), u(node.inputs.len()), u(*reg_max), u(*num_classes)];
+                params.extend(dims);
+                params.extend([u(os.w), 0, 0]);
+                self.flat(shaders::YOLOV8_DECODE, label, bufs, &params, os.n * os.w)
+            }
+        }
+    }
+
+    fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
+        let g = c.groups;
+        let icpg = s.c / g;
+        let ocpg = c.out_channels / g;
+        let ocb = ocpg.div_ceil(4);
+        let (kh, kw) = c.kernel;
+        let taps = icpg * kh * kw;
+        // Repack [oc][ic][kh][kw] -> [group][tap][oc block of 4], zero-filled
+        // past each group's last channel so one vec4 load feeds 4 outputs.
+        let mut w = vec![0.0f32; g * taps * ocb * 4];
+        let mut b = vec![0.0f32; g * ocb * 4];
+        for gi in 0..g {
+            for ocl in 0..ocpg {
+                let oc = gi * ocpg + ocl;
+                for tap in 0..taps {
+                    w[(gi * taps + tap) * ocb * 4 + ocl] = c.weight[oc * taps + tap];
+                }
+                b[gi * ocb * 4 + ocl] = c.bias.as_ref().map_or(0.0, |bias| bias[oc]);
+            }
+        }
+        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(&w));
+        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&b));
+        self._constants.push(wbuf.clone());
+        self._constants.push(bbuf.clone());
+        let (code, alpha) = c.activation.code();
+        let ow4 = os.w.div_ceil(4);
+        let u = |x: usize| x as u32;
+        let params = [
+            u(s.c), u(s.h), u(s.w), u(os.c), u(os.h), u(os.w), u(g), u(icpg),
+            u(ocpg), u(ocb), u(kh), u(kw), u(c.stride.0), u(c.stride.1), u(c.dilation.0), u(c.dilation.1),
+            code, alpha.to_bits(), u(ow4), 0,
+        ];
+        let tiles = os.h * ow4;
+        let y = s.n * g * ocb;
+        if y > 65535 {
+            return Err(EngineError::Gpu(format!("{y} output channel blocks exceed one dispatch")));
+        }
+        self.push(shaders::CONV2D, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
+    }
+
+    /// Records all dispatches into one compute pass; returns the encoder.
+    pub fn encode(&self, inputs: &[&[u8]]) -> Result<wgpu::CommandEncoder> {
+        check_inputs(&self.graph, inputs)?;
+        for (v, bytes) in self.graph.inputs.iter().zip(inputs) {
+            let mut data = bytes.to_vec();
+            data.resize(bytes.len().next_multiple_of(4), 0);
+            self.ctx.queue.write_buffer(self.buf(*v), 0, &data);
+        }
+        let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("graph") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("graph"), timestamp_writes: None });
+            for d in &self.dispatches {
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[]);
+                pass.dispatch_workgroups(d.workgroups.0, d.workgroups.1, d.workgroups.2);
+            }
+        }
+        Ok(encoder)
+    }
+
+    /// Uploads the inputs, runs every node in one submission, reads the outputs.
+    pub fn run(&mut self, inputs: &[&[u8]]) -> Result<Vec<Vec<f32>>> {
+        let encoder = self.encode(inputs)?;
+        let reads: Vec<(&wgpu::Buffer, u64)> =
+            self.graph.outputs.iter().map(|v| (self.buf(*v), (self.graph.shape(*v).numel() * 4) as u64)).collect();
+        let bytes = self.ctx.submit_and_read(encoder, &reads)?;
+        Ok(bytes.iter().map(|b| bytemuck::pod_collect_to_vec::<u8, f32>(b)).collect())
+    }
+}

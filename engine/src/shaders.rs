@@ -1,0 +1,71 @@
+//! Every WGSL kernel of the engine, assembled as the GPU backend compiles it.
+//! Kernels that fuse an activation get `activation.wgsl` prepended.
+
+/// A compute kernel: a name for pipelines and errors, its WGSL source, and entry point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Kernel {
+    pub name: &'static str,
+    pub file: &'static str,
+    pub entry: &'static str,
+    pub needs_activation: bool,
+}
+
+macro_rules! shader {
+    ($file:literal) => {
+        include_str!(concat!("../../shaders/", $file))
+    };
+}
+
+const ACTIVATION: &str = shader!("activation.wgsl");
+
+pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", needs_activation: true };
+pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", needs_activation: false };
+pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", needs_activation: false };
+pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "main", needs_activation: false };
+pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", needs_activation: false };
+pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", needs_activation: false };
+pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", needs_activation: false };
+pub const ADD: Kernel = Kernel { name: "add", file: "elementwise.wgsl", entry: "add", needs_activation: false };
+pub const MUL: Kernel = Kernel { name: "mul", file: "elementwise.wgsl", entry: "mul", needs_activation: false };
+pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", needs_activation: true };
+pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", needs_activation: false };
+pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", needs_activation: false };
+pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", needs_activation: false };
+
+/// All kernels (the naga validation test walks this list and checks that it
+/// covers every file in `shaders/`).
+pub const ALL: &[Kernel] =
+    &[CONV2D, GEMM, PAD, MAXPOOL, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, ADD, MUL, ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE];
+
+/// Files that are snippets prepended to kernels rather than kernels themselves.
+pub const SNIPPETS: &[&str] = &["activation.wgsl"];
+
+fn file_source(file: &str) -> &'static str {
+    match file {
+        "conv2d.wgsl" => shader!("conv2d.wgsl"),
+        "gemm.wgsl" => shader!("gemm.wgsl"),
+        "pad.wgsl" => shader!("pad.wgsl"),
+        "pool.wgsl" => shader!("pool.wgsl"),
+        "upsample.wgsl" => shader!("upsample.wgsl"),
+        "channels.wgsl" => shader!("channels.wgsl"),
+        "elementwise.wgsl" => shader!("elementwise.wgsl"),
+        "activation_op.wgsl" => shader!("activation_op.wgsl"),
+        "softmax.wgsl" => shader!("softmax.wgsl"),
+        "letterbox.wgsl" => shader!("letterbox.wgsl"),
+        "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
+        "activation.wgsl" => ACTIVATION,
+        other => panic!("no shader file {other} is compiled into the engine"),
+    }
+}
+
+impl Kernel {
+    /// The complete WGSL module of this kernel.
+    pub fn source(&self) -> String {
+        let body = file_source(self.file);
+        if self.needs_activation {
+            format!("{ACTIVATION}\n{body}")
+        } else {
+            body.to_string()
+        }
+    }
+}

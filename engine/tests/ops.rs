@@ -1,0 +1,367 @@
+//! Every op on every backend against a naive float64 reference written
+//! here (independent of the CPU backend's im2col/GEMM code): relative L2
+//! error < 1e-5 on random inputs of awkward sizes.
+
+mod common;
+
+use std::sync::Arc;
+
+use common::{random, rel_l2};
+use sheepdog_engine::graph::{ImageSize, LetterboxPlacement};
+use sheepdog_engine::{Activation, BackendKind, Conv2d, Device, Graph, Op, Shape};
+
+const TOL: f64 = 1e-5;
+
+fn run_op(dev: &Device, op: Op, inputs: &[(Shape, Vec<f32>)]) -> (Shape, Vec<f32>) {
+    let mut g = Graph::new();
+    let ids: Vec<_> = inputs.iter().map(|(s, _)| g.input(*s)).collect();
+    let out = g.push(op, &ids, "op").expect("valid op");
+    g.mark_output(out);
+    let mut compiled = dev.compile(&g).expect("compile");
+    let bytes: Vec<&[u8]> = inputs.iter().map(|(_, d)| bytemuck::cast_slice(d.as_slice())).collect();
+    let mut res = compiled.run(&bytes).expect("run");
+    (g.shape(out), res.remove(0))
+}
+
+fn act64(a: Activation, x: f64) -> f64 {
+    match a {
+        Activation::None => x,
+        Activation::Relu => x.max(0.0),
+        Activation::LeakyRelu(al) => if x >= 0.0 { x } else { al as f64 * x },
+        Activation::Silu => x / (1.0 + (-x).exp()),
+        Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+    }
+}
+
+/// Direct convolution in f64.
+fn conv_ref(x: &[f32], s: Shape, c: &Conv2d) -> Vec<f32> {
+    let (kh, kw) = c.kernel;
+    let (pt, pl, pb, pr) = c.padding;
+    let oh = (s.h + pt + pb - ((kh - 1) * c.dilation.0 + 1)) / c.stride.0 + 1;
+    let ow = (s.w + pl + pr - ((kw - 1) * c.dilation.1 + 1)) / c.stride.1 + 1;
+    let icpg = s.c / c.groups;
+    let ocpg = c.out_channels / c.groups;
+    let mut out = vec![0.0; s.n * c.out_channels * oh * ow];
+    for n in 0..s.n {
+        for oc in 0..c.out_channels {
+            let g = oc / ocpg;
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut acc = c.bias.as_ref().map_or(0.0, |b| b[oc] as f64);
+                    for icl in 0..icpg {
+                        let ic = g * icpg + icl;
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let iy = (oy * c.stride.0 + ky * c.dilation.0) as isize - pt as isize;
+                                let ix = (ox * c.stride.1 + kx * c.dilation.1) as isize - pl as isize;
+                                if iy < 0 || ix < 0 || iy as usize >= s.h || ix as usize >= s.w {
+                                    continue;
+                                }
+                                let xv = x[((n * s.c + ic) * s.h + iy as usize) * s.w + ix as usize] as f64;
+                                let wv = c.weight[((oc * icpg + icl) * kh + ky) * kw + kx] as f64;
+                                acc += xv * wv;
+                            }
+                        }
+                    }
+                    out[((n * c.out_channels + oc) * oh + oy) * ow + ox] = act64(c.activation, acc) as f32;
+                }
+            }
+        }
+    }
+    out
+}
+
+struct ConvCase {
+    n: usize,
+    ic: usize,
+    h: usize,
+    w: usize,
+    oc: usize,
+    k: (usize, usize),
+    stride: (usize, usize),
+    pad: (usize, usize, usize, usize),
+    dilation: (usize, usize),
+    groups: usize,
+    act: Activation,
+}
+
+fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
+    let s = Shape::new(case.n, case.ic, case.h, case.w);
+    let x = random(s.numel(), seed);
+    let conv = Conv2d {
+        weight: Arc::new(random(case.oc * case.ic / case.groups * case.k.0 * case.k.1, seed + 1)),
+        bias: Some(Arc::new(random(case.oc, seed + 2))),
+        out_channels: case.oc,
+        kernel: case.k,
+        stride: case.stride,
+        padding: case.pad,
+        dilation: case.dilation,
+        groups: case.groups,
+        activation: case.act,
+    };
+    let want = conv_ref(&x, s, &conv);
+    let (_, got) = run_op(dev, Op::Conv2d(conv), &[(s, x)]);
+    let err = rel_l2(&got, &want);
+    assert!(err < TOL, "conv rel L2 {err:e} on {}", dev.adapter_name());
+}
+
+fn conv_case(n: usize, ic: usize, h: usize, w: usize, oc: usize, k: usize, stride: usize, pad: usize, groups: usize, act: Activation) -> ConvCase {
+    ConvCase { n, ic, h, w, oc, k: (k, k), stride: (stride, stride), pad: (pad, pad, pad, pad), dilation: (1, 1), groups, act }
+}
+
+fn sizes_ref_maxpool(x: &[f32], s: Shape, k: usize, st: usize, p: usize) -> Vec<f32> {
+    let oh = (s.h + 2 * p - k) / st + 1;
+    let ow = (s.w + 2 * p - k) / st + 1;
+    let mut out = Vec::new();
+    for plane in 0..s.n * s.c {
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut m = f32::NEG_INFINITY;
+                for ky in 0..k {
+                    for kx in 0..k {
+                        let (iy, ix) = ((oy * st + ky) as isize - p as isize, (ox * st + kx) as isize - p as isize);
+                        if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                            m = m.max(x[plane * s.hw() + iy as usize * s.w + ix as usize]);
+                        }
+                    }
+                }
+                out.push(m);
+            }
+        }
+    }
+    out
+}
+
+macro_rules! backend_suite {
+    ($name:ident, $kind:expr) => {
+        mod $name {
+            use super::*;
+
+            fn dev() -> Device {
+                common::device($kind)
+            }
+
+            #[test]
+            fn conv3x3_same_silu_odd_sizes_batch2() {
+                check_conv(&dev(), conv_case(2, 5, 13, 11, 7, 3, 1, 1, 1, Activation::Silu), 1);
+            }
+            #[test]
+            fn conv3x3_stride2_relu() {
+                check_conv(&dev(), conv_case(1, 3, 17, 23, 16, 3, 2, 1, 1, Activation::Relu), 2);
+            }
+            #[test]
+            fn conv1x1_pointwise_channels_not_multiple_of_4() {
+                check_conv(&dev(), conv_case(3, 13, 9, 7, 10, 1, 1, 0, 1, Activation::None), 3);
+            }
+            #[test]
+            fn conv5x5_leaky_relu_asymmetric_padding() {
+                let mut c = conv_case(1, 4, 12, 10, 6, 5, 1, 2, 1, Activation::LeakyRelu(0.1));
+                c.pad = (1, 2, 3, 0);
+                check_conv(&dev(), c, 4);
+            }
+            #[test]
+            fn conv_grouped_sigmoid() {
+                check_conv(&dev(), conv_case(2, 12, 8, 9, 18, 3, 1, 1, 3, Activation::Sigmoid), 5);
+            }
+            #[test]
+            fn conv_depthwise_stride2() {
+                check_conv(&dev(), conv_case(2, 24, 15, 15, 24, 3, 2, 1, 24, Activation::None), 6);
+            }
+            #[test]
+            fn conv_dilated_rectangular_kernel() {
+                let c = ConvCase { n: 1, ic: 3, h: 14, w: 19, oc: 5, k: (3, 2), stride: (1, 2), pad: (2, 1, 2, 1), dilation: (2, 1), groups: 1, act: Activation::None };
+                check_conv(&dev(), c, 7);
+            }
+            #[test]
+            fn conv_wide_deep_matches_yolo_layer_shape() {
+                check_conv(&dev(), conv_case(1, 64, 20, 20, 128, 3, 2, 1, 1, Activation::Silu), 8);
+            }
+
+            #[test]
+            fn maxpool_5x5_same_and_2x2_stride2() {
+                let s = Shape::new(2, 3, 11, 9);
+                let x = random(s.numel(), 10);
+                for (k, st, p) in [(5, 1, 2), (2, 2, 0), (3, 2, 1)] {
+                    let (_, got) = run_op(&dev(), Op::MaxPool { kernel: (k, k), stride: (st, st), padding: (p, p) }, &[(s, x.clone())]);
+                    assert_eq!(got, sizes_ref_maxpool(&x, s, k, st, p), "k {k} s {st} p {p}");
+                }
+            }
+
+            #[test]
+            fn upsample_nearest_2x_and_3x1() {
+                let s = Shape::new(2, 3, 5, 7);
+                let x = random(s.numel(), 11);
+                for (sh, sw) in [(2, 2), (3, 1)] {
+                    let (os, got) = run_op(&dev(), Op::Upsample { scale_h: sh, scale_w: sw }, &[(s, x.clone())]);
+                    for plane in 0..s.n * s.c {
+                        for y in 0..os.h {
+                            for xx in 0..os.w {
+                                assert_eq!(got[plane * os.hw() + y * os.w + xx], x[plane * s.hw() + (y / sh) * s.w + xx / sw]);
+                            }
+                        }
+                    }
+                }
+            }
+
+            #[test]
+            fn concat_then_slice_round_trips() {
+                let a = (Shape::new(2, 3, 4, 5), random(120, 12));
+                let b = (Shape::new(2, 5, 4, 5), random(200, 13));
+                let (os, cat) = run_op(&dev(), Op::Concat, &[a.clone(), b.clone()]);
+                assert_eq!(os, Shape::new(2, 8, 4, 5));
+                let (_, back_a) = run_op(&dev(), Op::SliceChannels { start: 0, len: 3 }, &[(os, cat.clone())]);
+                let (_, back_b) = run_op(&dev(), Op::SliceChannels { start: 3, len: 5 }, &[(os, cat)]);
+                assert_eq!(back_a, a.1);
+                assert_eq!(back_b, b.1);
+            }
+
+            #[test]
+            fn channel_shuffle_matches_reshape_transpose() {
+                let s = Shape::new(2, 6, 3, 5);
+                let x = random(s.numel(), 14);
+                let (_, got) = run_op(&dev(), Op::ChannelShuffle { groups: 2 }, &[(s, x.clone())]);
+                // reshape (n, g, c/g, hw) -> transpose (n, c/g, g, hw)
+                for n in 0..2 {
+                    for g in 0..2 {
+                        for i in 0..3 {
+                            for p in 0..15 {
+                                assert_eq!(got[(n * 6 + i * 2 + g) * 15 + p], x[(n * 6 + g * 3 + i) * 15 + p]);
+                            }
+                        }
+                    }
+                }
+            }
+
+            #[test]
+            fn add_mul_sigmoid_elementwise() {
+                let s = Shape::new(3, 7, 5, 3);
+                let a = random(s.numel(), 15);
+                let b = random(s.numel(), 16);
+                let (_, sum) = run_op(&dev(), Op::Add, &[(s, a.clone()), (s, b.clone())]);
+                let (_, prod) = run_op(&dev(), Op::Mul, &[(s, a.clone()), (s, b.clone())]);
+                let (_, sig) = run_op(&dev(), Op::Activation(Activation::Sigmoid), &[(s, a.clone())]);
+                let want_sum: Vec<f32> = a.iter().zip(&b).map(|(x, y)| x + y).collect();
+                let want_prod: Vec<f32> = a.iter().zip(&b).map(|(x, y)| x * y).collect();
+                let want_sig: Vec<f32> = a.iter().map(|&x| act64(Activation::Sigmoid, x as f64) as f32).collect();
+                assert_eq!(sum, want_sum);
+                assert_eq!(prod, want_prod);
+                assert!(rel_l2(&sig, &want_sig) < TOL);
+            }
+
+            #[test]
+            fn softmax_over_channels() {
+                let s = Shape::new(2, 17, 3, 5);
+                let x: Vec<f32> = random(s.numel(), 17).iter().map(|v| v * 20.0).collect();
+                let (_, got) = run_op(&dev(), Op::SoftmaxChannels, &[(s, x.clone())]);
+                let mut want = vec![0.0f32; x.len()];
+                for n in 0..2 {
+                    for p in 0..15 {
+                        let idx = |c: usize| (n * 17 + c) * 15 + p;
+                        let m = (0..17).map(|c| x[idx(c)] as f64).fold(f64::MIN, f64::max);
+                        let sum: f64 = (0..17).map(|c| (x[idx(c)] as f64 - m).exp()).sum();
+                        for c in 0..17 {
+                            want[idx(c)] = ((x[idx(c)] as f64 - m).exp() / sum) as f32;
+                        }
+                    }
+                }
+                assert!(rel_l2(&got, &want) < TOL, "{}", rel_l2(&got, &want));
+            }
+
+            #[test]
+            fn letterbox_of_two_differently_sized_images() {
+                let sizes = [ImageSize { width: 37, height: 20 }, ImageSize { width: 16, height: 29 }];
+                let mut rgba = Vec::new();
+                for (i, s) in sizes.iter().enumerate() {
+                    for y in 0..s.height {
+                        for x in 0..s.width {
+                            rgba.extend([(x * 7 + i * 40) as u8, (y * 9) as u8, ((x * y) % 251) as u8, 255]);
+                        }
+                    }
+                }
+                let packed: Vec<f32> = bytemuck::pod_collect_to_vec(&rgba);
+                let op = Op::Letterbox { images: sizes.to_vec(), size: 32, pad_value: 114.0 / 255.0 };
+                let (os, got) = run_op(&dev(), op, &[(Shape::new(1, 1, 1, packed.len()), packed)]);
+                assert_eq!(os, Shape::new(2, 3, 32, 32));
+                let want = letterbox_ref(&rgba, &sizes, 32);
+                // Identical up to a rounding flip of one 8-bit level.
+                let worst = common::max_abs(&got, &want);
+                assert!(worst <= 1.0 / 255.0 + 1e-6, "max diff {worst}");
+                let exact = got.iter().zip(&want).filter(|(a, b)| a == b).count();
+                assert!(exact as f64 >= 0.99 * got.len() as f64, "{exact} of {} exact", got.len());
+            }
+
+            #[test]
+            fn yolov8_decode_matches_dfl_reference() {
+                let (reg, nc) = (16, 3);
+                let levels = [Shape::new(2, 4 * reg + nc, 4, 4), Shape::new(2, 4 * reg + nc, 2, 2)];
+                let data: Vec<Vec<f32>> = levels.iter().enumerate().map(|(i, s)| random(s.numel(), 20 + i as u64).iter().map(|v| v * 4.0).collect()).collect();
+                let op = Op::Yolov8Decode { strides: vec![8, 16], reg_max: reg, num_classes: nc };
+                let (os, got) = run_op(&dev(), op, &[(levels[0], data[0].clone()), (levels[1], data[1].clone())]);
+                assert_eq!(os, Shape::new(2, 4 + nc, 1, 20));
+                let want = decode_ref(&data, &levels, &[8, 16], reg, nc);
+                assert!(rel_l2(&got, &want) < TOL, "{}", rel_l2(&got, &want));
+            }
+        }
+    };
+}
+
+backend_suite!(gpu, BackendKind::Gpu);
+backend_suite!(cpu, BackendKind::Cpu);
+
+/// Letterbox reference written from the definition, in f64.
+fn letterbox_ref(rgba: &[u8], sizes: &[ImageSize], size: usize) -> Vec<f32> {
+    let mut out = vec![114.0f32 / 255.0; sizes.len() * 3 * size * size];
+    let mut off = 0;
+    for (i, s) in sizes.iter().enumerate() {
+        let p = LetterboxPlacement::compute(*s, size);
+        for y in 0..p.new_height {
+            for x in 0..p.new_width {
+                let sx = ((x as f64 + 0.5) * s.width as f64 / p.new_width as f64 - 0.5).max(0.0);
+                let sy = ((y as f64 + 0.5) * s.height as f64 / p.new_height as f64 - 0.5).max(0.0);
+                let (x0, y0) = ((sx.floor() as usize).min(s.width - 1), (sy.floor() as usize).min(s.height - 1));
+                let (x1, y1) = ((x0 + 1).min(s.width - 1), (y0 + 1).min(s.height - 1));
+                let fx = if x0 == s.width - 1 { 0.0 } else { sx - x0 as f64 };
+                let fy = if y0 == s.height - 1 { 0.0 } else { sy - y0 as f64 };
+                for ch in 0..3 {
+                    let at = |xx: usize, yy: usize| rgba[(off + yy * s.width + xx) * 4 + ch] as f64;
+                    let v = (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy) + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy;
+                    out[((i * 3 + ch) * size + y + p.pad_y) * size + x + p.pad_x] = (v.round() / 255.0) as f32;
+                }
+            }
+        }
+        off += s.width * s.height;
+    }
+    out
+}
+
+fn decode_ref(data: &[Vec<f32>], levels: &[Shape], strides: &[usize], reg: usize, nc: usize) -> Vec<f32> {
+    let anchors: usize = levels.iter().map(|s| s.hw()).sum();
+    let n = levels[0].n;
+    let mut out = vec![0.0f32; n * (4 + nc) * anchors];
+    for b in 0..n {
+        let mut a0 = 0;
+        for (l, s) in levels.iter().enumerate() {
+            for p in 0..s.hw() {
+                let v = |c: usize| data[l][(b * s.c + c) * s.hw() + p] as f64;
+                let mut d = [0.0f64; 4];
+                for (side, dv) in d.iter_mut().enumerate() {
+                    let m = (0..reg).map(|k| v(side * reg + k)).fold(f64::MIN, f64::max);
+                    let z: f64 = (0..reg).map(|k| (v(side * reg + k) - m).exp()).sum();
+                    *dv = (0..reg).map(|k| k as f64 * (v(side * reg + k) - m).exp()).sum::<f64>() / z;
+                }
+                let (ax, ay) = ((p % s.w) as f64 + 0.5, (p / s.w) as f64 + 0.5);
+                let st = strides[l] as f64;
+                let row = |r: usize| (b * (4 + nc) + r) * anchors + a0 + p;
+                out[row(0)] = ((ax + (d[2] - d[0]) / 2.0) * st) as f32;
+                out[row(1)] = ((ay + (d[3] - d[1]) / 2.0) * st) as f32;
+                out[row(2)] = ((d[0] + d[2]) * st) as f32;
+                out[row(3)] = ((d[1] + d[3]) * st) as f32;
+                for k in 0..nc {
+                    out[row(4 + k)] = (1.0 / (1.0 + (-v(4 * reg + k)).exp())) as f32;
+                }
+            }
+            a0 += s.hw();
+        }
+    }
+    out
+}

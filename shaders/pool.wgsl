@@ -1,0 +1,38 @@
+// Max pooling; positions outside the input never win (-inf padding).
+
+struct Params {
+    h: u32, w: u32, oh: u32, ow: u32,
+    kh: u32, kw: u32, sh: u32, sw: u32,
+    ph: u32, pw: u32, total: u32, _pad: u32,
+}
+
+@group(0) @binding(0) var<storage, read> input: array<f32>;
+@group(0) @binding(1) var<storage, read_write> output: array<f32>;
+@group(0) @binding(2) var<uniform> p: Params;
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if i >= p.total {
+        return;
+    }
+    let plane = i / (p.oh * p.ow);
+    let rem = i % (p.oh * p.ow);
+    let oy = rem / p.ow;
+    let ox = rem % p.ow;
+    var m = -3.4028235e38;
+    let base = plane * p.h * p.w;
+    for (var ky = 0u; ky < p.kh; ky++) {
+        let iy = i32(oy * p.sh + ky) - i32(p.ph);
+        if iy < 0 || iy >= i32(p.h) {
+            continue;
+        }
+        for (var kx = 0u; kx < p.kw; kx++) {
+            let ix = i32(ox * p.sw + kx) - i32(p.pw);
+            if ix >= 0 && ix < i32(p.w) {
+                m = max(m, input[base + u32(iy) * p.w + u32(ix)]);
+            }
+        }
+    }
+    output[i] = m;
+}

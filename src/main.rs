@@ -1,0 +1,50 @@
+//! The `sheepdog` command line. Each subcommand lives in `src/commands/<name>.rs`
+//! and exposes `Args` (clap) and `run(args) -> anyhow::Result<ExitCode>`.
+//! This file only parses and dispatches.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+#[derive(Parser)]
+#[command(name = "sheepdog", version, about = "Autonomous social-distancing patrol robot")]
+struct Cli {
+    /// Log filter (tracing's env-filter syntax), e.g. `info` or `sheepdog_engine=debug`.
+    #[arg(long, global = true, default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Detect objects (people) in images with a YOLO network on the engine.
+    Detect(commands::detect::Args),
+    /// Benchmarks: ours beside the machine's ceiling or a peer.
+    #[command(subcommand)]
+    Bench(commands::bench::BenchCommand),
+    // -- robot-io commands (lidar, sim, record, replay) are added below this line --
+    // -- nav commands (eval, track) are added below this line --
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = std::env::var("RUST_LOG").unwrap_or_else(|_| cli.log.clone());
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new(filter))
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Detect(args) => commands::detect::run(args),
+        Command::Bench(cmd) => commands::bench::run(cmd),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
