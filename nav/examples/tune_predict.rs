@@ -1,0 +1,89 @@
+//! Coordinate-descent search of the F-RVO prediction settings on ETH/UCY, to
+//! choose the defaults of `PredictConfig` (objective: the five-scene average ADE
+//! of F-RVO). With `--loo` it also reports leave-one-scene-out figures: each
+//! scene scored with the settings tuned on the other four, the honest figure.
+//! `cargo run --release -p sheepdog-nav --example tune_predict [-- --loo]`
+
+use sheepdog_nav::eval_predict::{load_scenes, score, PredictConfig, Window};
+
+type Setter = fn(&mut PredictConfig, f64);
+
+fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
+    vec![
+        ("history.preferred_window", vec![1.0, 2.0, 3.0, 4.0, 5.0, 7.0], |c, v| c.history.preferred_window = v as usize),
+        ("history.preferred_decay", vec![0.4, 0.55, 0.7, 0.85, 1.0], |c, v| c.history.preferred_decay = v),
+        ("history.velocity_window", vec![1.0, 2.0, 3.0], |c, v| c.history.velocity_window = v as usize),
+        ("history.keep_speed", vec![0.0, 1.0], |c, v| c.history.keep_speed = v > 0.5),
+        ("history.adaptive", vec![0.0, 1.0], |c, v| c.history.adaptive = v > 0.5),
+        ("history.adaptive_holdout", vec![2.0, 3.0, 4.0], |c, v| c.history.adaptive_holdout = v as usize),
+        ("history.stand_speed_mps", vec![0.0, 0.05, 0.1, 0.2], |c, v| c.history.stand_speed_mps = v),
+        ("frvo.relaxation_time_s", vec![0.0, 0.4, 1.0, 2.0, 4.0, 8.0], |c, v| c.frvo.relaxation_time_s = v),
+        ("frvo.neighbor_range_m", vec![0.0, 1.0, 2.0, 3.0, 5.0], |c, v| c.frvo.neighbor_range_m = v),
+        ("frvo.time_horizon_s", vec![0.5, 1.0, 2.0, 3.0], |c, v| c.frvo.time_horizon_s = v),
+        ("frvo.personal_space_m", vec![-0.1, 0.0, 0.1, 0.2, 0.3], |c, v| c.frvo.personal_space_m = v),
+        ("frvo.accepted_closeness", vec![0.0, 0.8, 0.95], |c, v| c.frvo.accepted_closeness = v),
+        ("frvo.front_half_angle_rad", vec![0.8, 1.2, 1.5708, 2.0, 3.1416], |c, v| c.frvo.front_half_angle_rad = v),
+        ("frvo.max_neighbors", vec![2.0, 5.0, 10.0], |c, v| c.frvo.max_neighbors = v as usize),
+        ("group_weight", vec![0.0, 0.25, 0.5, 0.75, 1.0], |c, v| c.group_weight = v),
+        ("group_radius_m", vec![1.0, 1.5, 2.0, 3.0], |c, v| c.group_radius_m = v),
+        ("group_max_angle_rad", vec![0.3, 0.5, 0.8, 1.2], |c, v| c.group_max_angle_rad = v),
+        ("substeps", vec![1.0, 2.0, 4.0], |c, v| c.substeps = v as usize),
+    ]
+}
+
+/// Mean F-RVO ADE over the given scenes.
+fn objective(scenes: &[&(String, Vec<Window>)], cfg: &PredictConfig) -> f64 {
+    scenes.iter().map(|(_, w)| score(w, cfg).frvo.ade).sum::<f64>() / scenes.len() as f64
+}
+
+fn tune(scenes: &[&(String, Vec<Window>)], start: PredictConfig, verbose: bool) -> (PredictConfig, f64) {
+    let mut best = start;
+    let mut best_obj = objective(scenes, &best);
+    for round in 0..3 {
+        let before = best_obj;
+        for (name, values, set) in knobs() {
+            for &v in &values {
+                let mut c = best.clone();
+                set(&mut c, v);
+                let o = objective(scenes, &c);
+                if o < best_obj - 1e-6 {
+                    best_obj = o;
+                    best = c;
+                    if verbose {
+                        eprintln!("round {round}: {name} = {v} -> {o:.4}");
+                    }
+                }
+            }
+        }
+        if best_obj > before - 1e-5 {
+            break;
+        }
+    }
+    (best, best_obj)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let loo = std::env::args().any(|a| a == "--loo");
+    let dir = sheepdog_nav::shared::shared_path("data/eth-ucy");
+    let scenes = load_scenes(&dir)?;
+    let all: Vec<&(String, Vec<Window>)> = scenes.iter().collect();
+    let (best, obj) = tune(&all, PredictConfig::default(), true);
+    println!("tuned on all five scenes: average F-RVO ADE {obj:.4}");
+    println!("{}", serde_json::to_string_pretty(&best)?);
+    for s in &scenes {
+        let r = score(&s.1, &best);
+        println!("{:6} frvo {:.3}/{:.3} cv {:.3}/{:.3}", s.0, r.frvo.ade, r.frvo.fde, r.cv.ade, r.cv.fde);
+    }
+    if loo {
+        let mut sum = 0.0;
+        for (i, held) in scenes.iter().enumerate() {
+            let train: Vec<_> = scenes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, s)| s).collect();
+            let (cfg, _) = tune(&train, PredictConfig::default(), false);
+            let r = score(&held.1, &cfg);
+            sum += r.frvo.ade;
+            println!("leave-one-out {:6}: frvo {:.3}/{:.3} cv {:.3}/{:.3}", held.0, r.frvo.ade, r.frvo.fde, r.cv.ade, r.cv.fde);
+        }
+        println!("leave-one-out average F-RVO ADE {:.4}", sum / scenes.len() as f64);
+    }
+    Ok(())
+}
