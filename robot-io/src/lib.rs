@@ -4,13 +4,25 @@
 //! - [`rs16`]: RoboSense RS-LiDAR-16 MSOP/DIFOP decode and encode, sweep assembly;
 //! - [`pcap`]: classic pcap capture files of Ethernet/IPv4/UDP;
 //! - [`laikago`]: Unitree legged SDK high-level UDP link (HighCmd/HighState);
-//! - [`packets`]: bad-packet accounting shared by every decoder.
+//! - [`packets`]: bad-packet accounting shared by every decoder;
+//! - [`sim`]: the campus simulator speaking the real protocols on loopback.
 
 pub mod error;
 pub mod laikago;
 pub mod packets;
 pub mod pcap;
 pub mod rs16;
+pub mod sim;
 pub mod types;
 
 pub use error::{Result, RobotIoError};
+
+/// Where the shared read-only data lives: `$SHEEPDOG_SHARED`, else
+/// `../shared` beside the repository root.
+pub fn shared_dir() -> std::path::PathBuf {
+    if let Some(p) = std::env::var_os("SHEEPDOG_SHARED") {
+        return p.into();
+    }
+    // robot-io/ sits in the repository root; shared/ is beside the root.
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+}

@@ -1,0 +1,135 @@
+//! The bird's-eye PNG of a run: obstacles, patrol waypoints, pedestrian
+//! paths and the robot's path.
+
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+
+use super::peds::Pedestrian;
+use super::world::{ObstacleKind, World};
+use crate::error::{Result, RobotIoError};
+
+const PX_PER_M: f64 = 10.0;
+
+struct Canvas {
+    img: RgbImage,
+    half: f64,
+}
+
+impl Canvas {
+    fn to_px(&self, p: [f64; 2]) -> (i64, i64) {
+        (((p[0] + self.half) * PX_PER_M) as i64, ((self.half - p[1]) * PX_PER_M) as i64)
+    }
+    fn put(&mut self, x: i64, y: i64, c: Rgb<u8>) {
+        if x >= 0 && y >= 0 && (x as u32) < self.img.width() && (y as u32) < self.img.height() {
+            self.img.put_pixel(x as u32, y as u32, c);
+        }
+    }
+    fn dot(&mut self, p: [f64; 2], r: i64, c: Rgb<u8>) {
+        let (x, y) = self.to_px(p);
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx * dx + dy * dy <= r * r {
+                    self.put(x + dx, y + dy, c);
+                }
+            }
+        }
+    }
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], w: i64, c: Rgb<u8>) {
+        let (x0, y0) = self.to_px(a);
+        let (x1, y1) = self.to_px(b);
+        let n = (x1 - x0).abs().max((y1 - y0).abs()).max(1);
+        for i in 0..=n {
+            let x = x0 + (x1 - x0) * i / n;
+            let y = y0 + (y1 - y0) * i / n;
+            for dy in -w / 2..=w / 2 {
+                for dx in -w / 2..=w / 2 {
+                    self.put(x + dx, y + dy, c);
+                }
+            }
+        }
+    }
+    fn polygon(&mut self, poly: &[[f64; 2]], c: Rgb<u8>) {
+        let pts: Vec<(f64, f64)> = poly.iter().map(|p| ((p[0] + self.half) * PX_PER_M, (self.half - p[1]) * PX_PER_M)).collect();
+        let (minx, maxx) = pts.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        let (miny, maxy) = pts.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        for y in miny.floor() as i64..=maxy.ceil() as i64 {
+            for x in minx.floor() as i64..=maxx.ceil() as i64 {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let mut inside = false;
+                let mut j = pts.len() - 1;
+                for i in 0..pts.len() {
+                    let (a, b) = (pts[i], pts[j]);
+                    if (a.1 > py) != (b.1 > py) && px < (b.0 - a.0) * (py - a.1) / (b.1 - a.1) + a.0 {
+                        inside = !inside;
+                    }
+                    j = i;
+                }
+                if inside {
+                    self.put(x, y, c);
+                }
+            }
+        }
+    }
+}
+
+/// Writes the picture.
+pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 2]>], peds: &[Pedestrian], path: &Path) -> Result<()> {
+    let half = world.spec.half_extent_m;
+    let size = (2.0 * half * PX_PER_M) as u32;
+    let mut cv = Canvas { img: RgbImage::from_pixel(size, size, Rgb([236, 240, 228])), half };
+    // paths between the path points that the patrol uses
+    for w in world.spec.patrol.windows(2) {
+        cv.line(w[0], w[1], 60, Rgb([222, 222, 214]));
+    }
+    for o in &world.obstacles {
+        let c = match o.kind {
+            ObstacleKind::Building => Rgb([120, 120, 130]),
+            ObstacleKind::Wall => Rgb([80, 70, 60]),
+            ObstacleKind::Bench => Rgb([150, 100, 50]),
+            ObstacleKind::LampPost => Rgb([30, 30, 30]),
+            ObstacleKind::Tree => Rgb([40, 120, 40]),
+        };
+        cv.polygon(&o.footprint, c);
+        if o.bound_radius < 0.4 {
+            cv.dot(o.center, 2, c);
+        }
+    }
+    for (i, tr) in ped_paths.iter().enumerate() {
+        let hue = (i * 47 % 360) as f64;
+        let c = hsv(hue, 0.6, 0.85);
+        for w in tr.windows(2) {
+            if (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) < 5.0 {
+                cv.line(w[0], w[1], 1, c);
+            }
+        }
+    }
+    for p in peds.iter().filter(|p| p.active) {
+        cv.dot(p.pos, 3, Rgb([20, 60, 200]));
+    }
+    for w in robot_path.windows(2) {
+        cv.line(w[0], w[1], 3, Rgb([220, 30, 30]));
+    }
+    for wp in &world.spec.patrol {
+        cv.dot(*wp, 5, Rgb([250, 160, 0]));
+    }
+    if let Some(last) = robot_path.last() {
+        cv.dot(*last, 6, Rgb([220, 30, 30]));
+    }
+    cv.img.save(path).map_err(|source| RobotIoError::Image { path: path.to_path_buf(), source })
+}
+
+fn hsv(h: f64, s: f64, v: f64) -> Rgb<u8> {
+    let c = v * s;
+    let x = c * (1.0 - ((h / 60.0) % 2.0 - 1.0).abs());
+    let (r, g, b) = match (h / 60.0) as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    Rgb([((r + m) * 255.0) as u8, ((g + m) * 255.0) as u8, ((b + m) * 255.0) as u8])
+}
