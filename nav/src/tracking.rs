@@ -1,1 +1,596 @@
-//! TODO
+//! DensePeds-style multi-person tracker over generic detections.
+//!
+//! Per cycle: (1) every track's state is predicted, in the world frame by one
+//! F-RVO step of all world tracks together (so predictions respect each other),
+//! and in the image by the box's own pixel velocity; (2) step one matches
+//! detections to tracks by the cosine similarity of their re-id embeddings,
+//! only among the detections *around* each prediction (gated); (3) step two
+//! matches what is left by the IoU of predicted and detected boxes (for
+//! world-only detections, the IoU of person-sized squares around the positions)
+//! with the Hungarian algorithm; (4) the life cycle advances: tentative ->
+//! confirmed after `n_init` hits, confirmed -> lost on a miss, lost -> confirmed
+//! on a hit, tentative or long-lost -> deleted. IDs are never reused.
+//!
+//! Multi-camera: detections carry their camera; box IoU only compares boxes of
+//! the same camera, world gating works across cameras, and a second detection
+//! of a person already matched this cycle from another camera (world positions
+//! within `duplicate_radius_m`) is merged instead of starting a new track.
+
+use serde::{Deserialize, Serialize};
+
+use crate::frvo::{self, FrvoConfig, Pedestrian};
+use crate::geometry::BoxXyxy;
+use crate::hungarian::{matched_pairs, WeightMatrix};
+use crate::Vec2;
+
+pub type CameraId = u32;
+
+/// One person detection, from any source: a box in a camera image, a world
+/// position (from LiDAR depth or the ground plane), or both; optionally a re-id
+/// appearance embedding.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Detection {
+    pub camera: CameraId,
+    pub box_px: Option<BoxXyxy>,
+    pub position_world: Option<Vec2>,
+    pub embedding: Option<Vec<f32>>,
+}
+
+/// Track life cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackState {
+    Tentative,
+    Confirmed,
+    Lost,
+    Deleted,
+}
+
+/// Tracker settings; all have defaults.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackerConfig {
+    /// Consecutive hits that confirm a tentative track.
+    pub n_init: u32,
+    /// Misses a tentative track survives (0: the first miss deletes it).
+    pub tentative_max_misses: u32,
+    /// Consecutive misses after which a lost track is deleted.
+    pub max_lost_misses: u32,
+    /// Appearance matching only among detections this close to the world prediction, metres.
+    pub appearance_gate_m: f64,
+    /// ...or, in the image, whose foot point is within this many predicted box
+    /// heights of the predicted foot point.
+    pub appearance_gate_box_heights: f64,
+    /// Lowest cosine similarity accepted in step one.
+    pub min_cosine: f64,
+    /// Lowest IoU accepted in step two.
+    pub min_iou: f64,
+    /// Side of the person-sized square used for world-frame IoU, metres.
+    pub world_box_m: f64,
+    /// Weight of the old embedding in the running mean (0: latest only).
+    pub embedding_momentum: f32,
+    /// Alpha-beta filter gains on position and velocity (the F-RVO prediction is
+    /// the filter's prediction; the detection corrects it).
+    pub filter_alpha: f64,
+    pub filter_beta: f64,
+    /// Time constant of the preferred velocity (the smoothed velocity), seconds.
+    pub preferred_time_constant_s: f64,
+    /// Another camera's detection this close to a track matched this cycle is the same person, metres.
+    pub duplicate_radius_m: f64,
+    /// Longest prediction step; larger clock jumps are clamped (and logged), seconds.
+    pub max_dt_s: f64,
+    /// F-RVO sub-step length, seconds.
+    pub frvo_substep_s: f64,
+    pub frvo: FrvoConfig,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            n_init: 3,
+            tentative_max_misses: 0,
+            max_lost_misses: 30,
+            appearance_gate_m: 1.0,
+            appearance_gate_box_heights: 0.5,
+            min_cosine: 0.6,
+            min_iou: 0.1,
+            world_box_m: 1.0,
+            embedding_momentum: 0.8,
+            filter_alpha: 0.8,
+            filter_beta: 0.5,
+            preferred_time_constant_s: 1.0,
+            duplicate_radius_m: 0.5,
+            max_dt_s: 1.0,
+            frvo_substep_s: 0.1,
+            frvo: FrvoConfig::default(),
+        }
+    }
+}
+
+/// One tracked person.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    pub id: u64,
+    pub state: TrackState,
+    /// Camera of the latest box.
+    pub camera: CameraId,
+    /// Latest (or predicted, after a miss) box in `camera`'s image.
+    pub box_px: Option<BoxXyxy>,
+    /// Foot point velocity in the image, pixels per second.
+    pub box_velocity_px: Vec2,
+    /// F-RVO state in the world frame, when the detections have positions.
+    pub pedestrian: Option<Pedestrian>,
+    /// Measured velocity (alpha-beta filter), world frame. Kept apart from the
+    /// F-RVO velocity: the motion model predicts where people go, but must not
+    /// feed its own avoidance manoeuvres back in as if they had been observed.
+    pub velocity_measured: Vec2,
+    /// Where the track would be at this cycle by its measured velocity alone.
+    cv_prediction: Option<Vec2>,
+    /// Unit-norm running mean of the appearance embeddings.
+    pub embedding: Option<Vec<f32>>,
+    /// Total hits, consecutive misses, cycles since creation.
+    pub hits: u32,
+    pub misses: u32,
+    pub age: u32,
+}
+
+impl Track {
+    pub fn is_confirmed(&self) -> bool {
+        self.state == TrackState::Confirmed
+    }
+    pub fn position_world(&self) -> Option<Vec2> {
+        self.pedestrian.map(|p| p.position)
+    }
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UpdateReport {
+    /// For every input detection, the ID of the track it went to (`None`: dropped as invalid).
+    pub assignment: Vec<Option<u64>>,
+    /// Detections matched in step one (appearance) and step two (IoU).
+    pub matched_appearance: usize,
+    pub matched_iou: usize,
+    /// Detections merged into a track seen this cycle by another camera.
+    pub merged_duplicates: usize,
+    pub created: Vec<u64>,
+    pub deleted: Vec<u64>,
+    /// Invalid detections dropped (non-finite, empty box, nothing to locate).
+    pub dropped: usize,
+}
+
+/// The tracker.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cfg: TrackerConfig,
+    tracks: Vec<Track>,
+    next_id: u64,
+    last_time_s: Option<f64>,
+}
+
+fn cosine(a: &[f32], b: &[f32]) -> f64 {
+    if a.len() != b.len() {
+        return f64::NEG_INFINITY;
+    }
+    // Both unit norm (tracks keep theirs normalised, detections are normalised on entry).
+    a.iter().zip(b).map(|(x, y)| (*x as f64) * (*y as f64)).sum()
+}
+
+fn normalised(e: &[f32]) -> Option<Vec<f32>> {
+    let n = e.iter().map(|x| (*x as f64) * (*x as f64)).sum::<f64>().sqrt();
+    (n.is_finite() && n > 1e-12 && !e.is_empty()).then(|| e.iter().map(|x| (*x as f64 / n) as f32).collect())
+}
+
+fn square(center: Vec2, side: f64) -> BoxXyxy {
+    let h = 0.5 * side;
+    BoxXyxy::new(center.x - h, center.y - h, center.x + h, center.y + h)
+}
+
+impl Tracker {
+    pub fn new(cfg: TrackerConfig) -> Self {
+        Self { cfg, tracks: Vec::new(), next_id: 1, last_time_s: None }
+    }
+
+    /// Live tracks (tentative, confirmed, lost).
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    pub fn confirmed(&self) -> impl Iterator<Item = &Track> {
+        self.tracks.iter().filter(|t| t.is_confirmed())
+    }
+
+    pub fn config(&self) -> &TrackerConfig {
+        &self.cfg
+    }
+
+    /// Cleans one detection; `None` if nothing usable is left.
+    fn sanitise(d: &Detection) -> Option<Detection> {
+        let box_px = d.box_px.filter(|b| b.is_finite() && b.area() > 0.0);
+        let position_world = d.position_world.filter(|p| p.iter().all(|x| x.is_finite()));
+        let embedding = d.embedding.as_deref().and_then(normalised);
+        (box_px.is_some() || position_world.is_some()).then_some(Detection {
+            camera: d.camera,
+            box_px,
+            position_world,
+            embedding,
+        })
+    }
+
+    /// Step from the last update to `time_s`, guarded against clock trouble.
+    fn step_dt(&mut self, time_s: f64) -> f64 {
+        if !time_s.is_finite() {
+            tracing::warn!(time_s, "non-finite detection time: no motion predicted this cycle");
+            return 0.0;
+        }
+        let dt = match self.last_time_s {
+            None => 0.0,
+            Some(t) => time_s - t,
+        };
+        self.last_time_s = Some(time_s);
+        if dt < 0.0 {
+            tracing::warn!(dt, "clock went backwards: no motion predicted this cycle");
+            0.0
+        } else if dt > self.cfg.max_dt_s {
+            tracing::warn!(dt, max = self.cfg.max_dt_s, "clock jumped: prediction step clamped");
+            self.cfg.max_dt_s
+        } else {
+            dt
+        }
+    }
+
+    /// Moves every track to its predicted state after `dt` seconds.
+    fn predict(&mut self, dt: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let world: Vec<usize> = (0..self.tracks.len()).filter(|&i| self.tracks[i].pedestrian.is_some()).collect();
+        let peds: Vec<Pedestrian> = world.iter().filter_map(|&i| self.tracks[i].pedestrian).collect();
+        if !peds.is_empty() {
+            let n = (dt / self.cfg.frvo_substep_s.max(1e-3)).ceil().max(1.0) as usize;
+            let h = dt / n as f64;
+            let mut state = peds;
+            for _ in 0..n {
+                state = frvo::step(&state, &self.cfg.frvo, h);
+            }
+            for (&i, p) in world.iter().zip(state) {
+                let t = &mut self.tracks[i];
+                t.cv_prediction = t.pedestrian.map(|q| q.position + t.velocity_measured * dt);
+                t.pedestrian = Some(p);
+            }
+        }
+        for t in &mut self.tracks {
+            if let Some(b) = t.box_px {
+                t.box_px = Some(b.with_foot(b.foot() + t.box_velocity_px * dt));
+            }
+        }
+    }
+
+    /// Whether detection `d` is in track `t`'s gate for appearance matching.
+    fn in_gate(&self, t: &Track, d: &Detection) -> bool {
+        if let (Some(p), Some(q)) = (t.position_world(), d.position_world) {
+            return (p - q).norm() <= self.cfg.appearance_gate_m;
+        }
+        match (t.box_px, d.box_px) {
+            (Some(a), Some(b)) if t.camera == d.camera => {
+                (a.foot() - b.foot()).norm() <= self.cfg.appearance_gate_box_heights * a.height()
+            }
+            _ => false,
+        }
+    }
+
+    /// Step-two weight: box IoU in the same camera, else world-square IoU.
+    fn overlap(&self, t: &Track, d: &Detection) -> f64 {
+        if let (Some(a), Some(b)) = (t.box_px, d.box_px) {
+            if t.camera == d.camera {
+                return a.iou(&b);
+            }
+        }
+        match (t.position_world(), d.position_world) {
+            (Some(p), Some(q)) => square(p, self.cfg.world_box_m).iou(&square(q, self.cfg.world_box_m)),
+            _ => 0.0,
+        }
+    }
+
+    /// Folds detection `d` into track `ti` (a hit).
+    fn correct(&mut self, ti: usize, d: &Detection, dt: f64) {
+        let cfg = &self.cfg;
+        let t = &mut self.tracks[ti];
+        if let Some(z) = d.position_world {
+            t.pedestrian = Some(match t.pedestrian {
+                None => Pedestrian::new(z, Vec2::zeros(), Vec2::zeros()),
+                Some(mut p) => {
+                    // Position: the F-RVO prediction corrected by the detection.
+                    p.position += cfg.filter_alpha * (z - p.position);
+                    if dt > 0.0 {
+                        // Velocity: corrected against the constant-velocity prediction.
+                        let r = z - t.cv_prediction.unwrap_or(p.position);
+                        let mut v = t.velocity_measured + (cfg.filter_beta / dt) * r;
+                        let speed = v.norm();
+                        if speed > cfg.frvo.max_speed_mps {
+                            v *= cfg.frvo.max_speed_mps / speed;
+                        }
+                        t.velocity_measured = v;
+                        p.velocity = v;
+                        let k = if cfg.preferred_time_constant_s > 0.0 {
+                            (dt / cfg.preferred_time_constant_s).min(1.0)
+                        } else {
+                            1.0
+                        };
+                        p.preferred_velocity += k * (v - p.preferred_velocity);
+                    }
+                    p
+                }
+            });
+        }
+        if let Some(b) = d.box_px {
+            if let Some(prev) = t.box_px.filter(|_| t.camera == d.camera && dt > 0.0) {
+                // prev is the predicted box: the residual corrects the pixel velocity.
+                let r = b.foot() - prev.foot();
+                t.box_velocity_px += (cfg.filter_beta / dt) * r;
+            } else if t.camera != d.camera {
+                t.box_velocity_px = Vec2::zeros();
+            }
+            t.box_px = Some(b);
+            t.camera = d.camera;
+        }
+        if let Some(e) = &d.embedding {
+            t.embedding = Some(match &t.embedding {
+                Some(old) if old.len() == e.len() => {
+                    let m = cfg.embedding_momentum;
+                    let mixed: Vec<f32> = old.iter().zip(e).map(|(a, b)| m * a + (1.0 - m) * b).collect();
+                    normalised(&mixed).unwrap_or_else(|| e.clone())
+                }
+                _ => e.clone(),
+            });
+        }
+        t.hits += 1;
+        t.misses = 0;
+        t.state = match t.state {
+            TrackState::Tentative if t.hits >= cfg.n_init => TrackState::Confirmed,
+            TrackState::Lost => TrackState::Confirmed,
+            s => s,
+        };
+    }
+
+    /// One tracking cycle with this cycle's detections (from all cameras) taken at `time_s`.
+    pub fn update(&mut self, detections: &[Detection], time_s: f64) -> UpdateReport {
+        let mut report = UpdateReport { assignment: vec![None; detections.len()], ..Default::default() };
+        let dt = self.step_dt(time_s);
+        self.predict(dt);
+        for t in &mut self.tracks {
+            t.age += 1;
+        }
+
+        let clean: Vec<Option<Detection>> = detections.iter().map(Self::sanitise).collect();
+        report.dropped = clean.iter().filter(|d| d.is_none()).count();
+        if report.dropped > 0 {
+            tracing::warn!(dropped = report.dropped, "invalid detections dropped");
+        }
+        let mut det_free: Vec<usize> = (0..clean.len()).filter(|&j| clean[j].is_some()).collect();
+        let mut track_free: Vec<usize> = (0..self.tracks.len()).collect();
+        let mut matches: Vec<(usize, usize)> = Vec::new();
+
+        // Step one: appearance among gated detections.
+        let app_tracks: Vec<usize> = track_free.iter().copied().filter(|&i| self.tracks[i].embedding.is_some()).collect();
+        let app_dets: Vec<usize> =
+            det_free.iter().copied().filter(|&j| clean[j].as_ref().is_some_and(|d| d.embedding.is_some())).collect();
+        if !app_tracks.is_empty() && !app_dets.is_empty() {
+            let mut w = WeightMatrix::filled(app_tracks.len(), app_dets.len(), f64::NEG_INFINITY);
+            for (r, &i) in app_tracks.iter().enumerate() {
+                let t = &self.tracks[i];
+                for (c, &j) in app_dets.iter().enumerate() {
+                    let Some(d) = clean[j].as_ref() else { continue };
+                    if let (Some(te), Some(de)) = (&t.embedding, &d.embedding) {
+                        if self.in_gate(t, d) {
+                            w.set(r, c, cosine(te, de));
+                        }
+                    }
+                }
+            }
+            for (r, c) in matched_pairs(&w, self.cfg.min_cosine) {
+                matches.push((app_tracks[r], app_dets[c]));
+            }
+            report.matched_appearance = matches.len();
+        }
+        track_free.retain(|i| !matches.iter().any(|m| m.0 == *i));
+        det_free.retain(|j| !matches.iter().any(|m| m.1 == *j));
+
+        // Step two: IoU Hungarian on the rest.
+        if !track_free.is_empty() && !det_free.is_empty() {
+            let mut w = WeightMatrix::filled(track_free.len(), det_free.len(), 0.0);
+            for (r, &i) in track_free.iter().enumerate() {
+                for (c, &j) in det_free.iter().enumerate() {
+                    if let Some(d) = clean[j].as_ref() {
+                        w.set(r, c, self.overlap(&self.tracks[i], d));
+                    }
+                }
+            }
+            let before = matches.len();
+            for (r, c) in matched_pairs(&w, self.cfg.min_iou.max(1e-9)) {
+                matches.push((track_free[r], det_free[c]));
+            }
+            report.matched_iou = matches.len() - before;
+        }
+
+        for &(i, j) in &matches {
+            if let Some(d) = clean[j].as_ref() {
+                self.correct(i, d, dt);
+                report.assignment[j] = Some(self.tracks[i].id);
+            }
+        }
+
+        // Misses and the life cycle.
+        for (i, t) in self.tracks.iter_mut().enumerate() {
+            if matches.iter().any(|m| m.0 == i) {
+                continue;
+            }
+            t.misses += 1;
+            t.state = match t.state {
+                TrackState::Tentative if t.misses > self.cfg.tentative_max_misses => TrackState::Deleted,
+                TrackState::Confirmed => TrackState::Lost,
+                TrackState::Lost if t.misses > self.cfg.max_lost_misses => TrackState::Deleted,
+                s => s,
+            };
+        }
+
+        // Unmatched detections: duplicates of a person seen by another camera, or new tracks.
+        let matched_now: Vec<usize> = matches.iter().map(|m| m.0).collect();
+        for j in 0..clean.len() {
+            let Some(d) = clean[j].as_ref() else { continue };
+            if report.assignment[j].is_some() {
+                continue;
+            }
+            let duplicate_of = d.position_world.and_then(|q| {
+                matched_now.iter().copied().find(|&i| {
+                    let t = &self.tracks[i];
+                    t.camera != d.camera
+                        && t.position_world().is_some_and(|p| (p - q).norm() <= self.cfg.duplicate_radius_m)
+                })
+            });
+            if let Some(i) = duplicate_of {
+                report.assignment[j] = Some(self.tracks[i].id);
+                report.merged_duplicates += 1;
+                continue;
+            }
+            let id = self.next_id;
+            self.next_id += 1;
+            let mut t = Track {
+                id,
+                state: TrackState::Tentative,
+                camera: d.camera,
+                box_px: None,
+                box_velocity_px: Vec2::zeros(),
+                pedestrian: None,
+                velocity_measured: Vec2::zeros(),
+                cv_prediction: None,
+                embedding: None,
+                hits: 0,
+                misses: 0,
+                age: 1,
+            };
+            self.tracks.push(t.clone());
+            let i = self.tracks.len() - 1;
+            self.correct(i, d, 0.0);
+            t = self.tracks[i].clone();
+            report.assignment[j] = Some(t.id);
+            report.created.push(t.id);
+        }
+
+        report.deleted = self.tracks.iter().filter(|t| t.state == TrackState::Deleted).map(|t| t.id).collect();
+        self.tracks.retain(|t| t.state != TrackState::Deleted);
+        report
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64) -> Detection {
+        Detection { position_world: Some(Vec2::new(x, y)), ..Default::default() }
+    }
+
+    #[test]
+    fn life_cycle_tentative_confirmed_lost_deleted() {
+        let cfg = TrackerConfig { n_init: 3, max_lost_misses: 2, ..TrackerConfig::default() };
+        let mut tr = Tracker::new(cfg);
+        let r = tr.update(&[at(0.0, 0.0)], 0.0);
+        let id = r.created[0];
+        assert_eq!(tr.tracks()[0].state, TrackState::Tentative);
+        tr.update(&[at(0.1, 0.0)], 0.1);
+        assert_eq!(tr.tracks()[0].state, TrackState::Tentative);
+        tr.update(&[at(0.2, 0.0)], 0.2);
+        assert_eq!(tr.tracks()[0].state, TrackState::Confirmed);
+        // Two misses: lost, still there.
+        tr.update(&[], 0.3);
+        assert_eq!(tr.tracks()[0].state, TrackState::Lost);
+        tr.update(&[], 0.4);
+        // Seen again near where it was predicted to be: same ID, confirmed again.
+        let r = tr.update(&[at(0.5, 0.0)], 0.5);
+        assert_eq!(r.assignment, vec![Some(id)]);
+        assert_eq!(tr.tracks()[0].state, TrackState::Confirmed);
+        // Three misses (> max_lost_misses = 2): deleted.
+        tr.update(&[], 0.6);
+        tr.update(&[], 0.7);
+        let r = tr.update(&[], 0.8);
+        assert_eq!(r.deleted, vec![id]);
+        assert!(tr.tracks().is_empty());
+        // A tentative track that misses once is deleted at once; IDs are not reused.
+        let r = tr.update(&[at(5.0, 5.0)], 0.9);
+        assert!(r.created[0] > id);
+        let r = tr.update(&[], 1.0);
+        assert_eq!(r.deleted.len(), 1);
+    }
+
+    #[test]
+    fn bad_detections_and_clocks_do_not_panic() {
+        let mut tr = Tracker::new(TrackerConfig::default());
+        let bad = [
+            at(f64::NAN, 0.0),
+            Detection { box_px: Some(BoxXyxy::new(1.0, 1.0, 1.0, 5.0)), ..Default::default() },
+            Detection { embedding: Some(vec![f32::NAN; 4]), position_world: Some(Vec2::new(1.0, 1.0)), ..Default::default() },
+        ];
+        let r = tr.update(&bad, 0.0);
+        assert_eq!(r.dropped, 2);
+        assert_eq!(r.assignment[2], r.created.first().copied());
+        // NaN embedding was removed, the position kept.
+        assert!(tr.tracks()[0].embedding.is_none());
+        // Time going backwards, then jumping an hour: logged, no panic, track kept nearby.
+        tr.update(&[at(1.0, 1.0)], -5.0);
+        tr.update(&[at(1.0, 1.0)], 3600.0);
+        tr.update(&[at(1.0, 1.0)], f64::NAN);
+        assert_eq!(tr.tracks().len(), 1);
+        assert!((tr.tracks()[0].position_world().unwrap() - Vec2::new(1.0, 1.0)).norm() < 0.2);
+    }
+
+    #[test]
+    fn appearance_wins_over_position_inside_gate() {
+        // Two people side by side, 0.4 m apart; the embeddings say they swapped
+        // detections order and position slightly: step one must follow appearance.
+        let mut tr = Tracker::new(TrackerConfig { n_init: 1, ..TrackerConfig::default() });
+        let ea = vec![1.0, 0.0, 0.0];
+        let eb = vec![0.0, 1.0, 0.0];
+        let det = |x: f64, e: &Vec<f32>| Detection { position_world: Some(Vec2::new(x, 0.0)), embedding: Some(e.clone()), ..Default::default() };
+        let r0 = tr.update(&[det(0.0, &ea), det(0.4, &eb)], 0.0);
+        let (a, b) = (r0.assignment[0].unwrap(), r0.assignment[1].unwrap());
+        // Next cycle A is detected at 0.3 and B at 0.1: by position alone they would swap.
+        let r1 = tr.update(&[det(0.1, &eb), det(0.3, &ea)], 0.1);
+        assert_eq!(r1.assignment, vec![Some(b), Some(a)]);
+        assert_eq!(r1.matched_appearance, 2);
+    }
+
+    #[test]
+    fn second_camera_sighting_is_merged() {
+        let mut tr = Tracker::new(TrackerConfig::default());
+        let cam = |c: CameraId, x: f64| Detection { camera: c, position_world: Some(Vec2::new(x, 2.0)), ..Default::default() };
+        let r = tr.update(&[cam(0, 0.0)], 0.0);
+        let id = r.created[0];
+        // Seen by cameras 0 and 1 at once (overlapping fields of view): one person.
+        let r = tr.update(&[cam(0, 0.05), cam(1, 0.1)], 0.1);
+        assert_eq!(r.assignment, vec![Some(id), Some(id)]);
+        assert_eq!(r.merged_duplicates, 1);
+        assert_eq!(tr.tracks().len(), 1);
+        // Then only camera 1 sees them: same track across cameras.
+        let r = tr.update(&[cam(1, 0.15)], 0.2);
+        assert_eq!(r.assignment, vec![Some(id)]);
+    }
+
+    #[test]
+    fn image_only_tracks_follow_boxes() {
+        let mut tr = Tracker::new(TrackerConfig { n_init: 2, ..TrackerConfig::default() });
+        let b = |x: f64| Detection { box_px: Some(BoxXyxy::new(x, 100.0, x + 40.0, 200.0)), ..Default::default() };
+        let r0 = tr.update(&[b(0.0), b(300.0)], 0.0);
+        let mut ids = r0.assignment.clone();
+        // Both walk right at 200 px/s, 20 px per 0.1 s cycle, boxes 40 px wide.
+        for k in 1..20 {
+            let x = 20.0 * k as f64;
+            let r = tr.update(&[b(x), b(300.0 + x)], 0.1 * k as f64);
+            assert_eq!(r.assignment, ids, "cycle {k}");
+            ids = r.assignment;
+        }
+        assert_eq!(tr.confirmed().count(), 2);
+        // The pixel velocity was learnt: close to 200 px/s.
+        assert!((tr.tracks()[0].box_velocity_px.x - 200.0).abs() < 20.0, "{}", tr.tracks()[0].box_velocity_px);
+    }
+}
