@@ -267,3 +267,38 @@ fn runs_are_deterministic_for_a_seed_and_exercise_the_drivers() {
     // 100 Hz commands, answered by the simulated robot
     assert!(a.commands_sent >= 399 && a.states_received >= 390, "{} {}", a.commands_sent, a.states_received);
 }
+
+#[test]
+fn closed_form_casts_agree_with_parry() {
+    use parry3d::query::{Ray, RayCast};
+    use parry3d::shape::Capsule;
+    use sheepdog_robot_io::sim::world::ray_upright_capsule;
+    let w = bare_world(vec![ObstacleSpec::Cylinder { kind: ObstacleKind::Tree, center: [3.0, 1.0], radius: 0.4, height: 5.0 }]);
+    let cap = Capsule::new(nalgebra::Point3::new(3.0, 1.0, 0.25), nalgebra::Point3::new(3.0, 1.0, 1.45), 0.25);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut hits = 0;
+    for _ in 0..2000 {
+        use rand::Rng;
+        let o: [f64; 3] = [rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(0.0..7.0)];
+        let tgt: [f64; 3] = [3.0 + rng.gen_range(-0.6..0.6), 1.0 + rng.gen_range(-0.6..0.6), rng.gen_range(-0.5..6.0)];
+        let v = [tgt[0] - o[0], tgt[1] - o[1], tgt[2] - o[2]];
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let d = [v[0] / n, v[1] / n, v[2] / n];
+        let ray = Ray::new(nalgebra::Point3::new(o[0] as f32, o[1] as f32, o[2] as f32), nalgebra::Vector3::new(d[0] as f32, d[1] as f32, d[2] as f32));
+        let ob = &w.obstacles[0];
+        let (a, b) = (ob.cast_ray(&ray, 100.0), ob.cast_ray_parry(&ray, 100.0));
+        assert_eq!(a.is_some(), b.is_some(), "cylinder {o:?} {d:?}: {a:?} {b:?}");
+        if let (Some(a), Some(b)) = (a, b) {
+            assert!((a - b).abs() < 1e-3, "{a} {b}");
+            hits += 1;
+        }
+        let a = ray_upright_capsule(o, d, [3.0, 1.0], 0.25, 0.0, 1.7);
+        let b = cap.cast_ray(&nalgebra::Isometry3::identity(), &ray, 100.0, true);
+        assert_eq!(a.is_some(), b.is_some(), "capsule {o:?} {d:?}: {a:?} {b:?}");
+        if let (Some(a), Some(b)) = (a, b) {
+            // parry's GJK stops at its own tolerance: agree to a millimetre or two
+            assert!((a as f32 - b).abs() < 3e-3, "{a} {b}");
+        }
+    }
+    assert!(hits > 500, "{hits}");
+}

@@ -2,15 +2,14 @@
 //! ground, the obstacles (parry shapes) and the pedestrians (parry
 //! capsules), and the ranges are encoded into real MSOP packets.
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
-use parry3d::query::{Ray, RayCast};
-use parry3d::shape::Capsule;
+use nalgebra::{Point3, Vector3};
+use parry3d::query::Ray;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::peds::{Pedestrian, PED_HEIGHT_M, PED_RADIUS_M};
-use super::world::World;
+use super::world::{ray_upright_capsule, World};
 use crate::rs16::{beam_geometry, DifopPacket, MsopEncoder, WireTime, BLOCK_DURATION_S, CHANNELS, CHANNEL_DELAY_S, DEFAULT_VERTICAL_DEG, FIRING_CYCLE_S, MAX_RANGE_M, PACKET_LEN};
 use crate::types::Pose2;
 
@@ -43,13 +42,11 @@ pub struct SimLidar {
     encoder: MsopEncoder,
     next_firing: u64,
     bins: Vec<Vec<(f32, u32)>>,
-    capsule: Capsule,
 }
 
 impl SimLidar {
     pub fn new(config: SimLidarConfig) -> Self {
-        let capsule = Capsule::new(Point3::new(0.0, 0.0, PED_RADIUS_M as f32), Point3::new(0.0, 0.0, (PED_HEIGHT_M - PED_RADIUS_M) as f32), PED_RADIUS_M as f32);
-        Self { config, encoder: MsopEncoder::default(), next_firing: 0, bins: vec![Vec::new(); BINS], capsule }
+        Self { config, encoder: MsopEncoder::default(), next_firing: 0, bins: vec![Vec::new(); BINS] }
     }
 
     /// The DIFOP packet this sensor sends (once a second on a real unit).
@@ -72,10 +69,7 @@ impl SimLidar {
         let (sy, cy) = robot.yaw.sin_cos();
         self.build_bins(robot, world, peds);
         let step_cdeg = self.config.rpm / 60.0 * 36000.0 * BLOCK_DURATION_S;
-        let ped_poses: Vec<Option<Isometry3<f32>>> = peds
-            .iter()
-            .map(|p| p.active.then(|| Isometry3::from_parts(Translation3::new(p.pos[0] as f32, p.pos[1] as f32, 0.0), Default::default())))
-            .collect();
+        let ped_poses: Vec<Option<[f64; 2]>> = peds.iter().map(|p| p.active.then_some(p.pos)).collect();
         while (self.next_firing as f64) * FIRING_CYCLE_S < t_end {
             let k = self.next_firing;
             self.next_firing += 1;
@@ -152,7 +146,7 @@ impl SimLidar {
         }
     }
 
-    fn cast(&self, o: [f64; 3], d: [f64; 3], bin: usize, world: &World, peds: &[Option<Isometry3<f32>>]) -> Option<(f64, u8)> {
+    fn cast(&self, o: [f64; 3], d: [f64; 3], bin: usize, world: &World, peds: &[Option<[f64; 2]>]) -> Option<(f64, u8)> {
         let mut best = MAX_RANGE_M;
         let mut hit: Option<(f64, u8)> = None;
         if d[2] < -1e-9 {
@@ -176,10 +170,10 @@ impl SimLidar {
                     None => continue,
                 }
             } else {
-                let Some(pose) = &peds[(id - base) as usize] else { continue };
-                match self.capsule.cast_ray(pose, &ray, best as f32, true) {
-                    Some(t) => (t, 100),
-                    None => continue,
+                let Some(c) = peds[(id - base) as usize] else { continue };
+                match ray_upright_capsule(o, d, c, PED_RADIUS_M, 0.0, PED_HEIGHT_M) {
+                    Some(t) if t < best => (t as f32, 100),
+                    _ => continue,
                 }
             };
             if (t as f64) < best {
