@@ -289,7 +289,8 @@ fn closed_form_casts_agree_with_parry() {
         let (a, b) = (ob.cast_ray(&ray, 100.0), ob.cast_ray_parry(&ray, 100.0));
         assert_eq!(a.is_some(), b.is_some(), "cylinder {o:?} {d:?}: {a:?} {b:?}");
         if let (Some(a), Some(b)) = (a, b) {
-            assert!((a - b).abs() < 1e-3, "{a} {b}");
+            // parry casts cylinders by GJK, to its own tolerance
+            assert!((a - b).abs() < 3e-3, "{a} {b}");
             hits += 1;
         }
         let a = ray_upright_capsule(o, d, [3.0, 1.0], 0.25, 0.0, 1.7);
