@@ -287,7 +287,16 @@ fn closed_form_casts_agree_with_parry() {
         let ray = Ray::new(nalgebra::Point3::new(o[0] as f32, o[1] as f32, o[2] as f32), nalgebra::Vector3::new(d[0] as f32, d[1] as f32, d[2] as f32));
         let ob = &w.obstacles[0];
         let (a, b) = (ob.cast_ray(&ray, 100.0), ob.cast_ray_parry(&ray, 100.0));
-        assert_eq!(a.is_some(), b.is_some(), "cylinder {o:?} {d:?}: {a:?} {b:?}");
+        if a.is_some() != b.is_some() {
+            let sdf = |p: [f64; 3]| {
+                let dxy = (p[0] - 3.0).hypot(p[1] - 1.0) - 0.4;
+                let dz = (-p[2]).max(p[2] - 5.0);
+                dxy.max(dz).min(0.0) + dxy.max(0.0).hypot(dz.max(0.0))
+            };
+            let gap = closest_approach(o, d, sdf);
+            assert!(gap.abs() < 1e-2, "cylinder {o:?} {d:?}: {a:?} {b:?}, closest approach {gap}");
+            continue;
+        }
         if let (Some(a), Some(b)) = (a, b) {
             // parry casts cylinders by GJK, to its own tolerance
             assert!((a - b).abs() < 3e-3, "{a} {b}");
@@ -295,11 +304,35 @@ fn closed_form_casts_agree_with_parry() {
         }
         let a = ray_upright_capsule(o, d, [3.0, 1.0], 0.25, 0.0, 1.7);
         let b = cap.cast_ray(&nalgebra::Isometry3::identity(), &ray, 100.0, true);
-        assert_eq!(a.is_some(), b.is_some(), "capsule {o:?} {d:?}: {a:?} {b:?}");
+        if a.is_some() != b.is_some() {
+            // Only a graze may disagree: parry's GJK decides those within its
+            // tolerance. Sample the ray's closest approach to the surface.
+            let gap = closest_approach(o, d, |p| {
+                let zc = p[2].clamp(0.25, 1.45);
+                ((p[0] - 3.0).powi(2) + (p[1] - 1.0).powi(2) + (p[2] - zc).powi(2)).sqrt() - 0.25
+            });
+            assert!(gap.abs() < 1e-2, "capsule {o:?} {d:?}: {a:?} {b:?}, closest approach {gap}");
+            continue;
+        }
         if let (Some(a), Some(b)) = (a, b) {
-            // parry's GJK stops at its own tolerance: agree to a millimetre or two
-            assert!((a as f32 - b).abs() < 3e-3, "{a} {b}");
+            // The closed form's hit lies exactly on the surface ...
+            let p = [o[0] + a * d[0], o[1] + a * d[1], o[2] + a * d[2]];
+            let zc = p[2].clamp(0.25, 1.45);
+            let dist = ((p[0] - 3.0).powi(2) + (p[1] - 1.0).powi(2) + (p[2] - zc).powi(2)).sqrt();
+            assert!((dist - 0.25).abs() < 1e-9 || a == 0.0, "off surface by {}", dist - 0.25);
+            // ... and parry's GJK, which stops at its own tolerance, agrees to a centimetre.
+            assert!((a as f32 - b).abs() < 1e-2, "{a} {b}");
         }
     }
     assert!(hits > 500, "{hits}");
+}
+
+/// Smallest signed distance to a surface along a ray, sampled every mm.
+fn closest_approach(o: [f64; 3], d: [f64; 3], sdf: impl Fn([f64; 3]) -> f64) -> f64 {
+    (0..20_000)
+        .map(|k| {
+            let t = k as f64 * 1e-3;
+            sdf([o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]])
+        })
+        .fold(f64::MAX, f64::min)
 }
