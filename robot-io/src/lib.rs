@@ -9,6 +9,7 @@
 
 pub mod error;
 pub mod laikago;
+pub mod mcap;
 pub mod packets;
 pub mod pcap;
 pub mod rs16;

@@ -1,0 +1,105 @@
+//! MCAP: container bytes per the spec, round trip, malformed files, and a
+//! simulated run recorded then replayed through the RS-16 driver.
+
+use std::path::Path;
+
+use sheepdog_robot_io::mcap::*;
+use sheepdog_robot_io::sim::peds::CrowdConfig;
+use sheepdog_robot_io::sim::{run, RunOptions, Scenario, SimEvent};
+use sheepdog_robot_io::types::LidarSweep;
+
+#[test]
+fn base64_matches_rfc4648_vectors() {
+    for (i, o) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foob", "Zm9vYg=="), ("fooba", "Zm9vYmE="), ("foobar", "Zm9vYmFy")] {
+        assert_eq!(base64(i.as_bytes()), o);
+    }
+}
+
+#[test]
+fn writer_produces_spec_records_and_reader_reads_them() {
+    let mut w = McapWriter::new(Vec::new()).unwrap();
+    let s = w.add_schema("foxglove.Log", "jsonschema", b"{}").unwrap();
+    let c = w.add_channel(s, "/log", "json").unwrap();
+    let raw = w.add_channel(0, "/lidar/msop", RAW_ENCODING).unwrap();
+    w.write_message(c, 1_000, br#"{"message":"hi"}"#).unwrap();
+    w.write_message(raw, 2_000, &[1, 2, 3]).unwrap();
+    w.write_message(c, 3_000, br#"{"message":"again"}"#).unwrap();
+    let b = w.finish().unwrap();
+    assert_eq!(&b[..8], &[0x89, b'M', b'C', b'A', b'P', 0x30, b'\r', b'\n']);
+    assert_eq!(&b[b.len() - 8..], &MAGIC);
+    // first record: Header, opcode 1, u64 length, profile "" + library string
+    assert_eq!(b[8], 0x01);
+    let len = u64::from_le_bytes(b[9..17].try_into().unwrap());
+    assert_eq!(len as usize, 4 + 4 + "sheepdog-robot-io".len());
+    // footer: opcode 2, length 20, before the closing magic
+    let f = b.len() - 8 - 29;
+    assert_eq!(b[f], 0x02);
+    assert_eq!(u64::from_le_bytes(b[f + 1..f + 9].try_into().unwrap()), 20);
+    let file = McapFile::parse(&b, Path::new("mem.mcap")).unwrap();
+    assert_eq!(file.schemas[&s].name, "foxglove.Log");
+    assert_eq!(file.channels[&raw].topic, "/lidar/msop");
+    assert_eq!(file.messages.len(), 3);
+    let logs: Vec<_> = file.topic("/log").collect();
+    assert_eq!(logs.len(), 2);
+    assert_eq!((logs[1].sequence, logs[1].log_time_ns), (1, 3_000));
+    assert_eq!(file.topic("/lidar/msop").next().unwrap().data, vec![1, 2, 3]);
+    assert_eq!(file.bad_records, 0);
+}
+
+#[test]
+fn malformed_files_are_errors_or_counted() {
+    assert!(McapFile::parse(b"not an mcap", Path::new("x.mcap")).unwrap_err().to_string().contains("x.mcap"));
+    let mut w = McapWriter::new(Vec::new()).unwrap();
+    let c = w.add_channel(0, "/a", RAW_ENCODING).unwrap();
+    w.write_message(c, 1, &[9; 100]).unwrap();
+    let mut b = w.finish().unwrap();
+    // cut inside the message: the channel survives, the message is dropped
+    b.truncate(b.len() - 8 - 29 - 13 - 50);
+    let f = McapFile::parse(&b, Path::new("cut.mcap")).unwrap();
+    assert_eq!(f.channels.len(), 1);
+    assert_eq!(f.messages.len(), 0);
+    assert_eq!(f.bad_records, 1);
+}
+
+#[test]
+fn a_recorded_run_replays_to_the_same_sweeps() {
+    let scn = Scenario { seed: 3, duration_s: 2.5, crowd: CrowdConfig { count: 10, ..Default::default() }, ..Default::default() };
+    let dir = std::env::temp_dir().join(format!("sheepdog-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.mcap");
+    let mut rec = Recorder::create(&path).unwrap();
+    let mut live: Vec<LidarSweep> = Vec::new();
+    let mut err = None;
+    let mut obs = |e: SimEvent<'_>| {
+        let r = match e {
+            SimEvent::Packet { t, port, bytes } => rec.packet(t, port, bytes),
+            SimEvent::Sweep { t, sweep, .. } => {
+                live.push(sweep.clone());
+                rec.sweep(t, sweep)
+            }
+            SimEvent::Camera { t, frame } => rec.camera(t, frame),
+            SimEvent::State { t, state, pose_world, pedestrians } => rec.pose(t, &pose_world).and_then(|_| rec.state(t, state, pedestrians)),
+        };
+        if let Err(e) = r {
+            err.get_or_insert(e.to_string());
+        }
+    };
+    let report = run(&scn, RunOptions { observer: Some(&mut obs), ..Default::default() }).unwrap();
+    assert!(err.is_none(), "{err:?}");
+    rec.finish().unwrap();
+    let file = McapFile::read(&path).unwrap();
+    let topics: Vec<&str> = file.channels.values().map(|c| c.topic.as_str()).collect();
+    for t in [TOPIC_MSOP, TOPIC_DIFOP, TOPIC_POINTS, TOPIC_POSE, TOPIC_STATE, "/camera/front/boxes"] {
+        assert!(topics.contains(&t), "{t} missing from {topics:?}");
+    }
+    assert_eq!(file.schemas.values().filter(|s| s.name == "foxglove.PointCloud").count(), 1);
+    let rep = replay_lidar(&file);
+    assert_eq!(rep.dropped, 0);
+    assert_eq!(rep.packets, report.lidar_packets + file.topic(TOPIC_DIFOP).count() as u64);
+    assert_eq!(rep.recorded_clouds, report.lidar_sweeps);
+    assert_eq!(rep.sweeps.len(), live.len());
+    for (a, b) in rep.sweeps.iter().zip(&live) {
+        assert_eq!(a, b, "replayed sweep differs");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
