@@ -1,5 +1,6 @@
 // YOLOv8 Detect-head decode for up to three levels, one invocation per
-// (batch, anchor): DFL (softmax expectation over reg_max bins for each of
+// (batch, anchor): DFL (softmax expectation over reg_max bins, weighted by
+// the checkpoint's projection `dfl` (0..reg_max-1 up to quantisation), for each of
 // left, top, right, bottom), dist2bbox to centre/size in input pixels, and
 // class sigmoid. Output [N, 4 + nc, anchors].
 
@@ -14,7 +15,8 @@ struct Params {
 @group(0) @binding(1) var<storage, read> l1: array<f32>;
 @group(0) @binding(2) var<storage, read> l2: array<f32>;
 @group(0) @binding(3) var<storage, read_write> output: array<f32>;
-@group(0) @binding(4) var<uniform> p: Params;
+@group(0) @binding(4) var<storage, read> dfl: array<f32>;
+@group(0) @binding(5) var<uniform> p: Params;
 
 fn level_value(level: u32, idx: u32) -> f32 {
     switch level {
@@ -64,7 +66,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         for (var b = 0u; b < p.reg_max; b++) {
             let e = exp(level_value(level, base + (side * p.reg_max + b) * hw) - m);
             sum += e;
-            expect += e * f32(b);
+            expect += e * dfl[b];
         }
         dist[side] = expect / sum;
     }

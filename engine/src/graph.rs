@@ -155,8 +155,9 @@ pub enum Op {
     /// RGBA8 images -> letterboxed, normalised `[N, 3, size, size]` input.
     Letterbox { images: Vec<ImageSize>, size: usize, pad_value: f32 },
     /// YOLOv8 Detect-head decode: per level `[N, 4*reg_max + nc, h, w]` ->
-    /// `[N, 4 + nc, 1, anchors]` (DFL expectation, dist2bbox, class sigmoid).
-    Yolov8Decode { strides: Vec<usize>, reg_max: usize, num_classes: usize },
+    /// `[N, 4 + nc, 1, anchors]` (DFL expectation with the checkpoint's
+    /// projection weights, dist2bbox, class sigmoid).
+    Yolov8Decode { strides: Vec<usize>, reg_max: usize, num_classes: usize, dfl: Arc<Vec<f32>> },
 }
 
 impl Op {
@@ -376,7 +377,10 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             }
             Ok(Shape::new(images.len(), 3, *size, *size))
         }
-        Op::Yolov8Decode { strides, reg_max, num_classes } => {
+        Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
+            if dfl.len() != *reg_max {
+                return Err(format!("DFL projection has {} weights, expected reg_max {reg_max}", dfl.len()));
+            }
             if ins.is_empty() || ins.len() != strides.len() || ins.len() > 3 {
                 return Err(format!("expects one input per stride (1..=3), got {} for {strides:?}", ins.len()));
             }

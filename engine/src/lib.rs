@@ -8,6 +8,7 @@
 //! graphs from weights loaded with [`weights::VarBuilder`]; [`detect`] turns
 //! network outputs into detections.
 
+pub mod bench;
 pub mod cpu;
 pub mod detect;
 pub mod device;
@@ -15,7 +16,9 @@ pub mod draw;
 pub mod error;
 pub mod gpu;
 pub mod graph;
+pub mod metrics;
 pub mod models;
+pub mod paths;
 pub mod planner;
 pub mod shaders;
 pub mod weights;

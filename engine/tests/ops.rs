@@ -295,10 +295,12 @@ macro_rules! backend_suite {
                 let (reg, nc) = (16, 3);
                 let levels = [Shape::new(2, 4 * reg + nc, 4, 4), Shape::new(2, 4 * reg + nc, 2, 2)];
                 let data: Vec<Vec<f32>> = levels.iter().enumerate().map(|(i, s)| random(s.numel(), 20 + i as u64).iter().map(|v| v * 4.0).collect()).collect();
-                let op = Op::Yolov8Decode { strides: vec![8, 16], reg_max: reg, num_classes: nc };
+                // A perturbed projection, as quantised checkpoints carry.
+                let dfl: Vec<f32> = (0..reg).map(|i| i as f32 * 0.97 + 0.01 * (i % 3) as f32).collect();
+                let op = Op::Yolov8Decode { strides: vec![8, 16], reg_max: reg, num_classes: nc, dfl: Arc::new(dfl.clone()) };
                 let (os, got) = run_op(&dev(), op, &[(levels[0], data[0].clone()), (levels[1], data[1].clone())]);
                 assert_eq!(os, Shape::new(2, 4 + nc, 1, 20));
-                let want = decode_ref(&data, &levels, &[8, 16], reg, nc);
+                let want = decode_ref(&data, &levels, &[8, 16], reg, nc, &dfl);
                 assert!(rel_l2(&got, &want) < TOL, "{}", rel_l2(&got, &want));
             }
         }
@@ -334,7 +336,7 @@ fn letterbox_ref(rgba: &[u8], sizes: &[ImageSize], size: usize) -> Vec<f32> {
     out
 }
 
-fn decode_ref(data: &[Vec<f32>], levels: &[Shape], strides: &[usize], reg: usize, nc: usize) -> Vec<f32> {
+fn decode_ref(data: &[Vec<f32>], levels: &[Shape], strides: &[usize], reg: usize, nc: usize, dfl: &[f32]) -> Vec<f32> {
     let anchors: usize = levels.iter().map(|s| s.hw()).sum();
     let n = levels[0].n;
     let mut out = vec![0.0f32; n * (4 + nc) * anchors];
@@ -347,7 +349,7 @@ fn decode_ref(data: &[Vec<f32>], levels: &[Shape], strides: &[usize], reg: usize
                 for (side, dv) in d.iter_mut().enumerate() {
                     let m = (0..reg).map(|k| v(side * reg + k)).fold(f64::MIN, f64::max);
                     let z: f64 = (0..reg).map(|k| (v(side * reg + k) - m).exp()).sum();
-                    *dv = (0..reg).map(|k| k as f64 * (v(side * reg + k) - m).exp()).sum::<f64>() / z;
+                    *dv = (0..reg).map(|k| dfl[k] as f64 * (v(side * reg + k) - m).exp()).sum::<f64>() / z;
                 }
                 let (ax, ay) = ((p % s.w) as f64 + 0.5, (p / s.w) as f64 + 0.5);
                 let st = strides[l] as f64;

@@ -89,9 +89,9 @@ impl CpuGraph {
                     let (x, _) = arg(0);
                     ops::letterbox(bytemuck::cast_slice(x), images, *size, *pad_value, o);
                 }
-                Op::Yolov8Decode { strides, reg_max, num_classes } => {
+                Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                     let levels: Vec<_> = (0..node.inputs.len()).map(arg).collect();
-                    ops::yolov8_decode(&levels, strides, *reg_max, *num_classes, os, o);
+                    ops::yolov8_decode(&levels, strides, *reg_max, *num_classes, dfl, os, o);
                 }
             }
             self.buffers[out_slot] = out;

@@ -268,8 +268,10 @@ pub fn bilinear_taps(d: usize, src: usize, dst: usize) -> (usize, usize, f32) {
     (i0, i1, f)
 }
 
-/// YOLOv8 Detect decode (DFL softmax expectation, dist2bbox, class sigmoid).
-pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usize, nc: usize, os: Shape, out: &mut [f32]) {
+/// YOLOv8 Detect decode (DFL softmax expectation over the projection `dfl`,
+/// dist2bbox, class sigmoid).
+#[allow(clippy::too_many_arguments)]
+pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usize, nc: usize, dfl: &[f32], os: Shape, out: &mut [f32]) {
     let anchors = os.w;
     for n in 0..os.n {
         let mut a0 = 0;
@@ -287,7 +289,7 @@ pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usi
                     for b in 0..reg_max {
                         let e = (bin(b) - m).exp();
                         sum += e;
-                        expect += e * b as f32;
+                        expect += e * dfl[b];
                     }
                     *d = expect / sum;
                 }
@@ -306,4 +308,18 @@ pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usi
             a0 += hw;
         }
     }
+}
+
+/// Row-major `C = A (m x k) * B (k x n)`, column blocks in parallel.
+pub fn sgemm_parallel(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize) {
+    const BLOCK: usize = 256;
+    let c_ptr = SendPtr(c.as_mut_ptr());
+    (0..n.div_ceil(BLOCK)).into_par_iter().for_each(|blk| {
+        let j0 = blk * BLOCK;
+        let cols = BLOCK.min(n - j0);
+        // SAFETY: each task writes the disjoint column block j0..j0+cols of C.
+        unsafe {
+            matrixmultiply::sgemm(m, k, cols, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr().add(j0), n as isize, 1, 0.0, c_ptr.get().add(j0), n as isize, 1);
+        }
+    });
 }

@@ -185,7 +185,7 @@ impl GpuGraph {
                 let params = [u(*size), u(images.len()), pad_value.to_bits(), 0];
                 self.flat(shaders::LETTERBOX, label, vec![x, table_buf, out], &params, images.len() * size * size)
             }
-            Op::Yolov8Decode { strides, reg_max, num_classes } => {
+            Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                 let mut bufs = Vec::new();
                 let mut dims = [0u32; 9];
                 for i in 0..3 {
@@ -197,6 +197,9 @@ impl GpuGraph {
                     }
                 }
                 bufs.push(out);
+                let dfl_buf = self.ctx.storage_buffer_init(&format!("{label}.dfl"), bytemuck::cast_slice(dfl.as_slice()));
+                self._constants.push(dfl_buf.clone());
+                bufs.push(dfl_buf);
                 let mut params = vec![u(os.n), u(node.inputs.len()), u(*reg_max), u(*num_classes)];
                 params.extend(dims);
                 params.extend([u(os.w), 0, 0]);

@@ -145,6 +145,7 @@ pub struct Detect {
     cls_branch: Vec<[ConvBlock; 3]>,
     pub reg_max: usize,
     pub num_classes: usize,
+    dfl: Arc<Vec<f32>>,
     label: String,
 }
 
@@ -158,13 +159,11 @@ impl Detect {
         let cls_branch = (0..levels).map(|i| branch("cv3", i)).collect::<Result<Vec<_>>>()?;
         let reg_max = box_branch[0][2].out_channels() / 4;
         let num_classes = cls_branch[0][2].out_channels();
-        // The DFL "conv" must be the fixed projection 0..reg_max-1: the
-        // decode kernel computes that expectation directly.
-        let dfl = vb.pp("dfl.conv").get("weight", &[Some(1), Some(reg_max), Some(1), Some(1)])?;
-        if dfl.data.iter().enumerate().any(|(i, &v)| (v - i as f32).abs() > 1e-6) {
-            return Err(EngineError::Weights { path: vb.path().to_path_buf(), reason: format!("{}.dfl.conv.weight is not the projection 0..{}", vb.prefix(), reg_max - 1) });
-        }
-        Ok(Self { box_branch, cls_branch, reg_max, num_classes, label: vb.prefix().to_string() })
+        // The DFL "conv" is nominally the projection 0..reg_max-1; quantised
+        // exports perturb it (this checkpoint: 0.945, 2.008, ...), so the
+        // decode uses the stored values rather than assuming them.
+        let dfl = vb.pp("dfl.conv").get("weight", &[Some(1), Some(reg_max), Some(1), Some(1)])?.data;
+        Ok(Self { box_branch, cls_branch, reg_max, num_classes, dfl, label: vb.prefix().to_string() })
     }
 
     pub fn forward(&self, g: &mut Graph, features: &[ValueId], strides: &[usize]) -> Result<ValueId> {
@@ -180,7 +179,7 @@ impl Detect {
             }
             levels.push(g.push(Op::Concat, &[b, c], format!("{}.cat{i}", self.label))?);
         }
-        let op = Op::Yolov8Decode { strides: strides.to_vec(), reg_max: self.reg_max, num_classes: self.num_classes };
+        let op = Op::Yolov8Decode { strides: strides.to_vec(), reg_max: self.reg_max, num_classes: self.num_classes, dfl: self.dfl.clone() };
         g.push(op, &levels, format!("{}.decode", self.label))
     }
 }
