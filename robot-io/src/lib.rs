@@ -7,6 +7,8 @@
 //! - [`packets`]: bad-packet accounting shared by every decoder;
 //! - [`sim`]: the campus simulator speaking the real protocols on loopback.
 
+pub mod audio;
+pub mod camera;
 pub mod error;
 pub mod laikago;
 pub mod mcap;
