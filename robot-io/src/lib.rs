@@ -9,6 +9,7 @@
 
 pub mod audio;
 pub mod camera;
+pub mod capture;
 pub mod error;
 pub mod laikago;
 pub mod mcap;

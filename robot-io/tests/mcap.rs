@@ -103,3 +103,28 @@ fn a_recorded_run_replays_to_the_same_sweeps() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn simulated_capture_decodes_from_pcap_and_converts_to_mcap() {
+    use sheepdog_robot_io::capture::{decode_pcap, pcap_to_mcap, run_sim_recorded};
+    let dir = std::env::temp_dir().join(format!("sheepdog-cap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let pcap = dir.join("run.pcap");
+    let scn = Scenario { seed: 4, duration_s: 1.55, crowd: CrowdConfig { count: 5, ..Default::default() }, ..Default::default() };
+    let report = run_sim_recorded(&scn, None, None, None, Some(&pcap), false).unwrap();
+    let mut sizes = Vec::new();
+    let stats = decode_pcap(&pcap, |s| sizes.push(s.points.len())).unwrap();
+    // 1.55 s: 15 complete sweeps live; the pcap also yields the partial last one
+    assert_eq!(report.lidar_sweeps, 15);
+    assert_eq!(sizes.len(), 16);
+    assert_eq!(stats.msop, report.lidar_packets);
+    assert_eq!(stats.difop, 2);
+    assert!(stats.dropped.is_empty(), "{:?}", stats.dropped);
+    let mcap = dir.join("conv.mcap");
+    let st2 = pcap_to_mcap(&pcap, &mcap).unwrap();
+    assert_eq!(st2.sweeps, 16);
+    let rep = replay_lidar(&McapFile::read(&mcap).unwrap());
+    let replay_sizes: Vec<usize> = rep.sweeps.iter().map(|s| s.points.len()).collect();
+    assert_eq!(replay_sizes, sizes[..15].to_vec());
+    std::fs::remove_dir_all(&dir).ok();
+}
