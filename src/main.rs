@@ -26,6 +26,14 @@ enum Command {
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
     // -- robot-io commands (lidar, sim, record, replay) are added below this line --
+    /// Decode an RS-16 pcap capture and print each sweep's points.
+    Lidar(commands::lidar::Args),
+    /// Run the campus simulator (waypoint patrol) and report.
+    Sim(commands::sim::Args),
+    /// Record the RS-16's traffic (UDP or a pcap) to MCAP.
+    Record(commands::record::Args),
+    /// Replay an MCAP recording through the drivers.
+    Replay(commands::replay::Args),
     // -- nav commands (eval, track) are added below this line --
 }
 
@@ -39,6 +47,10 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Detect(args) => commands::detect::run(args),
         Command::Bench(cmd) => commands::bench::run(cmd),
+        Command::Lidar(args) => commands::lidar::run(args),
+        Command::Sim(args) => commands::sim::run(args),
+        Command::Record(args) => commands::record::run(args),
+        Command::Replay(args) => commands::replay::run(args),
     };
     match result {
         Ok(code) => code,

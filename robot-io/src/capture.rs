@@ -158,7 +158,23 @@ pub fn record_udp(msop_port: u16, difop_port: u16, duration: Duration, mcap: &Pa
 /// LiDAR traffic. Recording errors stop nothing mid-run; the first one is
 /// returned at the end.
 pub fn run_sim_recorded(scn: &Scenario, speed: Option<f64>, png: Option<&Path>, mcap: Option<&Path>, pcap: Option<&Path>, progress: bool) -> Result<SimReport> {
+    run_sim_recorded_with(scn, speed, png, mcap, pcap, progress, 10)
+}
+
+/// As [`run_sim_recorded`], recording every `cloud_every`-th sweep as a point cloud.
+pub fn run_sim_recorded_with(
+    scn: &Scenario,
+    speed: Option<f64>,
+    png: Option<&Path>,
+    mcap: Option<&Path>,
+    pcap: Option<&Path>,
+    progress: bool,
+    cloud_every: u64,
+) -> Result<SimReport> {
     let mut rec = mcap.map(Recorder::create).transpose()?;
+    if let Some(r) = rec.as_mut() {
+        r.cloud_every = cloud_every;
+    }
     let mut cap = pcap.map(PcapWriter::create).transpose()?;
     let mut first_err: Option<crate::RobotIoError> = None;
     let lidar_ip = ([192, 168, 1, 200], 0u16);

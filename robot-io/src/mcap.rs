@@ -302,13 +302,18 @@ pub struct Recorder {
     path: PathBuf,
     ch: BTreeMap<String, u16>,
     schemas: BTreeMap<&'static str, u16>,
+    /// Record every n-th sweep as a point cloud (the raw packets, which a
+    /// replay decodes, are always all recorded). A cloud is ~0.5 MB of JSON,
+    /// so the default keeps 1 Hz of the 10 Hz sensor.
+    pub cloud_every: u64,
+    sweeps_seen: u64,
 }
 
 impl Recorder {
     pub fn create(path: &Path) -> Result<Self> {
         let f = std::fs::File::create(path).map_err(|e| RobotIoError::file(path, e))?;
         let w = McapWriter::new(std::io::BufWriter::new(f))?;
-        Ok(Self { w, path: path.to_path_buf(), ch: BTreeMap::new(), schemas: BTreeMap::new() })
+        Ok(Self { w, path: path.to_path_buf(), ch: BTreeMap::new(), schemas: BTreeMap::new(), cloud_every: 10, sweeps_seen: 0 })
     }
 
     fn channel(&mut self, topic: &str, schema: Option<&'static str>) -> Result<u16> {
@@ -347,6 +352,10 @@ impl Recorder {
 
     /// A decoded sweep as a foxglove.PointCloud in the lidar frame.
     pub fn sweep(&mut self, t: f64, sweep: &LidarSweep) -> Result<()> {
+        self.sweeps_seen += 1;
+        if (self.sweeps_seen - 1) % self.cloud_every.max(1) != 0 {
+            return Ok(());
+        }
         let id = self.channel(TOPIC_POINTS, Some("foxglove.PointCloud"))?;
         let mut data = Vec::with_capacity(sweep.points.len() * 16);
         for p in &sweep.points {

@@ -68,6 +68,7 @@ fn a_recorded_run_replays_to_the_same_sweeps() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("run.mcap");
     let mut rec = Recorder::create(&path).unwrap();
+    rec.cloud_every = 1;
     let mut live: Vec<LidarSweep> = Vec::new();
     let mut err = None;
     let mut obs = |e: SimEvent<'_>| {

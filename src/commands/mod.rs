@@ -1,3 +1,7 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod detect;
+pub mod lidar;
+pub mod record;
+pub mod replay;
+pub mod sim;
