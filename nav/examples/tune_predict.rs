@@ -12,22 +12,20 @@ fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
     vec![
         ("history.preferred_window", vec![1.0, 2.0, 3.0, 4.0, 5.0, 7.0], |c, v| c.history.preferred_window = v as usize),
         ("history.preferred_decay", vec![0.4, 0.55, 0.7, 0.85, 1.0], |c, v| c.history.preferred_decay = v),
-        ("history.velocity_window", vec![1.0, 2.0, 3.0], |c, v| c.history.velocity_window = v as usize),
-        ("history.keep_speed", vec![0.0, 1.0], |c, v| c.history.keep_speed = v > 0.5),
-        ("history.adaptive", vec![0.0, 1.0], |c, v| c.history.adaptive = v > 0.5),
-        ("history.adaptive_holdout", vec![2.0, 3.0, 4.0], |c, v| c.history.adaptive_holdout = v as usize),
         ("history.stand_speed_mps", vec![0.0, 0.05, 0.1, 0.2], |c, v| c.history.stand_speed_mps = v),
+        ("history.speed_prior_weight", vec![0.0, 0.25, 0.5, 0.75], |c, v| c.history.speed_prior_weight = v),
+        ("history.speed_prior_mps", vec![1.0, 1.15, 1.3, 1.45], |c, v| c.history.speed_prior_mps = v),
+        ("history.speed_prior_min_mps", vec![0.5, 1.0, 1.3, 1.6], |c, v| c.history.speed_prior_min_mps = v),
         ("frvo.relaxation_time_s", vec![0.0, 0.4, 1.0, 2.0, 4.0, 8.0], |c, v| c.frvo.relaxation_time_s = v),
-        ("frvo.neighbor_range_m", vec![0.0, 1.0, 2.0, 3.0, 5.0], |c, v| c.frvo.neighbor_range_m = v),
+        ("frvo.neighbor_range_m", vec![1.0, 2.0, 3.0, 5.0, 8.0], |c, v| c.frvo.neighbor_range_m = v),
         ("frvo.time_horizon_s", vec![0.5, 1.0, 2.0, 3.0], |c, v| c.frvo.time_horizon_s = v),
         ("frvo.personal_space_m", vec![-0.1, 0.0, 0.1, 0.2, 0.3], |c, v| c.frvo.personal_space_m = v),
         ("frvo.accepted_closeness", vec![0.0, 0.8, 0.95], |c, v| c.frvo.accepted_closeness = v),
         ("frvo.front_half_angle_rad", vec![0.8, 1.2, 1.5708, 2.0, 3.1416], |c, v| c.frvo.front_half_angle_rad = v),
-        ("frvo.max_neighbors", vec![2.0, 5.0, 10.0], |c, v| c.frvo.max_neighbors = v as usize),
         ("group_weight", vec![0.0, 0.25, 0.5, 0.75, 1.0], |c, v| c.group_weight = v),
         ("group_radius_m", vec![1.0, 1.5, 2.0, 3.0], |c, v| c.group_radius_m = v),
         ("group_max_angle_rad", vec![0.3, 0.5, 0.8, 1.2], |c, v| c.group_max_angle_rad = v),
-        ("substeps", vec![1.0, 2.0, 4.0], |c, v| c.substeps = v as usize),
+        ("substeps", vec![2.0, 4.0], |c, v| c.substeps = v as usize),
     ]
 }
 

@@ -15,6 +15,8 @@ pub enum NavError {
     BadLine { path: PathBuf, line: usize, message: String },
     #[error("no trajectory files for scene `{scene}` in {dir} (looked for {expected})")]
     MissingScene { scene: String, dir: PathBuf, expected: String },
+    #[error("bad configuration file {path}: {message}")]
+    ConfigFile { path: PathBuf, message: String },
     #[error("invalid configuration: {0}")]
     Config(String),
     #[error("cannot encode image {path}: {message}")]

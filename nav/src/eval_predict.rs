@@ -131,7 +131,7 @@ impl Default for PredictConfig {
             frvo: FrvoConfig::default(),
             history: HistoryConfig::default(),
             substeps: 4,
-            group_weight: 0.5,
+            group_weight: 0.75,
             group_radius_m: 1.5,
             group_max_angle_rad: 0.5,
         }
@@ -139,6 +139,12 @@ impl Default for PredictConfig {
 }
 
 impl PredictConfig {
+    /// Reads settings from a TOML file; missing keys keep their defaults.
+    pub fn from_toml_file(path: &Path) -> Result<Self, NavError> {
+        let text = std::fs::read_to_string(path).map_err(|source| NavError::Io { path: path.to_path_buf(), source })?;
+        toml::from_str(&text).map_err(|e| NavError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })
+    }
+
     fn substeps(&self) -> usize {
         self.substeps.max(1)
     }
@@ -381,6 +387,22 @@ mod tests {
         assert_eq!(sums.n, 2);
         assert!((m.ade - 6.5 / 2.0).abs() < 1e-12, "{m:?}");
         assert!((m.fde - 12.0 / 2.0).abs() < 1e-12, "{m:?}");
+    }
+
+    #[test]
+    fn toml_config_overrides_defaults() {
+        let dir = std::env::temp_dir().join(format!("sheepdog-nav-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("predict.toml");
+        std::fs::write(&path, "substeps = 2\n[frvo]\ntime_horizon_s = 3.5\n").unwrap();
+        let c = PredictConfig::from_toml_file(&path).unwrap();
+        assert_eq!(c.substeps, 2);
+        assert_eq!(c.frvo.time_horizon_s, 3.5);
+        assert_eq!(c.frvo.neighbor_range_m, FrvoConfig::default().neighbor_range_m);
+        std::fs::write(&path, "substeps = \"many\"\n").unwrap();
+        let err = PredictConfig::from_toml_file(&path).unwrap_err().to_string();
+        assert!(err.contains("predict.toml") && err.contains("substeps"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -102,13 +102,13 @@ pub struct FrvoConfig {
 impl Default for FrvoConfig {
     fn default() -> Self {
         Self {
-            neighbor_range_m: 3.0,
+            neighbor_range_m: 5.0,
             max_neighbors: 10,
-            time_horizon_s: 1.0,
+            time_horizon_s: 0.5,
             max_speed_mps: 3.0,
             front_half_angle_rad: std::f64::consts::FRAC_PI_2,
-            personal_space_m: 0.0,
-            accepted_closeness: 0.95,
+            personal_space_m: 0.1,
+            accepted_closeness: 0.8,
             min_facing_speed_mps: 0.2,
             relaxation_time_s: 1.0,
         }
@@ -293,6 +293,13 @@ pub struct HistoryConfig {
     pub adaptive: bool,
     /// Observed positions held out to choose the window.
     pub adaptive_holdout: usize,
+    /// Population prior of the preferred walking speed (crowd simulation uses
+    /// about 1.3 m/s): walkers' preferred speed is pulled towards it by
+    /// `speed_prior_weight` (0 = observed speed only). Applied only to those
+    /// walking faster than `speed_prior_min_mps`, whose heading is reliable.
+    pub speed_prior_mps: f64,
+    pub speed_prior_weight: f64,
+    pub speed_prior_min_mps: f64,
     /// Someone whose preferred speed is below this stands still (annotation jitter
     /// is not walking), metres per second.
     pub stand_speed_mps: f64,
@@ -302,12 +309,15 @@ impl Default for HistoryConfig {
     fn default() -> Self {
         Self {
             preferred_window: 7,
-            preferred_decay: 0.55,
+            preferred_decay: 0.4,
             velocity_window: 1,
             keep_speed: false,
             adaptive: false,
             adaptive_holdout: 3,
             stand_speed_mps: 0.2,
+            speed_prior_mps: 1.3,
+            speed_prior_weight: 0.5,
+            speed_prior_min_mps: 1.3,
         }
     }
 }
@@ -344,8 +354,12 @@ pub fn estimate_from_history(history: &[Vec2], dt: f64, cfg: &HistoryConfig) -> 
             preferred *= speed / n;
         }
     }
-    if preferred.norm() < cfg.stand_speed_mps {
+    let speed = preferred.norm();
+    if speed < cfg.stand_speed_mps {
         preferred = Vec2::zeros();
+    } else if cfg.speed_prior_weight > 0.0 && speed >= cfg.speed_prior_min_mps {
+        let target = speed + cfg.speed_prior_weight * (cfg.speed_prior_mps - speed);
+        preferred *= target / speed;
     }
     (velocity, preferred)
 }
@@ -390,8 +404,34 @@ fn weighted_speed(history: &[Vec2], dt: f64, window: usize, decay: f64) -> f64 {
 mod tests {
     use super::*;
 
+    /// Plain ORCA-like settings, independent of the defaults tuned on ETH/UCY.
     fn cfg() -> FrvoConfig {
-        FrvoConfig { relaxation_time_s: 0.0, personal_space_m: 0.0, ..FrvoConfig::default() }
+        FrvoConfig {
+            neighbor_range_m: 5.0,
+            max_neighbors: 10,
+            time_horizon_s: 2.0,
+            max_speed_mps: 3.0,
+            front_half_angle_rad: std::f64::consts::FRAC_PI_2,
+            personal_space_m: 0.0,
+            accepted_closeness: 0.0,
+            min_facing_speed_mps: 0.2,
+            relaxation_time_s: 0.0,
+        }
+    }
+
+    fn plain_history(window: usize, decay: f64) -> HistoryConfig {
+        HistoryConfig {
+            preferred_window: window,
+            preferred_decay: decay,
+            velocity_window: 1,
+            keep_speed: false,
+            adaptive: false,
+            adaptive_holdout: 3,
+            speed_prior_mps: 1.3,
+            speed_prior_weight: 0.0,
+            speed_prior_min_mps: 1.3,
+            stand_speed_mps: 0.0,
+        }
     }
 
     #[test]
@@ -474,18 +514,44 @@ mod tests {
     fn history_estimates() {
         // Constant 1 m/s along x, sampled every 0.4 s.
         let h: Vec<Vec2> = (0..8).map(|k| Vec2::new(0.4 * k as f64, 2.0)).collect();
-        let (v, p) = estimate_from_history(&h, 0.4, &HistoryConfig::default());
+        let (v, p) = estimate_from_history(&h, 0.4, &plain_history(4, 0.7));
         assert!((v - Vec2::new(1.0, 0.0)).norm() < 1e-12);
         assert!((p - Vec2::new(1.0, 0.0)).norm() < 1e-12);
         // Weighted mean with decay 0.5 over the last two displacements (1 and 3 m/s):
         // (1 * 3 + 0.5 * 1) / 1.5 = 7/3.
         let h = vec![Vec2::zeros(), Vec2::new(1.0, 0.0), Vec2::new(4.0, 0.0)];
-        let c = HistoryConfig { preferred_window: 2, preferred_decay: 0.5, ..HistoryConfig::default() };
+        let c = plain_history(2, 0.5);
         let (v, p) = estimate_from_history(&h, 1.0, &c);
         assert_eq!(v, Vec2::new(3.0, 0.0));
         assert!((p.x - 7.0 / 3.0).abs() < 1e-12);
+        // Speed prior: halfway from 7/3 towards 1.3 m/s, direction kept.
+        let c = HistoryConfig { speed_prior_weight: 0.5, ..plain_history(2, 0.5) };
+        let (_, p) = estimate_from_history(&h, 1.0, &c);
+        assert!((p.x - 0.5 * (7.0 / 3.0 + 1.3)).abs() < 1e-12 && p.y == 0.0, "{p}");
+        // Below the stand-still speed the preferred velocity is zero.
+        let slow: Vec<Vec2> = (0..8).map(|k| Vec2::new(0.02 * k as f64, 0.0)).collect();
+        let c = HistoryConfig { stand_speed_mps: 0.2, ..plain_history(4, 0.7) };
+        assert_eq!(estimate_from_history(&slow, 0.4, &c).1, Vec2::zeros());
         // A single observation has no velocity.
         let (v, p) = estimate_from_history(&h[..1], 1.0, &c);
         assert_eq!((v, p), (Vec2::zeros(), Vec2::zeros()));
+    }
+
+    #[test]
+    fn adaptive_window_smooths_jitter_and_follows_turns() {
+        let c = HistoryConfig { adaptive: true, ..plain_history(4, 1.0) };
+        // Zig-zag jitter around a straight 1 m/s walk: an even window (which
+        // cancels the zig-zag) wins, and the estimate is the true walk.
+        let jitter: Vec<Vec2> =
+            (0..8).map(|k| Vec2::new(0.4 * k as f64, if k % 2 == 0 { 0.1 } else { -0.1 })).collect();
+        assert_eq!(self_validated_window(&jitter, &c) % 2, 0);
+        let (_, p) = estimate_from_history(&jitter, 0.4, &c);
+        assert!((p - Vec2::new(1.0, 0.0)).norm() < 1e-12, "{p}");
+        // A clean turn: the latest motion predicts best.
+        let mut turn: Vec<Vec2> = (0..5).map(|k| Vec2::new(0.4 * k as f64, 0.0)).collect();
+        for k in 1..=3 {
+            turn.push(Vec2::new(1.6, 0.4 * k as f64));
+        }
+        assert_eq!(self_validated_window(&turn, &c), 1);
     }
 }
