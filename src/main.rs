@@ -35,6 +35,9 @@ enum Command {
     /// Replay an MCAP recording through the drivers.
     Replay(commands::replay::Args),
     // -- nav commands (eval, track) are added below this line --
+    /// Evaluations against ground truth (trajectory prediction on ETH/UCY, ...).
+    #[command(subcommand)]
+    Eval(commands::eval::EvalCommand),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::new(filter))
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let result = match cli.command {
         Command::Detect(args) => commands::detect::run(args),
@@ -51,6 +55,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => commands::sim::run(args),
         Command::Record(args) => commands::record::run(args),
         Command::Replay(args) => commands::replay::run(args),
+        Command::Eval(cmd) => commands::eval::run(cmd),
     };
     match result {
         Ok(code) => code,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod detect;
+pub mod eval;
 pub mod lidar;
 pub mod record;
 pub mod replay;
