@@ -78,26 +78,48 @@ impl SendPtr {
 }
 
 /// Columns `p0..p0+cols` of the im2col matrix of one group: row
-/// `(ic*kh + ky)*kw + kx`, column `p - p0`.
+/// `(ic*kh + ky)*kw + kx`, column `p - p0`. Walks the chunk as runs of one
+/// output row so that bounds are decided per run, not per element, and
+/// stride-1 runs are plain copies.
 fn im2col(x_g: &[f32], s: Shape, c: &Conv2d, os: Shape, p0: usize, cols: usize, col: &mut [f32]) {
     let (kh, kw) = c.kernel;
     let (pt, pl, _, _) = c.padding;
+    let (sh, sw) = c.stride;
     let icpg = x_g.len() / s.hw();
     for ic in 0..icpg {
         let plane = &x_g[ic * s.hw()..(ic + 1) * s.hw()];
         for ky in 0..kh {
             for kx in 0..kw {
                 let row = &mut col[((ic * kh + ky) * kw + kx) * cols..][..cols];
-                for (j, v) in row.iter_mut().enumerate() {
+                let mut j = 0;
+                while j < cols {
                     let p = p0 + j;
-                    let (oy, ox) = (p / os.w, p % os.w);
-                    let iy = (oy * c.stride.0 + ky * c.dilation.0) as isize - pt as isize;
-                    let ix = (ox * c.stride.1 + kx * c.dilation.1) as isize - pl as isize;
-                    *v = if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
-                        plane[iy as usize * s.w + ix as usize]
+                    let (oy, ox0) = (p / os.w, p % os.w);
+                    let run = (os.w - ox0).min(cols - j);
+                    let seg = &mut row[j..j + run];
+                    j += run;
+                    let iy = (oy * sh + ky * c.dilation.0) as isize - pt as isize;
+                    if iy < 0 || iy as usize >= s.h {
+                        seg.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[iy as usize * s.w..(iy as usize + 1) * s.w];
+                    // Output columns ox whose input column ix = ox*sw + off lies in [0, w).
+                    let off = (kx * c.dilation.1) as isize - pl as isize;
+                    let first_valid = if off >= 0 { 0 } else { ((-off) as usize).div_ceil(sw) };
+                    let end_valid = if (s.w as isize) <= off { 0 } else { ((s.w as isize - off) as usize).div_ceil(sw) };
+                    let lo = first_valid.saturating_sub(ox0).min(run);
+                    let hi = end_valid.saturating_sub(ox0).clamp(lo, run);
+                    seg[..lo].fill(0.0);
+                    seg[hi..].fill(0.0);
+                    let ix0 = ((ox0 + lo) * sw) as isize + off;
+                    if sw == 1 {
+                        seg[lo..hi].copy_from_slice(&src[ix0 as usize..ix0 as usize + (hi - lo)]);
                     } else {
-                        0.0
-                    };
+                        for (k, v) in seg[lo..hi].iter_mut().enumerate() {
+                            *v = src[ix0 as usize + k * sw];
+                        }
+                    }
                 }
             }
         }
@@ -230,14 +252,14 @@ pub fn letterbox(rgba: &[u8], images: &[ImageSize], size: usize, pad_value: f32,
         offset += img.width * img.height;
         let place = LetterboxPlacement::compute(*img, size);
         let o = &mut out[i * 3 * size * size..(i + 1) * 3 * size * size];
-        for y in 0..size {
+        let (r, rest) = o.split_at_mut(size * size);
+        let (g, b) = rest.split_at_mut(size * size);
+        r.par_chunks_mut(size).zip(g.par_chunks_mut(size)).zip(b.par_chunks_mut(size)).enumerate().for_each(|(y, ((r, g), b))| {
             for x in 0..size {
-                let rgb = letterbox_pixel(px, *img, &place, x, y, pad_value);
-                for ch in 0..3 {
-                    o[ch * size * size + y * size + x] = rgb[ch];
-                }
+                let [vr, vg, vb] = letterbox_pixel(px, *img, &place, x, y, pad_value);
+                (r[x], g[x], b[x]) = (vr, vg, vb);
             }
-        }
+        });
     }
 }
 
@@ -269,45 +291,53 @@ pub fn bilinear_taps(d: usize, src: usize, dst: usize) -> (usize, usize, f32) {
 }
 
 /// YOLOv8 Detect decode (DFL softmax expectation over the projection `dfl`,
-/// dist2bbox, class sigmoid).
+/// dist2bbox, class sigmoid); anchors in parallel.
 #[allow(clippy::too_many_arguments)]
 pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usize, nc: usize, dfl: &[f32], os: Shape, out: &mut [f32]) {
     let anchors = os.w;
-    for n in 0..os.n {
-        let mut a0 = 0;
-        for ((x, s), &stride) in levels.iter().zip(strides) {
-            let hw = s.hw();
-            let base = n * s.c * hw;
-            for p in 0..hw {
-                let ax = (p % s.w) as f32 + 0.5;
-                let ay = (p / s.w) as f32 + 0.5;
-                let mut dist = [0.0f32; 4];
-                for (side, d) in dist.iter_mut().enumerate() {
-                    let bin = |b: usize| x[base + (side * reg_max + b) * hw + p];
-                    let m = (0..reg_max).map(bin).fold(f32::NEG_INFINITY, f32::max);
-                    let (mut sum, mut expect) = (0.0f32, 0.0f32);
-                    for b in 0..reg_max {
-                        let e = (bin(b) - m).exp();
-                        sum += e;
-                        expect += e * dfl[b];
-                    }
-                    *d = expect / sum;
-                }
-                let (x1, y1, x2, y2) = (ax - dist[0], ay - dist[1], ax + dist[2], ay + dist[3]);
-                let a = a0 + p;
-                let row = |r: usize| (n * os.c + r) * anchors + a;
-                let st = stride as f32;
-                out[row(0)] = (x1 + x2) * 0.5 * st;
-                out[row(1)] = (y1 + y2) * 0.5 * st;
-                out[row(2)] = (x2 - x1) * st;
-                out[row(3)] = (y2 - y1) * st;
-                for k in 0..nc {
-                    out[row(4 + k)] = Activation::Sigmoid.apply(x[base + (4 * reg_max + k) * hw + p]);
-                }
-            }
-            a0 += hw;
+    let rows = 4 + nc;
+    // Anchor-major scratch (one contiguous row of `rows` values per anchor)
+    // so parallel tasks write disjoint slices; transposed into NC(A) after.
+    let mut scratch = vec![0.0f32; os.n * anchors * rows];
+    scratch.par_chunks_mut(rows).enumerate().for_each(|(na, dst)| {
+        let (n, mut a) = (na / anchors, na % anchors);
+        let mut level = 0;
+        while a >= levels[level].1.hw() {
+            a -= levels[level].1.hw();
+            level += 1;
         }
-    }
+        let (x, s) = levels[level];
+        let hw = s.hw();
+        let base = n * s.c * hw + a;
+        let mut dist = [0.0f32; 4];
+        for (side, d) in dist.iter_mut().enumerate() {
+            let bin = |b: usize| x[base + (side * reg_max + b) * hw];
+            let m = (0..reg_max).map(bin).fold(f32::NEG_INFINITY, f32::max);
+            let (mut sum, mut expect) = (0.0f32, 0.0f32);
+            for b in 0..reg_max {
+                let e = (bin(b) - m).exp();
+                sum += e;
+                expect += e * dfl[b];
+            }
+            *d = expect / sum;
+        }
+        let (ax, ay) = ((a % s.w) as f32 + 0.5, (a / s.w) as f32 + 0.5);
+        let (x1, y1, x2, y2) = (ax - dist[0], ay - dist[1], ax + dist[2], ay + dist[3]);
+        let st = strides[level] as f32;
+        dst[0] = (x1 + x2) * 0.5 * st;
+        dst[1] = (y1 + y2) * 0.5 * st;
+        dst[2] = (x2 - x1) * st;
+        dst[3] = (y2 - y1) * st;
+        for k in 0..nc {
+            dst[4 + k] = Activation::Sigmoid.apply(x[base + (4 * reg_max + k) * hw]);
+        }
+    });
+    out.par_chunks_mut(anchors).enumerate().for_each(|(nr, row)| {
+        let (n, r) = (nr / rows, nr % rows);
+        for (a, v) in row.iter_mut().enumerate() {
+            *v = scratch[(n * anchors + a) * rows + r];
+        }
+    });
 }
 
 /// Row-major `C = A (m x k) * B (k x n)`, column blocks in parallel.

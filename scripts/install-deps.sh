@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Installs the system packages sheepdog needs on a fresh Debian machine with
+# Rust, skipping the ones that are already there:
+#   mesa-vulkan-drivers libvulkan1  Mesa's lavapipe, the software Vulkan adapter
+#                                   the GPU kernels run on where no GPU exists
+#   espeak-ng                       speaks the neutral-voice distancing cue
+set -euo pipefail
+packages=(mesa-vulkan-drivers libvulkan1 espeak-ng)
+missing=()
+for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+    echo "installing ${missing[*]}" >&2
+    sudo_cmd=()
+    [ "$(id -u)" -ne 0 ] && sudo_cmd=(sudo)
+    "${sudo_cmd[@]}" apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
