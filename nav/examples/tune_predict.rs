@@ -21,7 +21,7 @@ fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
         ("frvo.time_horizon_s", vec![0.5, 1.0, 2.0, 3.0], |c, v| c.frvo.time_horizon_s = v),
         ("frvo.personal_space_m", vec![-0.1, 0.0, 0.1, 0.2, 0.3], |c, v| c.frvo.personal_space_m = v),
         ("frvo.accepted_closeness", vec![0.0, 0.8, 0.95], |c, v| c.frvo.accepted_closeness = v),
-        ("frvo.front_half_angle_rad", vec![0.8, 1.2, 1.5708, 2.0, 3.1416], |c, v| c.frvo.front_half_angle_rad = v),
+        ("frvo.front_half_angle_rad", vec![0.8, 1.2, std::f64::consts::FRAC_PI_2, 2.0, std::f64::consts::PI], |c, v| c.frvo.front_half_angle_rad = v),
         ("group_weight", vec![0.0, 0.25, 0.5, 0.75, 1.0], |c, v| c.group_weight = v),
         ("group_radius_m", vec![1.0, 1.5, 2.0, 3.0], |c, v| c.group_radius_m = v),
         ("group_max_angle_rad", vec![0.3, 0.5, 0.8, 1.2], |c, v| c.group_max_angle_rad = v),

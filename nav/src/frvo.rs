@@ -300,6 +300,10 @@ pub struct HistoryConfig {
     pub speed_prior_mps: f64,
     pub speed_prior_weight: f64,
     pub speed_prior_min_mps: f64,
+    /// Someone currently slower than this keeps their *current* velocity as the
+    /// preferred one: slowing down is usually stopping (at a shop window, to
+    /// join a group), and the older, faster steps would carry them on. 0 = off.
+    pub slow_follow_mps: f64,
     /// Someone whose preferred speed is below this stands still (annotation jitter
     /// is not walking), metres per second.
     pub stand_speed_mps: f64,
@@ -318,6 +322,7 @@ impl Default for HistoryConfig {
             speed_prior_mps: 1.3,
             speed_prior_weight: 0.5,
             speed_prior_min_mps: 1.3,
+            slow_follow_mps: 0.0,
         }
     }
 }
@@ -353,6 +358,9 @@ pub fn estimate_from_history(history: &[Vec2], dt: f64, cfg: &HistoryConfig) -> 
         if n > 1e-9 {
             preferred *= speed / n;
         }
+    }
+    if velocity.norm() < cfg.slow_follow_mps {
+        preferred = velocity;
     }
     let speed = preferred.norm();
     if speed < cfg.stand_speed_mps {
@@ -430,6 +438,7 @@ mod tests {
             speed_prior_mps: 1.3,
             speed_prior_weight: 0.0,
             speed_prior_min_mps: 1.3,
+            slow_follow_mps: 0.0,
             stand_speed_mps: 0.0,
         }
     }

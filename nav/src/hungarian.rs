@@ -116,9 +116,9 @@ pub fn max_weight_assignment(w: &WeightMatrix) -> Vec<Option<usize>> {
         }
     }
     let mut out = vec![None; rows];
-    for j in 1..=m {
-        if p[j] != 0 {
-            let (i, jj) = (p[j] - 1, j - 1);
+    for (j, &row) in p.iter().enumerate().skip(1) {
+        if row != 0 {
+            let (i, jj) = (row - 1, j - 1);
             if transpose {
                 out[jj] = Some(i);
             } else {

@@ -436,8 +436,8 @@ impl Tracker {
 
         // Unmatched detections: duplicates of a person seen by another camera, or new tracks.
         let matched_now: Vec<usize> = matches.iter().map(|m| m.0).collect();
-        for j in 0..clean.len() {
-            let Some(d) = clean[j].as_ref() else { continue };
+        for (j, d) in clean.iter().enumerate() {
+            let Some(d) = d.as_ref() else { continue };
             if report.assignment[j].is_some() {
                 continue;
             }
