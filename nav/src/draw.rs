@@ -1,11 +1,13 @@
-//! Bird's-eye PNG of the social graph as the seed paper draws it: people as
-//! dots, safe / warning / danger edges in green / yellow / red, crowds outlined.
+//! The social graph drawn as the seed paper draws it, in a bird's-eye PNG and
+//! over a camera image: people as dots (or their boxes), safe / warning /
+//! danger edges in green / yellow / red, crowds outlined.
 
 use std::path::Path;
 
 use image::{Rgb, RgbImage};
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::BoxXyxy;
 use crate::social_graph::{Crowd, EdgeLabel, SocialGraph};
 use crate::{NavError, Vec2};
 
@@ -155,6 +157,41 @@ pub fn draw_birds_eye(graph: &SocialGraph, crowds: &[Crowd], view: &BirdsEyeView
     img
 }
 
+/// Draws the social graph over a camera image: every person's box, outlined in
+/// the colour of their closest edge (red if too close to someone, yellow if in
+/// warning distance, else green), and the warning and danger edges between
+/// foot points. `boxes` maps person IDs to their boxes in this image; edges to
+/// people not in this image are not drawn.
+pub fn draw_camera_overlay(img: &mut RgbImage, boxes: &[(u64, BoxXyxy)], graph: &SocialGraph) {
+    let foot = |id: u64| boxes.iter().find(|(i, _)| *i == id).map(|(_, b)| b.foot());
+    let worst = |id: u64| {
+        graph
+            .edges
+            .iter()
+            .filter(|e| e.a == id || e.b == id)
+            .map(|e| e.label)
+            .max_by_key(|l| *l as u8)
+            .unwrap_or(EdgeLabel::Safe)
+    };
+    let mut edges: Vec<_> = graph.edges.iter().filter(|e| e.label != EdgeLabel::Safe).collect();
+    edges.sort_by_key(|e| e.label as u8);
+    for e in edges {
+        if let (Some(a), Some(b)) = (foot(e.a), foot(e.b)) {
+            line(img, a, b, 3.0, edge_colour(e.label));
+        }
+    }
+    for (id, b) in boxes {
+        if !b.is_finite() {
+            continue;
+        }
+        let c = edge_colour(worst(*id));
+        let corners = [Vec2::new(b.x0, b.y0), Vec2::new(b.x1, b.y0), Vec2::new(b.x1, b.y1), Vec2::new(b.x0, b.y1)];
+        for k in 0..4 {
+            line(img, corners[k], corners[(k + 1) % 4], 2.0, c);
+        }
+    }
+}
+
 /// Writes `img` as PNG.
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), NavError> {
     img.save_with_format(path, image::ImageFormat::Png)
@@ -202,6 +239,34 @@ mod tests {
         let back = image::open(&path).unwrap().to_rgb8();
         assert_eq!(back, img);
         let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn camera_overlay_colours_boxes_by_closest_edge() {
+        let cfg = SocialGraphConfig::default();
+        let g = SocialGraph::build(
+            &[
+                Person { id: 1, position_world: Vec2::new(0.0, 0.0) },
+                Person { id: 2, position_world: Vec2::new(0.5, 0.0) },
+                Person { id: 3, position_world: Vec2::new(6.0, 0.0) },
+            ],
+            &cfg,
+        );
+        let mut img = RgbImage::from_pixel(300, 200, Rgb([0, 0, 0]));
+        let boxes = [
+            (1, BoxXyxy::new(20.0, 20.0, 60.0, 120.0)),
+            (2, BoxXyxy::new(100.0, 20.0, 140.0, 120.0)),
+            (3, BoxXyxy::new(200.0, 20.0, 240.0, 120.0)),
+        ];
+        draw_camera_overlay(&mut img, &boxes, &g);
+        // Left edges of the boxes: 1 and 2 too close (red), 3 safe (green).
+        assert_eq!(*img.get_pixel(20, 70), DANGER);
+        assert_eq!(*img.get_pixel(100, 70), DANGER);
+        assert_eq!(*img.get_pixel(200, 70), SAFE);
+        // The danger edge between the foot points (40, 120) and (120, 120).
+        assert_eq!(*img.get_pixel(80, 120), DANGER);
+        // Inside a box: untouched.
+        assert_eq!(*img.get_pixel(40, 70), Rgb([0, 0, 0]));
     }
 
     #[test]
