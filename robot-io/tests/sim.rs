@@ -21,7 +21,7 @@ fn bare_world(obstacles: Vec<ObstacleSpec>) -> World {
 }
 
 fn ped(id: u32, x: f64, y: f64) -> Pedestrian {
-    Pedestrian { id, pos: [x, y], vel: [0.0; 2], goal: [x, y], desired_speed: 1.2, group: None, active: true }
+    Pedestrian { id, pos: [x, y], vel: [0.0; 2], goal: [x, y], desired_speed: 1.2, group: None, active: true, stuck_s: 0.0 }
 }
 
 #[test]
@@ -335,4 +335,27 @@ fn closest_approach(o: [f64; 3], d: [f64; 3], sdf: impl Fn([f64; 3]) -> f64) -> 
             sdf([o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]])
         })
         .fold(f64::MAX, f64::min)
+}
+
+#[test]
+fn a_pedestrian_stuck_behind_a_wall_gives_up_its_goal() {
+    // A wall across the way and the goal right behind it.
+    let w = World::new(WorldSpec {
+        half_extent_m: 50.0,
+        obstacles: vec![ObstacleSpec::Box { kind: ObstacleKind::Wall, center: [0.0, 0.0], size: [0.4, 30.0, 2.0], yaw_deg: 0.0 }],
+        path_points: vec![[-10.0, 20.0], [-10.0, -20.0]],
+        patrol: vec![[0.0, 0.0]],
+    });
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut crowd = Crowd::new(CrowdConfig { count: 0, ..Default::default() }, &w, &mut rng).unwrap();
+    let mut p = ped(0, -3.0, 0.0);
+    p.goal = [3.0, 0.0];
+    crowd.peds = vec![p];
+    for k in 0..250 {
+        crowd.step(k as f64 * 0.04, 0.04, &w, ([100.0, 100.0], 0.35), &mut rng);
+    }
+    // after ~4 s pressed against the wall it heads for a path point instead
+    let g = crowd.peds[0].goal;
+    assert!(g[0] < -7.0 && g[1].abs() > 17.0, "goal {g:?}");
+    assert!(crowd.peds[0].pos[0] < -0.2 - 0.25 + 0.05, "never crosses the wall: {:?}", crowd.peds[0].pos);
 }

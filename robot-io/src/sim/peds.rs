@@ -41,8 +41,8 @@ impl Default for SocialForceParams {
 pub enum GroupPhase {
     /// Members walk to their own goals until `until`.
     Walking { until: f64 },
-    /// Members walk to the meeting point.
-    Gathering { meet: [f64; 2] },
+    /// Members walk to the meeting point (giving up at `give_up`).
+    Gathering { meet: [f64; 2], give_up: f64 },
     /// Members stand at the meeting point until `until`.
     Standing { meet: [f64; 2], until: f64 },
 }
@@ -63,6 +63,8 @@ pub struct Pedestrian {
     pub group: Option<usize>,
     /// False while a replayed pedestrian is out of its recording's time span.
     pub active: bool,
+    /// Seconds spent barely moving while far from the goal.
+    pub stuck_s: f64,
 }
 
 /// Crowd configuration.
@@ -206,7 +208,7 @@ impl Crowd {
             let peds = traj
                 .tracks
                 .keys()
-                .map(|id| Pedestrian { id: *id, pos: [0.0; 2], vel: [0.0; 2], goal: [0.0; 2], desired_speed: 0.0, group: None, active: false })
+                .map(|id| Pedestrian { id: *id, pos: [0.0; 2], vel: [0.0; 2], goal: [0.0; 2], desired_speed: 0.0, group: None, active: false, stuck_s: 0.0 })
                 .collect();
             let mut c = Self { config, peds, groups: Vec::new(), replay: Some(traj), path_points };
             c.update_replay(0.0);
@@ -223,7 +225,7 @@ impl Crowd {
                 pos = jitter_pick(rng, &path_points, 4.0);
             }
             let goal = jitter_pick(rng, &path_points, 2.0);
-            peds.push(Pedestrian { id: i as u32, pos, vel: [0.0; 2], goal, desired_speed: rng.gen_range(1.0..1.5), group: None, active: true });
+            peds.push(Pedestrian { id: i as u32, pos, vel: [0.0; 2], goal, desired_speed: rng.gen_range(1.0..1.5), group: None, active: true, stuck_s: 0.0 });
         }
         let mut groups = Vec::new();
         let grouped = (config.count as f64 * config.group_fraction.clamp(0.0, 1.0)) as usize;
@@ -359,12 +361,18 @@ impl Crowd {
                 }
             }
         }
-        // Singles (and walking group members) pick a new goal on arrival.
+        // Singles (and walking group members) pick a new goal on arrival,
+        // or when stuck: the force model has no route planning, so a wall
+        // between a person and the goal is a local minimum to walk away from.
         for i in 0..n {
             let walking = self.peds[i].group.map(|g| matches!(self.groups[g].phase, GroupPhase::Walking { .. })).unwrap_or(true);
-            let p = &self.peds[i];
-            if walking && (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]) < 1.0 {
-                self.peds[i].goal = jitter_pick(rng, &self.path_points, 2.0);
+            let p = &mut self.peds[i];
+            let to_goal = (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]);
+            let speed = p.vel[0].hypot(p.vel[1]);
+            p.stuck_s = if walking && to_goal > 1.5 && speed < 0.2 { p.stuck_s + dt } else { 0.0 };
+            if walking && (to_goal < 1.0 || p.stuck_s > 4.0) {
+                p.stuck_s = 0.0;
+                p.goal = jitter_pick(rng, &self.path_points, 2.0);
             }
         }
     }
@@ -382,9 +390,16 @@ impl Crowd {
                         let a = k as f64 / members.len() as f64 * std::f64::consts::TAU;
                         self.peds[*m].goal = [meet[0] + 0.45 * a.cos(), meet[1] + 0.45 * a.sin()];
                     }
-                    Some(GroupPhase::Gathering { meet })
+                    Some(GroupPhase::Gathering { meet, give_up: t + 90.0 })
                 }
-                GroupPhase::Gathering { meet } => {
+                GroupPhase::Gathering { give_up, .. } if t >= give_up => {
+                    // Could not all get there (a wall in the way): walk on.
+                    for m in &members {
+                        self.peds[*m].goal = jitter_pick(rng, &self.path_points, 2.0);
+                    }
+                    Some(GroupPhase::Walking { until: t + rand_range(rng, self.config.walk_s) })
+                }
+                GroupPhase::Gathering { meet, .. } => {
                     let arrived = members.iter().all(|m| {
                         let p = &self.peds[*m];
                         (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]) < 0.8
