@@ -51,6 +51,11 @@ pub fn write_wav(path: &Path, pcm: &Pcm) -> Result<()> {
 /// Reads a PCM16 WAV (mono, or the first channel of several).
 pub fn read_wav(path: &Path) -> Result<Pcm> {
     let b = std::fs::read(path).map_err(|e| RobotIoError::file(path, e))?;
+    parse_wav(&b, path)
+}
+
+/// Parses WAV bytes; `path` names them in errors.
+pub fn parse_wav(b: &[u8], path: &Path) -> Result<Pcm> {
     let bad = |w: &str| RobotIoError::malformed(path, w.to_string());
     if b.len() < 12 || &b[0..4] != b"RIFF" || &b[8..12] != b"WAVE" {
         return Err(bad("not a RIFF/WAVE file"));

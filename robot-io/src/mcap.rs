@@ -353,7 +353,7 @@ impl Recorder {
     /// A decoded sweep as a foxglove.PointCloud in the lidar frame.
     pub fn sweep(&mut self, t: f64, sweep: &LidarSweep) -> Result<()> {
         self.sweeps_seen += 1;
-        if (self.sweeps_seen - 1) % self.cloud_every.max(1) != 0 {
+        if !(self.sweeps_seen - 1).is_multiple_of(self.cloud_every.max(1)) {
             return Ok(());
         }
         let id = self.channel(TOPIC_POINTS, Some("foxglove.PointCloud"))?;

@@ -15,6 +15,9 @@ const LINKTYPE_ETHERNET: u32 = 1;
 /// allocate whatever a corrupt length says.
 const MAX_SNAPLEN: u32 = 262_144;
 
+/// An IPv4 address and UDP port.
+pub type Endpoint = ([u8; 4], u16);
+
 /// One UDP datagram out of a capture.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UdpDatagram {
@@ -25,7 +28,7 @@ pub struct UdpDatagram {
 }
 
 /// Parses an Ethernet II / IPv4 / UDP frame (an optional 802.1Q tag is skipped).
-pub fn parse_udp_frame(frame: &[u8]) -> Result<(([u8; 4], u16), ([u8; 4], u16), &[u8]), PacketError> {
+pub fn parse_udp_frame(frame: &[u8]) -> Result<(Endpoint, Endpoint, &[u8]), PacketError> {
     if frame.len() < 14 {
         return Err(PacketError::NotUdp);
     }

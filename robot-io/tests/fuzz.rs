@@ -37,6 +37,22 @@ proptest! {
     }
 
     #[test]
+    fn random_files_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..600), text in "\\PC{0,200}") {
+        let p = Path::new("fuzz");
+        let mut mcap = sheepdog_robot_io::mcap::MAGIC.to_vec();
+        mcap.extend_from_slice(&bytes);
+        let _ = sheepdog_robot_io::mcap::McapFile::parse(&bytes, p);
+        let _ = sheepdog_robot_io::mcap::McapFile::parse(&mcap, p);
+        let mut wav = b"RIFF\0\0\0\0WAVE".to_vec();
+        wav.extend_from_slice(&bytes);
+        let _ = sheepdog_robot_io::audio::parse_wav(&bytes, p);
+        let _ = sheepdog_robot_io::audio::parse_wav(&wav, p);
+        let _ = sheepdog_robot_io::sim::peds::Trajectories::parse(&text, p);
+        let _ = sheepdog_robot_io::sim::world::WorldSpec::from_toml(&text, p);
+        let _ = sheepdog_robot_io::sim::peds::Trajectories::parse(&String::from_utf8_lossy(&bytes), p);
+    }
+
+    #[test]
     fn right_length_random_msop_never_panics(mut body in proptest::collection::vec(any::<u8>(), PACKET_LEN..=PACKET_LEN)) {
         body[0..8].copy_from_slice(&MSOP_MAGIC);
         let mut dec = Rs16Decoder::default();
@@ -57,5 +73,14 @@ proptest! {
         for (k, b) in p.iter().take(8).enumerate() { c[(k * 17) % cl] ^= b; s[(k * 31) % sl] ^= b; }
         let _ = HighCmd::decode(&c);
         let _ = HighState::decode(&s);
+        // and a valid MCAP file with the same bytes flipped (lengths, opcodes)
+        let mut w = sheepdog_robot_io::mcap::McapWriter::new(Vec::new()).unwrap();
+        let sid = w.add_schema("foxglove.Log", "jsonschema", b"{}").unwrap();
+        let ch = w.add_channel(sid, "/log", "json").unwrap();
+        w.write_message(ch, 5, b"{}").unwrap();
+        let mut m = w.finish().unwrap();
+        let ml = m.len();
+        for (k, b) in p.iter().take(12).enumerate() { m[(k * 13 + 8) % ml] ^= b; }
+        let _ = sheepdog_robot_io::mcap::McapFile::parse(&m, Path::new("fuzz.mcap"));
     }
 }

@@ -10,8 +10,10 @@ fn full_ranges(d: f64) -> [Option<(f64, u8)>; CHANNELS] {
 
 #[test]
 fn msop_encode_puts_fields_at_spec_offsets() {
-    let mut pkt = MsopPacket::default();
-    pkt.time = WireTime { unix_us: (days_from_civil(2021, 3, 4) * 86_400 + 5 * 3600 + 6 * 60 + 7) * 1_000_000 + 123_456 };
+    let mut pkt = MsopPacket {
+        time: WireTime { unix_us: (days_from_civil(2021, 3, 4) * 86_400 + 5 * 3600 + 6 * 60 + 7) * 1_000_000 + 123_456 },
+        ..Default::default()
+    };
     pkt.blocks[0].azimuth = 0x1234;
     pkt.blocks[0].firings[0][0] = RawReturn { distance: 0xABCD, intensity: 0x42 };
     pkt.blocks[0].firings[1][0] = RawReturn { distance: 0x0102, intensity: 9 };
@@ -57,8 +59,7 @@ fn civil_dates_match_known_epochs() {
 }
 
 fn single_point_packet(az: u16, next_az: u16, firing: usize, ch: usize, raw: u16) -> Vec<u8> {
-    let mut pkt = MsopPacket::default();
-    pkt.time = WireTime::from_secs(1_600_000_000.0);
+    let mut pkt = MsopPacket { time: WireTime::from_secs(1_600_000_000.0), ..Default::default() };
     for b in 0..BLOCKS {
         pkt.blocks[b].azimuth = ((az as u32 + b as u32 * (next_az as u32 + 36000 - az as u32) % 36000) % 36000) as u16;
     }

@@ -273,6 +273,7 @@ impl Crowd {
         let prm = self.config.params;
         let n = self.peds.len();
         let mut acc = vec![[0.0f64; 2]; n];
+        #[allow(clippy::needless_range_loop)] // i indexes peds, acc and the pair loop
         for i in 0..n {
             let p = &self.peds[i];
             let standing = p.group.map(|g| matches!(self.groups[g].phase, GroupPhase::Standing { .. })).unwrap_or(false);
