@@ -35,10 +35,12 @@ pub fn draw_detections(img: &mut RgbaImage, detections: &[Detection]) {
         draw_frame(img, x1, y1, x2, y2, line, colour);
         let text = format!("{} {:.2}", d.class, d.score);
         let (tw, th) = (text.len() as u32 * 8 * font + 2 * font, 8 * font + 2 * font);
-        // Label above the box, or inside it when the box touches the top edge.
+        // Label above the box (inside it when the box touches the top edge),
+        // shifted left when it would run off the right edge.
         let ty = if y1 >= th { y1 - th } else { y1 };
-        fill_rect(img, x1, ty, tw, th, colour);
-        draw_text(img, x1 + font, ty + font, &text, font, Rgba([255, 255, 255, 255]));
+        let tx = x1.min(img.width().saturating_sub(tw));
+        fill_rect(img, tx, ty, tw, th, colour);
+        draw_text(img, tx + font, ty + font, &text, font, Rgba([255, 255, 255, 255]));
     }
 }
 

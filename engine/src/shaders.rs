@@ -19,6 +19,7 @@ macro_rules! shader {
 const ACTIVATION: &str = shader!("activation.wgsl");
 
 pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", needs_activation: true };
+pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", needs_activation: true };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", needs_activation: false };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", needs_activation: false };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "main", needs_activation: false };
@@ -35,7 +36,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 /// All kernels (the naga validation test walks this list and checks that it
 /// covers every file in `shaders/`).
 pub const ALL: &[Kernel] =
-    &[CONV2D, GEMM, PAD, MAXPOOL, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, ADD, MUL, ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE];
+    &[CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, ADD, MUL, ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
 pub const SNIPPETS: &[&str] = &["activation.wgsl"];
@@ -43,6 +44,7 @@ pub const SNIPPETS: &[&str] = &["activation.wgsl"];
 fn file_source(file: &str) -> &'static str {
     match file {
         "conv2d.wgsl" => shader!("conv2d.wgsl"),
+        "conv2d_wide.wgsl" => shader!("conv2d_wide.wgsl"),
         "gemm.wgsl" => shader!("gemm.wgsl"),
         "pad.wgsl" => shader!("pad.wgsl"),
         "pool.wgsl" => shader!("pool.wgsl"),

@@ -12,6 +12,8 @@ use crate::planner::BufferPlan;
 use crate::shaders::{self, Kernel};
 
 struct Dispatch {
+    /// The graph node this dispatch belongs to (for profiles).
+    node: usize,
     pipeline: Arc<wgpu::ComputePipeline>,
     bind_group: wgpu::BindGroup,
     workgroups: (u32, u32, u32),
@@ -25,6 +27,8 @@ pub struct GpuGraph {
     dispatches: Vec<Dispatch>,
     /// Weights, biases and uniforms, kept alive for the bind groups.
     _constants: Vec<wgpu::Buffer>,
+    /// Index of the node being recorded.
+    recording: usize,
 }
 
 /// GPU lowering: convolutions read pre-padded inputs, so a padded conv
@@ -62,9 +66,10 @@ impl GpuGraph {
         let plan = BufferPlan::new(&graph);
         let buffers: Vec<wgpu::Buffer> =
             plan.slot_len.iter().enumerate().map(|(i, &n)| ctx.storage_buffer(&format!("slot{i}"), (n * 4) as u64)).collect();
-        let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new() };
+        let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new(), recording: 0 };
         let nodes = this.graph.nodes.clone();
-        for node in &nodes {
+        for (i, node) in nodes.iter().enumerate() {
+            this.recording = i;
             this.record(node).map_err(|e| match e {
                 EngineError::Gpu(reason) => EngineError::Graph { node: node.label.clone(), op: node.op.name(), reason },
                 other => other,
@@ -92,7 +97,8 @@ impl GpuGraph {
         all.push(&uniform);
         let bind_group = self.ctx.bind_group(&pipeline, label, &all);
         self._constants.push(uniform);
-        self.dispatches.push(Dispatch { pipeline, bind_group, workgroups });
+        let node = self.graph.nodes.len().min(self.recording);
+        self.dispatches.push(Dispatch { node, pipeline, bind_group, workgroups });
         Ok(())
     }
 
@@ -212,7 +218,9 @@ impl GpuGraph {
         let g = c.groups;
         let icpg = s.c / g;
         let ocpg = c.out_channels / g;
-        let ocb = ocpg.div_ceil(4);
+        // Groups of >= 16 channels take the 16-wide kernel, padded to 16.
+        let wide = ocpg >= 16 && std::env::var_os("SHEEPDOG_NARROW_CONV").is_none();
+        let ocb = if wide { ocpg.div_ceil(16) * 4 } else { ocpg.div_ceil(4) };
         let (kh, kw) = c.kernel;
         let taps = icpg * kh * kw;
         // Repack [oc][ic][kh][kw] -> [group][tap][oc block of 4], zero-filled
@@ -233,7 +241,8 @@ impl GpuGraph {
         self._constants.push(wbuf.clone());
         self._constants.push(bbuf.clone());
         let (code, alpha) = c.activation.code();
-        let ow4 = os.w.div_ceil(4);
+        // Column tiles per output row: 8 wide for the wide kernel, else 4.
+        let ow4 = os.w.div_ceil(if wide { 8 } else { 4 });
         let u = |x: usize| x as u32;
         let params = [
             u(s.c), u(s.h), u(s.w), u(os.c), u(os.h), u(os.w), u(g), u(icpg),
@@ -241,11 +250,11 @@ impl GpuGraph {
             code, alpha.to_bits(), u(ow4), 0,
         ];
         let tiles = os.h * ow4;
-        let y = s.n * g * ocb;
+        let (kernel, y) = if wide { (shaders::CONV2D_WIDE, s.n * g * ocb / 4) } else { (shaders::CONV2D, s.n * g * ocb) };
         if y > 65535 {
             return Err(EngineError::Gpu(format!("{y} output channel blocks exceed one dispatch")));
         }
-        self.push(shaders::CONV2D, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
+        self.push(kernel, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
     }
 
     /// Records all dispatches into one compute pass; returns the encoder.
@@ -266,6 +275,31 @@ impl GpuGraph {
             }
         }
         Ok(encoder)
+    }
+
+    /// Wall time of every node, each submitted and waited for on its own
+    /// (slower than `run`; for finding where the time goes).
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+        self.run(inputs)?;
+        let mut out: Vec<(String, &'static str, std::time::Duration)> = Vec::new();
+        for d in &self.dispatches {
+            let start = std::time::Instant::now();
+            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[]);
+                pass.dispatch_workgroups(d.workgroups.0, d.workgroups.1, d.workgroups.2);
+            }
+            self.ctx.queue.submit([encoder.finish()]);
+            self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| EngineError::Gpu(format!("poll: {e}")))?;
+            let node = &self.graph.nodes[d.node];
+            match out.last_mut() {
+                Some(last) if last.0 == node.label => last.2 += start.elapsed(),
+                _ => out.push((node.label.clone(), node.op.name(), start.elapsed())),
+            }
+        }
+        Ok(out)
     }
 
     /// Uploads the inputs, runs every node in one submission, reads the outputs.
