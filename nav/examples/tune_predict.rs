@@ -16,6 +16,8 @@ fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
         ("history.speed_prior_weight", vec![0.0, 0.25, 0.5, 0.75], |c, v| c.history.speed_prior_weight = v),
         ("history.speed_prior_mps", vec![1.0, 1.15, 1.3, 1.45], |c, v| c.history.speed_prior_mps = v),
         ("history.speed_prior_min_mps", vec![0.5, 1.0, 1.3, 1.6], |c, v| c.history.speed_prior_min_mps = v),
+        ("history.slow_follow_mps", vec![0.0, 0.3, 0.5, 0.7], |c, v| c.history.slow_follow_mps = v),
+        ("history.slow_follow_min_cos", vec![-1.0, 0.5, 0.8, 0.9, 0.95], |c, v| c.history.slow_follow_min_cos = v),
         ("frvo.relaxation_time_s", vec![0.0, 0.4, 1.0, 2.0, 4.0, 8.0], |c, v| c.frvo.relaxation_time_s = v),
         ("frvo.neighbor_range_m", vec![1.0, 2.0, 3.0, 5.0, 8.0], |c, v| c.frvo.neighbor_range_m = v),
         ("frvo.time_horizon_s", vec![0.5, 1.0, 2.0, 3.0], |c, v| c.frvo.time_horizon_s = v),
@@ -25,6 +27,7 @@ fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
         ("group_weight", vec![0.0, 0.25, 0.5, 0.75, 1.0], |c, v| c.group_weight = v),
         ("group_radius_m", vec![1.0, 1.5, 2.0, 3.0], |c, v| c.group_radius_m = v),
         ("group_max_angle_rad", vec![0.3, 0.5, 0.8, 1.2], |c, v| c.group_max_angle_rad = v),
+        ("group_max_speed_diff_mps", vec![0.2, 0.3, 0.5, 1.0], |c, v| c.group_max_speed_diff_mps = v),
         ("substeps", vec![2.0, 4.0], |c, v| c.substeps = v as usize),
     ]
 }

@@ -123,6 +123,9 @@ pub struct PredictConfig {
     pub group_weight: f64,
     pub group_radius_m: f64,
     pub group_max_angle_rad: f64,
+    /// Group mates also walk at a similar pace: speeds differ by at most this, m/s.
+    /// (Without it, someone standing beside a passer-by would be carried along.)
+    pub group_max_speed_diff_mps: f64,
 }
 
 impl Default for PredictConfig {
@@ -134,6 +137,7 @@ impl Default for PredictConfig {
             group_weight: 0.75,
             group_radius_m: 1.5,
             group_max_angle_rad: 0.5,
+            group_max_speed_diff_mps: 0.3,
         }
     }
 }
@@ -176,7 +180,8 @@ pub fn predict_frvo(window: &Window, cfg: &PredictConfig) -> Vec<Vec<Vec2>> {
 }
 
 /// Blends every walker's preferred velocity with the mean of its group: the
-/// people within `group_radius_m` heading within `group_max_angle_rad` of it.
+/// people within `group_radius_m` heading within `group_max_angle_rad` of it at
+/// a pace within `group_max_speed_diff_mps`.
 fn group_coherence(peds: &mut [Pedestrian], cfg: &PredictConfig) {
     let own: Vec<(Vec2, Vec2)> = peds.iter().map(|p| (p.position, p.preferred_velocity)).collect();
     let cos_max = cfg.group_max_angle_rad.cos();
@@ -190,7 +195,12 @@ fn group_coherence(peds: &mut [Pedestrian], cfg: &PredictConfig) {
         let (mut sum, mut n) = (vi, 1usize);
         for (j, &(pj, vj)) in own.iter().enumerate() {
             let sj = vj.norm();
-            if j != i && sj > 1e-6 && (pj - pi).norm_squared() <= r_sq && vi.dot(&vj) >= cos_max * si * sj {
+            if j != i
+                && sj > 1e-6
+                && (si - sj).abs() <= cfg.group_max_speed_diff_mps
+                && (pj - pi).norm_squared() <= r_sq
+                && vi.dot(&vj) >= cos_max * si * sj
+            {
                 sum += vj;
                 n += 1;
             }
@@ -387,6 +397,28 @@ mod tests {
         assert_eq!(sums.n, 2);
         assert!((m.ade - 6.5 / 2.0).abs() < 1e-12, "{m:?}");
         assert!((m.fde - 12.0 / 2.0).abs() < 1e-12, "{m:?}");
+    }
+
+    #[test]
+    fn group_coherence_blends_mates_only() {
+        let cfg = PredictConfig { group_weight: 1.0, ..PredictConfig::default() };
+        let walker = |x: f64, y: f64, vx: f64, vy: f64| {
+            Pedestrian::new(Vec2::new(x, y), Vec2::new(vx, vy), Vec2::new(vx, vy))
+        };
+        let mut peds = vec![
+            walker(0.0, 0.0, 1.0, 0.1),  // walks with the next one
+            walker(0.0, 0.8, 1.0, -0.1),
+            walker(0.5, -0.5, 0.05, 0.0), // stands beside them: different pace
+            walker(0.0, -1.0, -1.0, 0.0), // passes the other way
+            walker(9.0, 9.0, 1.0, 0.0),   // far away
+        ];
+        group_coherence(&mut peds, &cfg);
+        // The pair share their mean (1, 0); the others are unchanged.
+        assert!((peds[0].preferred_velocity - Vec2::new(1.0, 0.0)).norm() < 1e-12);
+        assert!((peds[1].preferred_velocity - Vec2::new(1.0, 0.0)).norm() < 1e-12);
+        assert_eq!(peds[2].preferred_velocity, Vec2::new(0.05, 0.0));
+        assert_eq!(peds[3].preferred_velocity, Vec2::new(-1.0, 0.0));
+        assert_eq!(peds[4].preferred_velocity, Vec2::new(1.0, 0.0));
     }
 
     #[test]

@@ -102,12 +102,12 @@ pub struct FrvoConfig {
 impl Default for FrvoConfig {
     fn default() -> Self {
         Self {
-            neighbor_range_m: 5.0,
+            neighbor_range_m: 3.0,
             max_neighbors: 10,
             time_horizon_s: 0.5,
             max_speed_mps: 3.0,
             front_half_angle_rad: std::f64::consts::FRAC_PI_2,
-            personal_space_m: 0.1,
+            personal_space_m: 0.0,
             accepted_closeness: 0.8,
             min_facing_speed_mps: 0.2,
             relaxation_time_s: 1.0,
@@ -304,6 +304,11 @@ pub struct HistoryConfig {
     /// preferred one: slowing down is usually stopping (at a shop window, to
     /// join a group), and the older, faster steps would carry them on. 0 = off.
     pub slow_follow_mps: f64,
+    /// ...but only if their last three displacements keep their direction (cosine
+    /// between successive ones at least this): slow *consistent* motion is
+    /// walking, slow zig-zag is annotation or detection jitter of someone
+    /// standing (-1 = always follow).
+    pub slow_follow_min_cos: f64,
     /// Someone whose preferred speed is below this stands still (annotation jitter
     /// is not walking), metres per second.
     pub stand_speed_mps: f64,
@@ -322,7 +327,8 @@ impl Default for HistoryConfig {
             speed_prior_mps: 1.3,
             speed_prior_weight: 0.5,
             speed_prior_min_mps: 1.3,
-            slow_follow_mps: 0.0,
+            slow_follow_mps: 0.5,
+            slow_follow_min_cos: 0.8,
         }
     }
 }
@@ -359,17 +365,38 @@ pub fn estimate_from_history(history: &[Vec2], dt: f64, cfg: &HistoryConfig) -> 
             preferred *= speed / n;
         }
     }
-    if velocity.norm() < cfg.slow_follow_mps {
+    let following = velocity.norm() < cfg.slow_follow_mps && direction_consistent(history, 3, cfg.slow_follow_min_cos);
+    if following {
         preferred = velocity;
     }
     let speed = preferred.norm();
-    if speed < cfg.stand_speed_mps {
+    if following {
+        // Keep the slow walker's own velocity: neither stand-still nor speed prior.
+    } else if speed < cfg.stand_speed_mps {
         preferred = Vec2::zeros();
     } else if cfg.speed_prior_weight > 0.0 && speed >= cfg.speed_prior_min_mps {
         let target = speed + cfg.speed_prior_weight * (cfg.speed_prior_mps - speed);
         preferred *= target / speed;
     }
     (velocity, preferred)
+}
+
+/// Whether the last `n` pairs of successive displacements turn by no more than
+/// `acos(min_cos)` each (a zero-length displacement counts as inconsistent).
+fn direction_consistent(history: &[Vec2], n: usize, min_cos: f64) -> bool {
+    let len = history.len();
+    if len < 3 {
+        return min_cos <= -1.0;
+    }
+    (0..n.min(len - 2)).all(|k| {
+        let d1 = history[len - 1 - k] - history[len - 2 - k];
+        let d0 = history[len - 2 - k] - history[len - 3 - k];
+        let norms = d0.norm() * d1.norm();
+        if norms <= 1e-12 {
+            return min_cos <= -1.0;
+        }
+        d0.dot(&d1) / norms >= min_cos
+    })
 }
 
 /// The averaging window that best predicts the held-out end of the history.
@@ -439,6 +466,7 @@ mod tests {
             speed_prior_weight: 0.0,
             speed_prior_min_mps: 1.3,
             slow_follow_mps: 0.0,
+            slow_follow_min_cos: -1.0,
             stand_speed_mps: 0.0,
         }
     }
@@ -544,6 +572,30 @@ mod tests {
         // A single observation has no velocity.
         let (v, p) = estimate_from_history(&h[..1], 1.0, &c);
         assert_eq!((v, p), (Vec2::zeros(), Vec2::zeros()));
+    }
+
+    #[test]
+    fn slow_consistent_walkers_keep_their_velocity_jitter_stands() {
+        let c = HistoryConfig {
+            stand_speed_mps: 0.2,
+            slow_follow_mps: 0.5,
+            slow_follow_min_cos: 0.8,
+            ..plain_history(4, 1.0)
+        };
+        // Was walking at 1 m/s, now slowing to 0.25 m/s in a straight line: keep 0.25 m/s.
+        let mut slowing: Vec<Vec2> = (0..5).map(|k| Vec2::new(0.4 * k as f64, 0.0)).collect();
+        for k in 1..=3 {
+            slowing.push(Vec2::new(1.6 + 0.1 * k as f64, 0.0));
+        }
+        let (v, p) = estimate_from_history(&slowing, 0.4, &c);
+        assert!((v - Vec2::new(0.25, 0.0)).norm() < 1e-12);
+        assert_eq!(p, v);
+        // Standing with zig-zag jitter (0.1 m/s steps back and forth): stands still.
+        let jitter: Vec<Vec2> = (0..8).map(|k| Vec2::new(if k % 2 == 0 { 0.0 } else { 0.04 }, 0.0)).collect();
+        let (_, p) = estimate_from_history(&jitter, 0.4, &c);
+        assert_eq!(p, Vec2::zeros());
+        assert!(!direction_consistent(&jitter, 3, 0.8));
+        assert!(direction_consistent(&slowing, 3, 0.8));
     }
 
     #[test]

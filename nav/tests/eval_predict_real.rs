@@ -83,7 +83,7 @@ fn frvo_beats_constant_velocity_on_average() {
     let ratio = r.average.frvo.ade / r.average.cv.ade;
     eprintln!("F-RVO / CV average ADE = {ratio:.3}");
     // Regression guard on the tuned defaults (the issue's target is 0.9; see the README).
-    assert!(ratio < 0.95, "F-RVO ADE {} vs CV {}", r.average.frvo.ade, r.average.cv.ade);
+    assert!(ratio < 0.93, "F-RVO ADE {} vs CV {}", r.average.frvo.ade, r.average.cv.ade);
     assert!(r.average.frvo.fde < r.average.cv.fde);
     // The JSON has the shape the issue asks for.
     let v = serde_json::to_value(&r).unwrap();
