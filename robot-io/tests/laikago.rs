@@ -167,3 +167,32 @@ fn link_talks_to_a_robot_over_loopback() {
     assert!((st.forward - 0.55).abs() < 1e-6);
     assert_eq!(link.drops.count("truncated"), 1);
 }
+
+#[test]
+fn realtime_thread_sends_at_rate_and_zeroes_on_silence() {
+    let robot = UdpSocket::bind("127.0.0.1:0").unwrap();
+    robot.set_read_timeout(Some(std::time::Duration::from_millis(500))).unwrap();
+    let link = LaikagoLink::bind("127.0.0.1:0".parse().unwrap(), robot.local_addr().unwrap(), LinkConfig { rate_hz: 100.0, ..Default::default() }).unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let (stx, _srx) = std::sync::mpsc::channel();
+    let handle = link.spawn_realtime(rx, stx);
+    tx.send(walk(0.4, 0.0, 0.0)).unwrap();
+    let start = std::time::Instant::now();
+    let mut buf = [0u8; 512];
+    let mut log = Vec::new();
+    while start.elapsed().as_secs_f64() < 0.6 {
+        if let Ok((n, _)) = robot.recv_from(&mut buf) {
+            log.push((start.elapsed().as_secs_f64(), HighCmd::decode(&buf[..n]).unwrap().forward_speed));
+        }
+    }
+    drop(tx);
+    handle.join().unwrap().unwrap();
+    // about 60 packets in 0.6 s at 100 Hz (loose: a loaded CI machine jitters)
+    assert!(log.len() >= 30 && log.len() <= 70, "{} packets", log.len());
+    assert!(log.iter().any(|(t, f)| *t < 0.15 && (*f - 0.4).abs() < 1e-6));
+    // planner silent since the start: zero velocity well after 200 ms
+    assert!(log.iter().filter(|(t, _)| *t > 0.35).all(|(_, f)| *f == 0.0), "{log:?}");
+    // closing the command channel sends a final zero command
+    let (n, _) = robot.recv_from(&mut buf).unwrap();
+    assert_eq!(HighCmd::decode(&buf[..n]).unwrap().forward_speed, 0.0);
+}
