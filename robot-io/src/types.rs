@@ -1,5 +1,10 @@
 //! Sensor and command types: plain values in SI units (metres, seconds,
 //! radians), frames named in the field names. Right-handed, z up, x forward.
+//!
+//! Frames: `world` (the map), `robot` (body: x forward, y left, z up, origin
+//! on the ground below the body centre), `lidar` (the RS-16's: x forward,
+//! y left, z up, at the optical centre's height), camera optical frames
+//! (x right, y down, z forward).
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -77,6 +82,16 @@ pub fn default_camera_rig() -> Vec<CameraInfo> {
         .enumerate()
         .map(|(i, name)| CameraInfo::looking_at_yaw(i as u8, name, intr, [0.0, 0.0, 0.5], i as f64 * std::f64::consts::FRAC_PI_2))
         .collect()
+}
+
+/// Height of the RS-16's optical centre above the robot frame's origin
+/// (the ground), as mounted on the Laikago and in the simulator.
+pub const LIDAR_HEIGHT_M: f64 = 0.75;
+
+/// Where the LiDAR sits on the robot: maps lidar-frame points into the
+/// robot frame (level, facing forward).
+pub fn robot_from_lidar() -> Isometry3<f64> {
+    Isometry3::translation(0.0, 0.0, LIDAR_HEIGHT_M)
 }
 
 /// Pixel layout of a frame's image data.

@@ -129,3 +129,41 @@ fn simulated_capture_decodes_from_pcap_and_converts_to_mcap() {
     assert_eq!(replay_sizes, sizes[..15].to_vec());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn records_live_udp_traffic() {
+    use sheepdog_robot_io::capture::record_udp;
+    use sheepdog_robot_io::rs16::{DifopPacket, MsopEncoder, CHANNELS};
+    // free ports: bind ephemeral, note, release
+    let (pm, pd) = {
+        let a = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let b = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        (a.local_addr().unwrap().port(), b.local_addr().unwrap().port())
+    };
+    let dir = std::env::temp_dir().join(format!("sheepdog-udp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("live.mcap");
+    let out2 = out.clone();
+    let rec = std::thread::spawn(move || record_udp(pm, pd, std::time::Duration::from_millis(800), &out2));
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    tx.send_to(&DifopPacket::default().to_bytes(), ("127.0.0.1", pd)).unwrap();
+    let mut enc = MsopEncoder::default();
+    let mut sent = 0;
+    for i in 0..(1800 + 240) {
+        if let Some(p) = enc.push_firing(i as f64 * 55.5e-6, ((i % 1800) * 20) as u16, &[Some((6.0, 50)); CHANNELS]) {
+            tx.send_to(&p, ("127.0.0.1", pm)).unwrap();
+            sent += 1;
+            if sent % 10 == 0 {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+        }
+    }
+    let stats = rec.join().unwrap().unwrap();
+    assert_eq!(stats.difop, 1);
+    assert_eq!(stats.msop, sent, "loopback delivers every packet");
+    assert_eq!(stats.sweeps, 2, "one full sweep and the partial one after the crossing");
+    let file = McapFile::read(&out).unwrap();
+    assert_eq!(file.topic(TOPIC_MSOP).count() as u64, sent);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -80,3 +80,21 @@ fn truncated_capture_ends_cleanly_and_bad_magic_is_an_error() {
     let err = PcapReader::new(Cursor::new(vec![0x0A, 0x0D, 0x0D, 0x0A, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]), Path::new("x.pcapng")).err().unwrap();
     assert!(err.to_string().contains("x.pcapng"), "{err}");
 }
+
+#[test]
+fn nanosecond_magic_scales_timestamps() {
+    let frame = build_udp_frame(([1, 1, 1, 1], 1), ([2, 2, 2, 2], 2), &[1]);
+    let mut f = Vec::new();
+    f.extend_from_slice(&0xa1b23c4du32.to_le_bytes());
+    f.extend_from_slice(&[2, 0, 4, 0]);
+    f.extend_from_slice(&[0; 8]);
+    f.extend_from_slice(&65535u32.to_le_bytes());
+    f.extend_from_slice(&1u32.to_le_bytes());
+    f.extend_from_slice(&7u32.to_le_bytes());
+    f.extend_from_slice(&250_000_000u32.to_le_bytes());
+    f.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+    f.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+    f.extend_from_slice(&frame);
+    let mut r = PcapReader::new(Cursor::new(f), Path::new("ns")).unwrap();
+    assert_eq!(r.next_udp().unwrap().unwrap().time, 7.25);
+}

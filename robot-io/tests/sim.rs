@@ -359,3 +359,33 @@ fn a_pedestrian_stuck_behind_a_wall_gives_up_its_goal() {
     assert!(g[0] < -7.0 && g[1].abs() > 17.0, "goal {g:?}");
     assert!(crowd.peds[0].pos[0] < -0.2 - 0.25 + 0.05, "never crosses the wall: {:?}", crowd.peds[0].pos);
 }
+
+#[test]
+fn scenario_files_override_defaults_and_bad_values_are_named() {
+    let dir = std::env::temp_dir().join(format!("sheepdog-scn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("scene.toml"), "patrol = [[1.0, 2.0]]\npath_points = [[0.0, 0.0]]\nhalf_extent_m = 30.0\n").unwrap();
+    std::fs::write(dir.join("s.toml"), "seed = 42\nduration_s = 12.5\nworld_file = \"scene.toml\"\n[crowd]\ncount = 7\n[lidar]\nrange_noise_m = 0.0\n").unwrap();
+    let s = Scenario::load(&dir.join("s.toml")).unwrap();
+    assert_eq!((s.seed, s.duration_s, s.crowd.count), (42, 12.5, 7));
+    assert_eq!(s.lidar.range_noise_m, 0.0);
+    assert_eq!(s.lidar.rpm, 600.0, "unset fields keep defaults");
+    assert_eq!(s.world.patrol, vec![[1.0, 2.0]]);
+    assert_eq!(s.world.half_extent_m, 30.0);
+    std::fs::write(dir.join("bad.toml"), "step_s = 0.5\n").unwrap();
+    let e = Scenario::load(&dir.join("bad.toml")).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("step_s"), "{e}");
+    std::fs::write(dir.join("typo.toml"), "seed = \"x\"\n").unwrap();
+    assert!(Scenario::load(&dir.join("typo.toml")).unwrap_err().to_string().contains("typo.toml"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn lidar_mount_matches_the_simulated_sensor() {
+    use sheepdog_robot_io::types::{robot_from_lidar, LIDAR_HEIGHT_M};
+    assert_eq!(SimLidarConfig::default().height_m, LIDAR_HEIGHT_M);
+    // a ground return in the lidar frame lands on z = 0 in the robot frame
+    let pts = one_sweep(&bare_world(vec![]), &[], Pose2::default(), 0.0);
+    let p = robot_from_lidar() * nalgebra::Point3::new(pts[0].x as f64, pts[0].y as f64, pts[0].z as f64);
+    assert!(p.z.abs() < 0.01, "{}", p.z);
+}

@@ -30,7 +30,7 @@ pub struct SimLidarConfig {
 
 impl Default for SimLidarConfig {
     fn default() -> Self {
-        Self { height_m: 0.75, rpm: 600.0, range_noise_m: 0.01, dropout: 0.0 }
+        Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.01, dropout: 0.0 }
     }
 }
 
