@@ -482,6 +482,10 @@ pub struct Rs16Decoder {
     last_block_azimuth: Option<u16>,
     /// Points decoded (valid returns) since creation.
     pub points_decoded: u64,
+    /// Packets whose header time was invalid (an unsynchronised or blank
+    /// clock); their time is extrapolated from the previous packet.
+    pub bad_time_packets: u64,
+    last_packet_time: Option<f64>,
 }
 
 impl Default for Rs16Decoder {
@@ -500,6 +504,8 @@ impl Rs16Decoder {
             current: LidarSweep::default(),
             last_block_azimuth: None,
             points_decoded: 0,
+            bad_time_packets: 0,
+            last_packet_time: None,
         }
     }
 
@@ -515,7 +521,19 @@ impl Rs16Decoder {
     /// to `done`. A bad packet is returned as an error and changes nothing.
     pub fn push_packet(&mut self, bytes: &[u8], done: &mut Vec<LidarSweep>) -> Result<(), PacketError> {
         check_msop(bytes)?;
-        let t0 = WireTime::decode(&bytes[20..30])?.secs();
+        // A blank or unsynchronised clock must not lose the points: keep
+        // the packet and carry the time on from the previous one.
+        let t0 = match WireTime::decode(&bytes[20..30]) {
+            Ok(t) => t.secs(),
+            Err(_) => {
+                if self.bad_time_packets == 0 {
+                    tracing::warn!("RS-16 packet with an invalid header time: extrapolating times (counted in bad_time_packets)");
+                }
+                self.bad_time_packets += 1;
+                self.last_packet_time.map(|t| t + BLOCKS as f64 * BLOCK_DURATION_S).unwrap_or(0.0)
+            }
+        };
+        self.last_packet_time = Some(t0);
         let cal = &self.calibration;
         let az_of = |b: usize| {
             let o = HEADER_LEN + b * BLOCK_LEN;

@@ -242,15 +242,12 @@ fn bad_packets_are_typed_errors_and_counted() {
     flag[42 + 300] = 0;
     let mut az = good.clone();
     az[44..46].copy_from_slice(&36000u16.to_be_bytes());
-    let mut ts = good.clone();
-    ts[21] = 13; // month 13
     let cases = [
         (trunc, "truncated"),
         (long, "oversized"),
         (magic, "bad_header"),
         (flag, "bad_block_flag"),
         (az, "azimuth_out_of_range"),
-        (ts, "out_of_range"),
     ];
     for (bytes, kind) in &cases {
         let err = dec.push_packet(bytes, &mut Vec::new()).unwrap_err();
@@ -258,10 +255,27 @@ fn bad_packets_are_typed_errors_and_counted() {
         drops.record(&err);
         drops.record(&err);
     }
-    assert_eq!(drops.total(), 12);
+    assert_eq!(drops.total(), 10);
     assert_eq!(drops.count("bad_block_flag"), 2);
     assert_eq!(MsopPacket::decode(&cases[3].0), Err(PacketError::BadBlockFlag { block: 3 }));
     // and the decoder still works afterwards
     dec.push_packet(&good, &mut Vec::new()).unwrap();
     assert_eq!(dec.flush().unwrap().points.len(), 1);
+}
+
+#[test]
+fn invalid_header_time_keeps_points_with_extrapolated_time() {
+    let good = single_point_packet(0, 40, 0, 0, 100);
+    let mut dec = Rs16Decoder::default();
+    dec.push_packet(&good, &mut Vec::new()).unwrap();
+    // the next packet in azimuth order, with a broken clock
+    let mut ts = single_point_packet(480, 520, 0, 0, 100);
+    ts[21] = 13; // month 13
+    assert_eq!(MsopPacket::decode(&ts).unwrap_err().kind(), "out_of_range", "the strict decoder rejects it");
+    dec.push_packet(&ts, &mut Vec::new()).unwrap();
+    assert_eq!(dec.bad_time_packets, 1);
+    let pts = dec.flush().unwrap().points;
+    assert_eq!(pts.len(), 2);
+    // one packet (12 blocks x 111 us) after the previous one
+    assert!((pts[1].time - pts[0].time - 12.0 * 111e-6).abs() < 1e-6, "{}", pts[1].time - pts[0].time);
 }
