@@ -192,6 +192,9 @@ fn rand_range(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
 }
 
 fn jitter_pick(rng: &mut ChaCha8Rng, points: &[[f64; 2]], s: f64) -> [f64; 2] {
+    if points.is_empty() {
+        return jitter(rng, [0.0, 0.0], s);
+    }
     let i = rng.gen_range(0..points.len());
     jitter(rng, points[i], s)
 }
@@ -203,6 +206,9 @@ fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2], s: f64) -> [f64; 2] {
 impl Crowd {
     pub fn new(config: CrowdConfig, world: &World, rng: &mut ChaCha8Rng) -> Result<Self> {
         let path_points = world.spec.path_points.clone();
+        if path_points.is_empty() && config.replay.is_none() && config.count > 0 {
+            return Err(RobotIoError::Config("pedestrians need at least one path point in the world".into()));
+        }
         if let Some(name) = &config.replay {
             let traj = Trajectories::load(&resolve_replay(name))?;
             let peds = traj

@@ -86,6 +86,12 @@ impl Scenario {
         if self.world.patrol.is_empty() {
             return Err("the world needs at least one patrol waypoint".into());
         }
+        if self.world.path_points.is_empty() {
+            return Err("the world needs at least one path point (pedestrian goals)".into());
+        }
+        if !(self.camera.rate_hz > 0.0 && self.camera.rate_hz.is_finite()) {
+            return Err(format!("camera.rate_hz {} must be positive", self.camera.rate_hz));
+        }
         Ok(())
     }
 }
