@@ -1,6 +1,6 @@
 //! Camera sources. Replay from an image directory or sequence (sorted by
 //! file name, a fixed frame rate); a bad image is counted, logged once and
-//! skipped. (Live V4L2 capture is not built yet.)
+//! skipped. Live cameras: [`crate::v4l2`] (feature `v4l2`).
 
 use std::path::{Path, PathBuf};
 

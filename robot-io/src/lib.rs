@@ -18,6 +18,7 @@ pub mod pcap;
 pub mod rs16;
 pub mod sim;
 pub mod types;
+pub mod v4l2;
 
 pub use error::{Result, RobotIoError};
 

@@ -94,3 +94,33 @@ fn default_cue_is_made_and_headless_playback_records_events() {
     assert_eq!(out.events.len(), 2);
     assert!(out.play(2.0, Path::new("/nonexistent.wav")).is_err());
 }
+
+#[test]
+fn v4l2_request_numbers_match_the_kernel_headers() {
+    use sheepdog_robot_io::v4l2::*;
+    // values of the VIDIOC_* macros on 64-bit Linux
+    assert_eq!(VIDIOC_QUERYCAP, 0x8068_5600);
+    assert_eq!(VIDIOC_S_FMT, 0xC0D0_5605);
+    assert_eq!(VIDIOC_REQBUFS, 0xC014_5608);
+    assert_eq!(VIDIOC_QUERYBUF, 0xC058_5609);
+    assert_eq!(VIDIOC_QBUF, 0xC058_560F);
+    assert_eq!(VIDIOC_DQBUF, 0xC058_5611);
+    assert_eq!(VIDIOC_STREAMON, 0x4004_5612);
+    assert_eq!(VIDIOC_STREAMOFF, 0x4004_5613);
+    assert_eq!(PIX_YUYV, 0x5659_5559);
+}
+
+#[test]
+fn yuyv_converts_with_bt601_limited_range() {
+    use sheepdog_robot_io::v4l2::yuyv_to_rgb;
+    // white (Y 235), black (Y 16), then pure red in YUV (81, 90, 240)
+    let src = [235, 128, 16, 128, 81, 90, 81, 240];
+    let rgb = yuyv_to_rgb(&src, 4, 1, 8);
+    assert_eq!(&rgb[0..3], &[255, 255, 255]);
+    assert_eq!(&rgb[3..6], &[0, 0, 0]);
+    for px in rgb[6..12].chunks(3) {
+        assert!(px[0] >= 250 && px[1] <= 5 && px[2] <= 5, "{px:?}");
+    }
+    // short input: the missing row stays black instead of panicking
+    assert_eq!(yuyv_to_rgb(&src, 4, 2, 8)[12..].iter().filter(|v| **v != 0).count(), 0);
+}
