@@ -389,3 +389,15 @@ fn lidar_mount_matches_the_simulated_sensor() {
     let p = robot_from_lidar() * nalgebra::Point3::new(pts[0].x as f64, pts[0].y as f64, pts[0].z as f64);
     assert!(p.z.abs() < 0.01, "{}", p.z);
 }
+
+#[test]
+fn the_shipped_example_scenario_loads_and_runs() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/small-plaza.toml");
+    let mut s = Scenario::load(&path).unwrap();
+    assert_eq!((s.seed, s.crowd.count, s.world.obstacles.len(), s.world.patrol.len()), (7, 25, 4, 4));
+    s.duration_s = 3.0;
+    let r = run(&s, RunOptions::default()).unwrap();
+    assert_eq!(r.pedestrians, 25);
+    assert_eq!(r.camera_frames, 120);
+    assert!(r.lidar_sweeps >= 29);
+}
