@@ -401,3 +401,22 @@ fn the_shipped_example_scenario_loads_and_runs() {
     assert_eq!(r.camera_frames, 120);
     assert!(r.lidar_sweeps >= 29);
 }
+
+#[test]
+fn birds_eye_png_shows_obstacles_and_the_robot_path() {
+    let dir = std::env::temp_dir().join(format!("sheepdog-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let png = dir.join("run.png");
+    let s = Scenario { duration_s: 3.0, crowd: CrowdConfig { count: 5, ..Default::default() }, ..Default::default() };
+    let r = run(&s, RunOptions { png: Some(png.clone()), ..Default::default() }).unwrap();
+    assert_eq!(r.png.as_deref(), Some(png.to_str().unwrap()));
+    let img = image::open(&png).unwrap().to_rgb8();
+    // 100 m at 10 px/m
+    assert_eq!(img.dimensions(), (1000, 1000));
+    // building centre (-28, 28) is building grey; the start (0, -2) is on the red robot path
+    assert_eq!(img.get_pixel(220, 220).0, [120, 120, 130]);
+    let (x, y) = (500, 520);
+    let red = (-3i32..=3).flat_map(|dy| (-3i32..=3).map(move |dx| (dx, dy))).any(|(dx, dy)| img.get_pixel((x + dx) as u32, (y + dy) as u32).0 == [220, 30, 30]);
+    assert!(red, "robot path at the start pose");
+    std::fs::remove_dir_all(&dir).ok();
+}

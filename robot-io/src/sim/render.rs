@@ -78,9 +78,10 @@ pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 
     let half = world.spec.half_extent_m;
     let size = (2.0 * half * PX_PER_M) as u32;
     let mut cv = Canvas { img: RgbImage::from_pixel(size, size, Rgb([236, 240, 228])), half };
-    // paths between the path points that the patrol uses
-    for w in world.spec.patrol.windows(2) {
-        cv.line(w[0], w[1], 60, Rgb([222, 222, 214]));
+    // the patrol route as a walkway (it loops back to its start)
+    let route = &world.spec.patrol;
+    for i in 0..route.len() {
+        cv.line(route[i], route[(i + 1) % route.len()], 60, Rgb([222, 222, 214]));
     }
     for o in &world.obstacles {
         let c = match o.kind {
