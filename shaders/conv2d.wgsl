@@ -19,6 +19,10 @@ struct Params {
     act: u32, alpha: u32, ow4: u32, _pad: u32,
 }
 
+// Kernel size, fixed per pipeline so that the tap loops unroll.
+override KH: u32 = 3u;
+override KW: u32 = 3u;
+
 @group(0) @binding(0) var<storage, read> input: array<f32>;
 @group(0) @binding(1) var<storage, read> weight: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> bias: array<vec4<f32>>;
@@ -48,7 +52,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
 
     let plane = p.ih * p.iw;
     var base = (n * p.ic + g * p.icpg) * plane + oy * p.sh * p.iw;
-    let taps = p.icpg * p.kh * p.kw;
+    let taps = p.icpg * KH * KW;
     var widx = g * taps * p.ocb + ob;
     var a0 = vec4<f32>(0.0);
     var a1 = vec4<f32>(0.0);
@@ -56,9 +60,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var a3 = vec4<f32>(0.0);
     for (var ic = 0u; ic < p.icpg; ic++) {
         var row = base;
-        for (var ky = 0u; ky < p.kh; ky++) {
+        for (var ky = 0u; ky < KH; ky++) {
             var o = row;
-            for (var kx = 0u; kx < p.kw; kx++) {
+            for (var kx = 0u; kx < KW; kx++) {
                 let w = weight[widx];
                 widx += p.ocb;
                 a0 += w * input[o + c0];

@@ -16,6 +16,14 @@ struct Params {
     act: u32, alpha: u32, ow4: u32, _pad: u32,
 }
 
+// Kernel size, fixed per pipeline so that the tap loops unroll.
+override KH: u32 = 3u;
+override KW: u32 = 3u;
+// Strides and dilations too: with them constant the unrolled taps of a
+// stride-1 row share their input loads (x[j] of tap kx+1 is x[j+1] of kx).
+override SW: u32 = 1u;
+override DW: u32 = 1u;
+
 @group(0) @binding(0) var<storage, read> input: array<f32>;
 @group(0) @binding(1) var<storage, read> weight: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> bias: array<vec4<f32>>;
@@ -54,20 +62,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let g = ng % p.groups;
     let n = ng / p.groups;
 
-    // Columns past the right edge load a valid column and are not stored.
-    let last = p.ow - 1u;
-    let c0 = min(ox0 + 0u, last) * p.sw;
-    let c1 = min(ox0 + 1u, last) * p.sw;
-    let c2 = min(ox0 + 2u, last) * p.sw;
-    let c3 = min(ox0 + 3u, last) * p.sw;
-    let c4 = min(ox0 + 4u, last) * p.sw;
-    let c5 = min(ox0 + 5u, last) * p.sw;
-    let c6 = min(ox0 + 6u, last) * p.sw;
-    let c7 = min(ox0 + 7u, last) * p.sw;
+    // Columns past the right edge read on (into the next row, or the
+    // buffer's slack) and are not stored.
+    let c0 = (ox0 + 0u) * SW;
+    let c1 = (ox0 + 1u) * SW;
+    let c2 = (ox0 + 2u) * SW;
+    let c3 = (ox0 + 3u) * SW;
+    let c4 = (ox0 + 4u) * SW;
+    let c5 = (ox0 + 5u) * SW;
+    let c6 = (ox0 + 6u) * SW;
+    let c7 = (ox0 + 7u) * SW;
 
     let plane = p.ih * p.iw;
     var base = (n * p.ic + g * p.icpg) * plane + oy * p.sh * p.iw;
-    let taps = p.icpg * p.kh * p.kw;
+    let taps = p.icpg * KH * KW;
     var widx = g * taps * p.ocb + ob * 4u;
     // a<channel block>_<column>
     var a0_0 = vec4<f32>(0.0); var a0_1 = vec4<f32>(0.0); var a0_2 = vec4<f32>(0.0); var a0_3 = vec4<f32>(0.0); var a0_4 = vec4<f32>(0.0); var a0_5 = vec4<f32>(0.0); var a0_6 = vec4<f32>(0.0); var a0_7 = vec4<f32>(0.0);
@@ -76,9 +84,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var a3_0 = vec4<f32>(0.0); var a3_1 = vec4<f32>(0.0); var a3_2 = vec4<f32>(0.0); var a3_3 = vec4<f32>(0.0); var a3_4 = vec4<f32>(0.0); var a3_5 = vec4<f32>(0.0); var a3_6 = vec4<f32>(0.0); var a3_7 = vec4<f32>(0.0);
     for (var ic = 0u; ic < p.icpg; ic++) {
         var row = base;
-        for (var ky = 0u; ky < p.kh; ky++) {
+        for (var ky = 0u; ky < KH; ky++) {
             var o = row;
-            for (var kx = 0u; kx < p.kw; kx++) {
+            for (var kx = 0u; kx < KW; kx++) {
                 let w0 = weight[widx + 0u];
                 let w1 = weight[widx + 1u];
                 let w2 = weight[widx + 2u];
@@ -96,7 +104,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 a1_0 += w1 * x0; a1_1 += w1 * x1; a1_2 += w1 * x2; a1_3 += w1 * x3; a1_4 += w1 * x4; a1_5 += w1 * x5; a1_6 += w1 * x6; a1_7 += w1 * x7;
                 a2_0 += w2 * x0; a2_1 += w2 * x1; a2_2 += w2 * x2; a2_3 += w2 * x3; a2_4 += w2 * x4; a2_5 += w2 * x5; a2_6 += w2 * x6; a2_7 += w2 * x7;
                 a3_0 += w3 * x0; a3_1 += w3 * x1; a3_2 += w3 * x2; a3_3 += w3 * x3; a3_4 += w3 * x4; a3_5 += w3 * x5; a3_6 += w3 * x6; a3_7 += w3 * x7;
-                o += p.dw;
+                o += DW;
             }
             row += p.dh * p.iw;
         }

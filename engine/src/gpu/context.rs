@@ -7,11 +7,15 @@ use std::sync::{Arc, Mutex};
 use crate::error::{EngineError, Result};
 use crate::shaders::Kernel;
 
+/// Slack after every storage buffer: a conv tile reads at most
+/// 8 columns x stride past the last output column of a row.
+pub const READ_SLACK_BYTES: u64 = 4 * 256;
+
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
-    pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    pipelines: Mutex<HashMap<(Kernel, Vec<(&'static str, u32)>), Arc<wgpu::ComputePipeline>>>,
 }
 
 fn rank(info: &wgpu::AdapterInfo) -> u32 {
@@ -90,10 +94,19 @@ impl GpuContext {
 
     /// The compiled pipeline of `kernel`, created once per context.
     pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>> {
+        self.pipeline_specialized(kernel, &[])
+    }
+
+    /// `kernel` with its `override` constants set (e.g. the kernel size of a
+    /// convolution, so the compiler unrolls the tap loops); one pipeline per
+    /// distinct set of values.
+    pub fn pipeline_specialized(&self, kernel: Kernel, constants: &[(&'static str, u32)]) -> Result<Arc<wgpu::ComputePipeline>> {
+        let key = (kernel, constants.to_vec());
         let mut cache = self.pipelines.lock().map_err(|_| EngineError::Gpu("pipeline cache poisoned".into()))?;
-        if let Some(p) = cache.get(&kernel) {
+        if let Some(p) = cache.get(&key) {
             return Ok(p.clone());
         }
+        let values: Vec<(&str, f64)> = constants.iter().map(|(k, v)| (*k, *v as f64)).collect();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(kernel.name),
@@ -104,21 +117,24 @@ impl GpuContext {
             layout: None,
             module: &module,
             entry_point: Some(kernel.entry),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: &values, ..Default::default() },
             cache: None,
         });
         if let Some(err) = pollster::block_on(scope.pop()) {
             return Err(EngineError::Gpu(format!("kernel {} ({}): {err}", kernel.name, kernel.file)));
         }
         let pipeline = Arc::new(pipeline);
-        cache.insert(kernel, pipeline.clone());
+        cache.insert(key, pipeline.clone());
         Ok(pipeline)
     }
 
+    /// A storage buffer of at least `bytes`, plus [`READ_SLACK_BYTES`] so the
+    /// convolution kernels may read (never write) a few columns past a
+    /// tensor's end instead of clamping every index.
     pub fn storage_buffer(&self, label: &str, bytes: u64) -> wgpu::Buffer {
         self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
-            size: bytes.max(16).next_multiple_of(16),
+            size: (bytes + READ_SLACK_BYTES).next_multiple_of(16),
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         })

@@ -91,7 +91,19 @@ impl GpuGraph {
     }
 
     fn push(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], workgroups: (u32, u32, u32)) -> Result<()> {
-        let pipeline = self.ctx.pipeline(kernel)?;
+        self.push_specialized(kernel, &[], label, bindings, params, workgroups)
+    }
+
+    fn push_specialized(
+        &mut self,
+        kernel: Kernel,
+        constants: &[(&'static str, u32)],
+        label: &str,
+        bindings: Vec<wgpu::Buffer>,
+        params: &[u32],
+        workgroups: (u32, u32, u32),
+    ) -> Result<()> {
+        let pipeline = self.ctx.pipeline_specialized(kernel, constants)?;
         let uniform = self.ctx.uniform_buffer(label, params);
         let mut all: Vec<&wgpu::Buffer> = bindings.iter().collect();
         all.push(&uniform);
@@ -254,7 +266,13 @@ impl GpuGraph {
         if y > 65535 {
             return Err(EngineError::Gpu(format!("{y} output channel blocks exceed one dispatch")));
         }
-        self.push(kernel, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
+        // Kernel size as pipeline constants: the tap loops unroll.
+        let constants: Vec<(&'static str, u32)> = if wide {
+            vec![("KH", u(kh)), ("KW", u(kw)), ("SW", u(c.stride.1)), ("DW", u(c.dilation.1))]
+        } else {
+            vec![("KH", u(kh)), ("KW", u(kw))]
+        };
+        self.push_specialized(kernel, &constants, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
     }
 
     /// Records all dispatches into one compute pass; returns the encoder.
