@@ -367,3 +367,21 @@ fn decode_ref(data: &[Vec<f32>], levels: &[Shape], strides: &[usize], reg: usize
     }
     out
 }
+
+/// The WGSL GEMM (the benchmarks' ceiling) against the CPU SGEMM.
+#[test]
+fn gpu_gemm_matches_cpu_sgemm() {
+    let Device::Gpu(ctx) = common::device(BackendKind::Gpu) else { panic!("GPU backend expected") };
+    let (m, n, k) = (24, 48, 37);
+    let a = random(m * k, 30);
+    let b = random(k * n, 31);
+    let got = sheepdog_engine::gpu::gemm::GpuGemm::new(ctx, &a, &b, m, n, k).expect("gemm").run().expect("run");
+    let mut want = vec![0.0f32; m * n];
+    sheepdog_engine::cpu::ops::sgemm_parallel(&a, &b, &mut want, m, k, n);
+    assert!(rel_l2(&got, &want) < TOL, "{}", rel_l2(&got, &want));
+    // and the CPU SGEMM against the definition
+    for (i, j) in [(0, 0), (5, 17), (23, 47)] {
+        let dot: f64 = (0..k).map(|kk| a[i * k + kk] as f64 * b[kk * n + j] as f64).sum();
+        assert!((want[i * n + j] as f64 - dot).abs() < 1e-5, "({i},{j})");
+    }
+}

@@ -8,7 +8,7 @@ use crate::error::{EngineError, Result};
 use crate::gpu::context::GpuContext;
 use crate::shaders;
 
-/// `C = A * B` for row-major A (m x k) and B (k x n); m and n multiples of 4.
+/// `C = A * B` for row-major A (m x k) and B (k x n); m a multiple of 8, n of 16.
 pub struct GpuGemm {
     ctx: Arc<GpuContext>,
     pub m: usize,
@@ -22,8 +22,8 @@ pub struct GpuGemm {
 
 impl GpuGemm {
     pub fn new(ctx: Arc<GpuContext>, a: &[f32], b: &[f32], m: usize, n: usize, k: usize) -> Result<Self> {
-        if m % 4 != 0 || n % 4 != 0 || a.len() != m * k || b.len() != k * n {
-            return Err(EngineError::Input(format!("gemm {m}x{k} * {k}x{n}: m, n must be multiples of 4 and data must match")));
+        if m % 8 != 0 || n % 16 != 0 || a.len() != m * k || b.len() != k * n {
+            return Err(EngineError::Input(format!("gemm {m}x{k} * {k}x{n}: m must be a multiple of 8, n of 16, and the data must match")));
         }
         let mut a_t = vec![0.0f32; k * m];
         for i in 0..m {
@@ -47,7 +47,7 @@ impl GpuGemm {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind_group, &[]);
             for _ in 0..repeats {
-                pass.dispatch_workgroups(((self.n / 4) as u32).div_ceil(64), (self.m / 4) as u32, 1);
+                pass.dispatch_workgroups(((self.n / 16) as u32).div_ceil(64), (self.m / 8) as u32, 1);
             }
         }
         encoder
