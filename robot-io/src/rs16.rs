@@ -19,6 +19,12 @@
 //! distance resolution), 292..298 serial, 300 return mode,
 //! 303..313 timestamp, 1165..1213 vertical calibration (16 x 3 bytes, 0.0001
 //! deg, channels 0..7 negative), 1246..1248 tail `0F F0`.
+//!
+//! Timing (rs_driver's RS16 tables): a firing of the 16 lasers takes 55.5 us,
+//! laser k fires 2.8 k us into it; single-return blocks hold two firings
+//! (111 us), dual-return blocks one firing with both returns. A return's
+//! azimuth is interpolated between its block's azimuth and the next block's
+//! by its time offset.
 
 use crate::packets::PacketError;
 use crate::types::{LidarPoint, LidarSweep};
@@ -461,7 +467,8 @@ impl Rs16Calibration {
 
 /// Sensor-frame direction of a beam and the lens offset, shared by the
 /// decoder and the simulator so that simulated ranges decode to the points
-/// that were hit. `azimuth_cdeg` is the sensor's clockwise azimuth.
+/// that were hit. `azimuth_rad` is the sensor's clockwise azimuth, so the
+/// sensor-frame y (left) is minus its sine.
 pub fn beam_geometry(azimuth_rad: f64, vertical_rad: f64) -> ([f64; 3], [f64; 3]) {
     let (sa, ca) = azimuth_rad.sin_cos();
     let (sv, cv) = vertical_rad.sin_cos();
@@ -478,6 +485,9 @@ pub struct Rs16Decoder {
     pub max_range_m: f64,
     /// Azimuth step between blocks when it cannot be measured (0.01 deg).
     nominal_block_step: f64,
+    /// Dual return (from DIFOP): each block is one firing whose 32 slots
+    /// are two returns of the 16 lasers, as rs_driver decodes RS-16 dual mode.
+    pub return_mode: ReturnMode,
     current: LidarSweep,
     last_block_azimuth: Option<u16>,
     /// Points decoded (valid returns) since creation.
@@ -501,6 +511,7 @@ impl Rs16Decoder {
             min_range_m: MIN_RANGE_M,
             max_range_m: MAX_RANGE_M,
             nominal_block_step: 36000.0 * BLOCK_DURATION_S * 10.0,
+            return_mode: ReturnMode::Strongest,
             current: LidarSweep::default(),
             last_block_azimuth: None,
             points_decoded: 0,
@@ -513,7 +524,13 @@ impl Rs16Decoder {
     pub fn apply_difop(&mut self, d: &DifopPacket) {
         self.calibration = Rs16Calibration::from_difop(d);
         let rps = if d.rpm == 0 { 10.0 } else { d.rpm as f64 / 60.0 };
-        self.nominal_block_step = 36000.0 * BLOCK_DURATION_S * rps;
+        self.return_mode = d.return_mode;
+        self.nominal_block_step = 36000.0 * self.block_duration_s() * rps;
+    }
+
+    /// Time one block spans: two firings, or one in dual-return mode.
+    pub fn block_duration_s(&self) -> f64 {
+        if self.return_mode == ReturnMode::Dual { FIRING_CYCLE_S } else { BLOCK_DURATION_S }
     }
 
     /// Decodes one MSOP packet. Points go into the sweep being assembled;
@@ -530,10 +547,12 @@ impl Rs16Decoder {
                     tracing::warn!("RS-16 packet with an invalid header time: extrapolating times (counted in bad_time_packets)");
                 }
                 self.bad_time_packets += 1;
-                self.last_packet_time.map(|t| t + BLOCKS as f64 * BLOCK_DURATION_S).unwrap_or(0.0)
+                self.last_packet_time.map(|t| t + BLOCKS as f64 * self.block_duration_s()).unwrap_or(0.0)
             }
         };
         self.last_packet_time = Some(t0);
+        let dual = self.return_mode == ReturnMode::Dual;
+        let block_dur = self.block_duration_s();
         let cal = &self.calibration;
         let az_of = |b: usize| {
             let o = HEADER_LEN + b * BLOCK_LEN;
@@ -556,7 +575,7 @@ impl Rs16Decoder {
                 }
             }
             self.last_block_azimuth = Some(az);
-            let block_t = t0 + b as f64 * BLOCK_DURATION_S;
+            let block_t = t0 + b as f64 * block_dur;
             if self.current.points.is_empty() {
                 self.current.stamp = block_t;
             }
@@ -572,8 +591,8 @@ impl Rs16Decoder {
                     if d < self.min_range_m || d > self.max_range_m {
                         continue;
                     }
-                    let dt = firing_offset_s(f, c);
-                    let az_cdeg = (az as f64 + step * dt / BLOCK_DURATION_S) % 36000.0;
+                    let dt = if dual { c as f64 * CHANNEL_DELAY_S } else { firing_offset_s(f, c) };
+                    let az_cdeg = (az as f64 + step * dt / block_dur) % 36000.0;
                     let a = (az_cdeg * 0.01).to_radians() as f32;
                     let (sa, ca) = a.sin_cos();
                     let d = d as f32;

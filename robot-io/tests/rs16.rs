@@ -279,3 +279,30 @@ fn invalid_header_time_keeps_points_with_extrapolated_time() {
     // one packet (12 blocks x 111 us) after the previous one
     assert!((pts[1].time - pts[0].time - 12.0 * 111e-6).abs() < 1e-6, "{}", pts[1].time - pts[0].time);
 }
+
+#[test]
+fn dual_return_mode_decodes_both_returns_of_one_firing() {
+    let mut dec = Rs16Decoder::default();
+    dec.apply_difop(&DifopPacket { return_mode: ReturnMode::Dual, ..Default::default() });
+    assert_eq!(dec.block_duration_s(), 55.5e-6);
+    let mut pkt = MsopPacket { time: WireTime::from_secs(1_600_000_100.0), ..Default::default() };
+    for b in 0..BLOCKS {
+        pkt.blocks[b].azimuth = 1000 + 20 * b as u16;
+    }
+    // block 2, laser 3: first return 10 m, last return 12 m
+    pkt.blocks[2].firings[0][3] = RawReturn { distance: 2000, intensity: 1 };
+    pkt.blocks[2].firings[1][3] = RawReturn { distance: 2400, intensity: 2 };
+    dec.push_packet(&pkt.to_bytes(), &mut Vec::new()).unwrap();
+    let pts = dec.flush().unwrap().points;
+    assert_eq!(pts.len(), 2);
+    let (a, b) = (pts[0], pts[1]);
+    assert_eq!((a.ring, b.ring), (3, 3));
+    assert_eq!(a.azimuth, b.azimuth, "both returns of one firing share its azimuth");
+    assert_eq!(a.time, b.time);
+    // block 2 starts 2 x 55.5 us in; laser 3 fires 3 x 2.8 us later
+    assert!((a.time - (1_600_000_100.0 + 2.0 * 55.5e-6 + 3.0 * 2.8e-6)).abs() < 1e-6, "{}", a.time - 1_600_000_100.0);
+    let expect_cdeg = 1040.0 + 20.0 * (3.0 * 2.8) / 55.5;
+    assert!(((a.azimuth as f64).to_degrees() * 100.0 - expect_cdeg).abs() < 0.01);
+    let r = |p: &sheepdog_robot_io::types::LidarPoint| ((p.x as f64).hypot(p.y as f64) - LENS_RX_M).hypot(p.z as f64);
+    assert!((r(&a) - 10.0).abs() < 1e-3 && (r(&b) - 12.0).abs() < 1e-3);
+}
