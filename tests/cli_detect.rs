@@ -103,3 +103,22 @@ fn draw_writes_a_png_of_the_image_size() {
     assert_eq!((img.width(), img.height()), (1280, 720));
     let _ = std::fs::remove_file(Path::new(&out_png));
 }
+
+/// With no adapter reachable (WGPU_BACKEND names an API this machine lacks),
+/// `gpu` is an error saying what was searched and `auto` falls back to the
+/// CPU with a warning.
+#[test]
+fn backend_choice_without_an_adapter() {
+    let bus = shared_file("images/bus.jpg");
+    let gpu = sheepdog().env("WGPU_BACKEND", "dx12").args(["detect", "--backend", "gpu"]).arg(&bus).output().expect("run");
+    assert!(!gpu.status.success());
+    let stderr = String::from_utf8_lossy(&gpu.stderr);
+    assert!(stderr.contains("no GPU adapter found"), "{stderr}");
+    let auto = sheepdog().env("WGPU_BACKEND", "dx12").args(["detect", "--json", "--backend", "auto"]).arg(&bus).output().expect("run");
+    assert!(auto.status.success(), "{}", String::from_utf8_lossy(&auto.stderr));
+    let stderr = String::from_utf8_lossy(&auto.stderr);
+    assert!(stderr.contains("falling back to the CPU backend") && stderr.contains("backend cpu"), "{stderr}");
+    assert_eq!(people(&json_lines(&auto.stdout)[0]), 4);
+    let bad = sheepdog().args(["detect", "--backend", "tpu"]).arg(&bus).output().expect("run");
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown backend `tpu`"));
+}
