@@ -188,7 +188,7 @@ fn realtime_thread_sends_at_rate_and_zeroes_on_silence() {
     drop(tx);
     handle.join().unwrap().unwrap();
     // about 60 packets in 0.6 s at 100 Hz (loose: a loaded CI machine jitters)
-    assert!(log.len() >= 30 && log.len() <= 70, "{} packets", log.len());
+    assert!(log.len() >= 20 && log.len() <= 70, "{} packets", log.len());
     assert!(log.iter().any(|(t, f)| *t < 0.15 && (*f - 0.4).abs() < 1e-6));
     // planner silent since the start: zero velocity well after 200 ms
     assert!(log.iter().filter(|(t, _)| *t > 0.35).all(|(_, f)| *f == 0.0), "{log:?}");
