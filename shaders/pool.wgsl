@@ -1,9 +1,11 @@
-// Max pooling; positions outside the input never win (-inf padding).
+// Max pooling (positions outside the input never win: -inf padding) and
+// average pooling (`count_include_pad` divides by the whole window, else by
+// the positions inside the input).
 
 struct Params {
     h: u32, w: u32, oh: u32, ow: u32,
     kh: u32, kw: u32, sh: u32, sw: u32,
-    ph: u32, pw: u32, total: u32, _pad: u32,
+    ph: u32, pw: u32, total: u32, count_include_pad: u32,
 }
 
 @group(0) @binding(0) var<storage, read> input: array<f32>;
@@ -11,7 +13,7 @@ struct Params {
 @group(0) @binding(2) var<uniform> p: Params;
 
 @compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn max_pool(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 64u;
     if i >= p.total {
         return;
@@ -35,4 +37,31 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
     }
     output[i] = m;
+}
+
+@compute @workgroup_size(64)
+fn avg_pool(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if i >= p.total {
+        return;
+    }
+    let plane = i / (p.oh * p.ow);
+    let rem = i % (p.oh * p.ow);
+    let oy = rem / p.ow;
+    let ox = rem % p.ow;
+    var sum = 0.0;
+    var count = 0u;
+    let base = plane * p.h * p.w;
+    for (var ky = 0u; ky < p.kh; ky++) {
+        let iy = i32(oy * p.sh + ky) - i32(p.ph);
+        for (var kx = 0u; kx < p.kw; kx++) {
+            let ix = i32(ox * p.sw + kx) - i32(p.pw);
+            if iy >= 0 && iy < i32(p.h) && ix >= 0 && ix < i32(p.w) {
+                sum += input[base + u32(iy) * p.w + u32(ix)];
+                count += 1u;
+            }
+        }
+    }
+    let div = select(max(count, 1u), p.kh * p.kw, p.count_include_pad != 0u);
+    output[i] = sum / f32(div);
 }

@@ -76,6 +76,42 @@ impl Activation {
     }
 }
 
+/// Elementwise binary operators (numpy broadcasting over the 4-D shapes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BinaryOp {
+    Add,
+    Sub,
+    Mul,
+    Div,
+}
+
+impl BinaryOp {
+    /// Code as the WGSL kernel reads it.
+    pub(crate) fn code(self) -> u32 {
+        self as u32
+    }
+    #[inline]
+    pub fn apply(self, a: f32, b: f32) -> f32 {
+        match self {
+            BinaryOp::Add => a + b,
+            BinaryOp::Sub => a - b,
+            BinaryOp::Mul => a * b,
+            BinaryOp::Div => a / b,
+        }
+    }
+}
+
+/// Numpy broadcasting of two 4-D shapes, or why they do not broadcast.
+pub fn broadcast(a: Shape, b: Shape) -> Result<Shape, String> {
+    let dim = |x: usize, y: usize| match (x, y) {
+        _ if x == y => Ok(x),
+        (1, y) => Ok(y),
+        (x, 1) => Ok(x),
+        _ => Err(format!("shapes {a} and {b} do not broadcast")),
+    };
+    Ok(Shape::new(dim(a.n, b.n)?, dim(a.c, b.c)?, dim(a.h, b.h)?, dim(a.w, b.w)?))
+}
+
 /// Parameters of a 2-D convolution. Weights are `[oc, ic/groups, kh, kw]`.
 #[derive(Clone, Debug)]
 pub struct Conv2d {
@@ -147,8 +183,18 @@ pub enum Op {
     SliceChannels { start: usize, len: usize },
     /// ShuffleNet channel shuffle with `groups` groups.
     ChannelShuffle { groups: usize },
-    Add,
-    Mul,
+    /// Elementwise `a op b` with broadcasting.
+    Binary(BinaryOp),
+    /// Average pooling; `count_include_pad` divides by the full window.
+    AvgPool { kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize), count_include_pad: bool },
+    /// Mean over each (n, c) plane: `[N, C, H, W] -> [N, C, 1, 1]`.
+    GlobalAvgPool,
+    /// The same data under another shape: an alias of the input's buffer, no copy.
+    Reshape { shape: Shape },
+    /// Transpose of the row-major data seen as `dims` (at most 6) by `perm`
+    /// (output axis i is input axis perm[i]); `shape` is how the result is
+    /// stored.
+    Permute { dims: Vec<usize>, perm: Vec<usize>, shape: Shape },
     Activation(Activation),
     /// Softmax over the channel axis at every (n, h, w).
     SoftmaxChannels,
@@ -171,8 +217,11 @@ impl Op {
             Op::Concat => "concat",
             Op::SliceChannels { .. } => "slice_channels",
             Op::ChannelShuffle { .. } => "channel_shuffle",
-            Op::Add => "add",
-            Op::Mul => "mul",
+            Op::Binary(_) => "binary",
+            Op::AvgPool { .. } => "avgpool",
+            Op::GlobalAvgPool => "global_avgpool",
+            Op::Reshape { .. } => "reshape",
+            Op::Permute { .. } => "permute",
             Op::Activation(_) => "activation",
             Op::SoftmaxChannels => "softmax",
             Op::Letterbox { .. } => "letterbox",
@@ -358,12 +407,43 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             }
             Ok(ins[0])
         }
-        Op::Add | Op::Mul => {
+        Op::Binary(_) => {
             expect_inputs(ins, 2)?;
-            if ins[0] != ins[1] {
-                return Err(format!("operands {} and {} differ", ins[0], ins[1]));
+            broadcast(ins[0], ins[1])
+        }
+        Op::AvgPool { kernel, stride, padding, .. } => {
+            expect_inputs(ins, 1)?;
+            let s = ins[0];
+            let ph = s.h + 2 * padding.0;
+            let pw = s.w + 2 * padding.1;
+            if ph < kernel.0 || pw < kernel.1 || stride.0 == 0 || stride.1 == 0 {
+                return Err(format!("pool {kernel:?} stride {stride:?} does not fit input {s}"));
             }
-            Ok(ins[0])
+            Ok(Shape::new(s.n, s.c, (ph - kernel.0) / stride.0 + 1, (pw - kernel.1) / stride.1 + 1))
+        }
+        Op::GlobalAvgPool => {
+            expect_inputs(ins, 1)?;
+            Ok(Shape::new(ins[0].n, ins[0].c, 1, 1))
+        }
+        Op::Reshape { shape } => {
+            expect_inputs(ins, 1)?;
+            if shape.numel() != ins[0].numel() {
+                return Err(format!("cannot reshape {} ({} values) to {shape}", ins[0], ins[0].numel()));
+            }
+            Ok(*shape)
+        }
+        Op::Permute { dims, perm, shape } => {
+            expect_inputs(ins, 1)?;
+            let mut sorted = perm.clone();
+            sorted.sort_unstable();
+            if dims.len() > 6 || perm.len() != dims.len() || sorted != (0..dims.len()).collect::<Vec<_>>() {
+                return Err(format!("perm {perm:?} is not a permutation of {} axes (at most 6)", dims.len()));
+            }
+            let n: usize = dims.iter().product();
+            if n != ins[0].numel() || shape.numel() != n {
+                return Err(format!("dims {dims:?} / shape {shape} do not match input {}", ins[0]));
+            }
+            Ok(*shape)
         }
         Op::Activation(_) | Op::SoftmaxChannels => {
             expect_inputs(ins, 1)?;

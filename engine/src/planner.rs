@@ -16,23 +16,35 @@ pub struct BufferPlan {
 impl BufferPlan {
     pub fn new(graph: &Graph) -> Self {
         let n_values = graph.shapes.len();
+        // A reshape is an alias: its value lives in the buffer of the value
+        // it reshapes (its root), and that buffer stays alive for both.
+        let mut root: Vec<usize> = (0..n_values).collect();
+        for node in &graph.nodes {
+            if matches!(node.op, Op::Reshape { .. }) {
+                root[node.output.0] = root[node.inputs[0].0];
+            }
+        }
         let mut last_use = vec![None; n_values];
         for (i, node) in graph.nodes.iter().enumerate() {
             for v in &node.inputs {
-                last_use[v.0] = Some(i);
+                last_use[root[v.0]] = Some(i);
             }
         }
         // Inputs are written by the host and outputs read back: neither may
         // share a buffer with anything else.
         let mut pinned = vec![false; n_values];
         for v in graph.inputs.iter().chain(&graph.outputs) {
-            pinned[v.0] = true;
+            pinned[root[v.0]] = true;
         }
         let mut slot_of = vec![usize::MAX; n_values];
         let mut slot_len: Vec<usize> = Vec::new();
         let mut free: Vec<usize> = Vec::new();
         for (i, node) in graph.nodes.iter().enumerate() {
             let v = node.output.0;
+            if root[v] != v {
+                slot_of[v] = slot_of[root[v]];
+                continue;
+            }
             let need = graph.shapes[v].numel().max(1);
             let slot = if pinned[v] || matches!(node.op, Op::Input) {
                 slot_len.push(need);
@@ -47,8 +59,8 @@ impl BufferPlan {
                 }
             };
             for input in &node.inputs {
-                if last_use[input.0] == Some(i) {
-                    release(input.0);
+                if last_use[root[input.0]] == Some(i) {
+                    release(root[input.0]);
                 }
             }
             if last_use[v].is_none() {
@@ -95,7 +107,7 @@ mod tests {
             v = g.push(Op::Activation(Activation::Relu), &[v], format!("relu{i}")).unwrap();
             values.push(v);
         }
-        let skip = g.push(Op::Add, &[v, values[3]], "add").unwrap();
+        let skip = g.push(Op::Binary(crate::graph::BinaryOp::Add), &[v, values[3]], "add").unwrap();
         g.mark_output(skip);
         let plan = BufferPlan::new(&g);
         // input + output pinned, intermediates ping-pong plus the skip value.

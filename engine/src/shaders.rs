@@ -22,12 +22,14 @@ pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: 
 pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", needs_activation: true };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", needs_activation: false };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", needs_activation: false };
-pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "main", needs_activation: false };
+pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", needs_activation: false };
+pub const AVGPOOL: Kernel = Kernel { name: "avgpool", file: "pool.wgsl", entry: "avg_pool", needs_activation: false };
+pub const GLOBAL_AVGPOOL: Kernel = Kernel { name: "global_avgpool", file: "global_pool.wgsl", entry: "main", needs_activation: false };
+pub const PERMUTE: Kernel = Kernel { name: "permute", file: "permute.wgsl", entry: "main", needs_activation: false };
 pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", needs_activation: false };
 pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", needs_activation: false };
 pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", needs_activation: false };
-pub const ADD: Kernel = Kernel { name: "add", file: "elementwise.wgsl", entry: "add", needs_activation: false };
-pub const MUL: Kernel = Kernel { name: "mul", file: "elementwise.wgsl", entry: "mul", needs_activation: false };
+pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", entry: "main", needs_activation: false };
 pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", needs_activation: true };
 pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", needs_activation: false };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", needs_activation: false };
@@ -36,7 +38,10 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 /// All kernels (the naga validation test walks this list and checks that it
 /// covers every file in `shaders/`).
 pub const ALL: &[Kernel] =
-    &[CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, ADD, MUL, ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE];
+    &[
+    CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
+    ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE,
+];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
 pub const SNIPPETS: &[&str] = &["activation.wgsl"];
@@ -48,6 +53,8 @@ fn file_source(file: &str) -> &'static str {
         "gemm.wgsl" => shader!("gemm.wgsl"),
         "pad.wgsl" => shader!("pad.wgsl"),
         "pool.wgsl" => shader!("pool.wgsl"),
+        "global_pool.wgsl" => shader!("global_pool.wgsl"),
+        "permute.wgsl" => shader!("permute.wgsl"),
         "upsample.wgsl" => shader!("upsample.wgsl"),
         "channels.wgsl" => shader!("channels.wgsl"),
         "elementwise.wgsl" => shader!("elementwise.wgsl"),

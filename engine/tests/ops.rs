@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use common::{random, rel_l2};
 use sheepdog_engine::graph::{ImageSize, LetterboxPlacement};
+use sheepdog_engine::graph::BinaryOp;
 use sheepdog_engine::{Activation, BackendKind, Conv2d, Device, Graph, Op, Shape};
 
 const TOL: f64 = 1e-5;
@@ -237,8 +238,8 @@ macro_rules! backend_suite {
                 let s = Shape::new(3, 7, 5, 3);
                 let a = random(s.numel(), 15);
                 let b = random(s.numel(), 16);
-                let (_, sum) = run_op(&dev(), Op::Add, &[(s, a.clone()), (s, b.clone())]);
-                let (_, prod) = run_op(&dev(), Op::Mul, &[(s, a.clone()), (s, b.clone())]);
+                let (_, sum) = run_op(&dev(), Op::Binary(BinaryOp::Add), &[(s, a.clone()), (s, b.clone())]);
+                let (_, prod) = run_op(&dev(), Op::Binary(BinaryOp::Mul), &[(s, a.clone()), (s, b.clone())]);
                 let (_, sig) = run_op(&dev(), Op::Activation(Activation::Sigmoid), &[(s, a.clone())]);
                 let want_sum: Vec<f32> = a.iter().zip(&b).map(|(x, y)| x + y).collect();
                 let want_prod: Vec<f32> = a.iter().zip(&b).map(|(x, y)| x * y).collect();
@@ -246,6 +247,77 @@ macro_rules! backend_suite {
                 assert_eq!(sum, want_sum);
                 assert_eq!(prod, want_prod);
                 assert!(rel_l2(&sig, &want_sig) < TOL);
+            }
+
+            #[test]
+            fn binary_ops_broadcast_like_numpy() {
+                let sa = Shape::new(2, 5, 3, 7);
+                let a = random(sa.numel(), 40);
+                for (sb, seed) in [(Shape::new(2, 5, 1, 1), 41), (Shape::new(1, 5, 3, 1), 42), (Shape::new(1, 1, 1, 7), 43), (sa, 44)] {
+                    let b: Vec<f32> = random(sb.numel(), seed).iter().map(|v| v + 2.0).collect();
+                    for op in [BinaryOp::Add, BinaryOp::Sub, BinaryOp::Mul, BinaryOp::Div] {
+                        let (os, got) = run_op(&dev(), Op::Binary(op), &[(sa, a.clone()), (sb, b.clone())]);
+                        assert_eq!(os, sa);
+                        for n in 0..2 { for c in 0..5 { for h in 0..3 { for w in 0..7 {
+                            let bi = ((n.min(sb.n - 1) * sb.c + c.min(sb.c - 1)) * sb.h + h.min(sb.h - 1)) * sb.w + w.min(sb.w - 1);
+                            let want = op.apply(a[((n * 5 + c) * 3 + h) * 7 + w], b[bi]);
+                            // GPU division may be 2.5 ulp off (WGSL's precision rule).
+                            let g = got[((n * 5 + c) * 3 + h) * 7 + w];
+                            assert!((g - want).abs() <= 1e-6 * want.abs().max(1.0), "{op:?} {sb}: {g} vs {want}");
+                        }}}}
+                    }
+                }
+            }
+
+            #[test]
+            fn avgpool_and_global_avgpool() {
+                let s = Shape::new(2, 3, 9, 8);
+                let x = random(s.numel(), 45);
+                for (k, st, p, include) in [(2, 2, 0, true), (3, 2, 1, true), (3, 1, 1, false)] {
+                    let op = Op::AvgPool { kernel: (k, k), stride: (st, st), padding: (p, p), count_include_pad: include };
+                    let (os, got) = run_op(&dev(), op, &[(s, x.clone())]);
+                    let mut want = Vec::new();
+                    for plane in 0..s.n * s.c { for oy in 0..os.h { for ox in 0..os.w {
+                        let (mut sum, mut cnt) = (0.0f64, 0);
+                        for ky in 0..k { for kx in 0..k {
+                            let (iy, ix) = ((oy * st + ky) as isize - p as isize, (ox * st + kx) as isize - p as isize);
+                            if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                                sum += x[plane * s.hw() + iy as usize * s.w + ix as usize] as f64;
+                                cnt += 1;
+                            }
+                        }}
+                        want.push((sum / if include { (k * k) as f64 } else { cnt as f64 }) as f32);
+                    }}}
+                    assert!(rel_l2(&got, &want) < TOL, "k {k} s {st} p {p}");
+                }
+                let (os, got) = run_op(&dev(), Op::GlobalAvgPool, &[(s, x.clone())]);
+                assert_eq!(os, Shape::new(2, 3, 1, 1));
+                let want: Vec<f32> = (0..6).map(|pl| (x[pl * 72..(pl + 1) * 72].iter().map(|v| *v as f64).sum::<f64>() / 72.0) as f32).collect();
+                assert!(rel_l2(&got, &want) < TOL);
+            }
+
+            #[test]
+            fn permute_of_five_axes_and_reshape_alias() {
+                let dims = vec![2, 3, 4, 5, 6];
+                let perm = vec![1, 0, 4, 2, 3];
+                let n: usize = dims.iter().product();
+                let x = random(n, 46);
+                let s = Shape::new(6, 4, 5, 6);
+                let mut g = Graph::new();
+                let xi = g.input(s);
+                // reshape is an alias; the permute reads through it
+                let r = g.push(Op::Reshape { shape: Shape::new(1, 1, 1, n) }, &[xi], "reshape").unwrap();
+                let y = g.push(Op::Permute { dims: dims.clone(), perm: perm.clone(), shape: Shape::new(3, 2, 6, 20) }, &[r], "permute").unwrap();
+                let z = g.push(Op::Reshape { shape: Shape::new(1, 1, 1, n) }, &[y], "flat").unwrap();
+                g.mark_output(z);
+                let got = dev().compile(&g).unwrap().run(&[bytemuck::cast_slice(&x)]).unwrap().remove(0);
+                let st = [360, 120, 30, 6, 1];
+                let mut k = 0;
+                for a in 0..3 { for b in 0..2 { for c in 0..6 { for d in 0..4 { for e in 0..5 {
+                    // output axes (1, 0, 4, 2, 3) of input [2,3,4,5,6]
+                    assert_eq!(got[k], x[b * st[0] + a * st[1] + d * st[2] + e * st[3] + c * st[4]]);
+                    k += 1;
+                }}}}}
             }
 
             #[test]

@@ -35,6 +35,9 @@ impl CpuGraph {
         let mut timings = Vec::new();
         for node in &self.graph.nodes {
             let start = Instant::now();
+            if matches!(node.op, Op::Reshape { .. }) {
+                continue; // shares its input's buffer
+            }
             let out_slot = self.plan.slot_of[node.output.0];
             let mut out = std::mem::take(&mut self.buffers[out_slot]);
             let os = self.graph.shape(node.output);
@@ -78,8 +81,20 @@ impl CpuGraph {
                     let (x, s) = arg(0);
                     ops::channel_shuffle(x, s, *groups, o);
                 }
-                Op::Add => ops::add(arg(0).0, arg(1).0, o),
-                Op::Mul => ops::mul(arg(0).0, arg(1).0, o),
+                Op::Binary(op) => {
+                    let ((a, sa), (b, sb)) = (arg(0), arg(1));
+                    ops::binary(*op, a, sa, b, sb, os, o);
+                }
+                Op::AvgPool { kernel, stride, padding, count_include_pad } => {
+                    let (x, s) = arg(0);
+                    ops::avgpool(x, s, *kernel, *stride, *padding, *count_include_pad, os, o);
+                }
+                Op::GlobalAvgPool => {
+                    let (x, s) = arg(0);
+                    ops::global_avgpool(x, s, o);
+                }
+                Op::Reshape { .. } => unreachable!("reshapes are aliases, skipped above"),
+                Op::Permute { dims, perm, .. } => ops::permute(arg(0).0, dims, perm, o),
                 Op::Activation(a) => ops::activation(arg(0).0, *a, o),
                 Op::SoftmaxChannels => {
                     let (x, s) = arg(0);

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::graph::{Activation, Conv2d, ImageSize, LetterboxPlacement, Shape};
+use crate::graph::{Activation, BinaryOp, Conv2d, ImageSize, LetterboxPlacement, Shape};
 
 /// Output pixels per im2col + GEMM task: small enough that a task's column
 /// block (K x CHUNK floats) stays in L2, large enough to amortise packing.
@@ -211,12 +211,80 @@ pub fn channel_shuffle(x: &[f32], s: Shape, groups: usize, out: &mut [f32]) {
     }
 }
 
-pub fn add(a: &[f32], b: &[f32], out: &mut [f32]) {
-    out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = a + b);
+/// `a op b` with numpy broadcasting over the 4-D shapes.
+pub fn binary(op: BinaryOp, a: &[f32], sa: Shape, b: &[f32], sb: Shape, os: Shape, out: &mut [f32]) {
+    if sa == os && sb == os {
+        out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = op.apply(*a, *b));
+        return;
+    }
+    // Strides with 0 on broadcast axes.
+    let strides = |s: Shape| {
+        let st = [s.c * s.h * s.w, s.h * s.w, s.w, 1];
+        let d = [s.n, s.c, s.h, s.w];
+        let od = [os.n, os.c, os.h, os.w];
+        let mut r = [0usize; 4];
+        for i in 0..4 {
+            r[i] = if d[i] == od[i] { st[i] } else { 0 };
+        }
+        r
+    };
+    let (ta, tb) = (strides(sa), strides(sb));
+    out.par_chunks_mut(os.w).enumerate().for_each(|(row, o)| {
+        let (n, c, h) = (row / (os.c * os.h), (row / os.h) % os.c, row % os.h);
+        let ra = n * ta[0] + c * ta[1] + h * ta[2];
+        let rb = n * tb[0] + c * tb[1] + h * tb[2];
+        for (x, v) in o.iter_mut().enumerate() {
+            *v = op.apply(a[ra + x * ta[3]], b[rb + x * tb[3]]);
+        }
+    });
 }
 
-pub fn mul(a: &[f32], b: &[f32], out: &mut [f32]) {
-    out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = a * b);
+pub fn avgpool(x: &[f32], s: Shape, kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize), count_include_pad: bool, os: Shape, out: &mut [f32]) {
+    out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
+        let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
+        for oy in 0..os.h {
+            for ox in 0..os.w {
+                let (mut sum, mut count) = (0.0f32, 0usize);
+                for ky in 0..kernel.0 {
+                    let iy = (oy * stride.0 + ky) as isize - padding.0 as isize;
+                    for kx in 0..kernel.1 {
+                        let ix = (ox * stride.1 + kx) as isize - padding.1 as isize;
+                        if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                            sum += src[iy as usize * s.w + ix as usize];
+                            count += 1;
+                        }
+                    }
+                }
+                let div = if count_include_pad { kernel.0 * kernel.1 } else { count.max(1) };
+                o[oy * os.w + ox] = sum / div as f32;
+            }
+        }
+    });
+}
+
+pub fn global_avgpool(x: &[f32], s: Shape, out: &mut [f32]) {
+    out.par_iter_mut().enumerate().for_each(|(plane, o)| {
+        *o = x[plane * s.hw()..(plane + 1) * s.hw()].iter().sum::<f32>() / s.hw() as f32;
+    });
+}
+
+/// Row-major transpose: output axis i is input axis `perm[i]` of `dims`.
+pub fn permute(x: &[f32], dims: &[usize], perm: &[usize], out: &mut [f32]) {
+    let rank = dims.len();
+    let mut in_strides = vec![1usize; rank];
+    for i in (0..rank.saturating_sub(1)).rev() {
+        in_strides[i] = in_strides[i + 1] * dims[i + 1];
+    }
+    let out_dims: Vec<usize> = perm.iter().map(|&p| dims[p]).collect();
+    let strides: Vec<usize> = perm.iter().map(|&p| in_strides[p]).collect();
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        let (mut rem, mut src) = (i, 0);
+        for ax in (0..rank).rev() {
+            src += (rem % out_dims[ax]) * strides[ax];
+            rem /= out_dims[ax];
+        }
+        *o = x[src];
+    });
 }
 
 pub fn activation(x: &[f32], act: Activation, out: &mut [f32]) {

@@ -171,11 +171,52 @@ impl GpuGraph {
                 let params = [u(s.n), u(s.hw()), u(s.c), 0, u(s.c), 0, u(s.c), u(*groups)];
                 self.flat(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, os.numel())
             }
-            Op::Add | Op::Mul => {
-                let kernel = if matches!(node.op, Op::Add) { shaders::ADD } else { shaders::MUL };
-                let (a, _) = input(0);
-                let (b, _) = input(1);
-                self.flat(kernel, label, vec![a, b, out], &[u(os.numel()), 0, 0, 0], os.numel())
+            Op::Binary(op) => {
+                let (a, sa) = input(0);
+                let (b, sb) = input(1);
+                let strides = |s: Shape| {
+                    let full = [s.c * s.h * s.w, s.h * s.w, s.w, 1];
+                    let dims = [s.n, s.c, s.h, s.w];
+                    let out_dims = [os.n, os.c, os.h, os.w];
+                    (0..4).map(|i| if dims[i] == out_dims[i] { u(full[i]) } else { 0 }).collect::<Vec<u32>>()
+                };
+                let mut params = vec![u(os.numel()), op.code(), u(os.c), u(os.h), u(os.w), 0, 0, 0];
+                params.extend(strides(sa));
+                params.extend(strides(sb));
+                self.flat(shaders::BINARY, label, vec![a, b, out], &params, os.numel())
+            }
+            Op::AvgPool { kernel, stride, padding, count_include_pad } => {
+                let (x, s) = input(0);
+                let params = [
+                    u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
+                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad),
+                ];
+                self.flat(shaders::AVGPOOL, label, vec![x, out], &params, os.numel())
+            }
+            Op::GlobalAvgPool => {
+                let (x, s) = input(0);
+                self.flat(shaders::GLOBAL_AVGPOOL, label, vec![x, out], &[u(s.n * s.c), u(s.hw()), 0, 0], s.n * s.c)
+            }
+            Op::Reshape { .. } => Ok(()), // an alias of its input's buffer
+            Op::Permute { dims, perm, .. } => {
+                let (x, _) = input(0);
+                let rank = dims.len();
+                let mut in_strides = vec![1usize; rank];
+                for i in (0..rank.saturating_sub(1)).rev() {
+                    in_strides[i] = in_strides[i + 1] * dims[i + 1];
+                }
+                let mut d = [1u32; 6];
+                let mut st = [0u32; 6];
+                for (i, &pax) in perm.iter().enumerate() {
+                    d[i] = u(dims[pax]);
+                    st[i] = u(in_strides[pax]);
+                }
+                let mut params = vec![u(os.numel()), u(rank), 0, 0];
+                params.extend(d);
+                params.extend([0, 0]);
+                params.extend(st);
+                params.extend([0, 0]);
+                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel())
             }
             Op::Activation(act) => {
                 let (x, _) = input(0);

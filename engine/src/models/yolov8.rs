@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use crate::error::{EngineError, Result};
-use crate::graph::{Activation, Conv2d, Graph, Op, ValueId};
+use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, ValueId};
 use crate::weights::VarBuilder;
 
 /// Ultralytics' BatchNorm2d epsilon.
@@ -70,7 +70,7 @@ impl Bottleneck {
         let y = self.cv1.forward(g, x)?;
         let y = self.cv2.forward(g, y)?;
         if self.shortcut && g.shape(x) == g.shape(y) {
-            g.push(Op::Add, &[x, y], format!("{}.add", self.cv2.label))
+            g.push(Op::Binary(BinaryOp::Add), &[x, y], format!("{}.add", self.cv2.label))
         } else {
             Ok(y)
         }
