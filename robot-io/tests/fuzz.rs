@@ -4,7 +4,7 @@ use std::io::Cursor;
 use std::path::Path;
 
 use proptest::prelude::*;
-use sheepdog_robot_io::laikago::{HighCmd, HighState};
+use sheepdog_robot_io::laikago::{sdk3, HighCmd, HighState};
 use sheepdog_robot_io::pcap::{parse_udp_frame, PcapReader};
 use sheepdog_robot_io::rs16::{DifopPacket, MsopEncoder, MsopPacket, Rs16Decoder, CHANNELS, MSOP_MAGIC, PACKET_LEN};
 
@@ -28,6 +28,8 @@ proptest! {
         let _ = DifopPacket::decode(&bytes);
         let _ = HighCmd::decode(&bytes);
         let _ = HighState::decode(&bytes);
+        let _ = sdk3::HighCmd::decode(&bytes);
+        let _ = sdk3::HighState::decode(&bytes);
         let _ = parse_udp_frame(&bytes);
         let mut dec = Rs16Decoder::default();
         let _ = dec.push_packet(&bytes, &mut Vec::new());

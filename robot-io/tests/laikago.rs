@@ -34,65 +34,95 @@ fn unitree_crc_equals_mpeg2_over_big_endian_words() {
 }
 
 #[test]
-fn high_cmd_layout_matches_the_sdk_struct() {
-    let cmd = HighCmd { mode: 2, forward_speed: 0.5, side_speed: -0.25, rotate_speed: 0.125, body_height: -1.0, robot_id: 0x0102, sn: 0x0A0B0C0D, ..Default::default() };
+fn high_cmd_layout_matches_the_laikago_sdk_struct() {
+    let cmd = HighCmd { mode: 2, forward_speed: 0.5, side_speed: -0.25, rotate_speed: 0.125, body_height: -1.0, roll: 0.75, led: [[1, 2, 3]; 4], ..Default::default() };
     let b = cmd.encode();
-    assert_eq!(b.len(), 143);
-    assert_eq!(b[0], 0x00);
-    assert_eq!(&b[3..5], &[0x02, 0x01]);
-    assert_eq!(&b[5..9], &[0x0D, 0x0C, 0x0B, 0x0A]);
-    assert_eq!(b[10], 2);
-    assert_eq!(&b[11..15], &0.5f32.to_le_bytes());
-    assert_eq!(&b[15..19], &(-0.25f32).to_le_bytes());
-    assert_eq!(&b[19..23], &0.125f32.to_le_bytes());
-    assert_eq!(&b[23..27], &(-1.0f32).to_le_bytes());
-    // crc over (143 >> 2) - 1 = 34 words = bytes 0..136, stored at 139
-    let words: Vec<u32> = (0..34).map(|i| u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])).collect();
+    // 2 x u8, 2 bytes of padding to align the floats, 8 floats, 4 x rgb, 40 bytes, crc
+    assert_eq!(b.len(), 92);
+    assert_eq!((b[0], b[1], b[2], b[3]), (0x00, 2, 0, 0));
+    assert_eq!(&b[4..8], &0.5f32.to_le_bytes());
+    assert_eq!(&b[8..12], &(-0.25f32).to_le_bytes());
+    assert_eq!(&b[12..16], &0.125f32.to_le_bytes());
+    assert_eq!(&b[16..20], &(-1.0f32).to_le_bytes());
+    assert_eq!(&b[32..36], &0.75f32.to_le_bytes());
+    assert_eq!(&b[36..39], &[1, 2, 3]);
+    assert_eq!(&b[45..48], &[1, 2, 3]);
+    // crc over (92 >> 2) - 1 = 22 words = bytes 0..88, stored at 88
+    let words: Vec<u32> = (0..22).map(|i| u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])).collect();
     let le_as_be: Vec<u8> = words.iter().flat_map(|w| w.to_be_bytes()).collect();
-    assert_eq!(u32::from_le_bytes([b[139], b[140], b[141], b[142]]), crc32_mpeg2(&le_as_be));
+    assert_eq!(u32::from_le_bytes([b[88], b[89], b[90], b[91]]), crc32_mpeg2(&le_as_be));
     let back = HighCmd::decode(&b).unwrap();
-    assert_eq!(back.forward_speed, 0.5);
-    assert_eq!(back.mode, 2);
-    assert_eq!(back.sn, 0x0A0B0C0D);
+    assert_eq!(back, HighCmd { wireless_remote: vec![0; 40], ..cmd });
 }
 
 #[test]
 fn high_state_layout_and_round_trip() {
     let s = HighState {
         mode: 2,
-        rpy: [0.1, -0.2, 1.5],
+        rpy_deg: [1.0, -2.0, 90.0],
+        imu_temp: 41.0,
         forward_speed: 0.4,
-        side_position: -3.0,
-        foot_force: [1, -2, 3, -4],
+        forward_position: [12.5, 0.0, 0.0],
+        side_position: [-3.0, 0.0, 0.0],
+        foot_force: [1.0, -2.0, 3.0, -4.0],
         tick: 123_456,
-        imu_temperature: -5,
         ..Default::default()
     };
     let b = s.encode();
-    assert_eq!(b.len(), 256);
-    assert_eq!(&b[59..63], &1.5f32.to_le_bytes()); // rpy[2]
-    assert_eq!(b[63] as i8, -5);
-    assert_eq!(&b[64..68], &0.4f32.to_le_bytes());
-    assert_eq!(&b[88..92], &(-3.0f32).to_le_bytes());
-    assert_eq!(&b[188..190], &1i16.to_le_bytes());
-    assert_eq!(&b[194..196], &(-4i16).to_le_bytes());
-    assert_eq!(&b[204..208], &123_456u32.to_le_bytes());
+    assert_eq!(b.len(), 264);
+    assert_eq!(&b[52..56], &90.0f32.to_le_bytes()); // imu.rpy[2]
+    assert_eq!(&b[56..60], &41.0f32.to_le_bytes()); // imu.temp
+    assert_eq!(&b[60..64], &0.4f32.to_le_bytes());
+    assert_eq!(&b[80..84], &12.5f32.to_le_bytes());
+    assert_eq!(&b[92..96], &(-3.0f32).to_le_bytes());
+    assert_eq!(&b[200..204], &1.0f32.to_le_bytes());
+    assert_eq!(&b[212..216], &(-4.0f32).to_le_bytes());
+    assert_eq!(&b[216..220], &123_456u32.to_le_bytes());
     let back = HighState::decode(&b).unwrap();
     assert_eq!(back, HighState { wireless_remote: vec![0; 40], ..s });
     let rs = back.to_robot_state(2.0);
     assert_eq!(rs.mode, RobotMode::Walk);
-    assert!((rs.pose_odom_from_robot.yaw - 1.5).abs() < 1e-6);
+    // the SDK reports degrees; the robot state is in radians
+    assert!((rs.pose_odom_from_robot.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
+    assert_eq!((rs.pose_odom_from_robot.x, rs.pose_odom_from_robot.y), (12.5, -3.0));
+}
+
+#[test]
+fn sdk3_packed_layout_for_aliengo_class_controllers() {
+    use sheepdog_robot_io::laikago::sdk3;
+    let cmd = sdk3::HighCmd { mode: 2, forward_speed: 0.5, robot_id: 0x0102, sn: 0x0A0B0C0D, ..Default::default() };
+    let b = cmd.encode();
+    assert_eq!(b.len(), 143);
+    assert_eq!(&b[3..5], &[0x02, 0x01]);
+    assert_eq!(&b[5..9], &[0x0D, 0x0C, 0x0B, 0x0A]);
+    assert_eq!(b[10], 2);
+    assert_eq!(&b[11..15], &0.5f32.to_le_bytes());
+    // crc over (143 >> 2) - 1 = 34 words = bytes 0..136, stored at 139
+    let words: Vec<u32> = (0..34).map(|i| u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]])).collect();
+    let le_as_be: Vec<u8> = words.iter().flat_map(|w| w.to_be_bytes()).collect();
+    assert_eq!(u32::from_le_bytes([b[139], b[140], b[141], b[142]]), crc32_mpeg2(&le_as_be));
+    assert_eq!(sdk3::HighCmd::decode(&b).unwrap().sn, 0x0A0B0C0D);
+    let st = sdk3::HighState { rpy: [0.1, -0.2, 1.5], tick: 7, foot_force: [1, -2, 3, -4], ..Default::default() };
+    let sb = st.encode();
+    assert_eq!(sb.len(), 256);
+    assert_eq!(&sb[59..63], &1.5f32.to_le_bytes());
+    assert_eq!(&sb[194..196], &(-4i16).to_le_bytes());
+    assert_eq!(&sb[204..208], &7u32.to_le_bytes());
+    assert_eq!(sdk3::HighState::decode(&sb).unwrap().tick, 7);
+    let mut bad = sb;
+    bad[100] ^= 1;
+    assert_eq!(sdk3::HighState::decode(&bad).unwrap_err().kind(), "bad_checksum");
 }
 
 #[test]
 fn corrupted_packets_fail_the_checksum() {
     let b = HighCmd { forward_speed: 0.3, ..Default::default() }.encode();
-    for i in [0usize, 11, 60, 130] {
+    for i in [0usize, 5, 40, 87] {
         let mut c = b;
         c[i] ^= 0x10;
         assert_eq!(HighCmd::decode(&c), Err(PacketError::BadChecksum), "byte {i}");
     }
-    assert_eq!(HighCmd::decode(&b[..100]).unwrap_err().kind(), "truncated");
+    assert_eq!(HighCmd::decode(&b[..60]).unwrap_err().kind(), "truncated");
     let mut st = HighState::default().encode().to_vec();
     st.push(0);
     assert_eq!(HighState::decode(&st).unwrap_err().kind(), "oversized");

@@ -135,15 +135,17 @@ impl SimLaikago {
         HighState {
             mode: self.active.mode.to_wire(),
             quaternion: [hc as f32, 0.0, 0.0, hy as f32],
-            rpy: [0.0, 0.0, yaw as f32],
+            rpy_deg: [0.0, 0.0, yaw.to_degrees() as f32],
+            gyroscope: [0.0, 0.0, self.velocity[2].to_degrees() as f32],
+            acceleration: [0.0, 0.0, 9.81],
             forward_speed: self.velocity[0] as f32,
             side_speed: self.velocity[1] as f32,
             rotate_speed: self.velocity[2] as f32,
             body_height: self.active.body_height as f32,
-            forward_position: (c * dx + s * dy) as f32,
-            side_position: (-s * dx + c * dy) as f32,
+            forward_position: [(c * dx + s * dy) as f32, 0.0, 0.0],
+            side_position: [(-s * dx + c * dy) as f32, 0.0, 0.0],
             tick: self.tick_us,
-            imu_temperature: 30,
+            imu_temp: 30.0,
             ..Default::default()
         }
     }
