@@ -134,7 +134,7 @@ impl Default for PredictConfig {
             frvo: FrvoConfig::default(),
             history: HistoryConfig::default(),
             substeps: 4,
-            group_weight: 0.75,
+            group_weight: 1.0,
             group_radius_m: 1.5,
             group_max_angle_rad: 0.5,
             group_max_speed_diff_mps: 0.3,

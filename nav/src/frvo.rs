@@ -86,6 +86,8 @@ pub struct FrvoConfig {
     /// (pi/2 = the frontal half-plane, pi = all around), radians.
     pub front_half_angle_rad: f64,
     /// Added to the two bodies' radii: the personal space people keep, metres.
+    /// Negative values let people pass closer than their full shoulder breadth,
+    /// as they do in a crowd by turning their shoulders.
     pub personal_space_m: f64,
     /// People already closer than their bodies plus personal space (friends
     /// walking together, a group chatting) accept that distance: the combined
@@ -107,7 +109,7 @@ impl Default for FrvoConfig {
             time_horizon_s: 0.5,
             max_speed_mps: 3.0,
             front_half_angle_rad: std::f64::consts::FRAC_PI_2,
-            personal_space_m: 0.0,
+            personal_space_m: -0.1,
             accepted_closeness: 0.8,
             min_facing_speed_mps: 0.2,
             relaxation_time_s: 1.0,
@@ -318,7 +320,7 @@ impl Default for HistoryConfig {
     fn default() -> Self {
         Self {
             preferred_window: 7,
-            preferred_decay: 0.4,
+            preferred_decay: 0.55,
             velocity_window: 1,
             keep_speed: false,
             adaptive: false,
@@ -328,7 +330,7 @@ impl Default for HistoryConfig {
             speed_prior_weight: 0.5,
             speed_prior_min_mps: 1.3,
             slow_follow_mps: 0.5,
-            slow_follow_min_cos: 0.8,
+            slow_follow_min_cos: 0.5,
         }
     }
 }
@@ -579,7 +581,7 @@ mod tests {
         let c = HistoryConfig {
             stand_speed_mps: 0.2,
             slow_follow_mps: 0.5,
-            slow_follow_min_cos: 0.8,
+            slow_follow_min_cos: 0.5,
             ..plain_history(4, 1.0)
         };
         // Was walking at 1 m/s, now slowing to 0.25 m/s in a straight line: keep 0.25 m/s.
