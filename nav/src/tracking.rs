@@ -1,8 +1,9 @@
 //! DensePeds-style multi-person tracker over generic detections.
 //!
 //! Per cycle: (1) every track's state is predicted, in the world frame by one
-//! F-RVO step of all world tracks together (so predictions respect each other),
-//! and in the image by the box's own pixel velocity; (2) step one matches
+//! F-RVO step of all world tracks together (so predictions respect each other);
+//! camera-only tracks by F-RVO in their camera's image plane (foot points in
+//! pixels, box width as shoulders, as DensePeds does); (2) step one matches
 //! detections to tracks by the cosine similarity of their re-id embeddings,
 //! only among the detections *around* each prediction (gated); (3) step two
 //! matches what is left by the IoU of predicted and detected boxes (for
@@ -16,14 +17,19 @@
 //! of a person already matched this cycle from another camera (world positions
 //! within `duplicate_radius_m`) is merged instead of starting a new track.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
-use crate::frvo::{self, FrvoConfig, Pedestrian};
+use crate::frvo::{self, FrvoConfig, Pedestrian, DEFAULT_SHOULDER_LENGTH_M, DEFAULT_SHOULDER_WIDTH_M};
 use crate::geometry::BoxXyxy;
 use crate::hungarian::{matched_pairs, WeightMatrix};
 use crate::Vec2;
 
 pub type CameraId = u32;
+
+/// Height of a standing person, for the pixels-per-metre scale of image-plane F-RVO.
+const PERSON_HEIGHT_M: f64 = 1.7;
 
 /// One person detection, from any source: a box in a camera image, a world
 /// position (from LiDAR depth or the ground plane), or both; optionally a re-id
@@ -116,8 +122,12 @@ pub struct Track {
     pub camera: CameraId,
     /// Latest (or predicted, after a miss) box in `camera`'s image.
     pub box_px: Option<BoxXyxy>,
-    /// Foot point velocity in the image, pixels per second.
+    /// Foot point velocity in the image (measured), pixels per second.
     pub box_velocity_px: Vec2,
+    /// Smoothed foot point velocity: the preferred velocity of image-plane F-RVO.
+    pub box_preferred_px: Vec2,
+    /// Where the foot point would be at this cycle by its measured velocity alone.
+    box_cv_foot: Option<Vec2>,
     /// F-RVO state in the world frame, when the detections have positions.
     pub pedestrian: Option<Pedestrian>,
     /// Measured velocity (alpha-beta filter), world frame. Kept apart from the
@@ -259,10 +269,71 @@ impl Tracker {
                 t.pedestrian = Some(p);
             }
         }
-        for t in &mut self.tracks {
-            if let Some(b) = t.box_px {
+        // Camera-only tracks: F-RVO in each camera's image plane, as DensePeds
+        // predicts boxes; tracks with a world state move their box at its own
+        // pixel velocity (their F-RVO prediction is the world one above).
+        let mut by_camera: BTreeMap<CameraId, Vec<usize>> = BTreeMap::new();
+        for (i, t) in self.tracks.iter_mut().enumerate() {
+            let Some(b) = t.box_px else { continue };
+            t.box_cv_foot = Some(b.foot() + t.box_velocity_px * dt);
+            if t.pedestrian.is_none() {
+                by_camera.entry(t.camera).or_default().push(i);
+            } else {
                 t.box_px = Some(b.with_foot(b.foot() + t.box_velocity_px * dt));
             }
+        }
+        for idx in by_camera.values() {
+            self.predict_in_image(idx, dt);
+        }
+    }
+
+    /// One image-plane F-RVO prediction of the camera-only tracks `idx` (all in
+    /// one camera). Pixels stand in for metres: the scale is the median box
+    /// height over a standing person's height, the shoulders are the box width.
+    fn predict_in_image(&mut self, idx: &[usize], dt: f64) {
+        let mut heights: Vec<f64> = idx.iter().filter_map(|&i| self.tracks[i].box_px.map(|b| b.height())).collect();
+        heights.sort_by(|a, b| a.total_cmp(b));
+        let px_per_m = heights.get(heights.len() / 2).copied().unwrap_or(0.0) / PERSON_HEIGHT_M;
+        let boxes: Vec<BoxXyxy> = idx.iter().filter_map(|&i| self.tracks[i].box_px).collect();
+        if !(px_per_m.is_finite() && px_per_m > 0.0) || boxes.len() != idx.len() {
+            for &i in idx {
+                let t = &mut self.tracks[i];
+                if let (Some(b), Some(f)) = (t.box_px, t.box_cv_foot) {
+                    t.box_px = Some(b.with_foot(f));
+                }
+            }
+            return;
+        }
+        let m = &self.cfg.frvo;
+        let cfg_px = FrvoConfig {
+            neighbor_range_m: m.neighbor_range_m * px_per_m,
+            max_speed_mps: m.max_speed_mps * px_per_m,
+            personal_space_m: m.personal_space_m * px_per_m,
+            min_facing_speed_mps: m.min_facing_speed_mps * px_per_m,
+            ..m.clone()
+        };
+        let peds: Vec<Pedestrian> = idx
+            .iter()
+            .zip(&boxes)
+            .map(|(&i, b)| {
+                let t = &self.tracks[i];
+                Pedestrian {
+                    position: b.foot(),
+                    velocity: t.box_velocity_px,
+                    preferred_velocity: t.box_preferred_px,
+                    shoulder_length: b.width(),
+                    shoulder_width: b.width() * DEFAULT_SHOULDER_WIDTH_M / DEFAULT_SHOULDER_LENGTH_M,
+                }
+            })
+            .collect();
+        let n = (dt / self.cfg.frvo_substep_s.max(1e-3)).ceil().max(1.0) as usize;
+        let h = dt / n as f64;
+        let mut state = peds;
+        for _ in 0..n {
+            state = frvo::step(&state, &cfg_px, h);
+        }
+        for ((&i, b), p) in idx.iter().zip(&boxes).zip(state) {
+            self.tracks[i].box_px = Some(b.with_foot(p.position));
         }
     }
 
@@ -325,11 +396,20 @@ impl Tracker {
         }
         if let Some(b) = d.box_px {
             if let Some(prev) = t.box_px.filter(|_| t.camera == d.camera && dt > 0.0) {
-                // prev is the predicted box: the residual corrects the pixel velocity.
-                let r = b.foot() - prev.foot();
+                // The velocity is corrected against the constant-velocity
+                // prediction, not the F-RVO one (see `velocity_measured`).
+                let r = b.foot() - t.box_cv_foot.unwrap_or(prev.foot());
                 t.box_velocity_px += (cfg.filter_beta / dt) * r;
+                let k = if cfg.preferred_time_constant_s > 0.0 {
+                    (dt / cfg.preferred_time_constant_s).min(1.0)
+                } else {
+                    1.0
+                };
+                t.box_preferred_px += k * (t.box_velocity_px - t.box_preferred_px);
             } else if t.camera != d.camera {
+                // New camera, new image plane: pixel motion starts afresh.
                 t.box_velocity_px = Vec2::zeros();
+                t.box_preferred_px = Vec2::zeros();
             }
             t.box_px = Some(b);
             t.camera = d.camera;
@@ -461,6 +541,8 @@ impl Tracker {
                 camera: d.camera,
                 box_px: None,
                 box_velocity_px: Vec2::zeros(),
+                box_preferred_px: Vec2::zeros(),
+                box_cv_foot: None,
                 pedestrian: None,
                 velocity_measured: Vec2::zeros(),
                 cv_prediction: None,
@@ -574,6 +656,31 @@ mod tests {
         // Then only camera 1 sees them: same track across cameras.
         let r = tr.update(&[cam(1, 0.15)], 0.2);
         assert_eq!(r.assignment, vec![Some(id)]);
+    }
+
+    /// Camera-only tracks coasting towards each other (no detections): the
+    /// image-plane F-RVO prediction makes them pass, not merge.
+    #[test]
+    fn image_plane_frvo_keeps_coasting_boxes_apart() {
+        let mut tr = Tracker::new(TrackerConfig { n_init: 1, ..TrackerConfig::default() });
+        let b = |x: f64, y: f64| Detection { box_px: Some(BoxXyxy::new(x - 20.0, y - 100.0, x + 20.0, y)), ..Default::default() };
+        // Head-on along the image row y = 300, 100 px/s each, 400 px apart.
+        for k in 0..10 {
+            let d = 10.0 * k as f64;
+            tr.update(&[b(100.0 + d, 300.0), b(500.0 - d, 301.0)], 0.1 * k as f64);
+        }
+        let mut closest = f64::INFINITY;
+        for k in 10..40 {
+            tr.update(&[], 0.1 * k as f64);
+            let feet: Vec<Vec2> = tr.tracks().iter().filter_map(|t| t.box_px.map(|b| b.foot())).collect();
+            closest = closest.min((feet[0] - feet[1]).norm());
+        }
+        // Constant velocity would bring the foot points within 1 px of each other;
+        // F-RVO keeps about two half-shoulders (box widths) apart.
+        assert!(closest > 25.0, "closest predicted foot distance {closest} px");
+        // And they did get past each other.
+        let xs: Vec<f64> = tr.tracks().iter().filter_map(|t| t.box_px.map(|b| b.foot().x)).collect();
+        assert!(xs[0] > 350.0 && xs[1] < 250.0, "{xs:?}");
     }
 
     #[test]
