@@ -14,6 +14,8 @@ pub enum EngineError {
     Gpu(String),
     #[error("graph node `{node}` ({op}): {reason}")]
     Graph { node: String, op: &'static str, reason: String },
+    #[error("{path}: node `{node}` ({op_type}): {reason}")]
+    Onnx { path: PathBuf, node: String, op_type: String, reason: String },
     #[error("{path}: {reason}")]
     Weights { path: PathBuf, reason: String },
     #[error("{path}: missing tensor `{name}`")]

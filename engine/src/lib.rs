@@ -18,6 +18,7 @@ pub mod gpu;
 pub mod graph;
 pub mod metrics;
 pub mod models;
+pub mod onnx;
 pub mod paths;
 pub mod planner;
 pub mod shaders;

@@ -8,6 +8,8 @@
 
 use std::fmt;
 
+use serde::{Deserialize, Serialize};
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProtoError {
     pub context: String,
@@ -156,7 +158,7 @@ pub struct GraphProto {
     pub outputs: Vec<ValueInfo>,
 }
 
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, Serialize, Deserialize)]
 pub struct NodeProto {
     pub name: String,
     pub op_type: String,
@@ -166,7 +168,7 @@ pub struct NodeProto {
     pub attributes: Vec<Attribute>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum AttrValue {
     Float(f32),
     Int(i64),
@@ -176,10 +178,10 @@ pub enum AttrValue {
     Ints(Vec<i64>),
     /// Graphs, sparse tensors, type protos and string lists: kept only by
     /// kind so that an operator that needs them can name what is unsupported.
-    Other(&'static str),
+    Other(String),
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Attribute {
     pub name: String,
     pub value: AttrValue,
@@ -197,7 +199,7 @@ pub mod dtype {
     pub const DOUBLE: i32 = 11;
 }
 
-#[derive(Debug, Default, Clone, PartialEq)]
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TensorProto {
     pub name: String,
     pub dims: Vec<i64>,
@@ -213,7 +215,7 @@ pub struct TensorProto {
     pub data_location: i32,
 }
 
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, Serialize, Deserialize)]
 pub struct ValueInfo {
     pub name: String,
     pub elem_type: i32,
@@ -326,12 +328,12 @@ impl Attribute {
             4 => AttrValue::Tensor(t.ok_or_else(|| missing("TENSOR"))?),
             6 => AttrValue::Floats(floats),
             7 => AttrValue::Ints(ints),
-            5 => AttrValue::Other("GRAPH"),
-            8 => AttrValue::Other("STRINGS"),
-            9 => AttrValue::Other("TENSORS"),
-            10 => AttrValue::Other("GRAPHS"),
-            11 | 12 => AttrValue::Other("SPARSE_TENSOR"),
-            13 | 14 => AttrValue::Other("TYPE_PROTO"),
+            5 => AttrValue::Other(String::from("GRAPH")),
+            8 => AttrValue::Other(String::from("STRINGS")),
+            9 => AttrValue::Other(String::from("TENSORS")),
+            10 => AttrValue::Other(String::from("GRAPHS")),
+            11 | 12 => AttrValue::Other(String::from("SPARSE_TENSOR")),
+            13 | 14 => AttrValue::Other(String::from("TYPE_PROTO")),
             other => return err(CTX, format!("attribute `{name}` has unknown type {other}")),
         };
         Ok(Attribute { name, value })

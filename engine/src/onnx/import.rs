@@ -1,0 +1,905 @@
+//! ONNX graph -> engine graph. Nodes are visited in order (ONNX requires a
+//! topological order). A value is either a host constant (initializers,
+//! `Constant`, and everything computed only from constants: the shape
+//! arithmetic of `Shape`/`Gather`/`Concat`/`Reshape`... is folded here) or a
+//! runtime tensor in the engine graph with its logical ONNX dims. Runtime
+//! tensors of any rank are stored row-major; an op that needs a particular
+//! 4-D view gets it through a free `Reshape` alias.
+//!
+//! Fusions: a BatchNormalization or an activation whose input is a conv
+//! used nowhere else is folded into that conv.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::model::{ConstTensor, HostData, OnnxModel};
+use super::proto::{AttrValue, NodeProto};
+use crate::error::{EngineError, Result};
+use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, Shape, ValueId};
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ImportOptions {
+    /// Overrides the batch (first) dimension of every graph input; reshape
+    /// targets that hard-code the exported batch follow it.
+    pub batch: Option<usize>,
+}
+
+/// The imported graph with the ONNX names and logical dims of its inputs and outputs.
+pub struct Imported {
+    pub graph: Graph,
+    pub input_names: Vec<String>,
+    pub input_dims: Vec<Vec<usize>>,
+    pub output_names: Vec<String>,
+    pub output_dims: Vec<Vec<usize>>,
+}
+
+#[derive(Clone, Debug)]
+enum Val {
+    Const(ConstTensor),
+    Rt { id: ValueId, dims: Vec<usize> },
+}
+
+/// Stores logical dims as a 4-D shape: left-padded with 1s, or with the
+/// leading axes folded into N beyond rank 4.
+pub fn to_shape(dims: &[usize]) -> Shape {
+    match dims.len() {
+        0 => Shape::new(1, 1, 1, 1),
+        1 => Shape::new(1, 1, 1, dims[0]),
+        2 => Shape::new(1, 1, dims[0], dims[1]),
+        3 => Shape::new(1, dims[0], dims[1], dims[2]),
+        r => Shape::new(dims[..r - 3].iter().product(), dims[r - 3], dims[r - 2], dims[r - 1]),
+    }
+}
+
+struct Importer<'a> {
+    model: &'a OnnxModel,
+    g: Graph,
+    vals: HashMap<String, Val>,
+    uses: HashMap<String, usize>,
+    /// Engine node index that produced a value, for fusing into convs.
+    producer: HashMap<ValueId, usize>,
+    opts: ImportOptions,
+    exported_batch: Option<usize>,
+}
+
+pub fn import(model: &OnnxModel, opts: ImportOptions) -> Result<Imported> {
+    let mut uses: HashMap<String, usize> = HashMap::new();
+    for n in &model.structure.nodes {
+        for i in n.inputs.iter().filter(|i| !i.is_empty()) {
+            *uses.entry(i.clone()).or_default() += 1;
+        }
+    }
+    for o in &model.structure.outputs {
+        *uses.entry(o.name.clone()).or_default() += 1;
+    }
+    let mut imp = Importer { model, g: Graph::new(), vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None };
+    for (name, t) in &model.initializers {
+        imp.vals.insert(name.clone(), Val::Const(t.clone()));
+    }
+    let (mut input_names, mut input_dims) = (Vec::new(), Vec::new());
+    for info in &model.structure.inputs {
+        let mut dims = Vec::new();
+        for (k, d) in info.dims.iter().enumerate() {
+            let d = match (k, d, opts.batch) {
+                (0, _, Some(b)) => b,
+                (_, Some(d), _) if *d > 0 => *d as usize,
+                _ => return Err(imp.err_at(&info.name, "input", "has a dynamic dimension; give it a size (batch option) or export with static shapes")),
+            };
+            dims.push(d);
+        }
+        imp.exported_batch = info.dims.first().copied().flatten().map(|d| d as usize);
+        let id = imp.g.input(to_shape(&dims));
+        imp.vals.insert(info.name.clone(), Val::Rt { id, dims: dims.clone() });
+        input_names.push(info.name.clone());
+        input_dims.push(dims);
+    }
+    for (i, node) in model.structure.nodes.iter().enumerate() {
+        imp.node(node).map_err(|e| match e {
+            EngineError::Graph { reason, .. } | EngineError::Input(reason) => imp.err(node, i, reason),
+            other => other,
+        })?;
+    }
+    let (mut output_names, mut output_dims) = (Vec::new(), Vec::new());
+    for info in &model.structure.outputs {
+        match imp.vals.get(&info.name) {
+            Some(Val::Rt { id, dims }) => {
+                imp.g.mark_output(*id);
+                output_names.push(info.name.clone());
+                output_dims.push(dims.clone());
+            }
+            Some(Val::Const(_)) => return Err(imp.err_at(&info.name, "output", "is a constant: nothing to compute")),
+            None => return Err(imp.err_at(&info.name, "output", "is never produced")),
+        }
+    }
+    Ok(Imported { graph: imp.g, input_names, input_dims, output_names, output_dims })
+}
+
+fn attr_i(n: &NodeProto, name: &str, default: i64) -> i64 {
+    match n.attr(name) {
+        Some(AttrValue::Int(v)) => *v,
+        _ => default,
+    }
+}
+
+fn attr_f(n: &NodeProto, name: &str, default: f32) -> f32 {
+    match n.attr(name) {
+        Some(AttrValue::Float(v)) => *v,
+        _ => default,
+    }
+}
+
+fn attr_ints(n: &NodeProto, name: &str) -> Option<Vec<i64>> {
+    match n.attr(name) {
+        Some(AttrValue::Ints(v)) => Some(v.clone()),
+        _ => None,
+    }
+}
+
+fn attr_s(n: &NodeProto, name: &str) -> Option<String> {
+    match n.attr(name) {
+        Some(AttrValue::String(v)) => Some(String::from_utf8_lossy(v).into_owned()),
+        _ => None,
+    }
+}
+
+/// Normalises a possibly negative axis.
+fn axis(a: i64, rank: usize) -> std::result::Result<usize, String> {
+    let r = rank as i64;
+    let a2 = if a < 0 { a + r } else { a };
+    if a2 < 0 || a2 >= r.max(1) {
+        return Err(format!("axis {a} out of range for rank {rank}"));
+    }
+    Ok(a2 as usize)
+}
+
+fn strides_of(dims: &[usize]) -> Vec<usize> {
+    let mut s = vec![1; dims.len()];
+    for i in (0..dims.len().saturating_sub(1)).rev() {
+        s[i] = s[i + 1] * dims[i + 1];
+    }
+    s
+}
+
+/// Numpy broadcast of two dims lists (right-aligned).
+fn broadcast_dims(a: &[usize], b: &[usize]) -> std::result::Result<Vec<usize>, String> {
+    let r = a.len().max(b.len());
+    let mut out = vec![0; r];
+    for i in 0..r {
+        let da = if i + a.len() >= r { a[i + a.len() - r] } else { 1 };
+        let db = if i + b.len() >= r { b[i + b.len() - r] } else { 1 };
+        out[i] = match (da, db) {
+            _ if da == db => da,
+            (1, d) | (d, 1) => d,
+            _ => return Err(format!("dims {a:?} and {b:?} do not broadcast")),
+        };
+    }
+    Ok(out)
+}
+
+/// Index into a right-aligned broadcast operand of `dims` for output coordinates.
+fn bcast_index(coord: &[usize], dims: &[usize]) -> usize {
+    let off = coord.len() - dims.len();
+    let st = strides_of(dims);
+    dims.iter().enumerate().map(|(i, &d)| if d == 1 { 0 } else { coord[off + i] * st[i] }).sum()
+}
+
+fn coords(mut i: usize, dims: &[usize]) -> Vec<usize> {
+    let mut c = vec![0; dims.len()];
+    for k in (0..dims.len()).rev() {
+        c[k] = i % dims[k].max(1);
+        i /= dims[k].max(1);
+    }
+    c
+}
+
+impl Importer<'_> {
+    fn err(&self, n: &NodeProto, index: usize, reason: impl Into<String>) -> EngineError {
+        let node = if n.name.is_empty() { format!("#{index}") } else { n.name.clone() };
+        EngineError::Onnx { path: self.model.path.clone(), node, op_type: n.op_type.clone(), reason: reason.into() }
+    }
+
+    fn err_at(&self, name: &str, what: &str, reason: &str) -> EngineError {
+        EngineError::Onnx { path: self.model.path.clone(), node: name.into(), op_type: what.into(), reason: reason.into() }
+    }
+
+    fn get(&self, name: &str) -> std::result::Result<&Val, String> {
+        self.vals.get(name).ok_or_else(|| format!("input `{name}` is not produced by any earlier node"))
+    }
+
+    fn constant(&self, name: &str) -> std::result::Result<&ConstTensor, String> {
+        match self.get(name)? {
+            Val::Const(c) => Ok(c),
+            Val::Rt { .. } => Err(format!("input `{name}` must be a constant (computed at run time here)")),
+        }
+    }
+
+    fn runtime(&self, name: &str) -> std::result::Result<(ValueId, Vec<usize>), String> {
+        match self.get(name)? {
+            Val::Rt { id, dims } => Ok((*id, dims.clone())),
+            Val::Const(_) => Err(format!("input `{name}` is a constant where a computed tensor is expected (constant operands are not supported)")),
+        }
+    }
+
+    /// `id` seen with `shape` (a free alias when the storage shape differs).
+    fn view(&mut self, id: ValueId, shape: Shape, label: &str) -> Result<ValueId> {
+        if self.g.shape(id) == shape {
+            return Ok(id);
+        }
+        self.g.push(Op::Reshape { shape }, &[id], format!("{label}.view"))
+    }
+
+    fn push(&mut self, op: Op, inputs: &[ValueId], label: &str) -> Result<ValueId> {
+        let v = self.g.push(op, inputs, label.to_string())?;
+        self.producer.insert(v, self.g.nodes.len() - 1);
+        Ok(v)
+    }
+
+    fn set_rt(&mut self, name: &str, id: ValueId, dims: Vec<usize>) {
+        self.vals.insert(name.to_string(), Val::Rt { id, dims });
+    }
+
+    fn set_const(&mut self, name: &str, t: ConstTensor) {
+        self.vals.insert(name.to_string(), Val::Const(t));
+    }
+
+    fn node(&mut self, n: &NodeProto) -> Result<()> {
+        if !n.domain.is_empty() && n.domain != "ai.onnx" {
+            return Err(EngineError::Input(format!("operator domain `{}` is not supported", n.domain)));
+        }
+        let present: Vec<&String> = n.inputs.iter().filter(|i| !i.is_empty()).collect();
+        let all_const = present.iter().all(|i| matches!(self.vals.get(*i), Some(Val::Const(_))));
+        if all_const && n.op_type != "Shape" {
+            if let Some(folded) = self.fold(n).map_err(EngineError::Input)? {
+                let out = n.outputs.first().ok_or_else(|| EngineError::Input("node has no output".into()))?;
+                self.set_const(out, folded);
+                return Ok(());
+            }
+        }
+        self.runtime_node(n)
+    }
+
+    /// Host evaluation of a node on constants; `None` when the op has no
+    /// constant form here (it then runs as a runtime op, or errors).
+    fn fold(&self, n: &NodeProto) -> std::result::Result<Option<ConstTensor>, String> {
+        let c = |i: usize| -> std::result::Result<&ConstTensor, String> {
+            let name = n.inputs.get(i).filter(|s| !s.is_empty()).ok_or_else(|| format!("missing input {i}"))?;
+            self.constant(name)
+        };
+        let opt = |i: usize| n.inputs.get(i).filter(|s| !s.is_empty()).and_then(|name| self.constant(name).ok());
+        let i64s = |dims: Vec<usize>, v: Vec<i64>| ConstTensor { dims, data: HostData::I64(v) };
+        Ok(Some(match n.op_type.as_str() {
+            "Constant" => {
+                if let Some(AttrValue::Tensor(t)) = n.attr("value") {
+                    super::model::decode_tensor(t, std::path::Path::new("."))?
+                } else if let Some(AttrValue::Float(f)) = n.attr("value_float") {
+                    ConstTensor { dims: vec![], data: HostData::F32(vec![*f]) }
+                } else if let Some(AttrValue::Int(i)) = n.attr("value_int") {
+                    i64s(vec![], vec![*i])
+                } else if let Some(v) = attr_ints(n, "value_ints") {
+                    i64s(vec![v.len()], v)
+                } else if let Some(AttrValue::Floats(v)) = n.attr("value_floats") {
+                    ConstTensor { dims: vec![v.len()], data: HostData::F32(v.clone()) }
+                } else {
+                    return Err("Constant without a supported value attribute".into());
+                }
+            }
+            "Identity" | "Dropout" => c(0)?.clone(),
+            "Cast" => {
+                let t = c(0)?;
+                match attr_i(n, "to", 1) {
+                    1 | 10 | 11 => ConstTensor { dims: t.dims.clone(), data: HostData::F32(t.as_f32()) },
+                    _ => i64s(t.dims.clone(), t.as_i64()),
+                }
+            }
+            "Gather" => {
+                let (data, idx) = (c(0)?, c(1)?);
+                let ax = axis(attr_i(n, "axis", 0), data.dims.len())?;
+                let outer: usize = data.dims[..ax].iter().product();
+                let inner: usize = data.dims[ax + 1..].iter().product();
+                let len = data.dims[ax] as i64;
+                let indices: Vec<usize> = idx
+                    .as_i64()
+                    .iter()
+                    .map(|&i| {
+                        let j = if i < 0 { i + len } else { i };
+                        if j < 0 || j >= len { Err(format!("gather index {i} out of range {len}")) } else { Ok(j as usize) }
+                    })
+                    .collect::<std::result::Result<_, _>>()?;
+                let mut dims = data.dims[..ax].to_vec();
+                dims.extend(&idx.dims);
+                dims.extend(&data.dims[ax + 1..]);
+                let pick = |src: &dyn Fn(usize) -> f64| -> Vec<f64> {
+                    let mut out = Vec::new();
+                    for o in 0..outer {
+                        for &j in &indices {
+                            for k in 0..inner {
+                                out.push(src((o * data.dims[ax] + j) * inner + k));
+                            }
+                        }
+                    }
+                    out
+                };
+                match &data.data {
+                    HostData::I64(v) => i64s(dims, pick(&|i| v[i] as f64).into_iter().map(|x| x as i64).collect()),
+                    HostData::F32(v) => ConstTensor { dims, data: HostData::F32(pick(&|i| v[i] as f64).into_iter().map(|x| x as f32).collect()) },
+                }
+            }
+            "Unsqueeze" | "Squeeze" => {
+                let t = c(0)?;
+                let axes = attr_ints(n, "axes").or_else(|| opt(1).map(|a| a.as_i64())).unwrap_or_default();
+                ConstTensor { dims: squeeze_dims(&n.op_type, &t.dims, &axes)?, data: t.data.clone() }
+            }
+            "Concat" => {
+                let parts: Vec<&ConstTensor> = (0..n.inputs.len()).filter(|&i| !n.inputs[i].is_empty()).map(c).collect::<std::result::Result<_, _>>()?;
+                let rank = parts[0].dims.len();
+                let ax = axis(attr_i(n, "axis", 0), rank)?;
+                let outer: usize = parts[0].dims[..ax].iter().product();
+                let mut dims = parts[0].dims.clone();
+                dims[ax] = parts.iter().map(|p| p.dims.get(ax).copied().unwrap_or(0)).sum();
+                let is_int = parts.iter().all(|p| matches!(p.data, HostData::I64(_)));
+                let (mut fi, mut ff) = (Vec::new(), Vec::new());
+                for o in 0..outer {
+                    for p in &parts {
+                        let chunk = p.numel() / outer.max(1);
+                        if is_int {
+                            fi.extend_from_slice(&p.as_i64()[o * chunk..(o + 1) * chunk]);
+                        } else {
+                            ff.extend_from_slice(&p.as_f32()[o * chunk..(o + 1) * chunk]);
+                        }
+                    }
+                }
+                if is_int { i64s(dims, fi) } else { ConstTensor { dims, data: HostData::F32(ff) } }
+            }
+            "Reshape" => {
+                let t = c(0)?;
+                let dims = reshape_dims(&t.dims, &c(1)?.as_i64(), attr_i(n, "allowzero", 0) != 0)?;
+                ConstTensor { dims, data: t.data.clone() }
+            }
+            "Slice" => {
+                let t = c(0)?;
+                let (starts, ends) = (c(1)?.as_i64(), c(2)?.as_i64());
+                let axes = opt(3).map(|a| a.as_i64()).unwrap_or_else(|| (0..starts.len() as i64).collect());
+                let steps = opt(4).map(|a| a.as_i64()).unwrap_or_else(|| vec![1; starts.len()]);
+                if t.dims.len() != 1 || axes.len() != 1 || steps[0] != 1 {
+                    return Ok(None);
+                }
+                let len = t.dims[0] as i64;
+                let clampi = |v: i64| if v < 0 { (v + len).max(0) } else { v.min(len) };
+                let (s, e) = (clampi(starts[0]) as usize, clampi(ends[0]).max(clampi(starts[0])) as usize);
+                match &t.data {
+                    HostData::I64(v) => i64s(vec![e - s], v[s..e].to_vec()),
+                    HostData::F32(v) => ConstTensor { dims: vec![e - s], data: HostData::F32(v[s..e].to_vec()) },
+                }
+            }
+            "Range" => {
+                let (s, l, d) = (c(0)?.as_i64()[0], c(1)?.as_i64()[0], c(2)?.as_i64()[0]);
+                if d == 0 {
+                    return Err("Range with delta 0".into());
+                }
+                let v: Vec<i64> = std::iter::successors(Some(s), |x| Some(x + d)).take_while(|x| if d > 0 { *x < l } else { *x > l }).take(1 << 24).collect();
+                i64s(vec![v.len()], v)
+            }
+            "ConstantOfShape" => {
+                let dims: Vec<usize> = c(0)?.as_i64().iter().map(|&d| d.max(0) as usize).collect();
+                let numel = dims.iter().product();
+                match n.attr("value") {
+                    Some(AttrValue::Tensor(t)) => {
+                        let v = super::model::decode_tensor(t, std::path::Path::new("."))?;
+                        match v.data {
+                            HostData::I64(x) => i64s(dims, vec![x.first().copied().unwrap_or(0); numel]),
+                            HostData::F32(x) => ConstTensor { dims, data: HostData::F32(vec![x.first().copied().unwrap_or(0.0); numel]) },
+                        }
+                    }
+                    _ => ConstTensor { dims, data: HostData::F32(vec![0.0; numel]) },
+                }
+            }
+            "Add" | "Sub" | "Mul" | "Div" => {
+                let (a, b) = (c(0)?, c(1)?);
+                let dims = broadcast_dims(&a.dims, &b.dims)?;
+                let numel: usize = dims.iter().product();
+                let both_int = matches!((&a.data, &b.data), (HostData::I64(_), HostData::I64(_)));
+                if both_int {
+                    let (x, y) = (a.as_i64(), b.as_i64());
+                    let v = (0..numel)
+                        .map(|i| {
+                            let cd = coords(i, &dims);
+                            let (p, q) = (x[bcast_index(&cd, &a.dims)], y[bcast_index(&cd, &b.dims)]);
+                            match n.op_type.as_str() {
+                                "Add" => Ok(p + q),
+                                "Sub" => Ok(p - q),
+                                "Mul" => Ok(p * q),
+                                _ => p.checked_div(q).ok_or_else(|| "integer division by zero".to_string()),
+                            }
+                        })
+                        .collect::<std::result::Result<_, _>>()?;
+                    i64s(dims, v)
+                } else {
+                    let (x, y) = (a.as_f32(), b.as_f32());
+                    let op = binary_op(&n.op_type);
+                    let v: Vec<f32> = (0..numel)
+                        .map(|i| {
+                            let cd = coords(i, &dims);
+                            op.apply(x[bcast_index(&cd, &a.dims)], y[bcast_index(&cd, &b.dims)])
+                        })
+                        .collect();
+                    ConstTensor { dims, data: HostData::F32(v) }
+                }
+            }
+            _ => return Ok(None),
+        }))
+    }
+
+    fn runtime_node(&mut self, n: &NodeProto) -> Result<()> {
+        let label = if n.name.is_empty() { n.outputs.first().cloned().unwrap_or_default() } else { n.name.clone() };
+        let label = label.as_str();
+        let out = n.outputs.first().cloned().ok_or_else(|| EngineError::Input("node has no output".into()))?;
+        let e = EngineError::Input;
+        let rt = |s: &Self, i: usize| -> Result<(ValueId, Vec<usize>)> {
+            let name = n.inputs.get(i).ok_or_else(|| EngineError::Input(format!("missing input {i}")))?;
+            s.runtime(name).map_err(EngineError::Input)
+        };
+        match n.op_type.as_str() {
+            "Shape" => {
+                let dims: Vec<i64> = match self.get(&n.inputs[0]).map_err(e)? {
+                    Val::Rt { dims, .. } => dims.iter().map(|&d| d as i64).collect(),
+                    Val::Const(c) => c.dims.iter().map(|&d| d as i64).collect(),
+                };
+                let r = dims.len() as i64;
+                let norm = |v: i64| (if v < 0 { v + r } else { v }).clamp(0, r) as usize;
+                let start = norm(attr_i(n, "start", 0));
+                let end = norm(attr_i(n, "end", r));
+                let v = dims[start..end.max(start)].to_vec();
+                self.set_const(&out, ConstTensor { dims: vec![v.len()], data: HostData::I64(v) });
+            }
+            "Identity" | "Dropout" => {
+                let v = self.get(&n.inputs[0]).map_err(e)?.clone();
+                self.vals.insert(out, v);
+            }
+            "Cast" => {
+                let (id, dims) = rt(self, 0)?;
+                if !matches!(attr_i(n, "to", 1), 1) {
+                    return Err(EngineError::Input("only casts to float are supported on computed tensors".into()));
+                }
+                self.set_rt(&out, id, dims);
+            }
+            "Conv" => self.conv(n, label, &out)?,
+            "Gemm" | "MatMul" => self.gemm(n, label, &out)?,
+            "BatchNormalization" => self.batch_norm(n, label, &out)?,
+            "Relu" | "Sigmoid" | "LeakyRelu" => {
+                let act = match n.op_type.as_str() {
+                    "Relu" => Activation::Relu,
+                    "Sigmoid" => Activation::Sigmoid,
+                    _ => Activation::LeakyRelu(attr_f(n, "alpha", 0.01)),
+                };
+                let (id, dims) = rt(self, 0)?;
+                if let Some(fused) = self.fuse_activation(&n.inputs[0], id, act) {
+                    self.set_rt(&out, fused, dims);
+                } else {
+                    let y = self.push(Op::Activation(act), &[id], label)?;
+                    self.set_rt(&out, y, dims);
+                }
+            }
+            "Add" | "Sub" | "Mul" | "Div" => {
+                let (a, da) = rt(self, 0)?;
+                let (b, db) = rt(self, 1)?;
+                let dims = broadcast_dims(&da, &db).map_err(e)?;
+                if dims.len() > 4 {
+                    return Err(EngineError::Input(format!("broadcast of rank {} (at most 4)", dims.len())));
+                }
+                // Right-align both operands in 4-D so numpy broadcasting holds.
+                let pad = |d: &[usize]| {
+                    let mut v = vec![1; 4 - d.len()];
+                    v.extend_from_slice(d);
+                    Shape::new(v[0], v[1], v[2], v[3])
+                };
+                let av = self.view(a, pad(&da), label)?;
+                let bv = self.view(b, pad(&db), label)?;
+                let y = self.push(Op::Binary(binary_op(&n.op_type)), &[av, bv], label)?;
+                let y = self.view(y, to_shape(&dims), label)?;
+                self.set_rt(&out, y, dims);
+            }
+            "MaxPool" | "AveragePool" => {
+                let (x, dims) = rt(self, 0)?;
+                let k = attr_ints(n, "kernel_shape").ok_or_else(|| e("no kernel_shape".into()))?;
+                let s = attr_ints(n, "strides").unwrap_or(vec![1, 1]);
+                let p = attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]);
+                if dims.len() != 4 || k.len() != 2 || p.len() != 4 || p[0] != p[2] || p[1] != p[3] {
+                    return Err(e(format!("only 2-D pooling with symmetric pads is supported (pads {p:?})")));
+                }
+                if attr_i(n, "ceil_mode", 0) != 0 || attr_ints(n, "dilations").is_some_and(|d| d.iter().any(|&v| v != 1)) {
+                    return Err(e("ceil_mode and dilations are not supported".into()));
+                }
+                check_auto_pad(n)?;
+                let (kernel, stride, padding) = ((k[0] as usize, k[1] as usize), (s[0] as usize, s[1] as usize), (p[0] as usize, p[1] as usize));
+                let op = if n.op_type == "MaxPool" {
+                    Op::MaxPool { kernel, stride, padding }
+                } else {
+                    Op::AvgPool { kernel, stride, padding, count_include_pad: attr_i(n, "count_include_pad", 0) != 0 }
+                };
+                let y = self.push(op, &[x], label)?;
+                let s = self.g.shape(y);
+                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w]);
+            }
+            "GlobalAveragePool" | "ReduceMean" => {
+                let (x, dims) = rt(self, 0)?;
+                let mut keep = true;
+                if n.op_type == "ReduceMean" {
+                    let axes = attr_ints(n, "axes").or_else(|| n.inputs.get(1).and_then(|a| self.constant(a).ok()).map(|c| c.as_i64())).unwrap_or_default();
+                    let mut axes: Vec<usize> = axes.iter().map(|&a| axis(a, dims.len())).collect::<std::result::Result<_, _>>().map_err(e)?;
+                    axes.sort_unstable();
+                    if dims.len() != 4 || axes != [2, 3] {
+                        return Err(e(format!("ReduceMean over axes {axes:?} of rank {}: only the spatial mean of NCHW is supported", dims.len())));
+                    }
+                    keep = attr_i(n, "keepdims", 1) != 0;
+                }
+                let y = self.push(Op::GlobalAvgPool, &[x], label)?;
+                let d = if keep { vec![dims[0], dims[1], 1, 1] } else { vec![dims[0], dims[1]] };
+                let y = self.view(y, to_shape(&d), label)?;
+                self.set_rt(&out, y, d);
+            }
+            "Reshape" | "Flatten" | "Squeeze" | "Unsqueeze" => {
+                let (x, dims) = rt(self, 0)?;
+                let new_dims = match n.op_type.as_str() {
+                    "Reshape" => {
+                        let mut target = self.constant(&n.inputs[1]).map_err(e)?.as_i64();
+                        // A reshape that hard-codes the exported batch follows the chosen one.
+                        if let (Some(b), Some(eb)) = (self.opts.batch, self.exported_batch) {
+                            if target.first() == Some(&(eb as i64)) && dims.first() == Some(&b) && b != eb {
+                                target[0] = b as i64;
+                            }
+                        }
+                        reshape_dims(&dims, &target, attr_i(n, "allowzero", 0) != 0).map_err(e)?
+                    }
+                    "Flatten" => {
+                        let a = axis(attr_i(n, "axis", 1), dims.len() + 1).map_err(e)?;
+                        vec![dims[..a].iter().product(), dims[a..].iter().product()]
+                    }
+                    op => {
+                        let axes = attr_ints(n, "axes").or_else(|| n.inputs.get(1).and_then(|a| self.constant(a).ok()).map(|c| c.as_i64())).unwrap_or_default();
+                        squeeze_dims(op, &dims, &axes).map_err(e)?
+                    }
+                };
+                let y = self.view(x, to_shape(&new_dims), label)?;
+                self.set_rt(&out, y, new_dims);
+            }
+            "Transpose" => {
+                let (x, dims) = rt(self, 0)?;
+                let perm: Vec<usize> = attr_ints(n, "perm").map_or_else(|| (0..dims.len()).rev().collect(), |p| p.iter().map(|&a| a as usize).collect());
+                let out_dims: Vec<usize> = perm.iter().map(|&p| dims.get(p).copied().unwrap_or(0)).collect();
+                let y = if perm.iter().enumerate().all(|(i, &p)| i == p) {
+                    x
+                } else {
+                    let flat = self.view(x, to_shape(&dims), label)?;
+                    self.push(Op::Permute { dims: dims.clone(), perm, shape: to_shape(&out_dims) }, &[flat], label)?
+                };
+                self.set_rt(&out, y, out_dims);
+            }
+            "Concat" => {
+                let parts: Vec<(ValueId, Vec<usize>)> = n.inputs.iter().filter(|i| !i.is_empty()).map(|i| self.runtime(i).map_err(EngineError::Input)).collect::<Result<_>>()?;
+                let rank = parts[0].1.len();
+                let ax = axis(attr_i(n, "axis", 0), rank).map_err(e)?;
+                let outer: usize = parts[0].1[..ax].iter().product();
+                let inner: usize = parts[0].1[ax + 1..].iter().product();
+                let mut ids = Vec::new();
+                for (id, d) in &parts {
+                    if d.len() != rank || d[..ax] != parts[0].1[..ax] || d[ax + 1..] != parts[0].1[ax + 1..] {
+                        return Err(e(format!("inputs {:?} and {d:?} differ outside axis {ax}", parts[0].1)));
+                    }
+                    ids.push(self.view(*id, Shape::new(outer, d[ax], 1, inner), label)?);
+                }
+                let y = self.push(Op::Concat, &ids, label)?;
+                let mut dims = parts[0].1.clone();
+                dims[ax] = parts.iter().map(|p| p.1[ax]).sum();
+                let y = self.view(y, to_shape(&dims), label)?;
+                self.set_rt(&out, y, dims);
+            }
+            "Split" => {
+                let (x, dims) = rt(self, 0)?;
+                let ax = axis(attr_i(n, "axis", 0), dims.len()).map_err(e)?;
+                let sizes: Vec<usize> = match attr_ints(n, "split").or_else(|| n.inputs.get(1).filter(|s| !s.is_empty()).and_then(|s| self.constant(s).ok()).map(|c| c.as_i64())) {
+                    Some(v) => v.iter().map(|&s| s as usize).collect(),
+                    None => vec![dims[ax] / n.outputs.len(); n.outputs.len()],
+                };
+                if sizes.iter().sum::<usize>() != dims[ax] || sizes.len() != n.outputs.len() {
+                    return Err(e(format!("split sizes {sizes:?} do not cover axis of {}", dims[ax])));
+                }
+                let mut start = 0;
+                for (name, len) in n.outputs.iter().zip(sizes) {
+                    let (y, d) = self.narrow(x, &dims, ax, start, len, label)?;
+                    self.set_rt(name, y, d);
+                    start += len;
+                }
+            }
+            "Slice" => {
+                let (x, dims) = rt(self, 0)?;
+                let cst = |s: &Self, i: usize| n.inputs.get(i).filter(|s| !s.is_empty()).map(|name| s.constant(name).map(|c| c.as_i64()).map_err(EngineError::Input)).transpose();
+                let (starts, ends) = (cst(self, 1)?.unwrap_or_default(), cst(self, 2)?.unwrap_or_default());
+                let axes = cst(self, 3)?.unwrap_or_else(|| (0..starts.len() as i64).collect());
+                let steps = cst(self, 4)?.unwrap_or_else(|| vec![1; starts.len()]);
+                let (mut cur, mut cur_dims) = (x, dims);
+                for k in 0..starts.len() {
+                    if steps[k] != 1 {
+                        return Err(e(format!("slice step {} (only 1 is supported)", steps[k])));
+                    }
+                    let ax = axis(axes[k], cur_dims.len()).map_err(e)?;
+                    let len = cur_dims[ax] as i64;
+                    let clampi = |v: i64| if v < 0 { (v + len).max(0) } else { v.min(len) };
+                    let (s, t) = (clampi(starts[k]), clampi(ends[k]));
+                    if t <= s {
+                        return Err(e("empty slice".into()));
+                    }
+                    let (y, d) = self.narrow(cur, &cur_dims, ax, s as usize, (t - s) as usize, label)?;
+                    (cur, cur_dims) = (y, d);
+                }
+                self.set_rt(&out, cur, cur_dims);
+            }
+            "Gather" => {
+                let (x, dims) = rt(self, 0)?;
+                let idx = self.constant(&n.inputs[1]).map_err(e)?.clone();
+                let ax = axis(attr_i(n, "axis", 0), dims.len()).map_err(e)?;
+                let vals = idx.as_i64();
+                if !idx.dims.is_empty() || vals.len() != 1 {
+                    return Err(e("gathering a computed tensor needs a scalar constant index".into()));
+                }
+                let len = dims[ax] as i64;
+                let i = if vals[0] < 0 { vals[0] + len } else { vals[0] };
+                if i < 0 || i >= len {
+                    return Err(e(format!("index {} out of range {len}", vals[0])));
+                }
+                let (y, mut d) = self.narrow(x, &dims, ax, i as usize, 1, label)?;
+                d.remove(ax);
+                let y = self.view(y, to_shape(&d), label)?;
+                self.set_rt(&out, y, d);
+            }
+            "Softmax" => {
+                let (x, dims) = rt(self, 0)?;
+                let a = axis(attr_i(n, "axis", if self.model.structure.opset >= 13 { -1 } else { 1 }), dims.len()).map_err(e)?;
+                // Before opset 13 softmax runs over the flattened dims from `axis` on.
+                let (outer, len, inner) = if self.model.structure.opset < 13 {
+                    (dims[..a].iter().product(), dims[a..].iter().product(), 1)
+                } else {
+                    (dims[..a].iter().product::<usize>(), dims[a], dims[a + 1..].iter().product())
+                };
+                let v = self.view(x, Shape::new(outer, len, 1, inner), label)?;
+                let y = self.push(Op::SoftmaxChannels, &[v], label)?;
+                let y = self.view(y, to_shape(&dims), label)?;
+                self.set_rt(&out, y, dims);
+            }
+            "Resize" | "Upsample" => {
+                let (x, dims) = rt(self, 0)?;
+                if attr_s(n, "mode").as_deref().unwrap_or("nearest") != "nearest" {
+                    return Err(e(format!("mode `{}` (only nearest is supported)", attr_s(n, "mode").unwrap_or_default())));
+                }
+                let ctm = attr_s(n, "coordinate_transformation_mode").unwrap_or_else(|| "half_pixel".into());
+                let consts: Vec<Option<ConstTensor>> = n.inputs.iter().skip(1).map(|s| if s.is_empty() { None } else { self.constant(s).ok().cloned() }).collect();
+                // Resize-11+: (roi, scales, sizes); Upsample: (scales).
+                let scales: Option<Vec<f32>> = if n.op_type == "Upsample" { consts.first().cloned().flatten().map(|c| c.as_f32()) } else { consts.get(1).cloned().flatten().filter(|c| c.numel() > 0).map(|c| c.as_f32()) };
+                let sizes: Option<Vec<i64>> = consts.get(2).cloned().flatten().map(|c| c.as_i64());
+                let factors: Vec<f32> = match (scales, sizes) {
+                    (Some(s), _) => s,
+                    (None, Some(sz)) => sz.iter().zip(&dims).map(|(&o, &i)| o as f32 / i as f32).collect(),
+                    _ => return Err(e("needs constant scales or sizes".into())),
+                };
+                if dims.len() != 4 || factors.len() != 4 || factors[0] != 1.0 || factors[1] != 1.0 || factors[2].fract() != 0.0 || factors[3].fract() != 0.0 || factors[2] < 1.0 {
+                    return Err(e(format!("scales {factors:?}: only integer spatial upsampling is supported")));
+                }
+                // For integer factors, floor(asymmetric) and half-pixel rounding pick the same source pixel.
+                if !matches!(ctm.as_str(), "asymmetric" | "half_pixel" | "pytorch_half_pixel") {
+                    return Err(e(format!("coordinate_transformation_mode `{ctm}` is not supported")));
+                }
+                let y = self.push(Op::Upsample { scale_h: factors[2] as usize, scale_w: factors[3] as usize }, &[x], label)?;
+                let s = self.g.shape(y);
+                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w]);
+            }
+            other => {
+                if self.fold_only(other) {
+                    return Err(e(format!("{other} on computed tensors is not supported (only on constants)")));
+                }
+                return Err(e(format!("operator {other} is not supported")));
+            }
+        }
+        Ok(())
+    }
+
+    fn fold_only(&self, op: &str) -> bool {
+        matches!(op, "Constant" | "Range" | "ConstantOfShape")
+    }
+
+    /// `len` entries from `start` along axis `ax` (a channel slice of a view).
+    fn narrow(&mut self, x: ValueId, dims: &[usize], ax: usize, start: usize, len: usize, label: &str) -> Result<(ValueId, Vec<usize>)> {
+        let outer: usize = dims[..ax].iter().product();
+        let inner: usize = dims[ax + 1..].iter().product();
+        let v = self.view(x, Shape::new(outer, dims[ax], 1, inner), label)?;
+        let y = if start == 0 && len == dims[ax] { v } else { self.push(Op::SliceChannels { start, len }, &[v], label)? };
+        let mut d = dims.to_vec();
+        d[ax] = len;
+        let y = self.view(y, to_shape(&d), label)?;
+        Ok((y, d))
+    }
+
+    fn conv(&mut self, n: &NodeProto, label: &str, out: &str) -> Result<()> {
+        let e = EngineError::Input;
+        let (x, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
+        let w = self.constant(&n.inputs[1]).map_err(e)?.clone();
+        let b = match n.inputs.get(2).filter(|s| !s.is_empty()) {
+            Some(name) => Some(Arc::new(self.constant(name).map_err(e)?.as_f32())),
+            None => None,
+        };
+        if w.dims.len() != 4 || dims.len() != 4 {
+            return Err(e(format!("only 2-D convolution is supported (weight dims {:?})", w.dims)));
+        }
+        check_auto_pad(n)?;
+        let groups = attr_i(n, "group", 1) as usize;
+        let s = attr_ints(n, "strides").unwrap_or(vec![1, 1]);
+        let d = attr_ints(n, "dilations").unwrap_or(vec![1, 1]);
+        let p = attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]);
+        if s.len() != 2 || d.len() != 2 || p.len() != 4 {
+            return Err(e("strides, dilations and pads must be 2-D".into()));
+        }
+        let u = |v: i64| v.max(0) as usize;
+        let conv = Conv2d {
+            weight: Arc::new(w.as_f32()),
+            bias: b,
+            out_channels: w.dims[0],
+            kernel: (w.dims[2], w.dims[3]),
+            stride: (u(s[0]), u(s[1])),
+            padding: (u(p[0]), u(p[1]), u(p[2]), u(p[3])),
+            dilation: (u(d[0]), u(d[1])),
+            groups,
+            activation: Activation::None,
+        };
+        let y = self.push(Op::Conv2d(conv), &[x], label)?;
+        let sh = self.g.shape(y);
+        self.set_rt(out, y, vec![sh.n, sh.c, sh.h, sh.w]);
+        Ok(())
+    }
+
+    /// Gemm / MatMul with a constant right-hand side as a 1x1 convolution.
+    fn gemm(&mut self, n: &NodeProto, label: &str, out: &str) -> Result<()> {
+        let e = EngineError::Input;
+        let (a, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
+        let bmat = self.constant(&n.inputs[1]).map_err(e)?.clone();
+        if dims.len() != 2 || bmat.dims.len() != 2 || attr_i(n, "transA", 0) != 0 {
+            return Err(e(format!("only 2-D A x constant B is supported (A {dims:?}, B {:?}, transA {})", bmat.dims, attr_i(n, "transA", 0))));
+        }
+        let (alpha, beta) = (attr_f(n, "alpha", 1.0), attr_f(n, "beta", 1.0));
+        let trans_b = n.op_type == "Gemm" && attr_i(n, "transB", 0) != 0;
+        let (k, m) = if trans_b { (bmat.dims[1], bmat.dims[0]) } else { (bmat.dims[0], bmat.dims[1]) };
+        if dims[1] != k {
+            return Err(e(format!("A {dims:?} does not match B {:?}", bmat.dims)));
+        }
+        let bv = bmat.as_f32();
+        let mut w = vec![0.0f32; m * k];
+        for o in 0..m {
+            for i in 0..k {
+                w[o * k + i] = alpha * if trans_b { bv[o * k + i] } else { bv[i * m + o] };
+            }
+        }
+        let bias = match n.inputs.get(2).filter(|s| !s.is_empty()) {
+            Some(name) => {
+                let c = self.constant(name).map_err(e)?.as_f32();
+                if c.len() != m && c.len() != 1 {
+                    return Err(e(format!("bias of {} values for {m} outputs", c.len())));
+                }
+                Some(Arc::new((0..m).map(|o| beta * c[if c.len() == 1 { 0 } else { o }]).collect()))
+            }
+            None => None,
+        };
+        let v = self.view(a, Shape::new(dims[0], k, 1, 1), label)?;
+        let conv = Conv2d { weight: Arc::new(w), bias, out_channels: m, kernel: (1, 1), stride: (1, 1), padding: (0, 0, 0, 0), dilation: (1, 1), groups: 1, activation: Activation::None };
+        let y = self.push(Op::Conv2d(conv), &[v], label)?;
+        let y = self.view(y, to_shape(&[dims[0], m]), label)?;
+        self.set_rt(out, y, vec![dims[0], m]);
+        Ok(())
+    }
+
+    /// The conv node that produced `name`, if that conv feeds nothing else.
+    fn sole_conv_producer(&self, name: &str, id: ValueId) -> Option<usize> {
+        if self.uses.get(name).copied().unwrap_or(0) != 1 {
+            return None;
+        }
+        let idx = *self.producer.get(&id)?;
+        matches!(self.g.nodes[idx].op, Op::Conv2d(_)).then_some(idx)
+    }
+
+    fn fuse_activation(&mut self, name: &str, id: ValueId, act: Activation) -> Option<ValueId> {
+        let idx = self.sole_conv_producer(name, id)?;
+        if let Op::Conv2d(c) = &mut self.g.nodes[idx].op {
+            if c.activation == Activation::None {
+                c.activation = act;
+                return Some(id);
+            }
+        }
+        None
+    }
+
+    fn batch_norm(&mut self, n: &NodeProto, _label: &str, out: &str) -> Result<()> {
+        let e = EngineError::Input;
+        let (x, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
+        let eps = attr_f(n, "epsilon", 1e-5);
+        let p: Vec<Vec<f32>> = (1..5).map(|i| self.constant(&n.inputs[i]).map(|c| c.as_f32())).collect::<std::result::Result<_, _>>().map_err(e)?;
+        let idx = self.sole_conv_producer(&n.inputs[0], x).ok_or_else(|| e("BatchNormalization is supported only right after a Conv that feeds nothing else".into()))?;
+        let Op::Conv2d(c) = &mut self.g.nodes[idx].op else { return Err(e("not a conv".into())) };
+        if c.activation != Activation::None {
+            return Err(e("BatchNormalization after an activation".into()));
+        }
+        let oc = c.out_channels;
+        if p.iter().any(|v| v.len() != oc) {
+            return Err(e(format!("parameters do not have {oc} channels")));
+        }
+        let per = c.weight.len() / oc;
+        let mut w = c.weight.as_ref().clone();
+        let mut b = c.bias.as_ref().map_or(vec![0.0; oc], |b| b.as_ref().clone());
+        for o in 0..oc {
+            let scale = p[0][o] / (p[3][o] + eps).sqrt();
+            for v in &mut w[o * per..(o + 1) * per] {
+                *v *= scale;
+            }
+            b[o] = p[1][o] + (b[o] - p[2][o]) * scale;
+        }
+        c.weight = Arc::new(w);
+        c.bias = Some(Arc::new(b));
+        self.set_rt(out, x, dims);
+        Ok(())
+    }
+}
+
+fn binary_op(op: &str) -> BinaryOp {
+    match op {
+        "Add" => BinaryOp::Add,
+        "Sub" => BinaryOp::Sub,
+        "Mul" => BinaryOp::Mul,
+        _ => BinaryOp::Div,
+    }
+}
+
+fn check_auto_pad(n: &NodeProto) -> Result<()> {
+    match attr_s(n, "auto_pad").as_deref() {
+        None | Some("NOTSET") | Some("VALID") => Ok(()),
+        Some(other) => Err(EngineError::Input(format!("auto_pad `{other}` is not supported; export with explicit pads"))),
+    }
+}
+
+fn squeeze_dims(op: &str, dims: &[usize], axes: &[i64]) -> std::result::Result<Vec<usize>, String> {
+    if op == "Unsqueeze" {
+        let r = dims.len() + axes.len();
+        let mut ax: Vec<usize> = axes.iter().map(|&a| axis(a, r)).collect::<std::result::Result<_, _>>()?;
+        ax.sort_unstable();
+        let mut out = dims.to_vec();
+        for a in ax {
+            out.insert(a, 1);
+        }
+        Ok(out)
+    } else {
+        let ax: Vec<usize> = axes.iter().map(|&a| axis(a, dims.len())).collect::<std::result::Result<_, _>>()?;
+        Ok(dims.iter().enumerate().filter(|(i, d)| if ax.is_empty() { **d != 1 } else { !ax.contains(i) }).map(|(_, d)| *d).collect())
+    }
+}
+
+fn reshape_dims(dims: &[usize], target: &[i64], allowzero: bool) -> std::result::Result<Vec<usize>, String> {
+    let numel: usize = dims.iter().product();
+    let mut out = Vec::with_capacity(target.len());
+    let mut infer = None;
+    for (i, &t) in target.iter().enumerate() {
+        match t {
+            -1 if infer.is_none() => {
+                infer = Some(i);
+                out.push(1);
+            }
+            0 if !allowzero => out.push(*dims.get(i).ok_or_else(|| format!("0 at axis {i} beyond input rank {}", dims.len()))?),
+            t if t >= 0 => out.push(t as usize),
+            t => return Err(format!("bad reshape target {t} in {target:?}")),
+        }
+    }
+    let known: usize = out.iter().product();
+    if let Some(i) = infer {
+        if known == 0 || numel % known != 0 {
+            return Err(format!("cannot reshape {dims:?} to {target:?}"));
+        }
+        out[i] = numel / known;
+    }
+    if out.iter().product::<usize>() != numel {
+        return Err(format!("cannot reshape {dims:?} ({numel} values) to {target:?}"));
+    }
+    Ok(out)
+}
