@@ -273,7 +273,9 @@ pub struct Report {
 
 /// Scores both models on a set of windows.
 pub fn score(windows: &[Window], cfg: &PredictConfig) -> SceneReport {
-    let (frvo_sums, cv_sums) = windows
+    // Windows in parallel, sums in window order: the figures are bit-for-bit
+    // reproducible whatever the thread count.
+    let per_window: Vec<(ErrorSums, ErrorSums)> = windows
         .par_iter()
         .map(|w| {
             let mut f = ErrorSums::default();
@@ -282,7 +284,10 @@ pub fn score(windows: &[Window], cfg: &PredictConfig) -> SceneReport {
             c.add_window(w, &predict_cv(w));
             (f, c)
         })
-        .reduce(|| (ErrorSums::default(), ErrorSums::default()), |a, b| (a.0.merge(b.0), a.1.merge(b.1)));
+        .collect();
+    let (frvo_sums, cv_sums) = per_window
+        .into_iter()
+        .fold((ErrorSums::default(), ErrorSums::default()), |a, b| (a.0.merge(b.0), a.1.merge(b.1)));
     SceneReport { frvo: frvo_sums.metrics(), cv: cv_sums.metrics(), samples: frvo_sums.n }
 }
 
