@@ -1,14 +1,21 @@
 //! Where the read-only shared material lives: `$SHEEPDOG_SHARED`, else `../shared`
 //! beside the repository root (DESIGN.md; the data is never copied into the repo).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-/// The shared directory. The fallback is resolved from this crate's location at
-/// build time so that tests find it whatever their working directory.
+/// The shared directory: `$SHEEPDOG_SHARED` if set; else `../shared` beside the
+/// repository this crate was built from (so tests find it from any working
+/// directory); else `../shared` relative to the working directory (a binary
+/// run from a checkout elsewhere).
 pub fn shared_dir() -> PathBuf {
-    match std::env::var_os("SHEEPDOG_SHARED") {
-        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
-        _ => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")),
+    if let Some(dir) = std::env::var_os("SHEEPDOG_SHARED").filter(|d| !d.is_empty()) {
+        return PathBuf::from(dir);
+    }
+    let beside_repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared");
+    if beside_repo.is_dir() {
+        beside_repo
+    } else {
+        PathBuf::from("../shared")
     }
 }
 

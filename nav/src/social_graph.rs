@@ -392,6 +392,42 @@ mod tests {
         assert_eq!(fresh.age_cycles, 1);
     }
 
+    proptest::proptest! {
+        /// Components equal a breadth-first search over pairs closer than warning_m.
+        #[test]
+        fn components_match_bfs(pts in proptest::collection::vec((-6.0f64..6.0, -6.0f64..6.0), 0..25)) {
+            let cfg = SocialGraphConfig::default();
+            let people: Vec<Person> = pts.iter().enumerate().map(|(i, &(x, y))| person(i as u64 + 1, x, y)).collect();
+            let g = SocialGraph::build(&people, &cfg);
+            let n = people.len();
+            let mut seen = vec![false; n];
+            let mut expected = Vec::new();
+            for s in 0..n {
+                if seen[s] { continue; }
+                seen[s] = true;
+                let (mut queue, mut comp) = (vec![s], vec![]);
+                while let Some(i) = queue.pop() {
+                    comp.push(people[i].id);
+                    for j in 0..n {
+                        if !seen[j] && (people[i].position_world - people[j].position_world).norm() < cfg.warning_m {
+                            seen[j] = true;
+                            queue.push(j);
+                        }
+                    }
+                }
+                comp.sort_unstable();
+                expected.push(comp);
+            }
+            expected.sort();
+            proptest::prop_assert_eq!(g.components(), expected);
+            // Every pair within sensing range has exactly one edge.
+            let pairs = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .filter(|&(i, j)| (people[i].position_world - people[j].position_world).norm() <= cfg.sensing_range_m)
+                .count();
+            proptest::prop_assert_eq!(g.edges.len(), pairs);
+        }
+    }
+
     #[test]
     fn split_keeps_id_with_larger_part() {
         let cfg = SocialGraphConfig::default();

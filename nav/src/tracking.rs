@@ -683,6 +683,62 @@ mod tests {
         assert!(xs[0] > 350.0 && xs[1] < 250.0, "{xs:?}");
     }
 
+    mod garbage {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn num() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                8 => -1e3f64..1e3,
+                1 => Just(f64::NAN),
+                1 => Just(f64::INFINITY),
+                1 => Just(-1e300),
+            ]
+        }
+
+        fn detection() -> impl Strategy<Value = Detection> {
+            (
+                0u32..4,
+                prop::option::of((num(), num(), num(), num())),
+                prop::option::of((num(), num())),
+                prop::option::of(prop::collection::vec(prop_oneof![4 => -1.0f32..1.0, 1 => Just(f32::NAN)], 0..6)),
+            )
+                .prop_map(|(camera, b, p, e)| Detection {
+                    camera,
+                    box_px: b.map(|(a, b, c, d)| BoxXyxy { x0: a, y0: b, x1: c, y1: d }),
+                    position_world: p.map(|(x, y)| Vec2::new(x, y)),
+                    embedding: e,
+                })
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(200))]
+            /// Any detections at any times: no panic, IDs unique, every valid
+            /// detection assigned, no non-finite state kept.
+            #[test]
+            fn tracker_survives_garbage(
+                cycles in prop::collection::vec((prop::collection::vec(detection(), 0..12), num()), 1..15),
+            ) {
+                let mut tr = Tracker::new(TrackerConfig { n_init: 1, ..TrackerConfig::default() });
+                for (dets, t) in cycles {
+                    let r = tr.update(&dets, t);
+                    prop_assert_eq!(r.assignment.len(), dets.len());
+                    prop_assert_eq!(r.assignment.iter().filter(|a| a.is_none()).count(), r.dropped);
+                    let mut ids: Vec<u64> = tr.tracks().iter().map(|t| t.id).collect();
+                    ids.sort_unstable();
+                    let n = ids.len();
+                    ids.dedup();
+                    prop_assert_eq!(ids.len(), n);
+                    for t in tr.tracks() {
+                        if let Some(p) = t.pedestrian {
+                            prop_assert!(p.position.iter().chain(p.velocity.iter()).all(|x| x.is_finite()), "{:?}", p);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn image_only_tracks_follow_boxes() {
         let mut tr = Tracker::new(TrackerConfig { n_init: 2, ..TrackerConfig::default() });
