@@ -9,6 +9,7 @@
 //! - [`tracking`]: DensePeds-style tracker (F-RVO prediction, appearance then IoU matching).
 //! - [`social_graph`]: social graph (safe / warning / danger edges) and crowd graph.
 //! - [`draw`]: bird's-eye PNG of people, social edges and crowds.
+//! - [`person_position`]: robust LiDAR depth (RANSAC) and visual fallback to a world position.
 //! - [`shared`]: where the read-only shared data lives.
 
 pub mod draw;
@@ -19,6 +20,7 @@ pub mod frvo;
 pub mod geometry;
 pub mod hungarian;
 pub mod lp;
+pub mod person_position;
 pub mod shared;
 pub mod social_graph;
 pub mod tracking;

@@ -1,0 +1,388 @@
+//! Per-person position from a detection box (issue 5, item 2): robust LiDAR
+//! depth over the box, and a visual estimate to fall back on.
+//!
+//! - LiDAR: the depths of the sweep's points that project into the inner part
+//!   of the box (the engine collects them) go through an exhaustive 1D RANSAC:
+//!   every depth is a hypothesis, its inliers are the depths within
+//!   `inlier_band_m`; the *nearest* hypothesis with enough inliers wins (the
+//!   person is the nearest consistent surface in their own box; background
+//!   shows through around them), and the inliers' median is the depth.
+//! - Visual: the ray through the foot point (bottom centre) meets the ground
+//!   plane; if the feet are cut off by the image border, the box height with a
+//!   1.7 m person prior gives the range instead.
+//! - When both exist and differ by more than `disagreement_margin_m`, something
+//!   occludes the person from the LiDAR (or the cluster is background): the
+//!   visual estimate is trusted, as the seed paper does.
+//!
+//! Camera frame: x right, y down, z forward (optical axis); robot frame: x
+//! forward, y left, z up, ground at z = 0.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::BoxXyxy;
+use crate::Vec2;
+
+/// A pinhole camera with radial-tangential (Brown-Conrady) distortion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PinholeCamera {
+    pub width_px: u32,
+    pub height_px: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+    pub pose_robot_from_camera: Isometry3<f64>,
+}
+
+impl PinholeCamera {
+    /// Distorts normalised image coordinates.
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let [k1, k2, p1, p2, k3] = self.distortion;
+        let r2 = x * x + y * y;
+        let radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2;
+        (
+            x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+        )
+    }
+
+    /// Projects a point in the camera frame to pixels (`None` behind the camera).
+    pub fn project_camera(&self, p: Vector3<f64>) -> Option<(f64, f64)> {
+        if p.z <= 1e-9 {
+            return None;
+        }
+        let (xd, yd) = self.distort(p.x / p.z, p.y / p.z);
+        Some((self.fx * xd + self.cx, self.fy * yd + self.cy))
+    }
+
+    /// Projects a point in the robot frame to pixels.
+    pub fn project_robot(&self, p: Vector3<f64>) -> Option<(f64, f64)> {
+        let c = self.pose_robot_from_camera.inverse_transform_point(&Point3::from(p));
+        self.project_camera(c.coords)
+    }
+
+    /// Undistorted normalised coordinates of a pixel (fixed-point iteration,
+    /// ample for the mild distortion of the robot's lenses).
+    pub fn undistort(&self, u: f64, v: f64) -> (f64, f64) {
+        let (xd, yd) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let (dx, dy) = self.distort(x, y);
+            x += xd - dx;
+            y += yd - dy;
+        }
+        (x, y)
+    }
+
+    /// Ray direction (not normalised, z = 1 in the camera frame) of a pixel, in the robot frame.
+    pub fn ray_robot(&self, u: f64, v: f64) -> Vector3<f64> {
+        let (x, y) = self.undistort(u, v);
+        self.pose_robot_from_camera.rotation * Vector3::new(x, y, 1.0)
+    }
+}
+
+/// One LiDAR point that projects into a detection box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BoxDepth {
+    pub u: f64,
+    pub v: f64,
+    /// Depth along the optical axis (camera z), metres.
+    pub depth_m: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PositionConfig {
+    /// Only points in the central part of the box count (this fraction of its
+    /// width and height): the box's edges are mostly background.
+    pub inner_fraction: f64,
+    /// Depths within this of a hypothesis are its inliers, metres.
+    pub inlier_band_m: f64,
+    /// A cluster needs at least this many points...
+    pub min_inliers: usize,
+    /// ...and at least this fraction of the largest cluster's count.
+    pub min_cluster_fraction: f64,
+    /// Height of a standing person for the box-height estimate, metres.
+    pub person_height_m: f64,
+    /// LiDAR and visual ranges further apart than this: trust the visual one, metres.
+    pub disagreement_margin_m: f64,
+    /// Box edges within this of the image border count as cut off, pixels.
+    pub border_px: f64,
+}
+
+impl Default for PositionConfig {
+    fn default() -> Self {
+        Self {
+            inner_fraction: 0.5,
+            inlier_band_m: 0.25,
+            min_inliers: 3,
+            min_cluster_fraction: 0.3,
+            person_height_m: 1.7,
+            disagreement_margin_m: 1.0,
+            border_px: 2.0,
+        }
+    }
+}
+
+/// Which estimate a position came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionSource {
+    Lidar,
+    FootPoint,
+    BoxHeight,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PersonPosition {
+    /// On the ground, robot frame.
+    pub position_robot: Vector3<f64>,
+    pub position_world: Vec2,
+    pub source: PositionSource,
+    /// The LiDAR cluster's depth and the visual depth (camera z), when available.
+    pub lidar_depth_m: Option<f64>,
+    pub visual_depth_m: Option<f64>,
+}
+
+/// Exhaustive 1D RANSAC: the depth of the nearest cluster with enough support.
+pub fn robust_depth(depths: &[f64], cfg: &PositionConfig) -> Option<f64> {
+    let mut d: Vec<f64> = depths.iter().copied().filter(|x| x.is_finite() && *x > 0.0).collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(|a, b| a.total_cmp(b));
+    // Support of each hypothesis (sorted, so a two-pointer window counts inliers).
+    let n = d.len();
+    let mut support = vec![0usize; n];
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for i in 0..n {
+        while d[lo] < d[i] - cfg.inlier_band_m {
+            lo += 1;
+        }
+        while hi + 1 < n && d[hi + 1] <= d[i] + cfg.inlier_band_m {
+            hi += 1;
+        }
+        support[i] = hi + 1 - lo;
+    }
+    let best = support.iter().copied().max().unwrap_or(0);
+    let needed = cfg.min_inliers.max((cfg.min_cluster_fraction * best as f64).ceil() as usize).max(1);
+    // Nearest hypothesis with enough support; then the best-supported one within
+    // its band (the cluster's centre rather than its front edge).
+    let first = (0..n).find(|&i| support[i] >= needed)?;
+    let centre = (first..n)
+        .take_while(|&j| d[j] <= d[first] + cfg.inlier_band_m)
+        .max_by_key(|&j| support[j])
+        .unwrap_or(first);
+    let inliers: Vec<f64> =
+        d.iter().copied().filter(|x| (x - d[centre]).abs() <= cfg.inlier_band_m).collect();
+    Some(inliers[inliers.len() / 2])
+}
+
+/// Position of the person in `bbox` seen by `camera`, from the LiDAR depths in
+/// the box (may be empty) and the box itself. `None` (logged) when the box is
+/// unusable: non-finite, empty, or entirely outside the image.
+pub fn locate_person(
+    bbox: &BoxXyxy,
+    depths: &[BoxDepth],
+    camera: &PinholeCamera,
+    pose_world_from_robot: &Isometry3<f64>,
+    cfg: &PositionConfig,
+) -> Option<PersonPosition> {
+    let (w, h) = (camera.width_px as f64, camera.height_px as f64);
+    if !bbox.is_finite() || bbox.area() <= 0.0 || bbox.x1 < 0.0 || bbox.y1 < 0.0 || bbox.x0 > w || bbox.y0 > h {
+        tracing::warn!(?bbox, "unusable person box (non-finite, empty or outside the image)");
+        return None;
+    }
+    let b = BoxXyxy::new(bbox.x0.max(0.0), bbox.y0.max(0.0), bbox.x1.min(w), bbox.y1.min(h));
+    let c = b.center();
+    let (hw, hh) = (0.5 * cfg.inner_fraction * b.width(), 0.5 * cfg.inner_fraction * b.height());
+    let inner: Vec<f64> = depths
+        .iter()
+        .filter(|p| (p.u - c.x).abs() <= hw && (p.v - c.y).abs() <= hh)
+        .map(|p| p.depth_m)
+        .collect();
+    let lidar = robust_depth(&inner, cfg);
+
+    // Visual depth (camera z): foot point on the ground, else box height.
+    let feet_visible = b.y1 < h - cfg.border_px;
+    let head_visible = b.y0 > cfg.border_px;
+    let origin = camera.pose_robot_from_camera.translation.vector;
+    let foot_ray = camera.ray_robot(c.x, b.y1);
+    let foot_depth = (feet_visible && foot_ray.z < -1e-6).then(|| -origin.z / foot_ray.z).filter(|t| *t > 0.0);
+    let height_depth = head_visible
+        .then(|| camera.fy * cfg.person_height_m / b.height())
+        .filter(|d| d.is_finite() && *d > 0.0);
+    let (visual, visual_source) = match (foot_depth, height_depth) {
+        (Some(d), _) => (Some(d), PositionSource::FootPoint),
+        (None, Some(d)) => (Some(d), PositionSource::BoxHeight),
+        (None, None) => (None, PositionSource::BoxHeight),
+    };
+
+    let (depth, source) = match (lidar, visual) {
+        (Some(l), Some(v)) if (l - v).abs() > cfg.disagreement_margin_m => {
+            tracing::debug!(lidar = l, visual = v, "LiDAR and visual depth disagree: trusting the visual estimate");
+            (v, visual_source)
+        }
+        (Some(l), _) => (l, PositionSource::Lidar),
+        (None, Some(v)) => (v, visual_source),
+        (None, None) => {
+            tracing::warn!(?bbox, "no LiDAR depth and no usable visual estimate for a person box");
+            return None;
+        }
+    };
+    // The foot point's ground intersection itself, or the point at that depth on
+    // the ray through the box centre (rays have camera z = 1), dropped to the ground.
+    let p = if source == PositionSource::FootPoint {
+        origin + foot_ray * depth
+    } else {
+        origin + camera.ray_robot(c.x, c.y) * depth
+    };
+    let position_robot = Vector3::new(p.x, p.y, 0.0);
+    let world = pose_world_from_robot.transform_point(&Point3::from(position_robot));
+    Some(PersonPosition {
+        position_robot,
+        position_world: Vec2::new(world.x, world.y),
+        source,
+        lidar_depth_m: lidar,
+        visual_depth_m: visual,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    /// A forward camera 1.2 m up, optical axis along robot x (camera z = robot x,
+    /// camera x = -robot y, camera y = -robot z), mild distortion.
+    fn camera() -> PinholeCamera {
+        let rot = nalgebra::Rotation3::from_basis_unchecked(&[
+            Vector3::new(0.0, -1.0, 0.0),
+            Vector3::new(0.0, 0.0, -1.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ]);
+        PinholeCamera {
+            width_px: 640,
+            height_px: 480,
+            fx: 400.0,
+            fy: 400.0,
+            cx: 320.0,
+            cy: 240.0,
+            distortion: [-0.05, 0.01, 0.001, -0.001, 0.0],
+            pose_robot_from_camera: Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 1.2),
+                UnitQuaternion::from_rotation_matrix(&rot),
+            ),
+        }
+    }
+
+    /// Box of a 1.7 m tall, 0.5 m wide person standing at `(x, y)` in the robot frame.
+    fn person_box(cam: &PinholeCamera, x: f64, y: f64) -> BoxXyxy {
+        let corners = [(y + 0.25, 0.0), (y - 0.25, 0.0), (y + 0.25, 1.7), (y - 0.25, 1.7)];
+        let px: Vec<(f64, f64)> =
+            corners.iter().map(|&(yy, z)| cam.project_robot(Vector3::new(x, yy, z)).unwrap()).collect();
+        BoxXyxy::new(
+            px.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+            px.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
+            px.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max),
+            px.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max),
+        )
+    }
+
+    /// LiDAR points on a vertical surface at robot x = `x`, spread over the box.
+    fn points_in_box(b: &BoxXyxy, depth: f64, n: usize, jitter: f64) -> Vec<BoxDepth> {
+        (0..n)
+            .map(|k| {
+                let fu = (k % 7) as f64 / 6.0;
+                let fv = (k % 11) as f64 / 10.0;
+                let noise = jitter * (((k * 37) % 13) as f64 / 12.0 - 0.5);
+                BoxDepth { u: b.x0 + fu * b.width(), v: b.y0 + fv * b.height(), depth_m: depth + noise }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn distortion_round_trip() {
+        let cam = camera();
+        for &(u, v) in &[(10.0, 10.0), (320.0, 240.0), (600.0, 400.0)] {
+            let (x, y) = cam.undistort(u, v);
+            let (xd, yd) = cam.distort(x, y);
+            assert!((cam.fx * xd + cam.cx - u).abs() < 1e-6 && (cam.fy * yd + cam.cy - v).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn robust_depth_takes_nearest_consistent_cluster() {
+        let cfg = PositionConfig::default();
+        // Two stray near returns, the person at 5 m, background at 12 m (larger).
+        let mut d = vec![1.0, 2.5];
+        d.extend((0..10).map(|k| 5.0 + 0.02 * k as f64));
+        d.extend((0..30).map(|k| 12.0 + 0.01 * k as f64));
+        let r = robust_depth(&d, &cfg).unwrap();
+        assert!((r - 5.1).abs() < 0.06, "{r}");
+        assert_eq!(robust_depth(&[f64::NAN, -1.0], &cfg), None);
+    }
+
+    #[test]
+    fn lidar_position_of_a_person() {
+        let cam = camera();
+        let cfg = PositionConfig::default();
+        let b = person_box(&cam, 5.0, 1.0);
+        let mut pts = points_in_box(&b, 5.0, 40, 0.1);
+        // Background seen around the person's outline.
+        pts.extend(points_in_box(&b, 15.0, 60, 0.2).into_iter().filter(|p| p.u < b.x0 + 0.2 * b.width()));
+        let pose = Isometry3::translation(10.0, -3.0, 0.0);
+        let r = locate_person(&b, &pts, &cam, &pose, &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::Lidar);
+        assert!((r.position_robot - Vector3::new(5.0, 1.0, 0.0)).norm() < 0.15, "{}", r.position_robot);
+        assert!((r.position_world - Vec2::new(15.0, -2.0)).norm() < 0.15, "{}", r.position_world);
+        // The visual estimate agrees with the truth too.
+        assert!((r.visual_depth_m.unwrap() - 5.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn occluded_person_falls_back_to_visual() {
+        let cam = camera();
+        let cfg = PositionConfig::default();
+        let b = person_box(&cam, 6.0, -0.5);
+        // A pole at 2 m covers most of the box; a few returns from the person.
+        let mut pts = points_in_box(&b, 2.0, 30, 0.05);
+        pts.extend(points_in_box(&b, 6.0, 5, 0.05));
+        let r = locate_person(&b, &pts, &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::FootPoint);
+        assert!((r.lidar_depth_m.unwrap() - 2.0).abs() < 0.1);
+        assert!((r.position_robot - Vector3::new(6.0, -0.5, 0.0)).norm() < 0.05, "{}", r.position_robot);
+    }
+
+    #[test]
+    fn no_lidar_and_cut_feet_use_box_height() {
+        let cam = camera();
+        let cfg = PositionConfig::default();
+        // 1.8 m away the feet are below the image: only the box height is
+        // usable, and the clipped box is shorter than the person, so the
+        // estimate errs long (by the cut fraction), not wildly.
+        let near = person_box(&cam, 1.8, 0.3);
+        assert!(near.y1 > cam.height_px as f64);
+        let r = locate_person(&near, &[], &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::BoxHeight);
+        assert!(r.position_robot.x > 1.8 && r.position_robot.x < 2.2, "{}", r.position_robot);
+        let b = person_box(&cam, 4.0, 0.3);
+        // Whole box visible, no LiDAR: foot point, accurate.
+        let r = locate_person(&b, &[], &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::FootPoint);
+        assert!((r.position_robot - Vector3::new(4.0, 0.3, 0.0)).norm() < 0.05, "{}", r.position_robot);
+    }
+
+    #[test]
+    fn bad_boxes_are_refused() {
+        let cam = camera();
+        let cfg = PositionConfig::default();
+        let id = Isometry3::identity();
+        assert!(locate_person(&BoxXyxy::new(f64::NAN, 0.0, 10.0, 10.0), &[], &cam, &id, &cfg).is_none());
+        assert!(locate_person(&BoxXyxy::new(700.0, 10.0, 800.0, 100.0), &[], &cam, &id, &cfg).is_none());
+        assert!(locate_person(&BoxXyxy::new(10.0, 10.0, 10.0, 100.0), &[], &cam, &id, &cfg).is_none());
+    }
+}
