@@ -535,7 +535,7 @@ impl Tracker {
             }
             let id = self.next_id;
             self.next_id += 1;
-            let mut t = Track {
+            self.tracks.push(Track {
                 id,
                 state: TrackState::Tentative,
                 camera: d.camera,
@@ -550,13 +550,11 @@ impl Tracker {
                 hits: 0,
                 misses: 0,
                 age: 1,
-            };
-            self.tracks.push(t.clone());
-            let i = self.tracks.len() - 1;
-            self.correct(i, d, 0.0);
-            t = self.tracks[i].clone();
-            report.assignment[j] = Some(t.id);
-            report.created.push(t.id);
+            });
+            // The first detection is the first hit (a zero step: no velocity yet).
+            self.correct(self.tracks.len() - 1, d, 0.0);
+            report.assignment[j] = Some(id);
+            report.created.push(id);
         }
 
         report.deleted = self.tracks.iter().filter(|t| t.state == TrackState::Deleted).map(|t| t.id).collect();
