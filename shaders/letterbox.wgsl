@@ -1,7 +1,9 @@
-// Letterbox a batch of RGBA8 images into the planar RGB network input:
-// bilinear resize with half-pixel centres (OpenCV INTER_LINEAR), rounded to
-// 8 bits as Ultralytics' u8 pipeline does, centred with padding, / 255.
-// Images are packed one after another, one u32 (RGBA) per pixel.
+// Letterbox (or stretch) a batch of RGBA8 images into the planar RGB
+// network input with Pillow's antialiased bilinear resize: a triangle
+// filter whose support grows with the downscale factor, separable, the
+// horizontal pass rounded to 8 bits as Pillow does, then centred with
+// padding and scaled by 1/255. Images are packed one after another, one u32
+// (RGBA) per pixel. Mirrors engine::cpu::ops::letterbox.
 
 struct Image {
     offset: u32, width: u32, height: u32, new_width: u32,
@@ -21,13 +23,25 @@ fn rgb(img: Image, x: u32, y: u32) -> vec3<f32> {
     return unpack4x8unorm(pixels[img.offset + y * img.width + x]).xyz * 255.0;
 }
 
-// Source taps and weight for output coordinate d of a resize src -> dst.
-fn taps(d: u32, src: u32, dst: u32) -> vec3<f32> {
-    let s = max((f32(d) + 0.5) * (f32(src) / f32(dst)) - 0.5, 0.0);
-    let i0 = min(u32(floor(s)), src - 1u);
-    let i1 = min(i0 + 1u, src - 1u);
-    let f = select(s - f32(i0), 0.0, i0 == src - 1u);
-    return vec3<f32>(f32(i0), f32(i1), f);
+// First source tap, tap count, centre and filter scale of output d (src -> dst).
+struct Taps {
+    lo: u32,
+    count: u32,
+    center: f32,
+    fscale: f32,
+}
+
+fn taps(d: u32, src: u32, dst: u32) -> Taps {
+    let scale = f32(src) / f32(dst);
+    let fscale = max(scale, 1.0);
+    let center = (f32(d) + 0.5) * scale;
+    let lo = min(u32(max(floor(center - fscale + 0.5), 0.0)), src - 1u);
+    let hi = clamp(u32(floor(center + fscale + 0.5)), lo + 1u, src);
+    return Taps(lo, hi - lo, center, fscale);
+}
+
+fn weight(i: u32, t: Taps) -> f32 {
+    return max(1.0 - abs((f32(i) - t.center + 0.5) / t.fscale), 0.0);
 }
 
 @compute @workgroup_size(64)
@@ -45,15 +59,25 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if x >= img.pad_x && x < img.pad_x + img.new_width && y >= img.pad_y && y < img.pad_y + img.new_height {
         let tx = taps(x - img.pad_x, img.width, img.new_width);
         let ty = taps(y - img.pad_y, img.height, img.new_height);
-        let x0 = u32(tx.x);
-        let x1 = u32(tx.y);
-        let y0 = u32(ty.x);
-        let y1 = u32(ty.y);
-        let top = rgb(img, x0, y0) * (1.0 - tx.z) + rgb(img, x1, y0) * tx.z;
-        let bottom = rgb(img, x0, y1) * (1.0 - tx.z) + rgb(img, x1, y1) * tx.z;
-        // floor(x + 0.5), not round(): WGSL's round() goes half to even,
-        // the CPU reference (f32::round) half away from zero.
-        v = floor(top * (1.0 - ty.z) + bottom * ty.z + 0.5) / 255.0;
+        var wxsum = 0.0;
+        for (var k = 0u; k < tx.count; k++) {
+            wxsum += weight(tx.lo + k, tx);
+        }
+        var wysum = 0.0;
+        for (var j = 0u; j < ty.count; j++) {
+            wysum += weight(ty.lo + j, ty);
+        }
+        var acc = vec3<f32>(0.0);
+        for (var j = 0u; j < ty.count; j++) {
+            var h = vec3<f32>(0.0);
+            for (var k = 0u; k < tx.count; k++) {
+                h += (weight(tx.lo + k, tx) / wxsum) * rgb(img, tx.lo + k, ty.lo + j);
+            }
+            // Pillow rounds the horizontal pass to 8 bits. floor(x + 0.5),
+            // not round(): WGSL's round() goes half to even.
+            acc += (weight(ty.lo + j, ty) / wysum) * clamp(floor(h + 0.5), vec3<f32>(0.0), vec3<f32>(255.0));
+        }
+        v = clamp(floor(acc + 0.5), vec3<f32>(0.0), vec3<f32>(255.0)) / 255.0;
     }
     let o = n * 3u * plane + y * p.size + x;
     output[o] = v.x;

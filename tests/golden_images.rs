@@ -39,7 +39,7 @@ fn letterbox(kind: BackendKind, images: &[&RgbaImage], size: usize) -> Vec<f32> 
     let pixels: usize = sizes.iter().map(|s| s.width * s.height).sum();
     let mut g = Graph::new();
     let raw = g.input(Shape::new(1, 1, 1, pixels));
-    let out = g.push(Op::Letterbox { images: sizes, size, pad_value: 114.0 / 255.0 }, &[raw], "letterbox").expect("op");
+    let out = g.push(Op::Letterbox { images: sizes, size, pad_value: 114.0 / 255.0, stretch: false }, &[raw], "letterbox").expect("op");
     g.mark_output(out);
     let mut packed = Vec::new();
     for img in images {
@@ -74,11 +74,11 @@ fn check_letterbox_golden(kind: BackendKind) {
 }
 
 /// Our letterbox of bus.jpg against the exact network input the golden
-/// reference used. The padding must match exactly. The image area differs
-/// by the JPEG decoders (libjpeg vs the image crate's) and OpenCV's
-/// fixed-point INTER_LINEAR: about 4 levels mean absolute difference, where
-/// a one-pixel shift gives 12 and nearest-neighbour resampling 8, so the
-/// bound below catches geometry and interpolation mistakes.
+/// reference used (Pillow's bilinear resize; Pillow works in fixed point,
+/// we in f32, and the two decode the JPEG with different libraries): the
+/// padding exact, the image about 0.14 levels apart on average. For
+/// scale: OpenCV's two-tap INTER_LINEAR differs by 4 levels on average, a
+/// one-pixel shift by 12.
 fn check_letterbox_matches_reference_input(kind: BackendKind) {
     let bus = image::open(shared_file("images/bus.jpg")).expect("bus.jpg").to_rgba8();
     let got = planar_to_rgb(&letterbox(kind, &[&bus], 640), 640);
@@ -98,7 +98,7 @@ fn check_letterbox_matches_reference_input(kind: BackendKind) {
     let mean = sum as f64 / n as f64;
     eprintln!("letterbox vs reference input: padding diff {pad_diff}, image mean abs {mean:.3} levels");
     assert_eq!(pad_diff, 0, "padding differs");
-    assert!(mean < 5.0, "image area mean abs difference {mean} levels");
+    assert!(mean < 0.3, "image area mean abs difference {mean} levels");
 }
 
 #[test]

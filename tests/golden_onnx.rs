@@ -106,3 +106,87 @@ macro_rules! suite {
 
 suite!(gpu, BackendKind::Gpu);
 suite!(cpu, BackendKind::Cpu);
+
+#[derive(serde::Deserialize)]
+struct GoldenDetections {
+    detections: Vec<GoldenDetection>,
+}
+
+#[derive(serde::Deserialize)]
+struct GoldenDetection {
+    class_id: usize,
+    score: f32,
+    box_xyxy: [f32; 4],
+}
+
+/// Every golden detection scoring at least `min_score` matched by one of the
+/// same class; with `min_score` 0 the counts must agree too.
+fn match_golden(name: &str, got: &[sheepdog_engine::Detection], min_iou: f32, score_tol: f32, min_score: f32) {
+    use sheepdog_engine::detect::iou;
+    let text = std::fs::read_to_string(shared_file(&format!("golden/fastestv2-{name}-detections.json"))).expect("json");
+    let golden: GoldenDetections = serde_json::from_str(&text).expect("golden");
+    for r in golden.detections.iter().filter(|r| r.score >= min_score) {
+        let best = got.iter().filter(|d| d.class_id == r.class_id).map(|d| (iou(&d.box_xyxy, &r.box_xyxy), d.score)).max_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((best_iou, score)) = best else { panic!("{name}: nothing of class {} for {:?}: {got:?}", r.class_id, r.box_xyxy) };
+        assert!(best_iou >= min_iou && (score - r.score).abs() <= score_tol, "{name}: class {} IoU {best_iou} score {score} vs {}", r.class_id, r.score);
+    }
+    if min_score == 0.0 {
+        assert_eq!(got.len(), golden.detections.len(), "{name}: {got:?}");
+    }
+}
+
+fn fastestv2(kind: BackendKind) -> sheepdog_engine::Detector {
+    let det = sheepdog_engine::Detector::load(common::device(kind), &shared_file("models/yolo-fastestv2-coco.onnx"), Default::default()).expect("load");
+    assert_eq!((det.config.size, det.config.conf_threshold, det.config.iou_threshold), (352, 0.3, 0.4));
+    det
+}
+
+/// Decode, NMS and box mapping on the exact golden network inputs (both
+/// images in one batch): every golden detection matched with IoU >= 0.95
+/// and score within 0.01.
+fn check_fastestv2_detections(kind: BackendKind) {
+    use sheepdog_engine::graph::ImageSize;
+    let mut det = fastestv2(kind);
+    let (bus, _, _) = planar("golden/fastestv2-bus-input352.png");
+    let (zidane, _, _) = planar("golden/fastestv2-zidane-input352.png");
+    let sizes = [ImageSize { width: 810, height: 1080 }, ImageSize { width: 1280, height: 720 }];
+    let results = det.detect_tensor(&[bus, zidane].concat(), &sizes).expect("detect");
+    match_golden("bus", &results[0], 0.95, 0.01, 0.0);
+    match_golden("zidane", &results[1], 0.95, 0.01, 0.0);
+}
+
+/// The whole pipeline from the JPEGs (our decode and stretch resize on the
+/// engine). Pillow decoded the golden's JPEGs with libjpeg, we with the
+/// image crate (0.14 levels apart on average), and this 0.25 M-parameter
+/// network feels it: the confident detections (>= 0.5) within IoU 0.9 and
+/// 0.03 in score; borderline ones (zidane's 0.34 "elephant") may flip.
+fn check_fastestv2_from_jpeg(kind: BackendKind) {
+    let mut det = fastestv2(kind);
+    let names = ["bus", "zidane"];
+    let images: Vec<image::RgbaImage> = names.iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    let refs: Vec<&image::RgbaImage> = images.iter().collect();
+    let results = det.detect(&refs).expect("detect");
+    for (name, got) in names.iter().zip(&results) {
+        match_golden(name, got, 0.9, 0.03, 0.5);
+    }
+}
+
+#[test]
+fn fastestv2_detections_gpu() {
+    check_fastestv2_detections(BackendKind::Gpu);
+}
+
+#[test]
+fn fastestv2_detections_cpu() {
+    check_fastestv2_detections(BackendKind::Cpu);
+}
+
+#[test]
+fn fastestv2_from_jpeg_gpu() {
+    check_fastestv2_from_jpeg(BackendKind::Gpu);
+}
+
+#[test]
+fn fastestv2_from_jpeg_cpu() {
+    check_fastestv2_from_jpeg(BackendKind::Cpu);
+}

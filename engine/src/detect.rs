@@ -10,6 +10,7 @@ use crate::device::{CompiledGraph, Device};
 use crate::error::{EngineError, Result};
 use crate::graph::{Graph, ImageSize, LetterboxPlacement, Op, Shape};
 use crate::models::yolov8::YoloV8;
+use crate::onnx::{import, import_into, ImportOptions, OnnxModel};
 use crate::weights::VarBuilder;
 
 /// The 80 COCO class names; index = class id (0 = person).
@@ -57,6 +58,8 @@ pub fn resolve_model(spec: &str, models_dir: Option<&Path>) -> Result<PathBuf> {
     }
     let file = match spec {
         "yolov8n" => "yolov8n-coco.safetensors".to_string(),
+        "yolo-fastestv2" => "yolo-fastestv2-coco.onnx".to_string(),
+        "osnet" => "osnet_x0_25_msmt17.onnx".to_string(),
         other => other.to_string(),
     };
     let mut searched = Vec::new();
@@ -76,17 +79,73 @@ pub fn resolve_model(spec: &str, models_dir: Option<&Path>) -> Result<PathBuf> {
     Err(EngineError::Weights { path: direct, reason: format!("model not found; searched {}", searched.join(", ")) })
 }
 
-/// A YOLOv8 detector bound to a device. The compiled graph is cached for the
-/// last set of image sizes (a robot's cameras never change size).
+/// The networks a detector can run.
+enum Network {
+    /// Native YOLOv8 from safetensors.
+    YoloV8(Box<YoloV8>),
+    /// An ONNX network (from `.onnx` or an `import-onnx` safetensors file)
+    /// whose output layout picks the decode.
+    Onnx { model: Box<OnnxModel>, decode: OnnxDecode, nc: usize },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnnxDecode {
+    /// `[cells, 12 + 3 + nc]`, stretch-resized input (Yolo-FastestV2).
+    FastestV2,
+    /// `[1, 4 + nc, anchors]`, letterboxed input (a YOLOv8 ONNX export).
+    YoloV8Raw,
+}
+
+/// A detector bound to a device: YOLOv8 (native) or an ONNX detector. The
+/// compiled graph is cached for the last set of image sizes (a robot's
+/// cameras never change size).
 pub struct Detector {
     device: Device,
-    net: YoloV8,
+    net: Network,
     pub config: DetectConfig,
     model_name: String,
     compiled: Option<(Vec<ImageSize>, CompiledGraph)>,
 }
 
 impl Detector {
+    /// Loads any supported detector file: YOLOv8 safetensors, `.onnx`, or a
+    /// safetensors file written by `sheepdog import-onnx`. For ONNX models
+    /// the input size comes from the model and the thresholds default to
+    /// the model's own (0.3 / 0.4 for Yolo-FastestV2).
+    pub fn load(device: Device, path: &Path, config: DetectConfig) -> Result<Self> {
+        let model_name = path.file_stem().map_or("detector".into(), |s| s.to_string_lossy().into_owned());
+        let onnx = if path.extension().is_some_and(|e| e == "onnx") {
+            Some(OnnxModel::load(path)?)
+        } else if is_imported_onnx(path) {
+            Some(OnnxModel::load_safetensors(path)?)
+        } else {
+            None
+        };
+        let Some(model) = onnx else { return Self::load_yolov8(device, path, config) };
+        let werr = |reason: String| EngineError::Weights { path: path.to_path_buf(), reason };
+        let input = model.structure.inputs.first().ok_or_else(|| werr("the model has no input".into()))?;
+        let side = match input.dims.as_slice() {
+            [_, Some(3), Some(h), Some(w)] if h == w && *h > 0 => *h as usize,
+            other => return Err(werr(format!("detector input must be Nx3xSxS, got {other:?}"))),
+        };
+        let imported = import(&model, ImportOptions::default())?;
+        let (decode, nc) = match imported.output_dims.first().map(Vec::as_slice) {
+            Some([_, row]) if *row > 15 => (OnnxDecode::FastestV2, row - 15),
+            Some([1, rows, _]) if *rows > 4 => (OnnxDecode::YoloV8Raw, rows - 4),
+            other => return Err(werr(format!("unknown detector output layout {other:?} (expected [cells, 15 + classes] or [1, 4 + classes, anchors])"))),
+        };
+        let mut config = config;
+        if config.size != side {
+            tracing::info!("{}: input size {side} from the model (not {})", path.display(), config.size);
+        }
+        config.size = side;
+        if decode == OnnxDecode::FastestV2 && config.conf_threshold == DetectConfig::default().conf_threshold {
+            config.conf_threshold = 0.3;
+            config.iou_threshold = 0.4;
+        }
+        Ok(Self { device, net: Network::Onnx { model: Box::new(model), decode, nc }, config, model_name, compiled: None })
+    }
+
     pub fn load_yolov8(device: Device, path: &Path, config: DetectConfig) -> Result<Self> {
         if config.size == 0 || config.size % 32 != 0 {
             return Err(EngineError::Input(format!("input size {} is not a positive multiple of 32", config.size)));
@@ -94,7 +153,7 @@ impl Detector {
         let vb = VarBuilder::from_safetensors(path)?;
         let net = YoloV8::load(&vb)?;
         let model_name = path.file_stem().map_or("yolov8".into(), |s| s.to_string_lossy().into_owned());
-        Ok(Self { device, net, config, model_name, compiled: None })
+        Ok(Self { device, net: Network::YoloV8(Box::new(net)), config, model_name, compiled: None })
     }
 
     pub fn device(&self) -> &Device {
@@ -106,28 +165,80 @@ impl Detector {
     }
 
     pub fn num_classes(&self) -> usize {
-        self.net.detect.num_classes
+        match &self.net {
+            Network::YoloV8(n) => n.detect.num_classes,
+            Network::Onnx { nc, .. } => *nc,
+        }
+    }
+
+    /// Stretch (plain resize) instead of letterbox.
+    fn stretches(&self) -> bool {
+        matches!(self.net, Network::Onnx { decode: OnnxDecode::FastestV2, .. })
+    }
+
+    fn forward(&self, g: Graph, x: crate::graph::ValueId, batch: usize) -> Result<Graph> {
+        match &self.net {
+            Network::YoloV8(net) => {
+                let mut g = g;
+                let y = net.forward(&mut g, x)?;
+                g.mark_output(y);
+                Ok(g)
+            }
+            Network::Onnx { model, .. } => Ok(import_into(model, ImportOptions { batch: Some(batch) }, g, Some(&[x]))?.graph),
+        }
     }
 
     /// The network alone on an `[n, 3, size, size]` f32 input (golden tests, benchmarks).
     pub fn network_graph(&self, batch: usize) -> Result<Graph> {
         let mut g = Graph::new();
         let x = g.input(Shape::new(batch, 3, self.config.size, self.config.size));
-        let y = self.net.forward(&mut g, x)?;
-        g.mark_output(y);
-        Ok(g)
+        self.forward(g, x, batch)
     }
 
-    /// Letterbox of packed RGBA8 images + the network.
+    /// Letterbox (or stretch) of packed RGBA8 images + the network.
     pub fn image_graph(&self, sizes: &[ImageSize]) -> Result<Graph> {
         let mut g = Graph::new();
         let pixels = sizes.iter().map(|s| s.width * s.height).sum();
         let raw = g.input(Shape::new(1, 1, 1, pixels));
-        let op = Op::Letterbox { images: sizes.to_vec(), size: self.config.size, pad_value: 114.0 / 255.0 };
+        let op = Op::Letterbox { images: sizes.to_vec(), size: self.config.size, pad_value: 114.0 / 255.0, stretch: self.stretches() };
         let x = g.push(op, &[raw], "letterbox")?;
-        let y = self.net.forward(&mut g, x)?;
-        g.mark_output(y);
-        Ok(g)
+        self.forward(g, x, sizes.len())
+    }
+
+    /// Detects on network inputs already resized by the caller
+    /// (`[n, 3, size, size]` planar RGB in [0, 1]), mapping boxes back to
+    /// the `originals` the inputs were made from.
+    pub fn detect_tensor(&mut self, input: &[f32], originals: &[ImageSize]) -> Result<Vec<Vec<Detection>>> {
+        let n = originals.len();
+        if input.len() != n * 3 * self.config.size * self.config.size {
+            return Err(EngineError::Input(format!("{} values are not {n} inputs of 3x{s}x{s}", input.len(), s = self.config.size)));
+        }
+        let graph = self.network_graph(n)?;
+        let out = self.device.compile(&graph)?.run(&[bytemuck::cast_slice(input)])?;
+        Ok(self.postprocess_batch(&out[0], originals))
+    }
+
+    fn postprocess_batch(&self, out: &[f32], sizes: &[ImageSize]) -> Vec<Vec<Detection>> {
+        let nc = self.num_classes();
+        let cfg = self.config;
+        let stretch = self.stretches();
+        sizes
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let place = LetterboxPlacement::for_mode(*s, cfg.size, stretch);
+                let candidates = match &self.net {
+                    Network::Onnx { decode: OnnxDecode::FastestV2, .. } => {
+                        crate::models::fastestv2::decode(out, cfg.size, sizes.len(), i, nc, cfg.conf_threshold, cfg.conf_threshold)
+                    }
+                    _ => {
+                        let anchors = out.len() / (sizes.len() * (4 + nc));
+                        yolov8_candidates(&out[i * (4 + nc) * anchors..(i + 1) * (4 + nc) * anchors], nc, anchors, cfg.conf_threshold)
+                    }
+                };
+                nms_and_unmap(candidates, place, *s, &cfg)
+            })
+            .collect()
     }
 
     /// Detects in a batch of RGBA images: one submission for all of them.
@@ -149,24 +260,31 @@ impl Detector {
         }
         let Some((_, compiled)) = self.compiled.as_mut() else { unreachable!("compiled above") };
         let out = compiled.run(&[&packed])?;
-        let nc = self.net.detect.num_classes;
-        let anchors = out[0].len() / (sizes.len() * (4 + nc));
-        Ok(sizes
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let raw = &out[0][i * (4 + nc) * anchors..(i + 1) * (4 + nc) * anchors];
-                postprocess(raw, nc, anchors, LetterboxPlacement::compute(*s, self.config.size), *s, &self.config)
-            })
-            .collect())
+        Ok(self.postprocess_batch(&out[0], &sizes))
     }
 }
 
+/// Whether a safetensors file was written by `sheepdog import-onnx`.
+pub fn is_imported_onnx(path: &Path) -> bool {
+    let Ok(mut f) = std::fs::File::open(path) else { return false };
+    let mut len = [0u8; 8];
+    if std::io::Read::read_exact(&mut f, &mut len).is_err() {
+        return false;
+    }
+    let n = u64::from_le_bytes(len).min(100 << 20) as usize;
+    let mut header = vec![0u8; n];
+    std::io::Read::read_exact(&mut f, &mut header).is_ok() && header.windows(13).any(|w| w == b"sheepdog.onnx")
+}
+
 /// Score threshold, class-wise NMS and letterbox undo over one image's raw
-/// `[4 + nc, anchors]` output (rows cx, cy, w, h in input pixels, then class
-/// probabilities).
+/// YOLOv8 `[4 + nc, anchors]` output (rows cx, cy, w, h in input pixels,
+/// then class probabilities).
 pub fn postprocess(raw: &[f32], nc: usize, anchors: usize, place: LetterboxPlacement, image: ImageSize, cfg: &DetectConfig) -> Vec<Detection> {
-    let mut candidates: Vec<(usize, f32, [f32; 4])> = Vec::new();
+    nms_and_unmap(yolov8_candidates(raw, nc, anchors, cfg.conf_threshold), place, image, cfg)
+}
+
+fn yolov8_candidates(raw: &[f32], nc: usize, anchors: usize, conf: f32) -> Vec<(usize, f32, [f32; 4])> {
+    let mut candidates = Vec::new();
     for a in 0..anchors {
         let (mut best, mut best_score) = (0, f32::NEG_INFINITY);
         for k in 0..nc {
@@ -176,12 +294,17 @@ pub fn postprocess(raw: &[f32], nc: usize, anchors: usize, place: LetterboxPlace
                 best_score = s;
             }
         }
-        if !(best_score > cfg.conf_threshold) {
+        if !(best_score > conf) {
             continue;
         }
         let (cx, cy, w, h) = (raw[a], raw[anchors + a], raw[2 * anchors + a], raw[3 * anchors + a]);
         candidates.push((best, best_score, [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0]));
     }
+    candidates
+}
+
+/// Class-wise greedy NMS, then boxes mapped back to original image pixels.
+pub fn nms_and_unmap(mut candidates: Vec<(usize, f32, [f32; 4])>, place: LetterboxPlacement, image: ImageSize, cfg: &DetectConfig) -> Vec<Detection> {
     candidates.sort_by(|a, b| b.1.total_cmp(&a.1));
     let mut kept: Vec<(usize, f32, [f32; 4])> = Vec::new();
     for cand in candidates {
@@ -194,16 +317,16 @@ pub fn postprocess(raw: &[f32], nc: usize, anchors: usize, place: LetterboxPlace
     }
     kept.into_iter()
         .map(|(class_id, score, b)| {
-            let unmap = |v: f32, pad: usize, max: usize| ((v - pad as f32) / place.scale).clamp(0.0, max as f32);
+            let unmap = |v: f32, pad: usize, scale: f32, max: usize| ((v - pad as f32) / scale).clamp(0.0, max as f32);
             Detection {
                 class_id,
                 class: COCO_CLASSES.get(class_id).map_or_else(|| format!("class{class_id}"), |s| s.to_string()),
                 score,
                 box_xyxy: [
-                    unmap(b[0], place.pad_x, image.width),
-                    unmap(b[1], place.pad_y, image.height),
-                    unmap(b[2], place.pad_x, image.width),
-                    unmap(b[3], place.pad_y, image.height),
+                    unmap(b[0], place.pad_x, place.scale_x, image.width),
+                    unmap(b[1], place.pad_y, place.scale_y, image.height),
+                    unmap(b[2], place.pad_x, place.scale_x, image.width),
+                    unmap(b[3], place.pad_y, place.scale_y, image.height),
                 ],
             }
         })
@@ -246,7 +369,7 @@ mod tests {
             ([300.0, 10.0, 340.0, 90.0], 0, 0.2), // under the threshold
         ];
         let raw = raw_of(&boxes, 2);
-        let place = LetterboxPlacement { scale: 1.0, pad_x: 0, pad_y: 0, new_width: 640, new_height: 640 };
+        let place = LetterboxPlacement { scale_x: 1.0, scale_y: 1.0, pad_x: 0, pad_y: 0, new_width: 640, new_height: 640 };
         let dets = postprocess(&raw, 2, boxes.len(), place, ImageSize { width: 640, height: 640 }, &DetectConfig::default());
         let got: Vec<(usize, f32)> = dets.iter().map(|d| (d.class_id, d.score)).collect();
         assert_eq!(got, vec![(0, 0.9), (1, 0.7), (0, 0.6)]);

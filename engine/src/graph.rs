@@ -138,7 +138,10 @@ pub struct ImageSize {
 /// Where a letterboxed image sits in the network input (for undoing it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LetterboxPlacement {
-    pub scale: f32,
+    /// Network pixels per source pixel, horizontally and vertically (equal
+    /// for a letterbox, different for a stretch).
+    pub scale_x: f32,
+    pub scale_y: f32,
     pub pad_x: usize,
     pub pad_y: usize,
     pub new_width: usize,
@@ -155,12 +158,32 @@ impl LetterboxPlacement {
         let dw = (size - new_width) as f64 / 2.0;
         let dh = (size - new_height) as f64 / 2.0;
         Self {
-            scale: r as f32,
+            scale_x: r as f32,
+            scale_y: r as f32,
             pad_x: (dw - 0.1).round().max(0.0) as usize,
             pad_y: (dh - 0.1).round().max(0.0) as usize,
             new_width,
             new_height,
         }
+    }
+}
+
+impl LetterboxPlacement {
+    /// A plain resize to `size` x `size` (aspect not kept, no padding), the
+    /// preprocessing of Yolo-FastestV2.
+    pub fn stretch(src: ImageSize, size: usize) -> Self {
+        Self {
+            scale_x: size as f32 / src.width as f32,
+            scale_y: size as f32 / src.height as f32,
+            pad_x: 0,
+            pad_y: 0,
+            new_width: size,
+            new_height: size,
+        }
+    }
+
+    pub fn for_mode(src: ImageSize, size: usize, stretch: bool) -> Self {
+        if stretch { Self::stretch(src, size) } else { Self::compute(src, size) }
     }
 }
 
@@ -198,8 +221,9 @@ pub enum Op {
     Activation(Activation),
     /// Softmax over the channel axis at every (n, h, w).
     SoftmaxChannels,
-    /// RGBA8 images -> letterboxed, normalised `[N, 3, size, size]` input.
-    Letterbox { images: Vec<ImageSize>, size: usize, pad_value: f32 },
+    /// RGBA8 images -> letterboxed (or, with `stretch`, plainly resized),
+    /// normalised `[N, 3, size, size]` input.
+    Letterbox { images: Vec<ImageSize>, size: usize, pad_value: f32, stretch: bool },
     /// YOLOv8 Detect-head decode: per level `[N, 4*reg_max + nc, h, w]` ->
     /// `[N, 4 + nc, 1, anchors]` (DFL expectation with the checkpoint's
     /// projection weights, dist2bbox, class sigmoid).

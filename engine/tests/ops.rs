@@ -351,7 +351,7 @@ macro_rules! backend_suite {
                     }
                 }
                 let packed: Vec<f32> = bytemuck::pod_collect_to_vec(&rgba);
-                let op = Op::Letterbox { images: sizes.to_vec(), size: 32, pad_value: 114.0 / 255.0 };
+                let op = Op::Letterbox { images: sizes.to_vec(), size: 32, pad_value: 114.0 / 255.0, stretch: false };
                 let (os, got) = run_op(&dev(), op, &[(Shape::new(1, 1, 1, packed.len()), packed)]);
                 assert_eq!(os, Shape::new(2, 3, 32, 32));
                 let want = letterbox_ref(&rgba, &sizes, 32);
@@ -382,24 +382,33 @@ macro_rules! backend_suite {
 backend_suite!(gpu, BackendKind::Gpu);
 backend_suite!(cpu, BackendKind::Cpu);
 
-/// Letterbox reference written from the definition, in f64.
+/// Pillow's antialiased bilinear letterbox written from its definition, in f64.
 fn letterbox_ref(rgba: &[u8], sizes: &[ImageSize], size: usize) -> Vec<f32> {
+    let taps = |d: usize, src: usize, dst: usize| -> (usize, Vec<f64>) {
+        let scale = src as f64 / dst as f64;
+        let fs = scale.max(1.0);
+        let center = (d as f64 + 0.5) * scale;
+        let lo = ((center - fs + 0.5).floor().max(0.0) as usize).min(src - 1);
+        let hi = ((center + fs + 0.5).floor() as usize).clamp(lo + 1, src);
+        let w: Vec<f64> = (lo..hi).map(|i| (1.0 - ((i as f64 - center + 0.5) / fs).abs()).max(0.0)).collect();
+        let sum: f64 = w.iter().sum();
+        (lo, w.iter().map(|v| v / sum).collect())
+    };
     let mut out = vec![114.0f32 / 255.0; sizes.len() * 3 * size * size];
     let mut off = 0;
     for (i, s) in sizes.iter().enumerate() {
         let p = LetterboxPlacement::compute(*s, size);
         for y in 0..p.new_height {
             for x in 0..p.new_width {
-                let sx = ((x as f64 + 0.5) * s.width as f64 / p.new_width as f64 - 0.5).max(0.0);
-                let sy = ((y as f64 + 0.5) * s.height as f64 / p.new_height as f64 - 0.5).max(0.0);
-                let (x0, y0) = ((sx.floor() as usize).min(s.width - 1), (sy.floor() as usize).min(s.height - 1));
-                let (x1, y1) = ((x0 + 1).min(s.width - 1), (y0 + 1).min(s.height - 1));
-                let fx = if x0 == s.width - 1 { 0.0 } else { sx - x0 as f64 };
-                let fy = if y0 == s.height - 1 { 0.0 } else { sy - y0 as f64 };
+                let (x0, wx) = taps(x, s.width, p.new_width);
+                let (y0, wy) = taps(y, s.height, p.new_height);
                 for ch in 0..3 {
-                    let at = |xx: usize, yy: usize| rgba[(off + yy * s.width + xx) * 4 + ch] as f64;
-                    let v = (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy) + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy;
-                    out[((i * 3 + ch) * size + y + p.pad_y) * size + x + p.pad_x] = (v.round() / 255.0) as f32;
+                    let mut acc = 0.0;
+                    for (j, wj) in wy.iter().enumerate() {
+                        let h: f64 = wx.iter().enumerate().map(|(k, wk)| wk * rgba[(off + (y0 + j) * s.width + x0 + k) * 4 + ch] as f64).sum();
+                        acc += wj * (h + 0.5).floor().clamp(0.0, 255.0);
+                    }
+                    out[((i * 3 + ch) * size + y + p.pad_y) * size + x + p.pad_x] = ((acc + 0.5).floor().clamp(0.0, 255.0) / 255.0) as f32;
                 }
             }
         }

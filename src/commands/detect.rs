@@ -11,7 +11,8 @@ use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Model file, or `yolov8n` to look it up in --models, $SHEEPDOG_MODELS, ../shared/models.
+    /// Model file (YOLOv8 safetensors, .onnx, or an `import-onnx` safetensors), or a
+    /// name (`yolov8n`, `yolo-fastestv2`) looked up in --models, $SHEEPDOG_MODELS, ../shared/models.
     #[arg(long, default_value = "yolov8n")]
     model: String,
     /// Directory of model files.
@@ -20,13 +21,13 @@ pub struct Args {
     /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
     #[arg(long)]
     backend: Option<String>,
-    /// Score threshold.
-    #[arg(long, default_value_t = 0.25)]
-    conf: f32,
-    /// IoU threshold of the class-wise NMS.
-    #[arg(long, default_value_t = 0.45)]
-    iou: f32,
-    /// Network input side (a multiple of 32).
+    /// Score threshold (default: the model's, 0.25 for YOLOv8, 0.3 for Yolo-FastestV2).
+    #[arg(long)]
+    conf: Option<f32>,
+    /// IoU threshold of the class-wise NMS (default: 0.45 for YOLOv8, 0.4 for Yolo-FastestV2).
+    #[arg(long)]
+    iou: Option<f32>,
+    /// Network input side (a multiple of 32; ONNX models bring their own).
     #[arg(long, default_value_t = 640)]
     size: usize,
     /// Images per submission (the robot runs its four cameras as one batch).
@@ -47,8 +48,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
     let model = resolve_model(&args.model, args.models.as_deref())?;
-    let config = DetectConfig { size: args.size, conf_threshold: args.conf, iou_threshold: args.iou, ..Default::default() };
-    let mut detector = Detector::load_yolov8(device, &model, config).with_context(|| format!("loading {}", model.display()))?;
+    let config = DetectConfig { size: args.size, ..Default::default() };
+    let mut detector = Detector::load(device, &model, config).with_context(|| format!("loading {}", model.display()))?;
+    if let Some(conf) = args.conf {
+        detector.config.conf_threshold = conf;
+    }
+    if let Some(iou) = args.iou {
+        detector.config.iou_threshold = iou;
+    }
 
     let mut failures = 0usize;
     let mut loaded: Vec<(PathBuf, image::RgbaImage)> = Vec::new();

@@ -100,9 +100,9 @@ impl CpuGraph {
                     let (x, s) = arg(0);
                     ops::softmax_channels(x, s, o);
                 }
-                Op::Letterbox { images, size, pad_value } => {
+                Op::Letterbox { images, size, pad_value, stretch } => {
                     let (x, _) = arg(0);
-                    ops::letterbox(bytemuck::cast_slice(x), images, *size, *pad_value, o);
+                    ops::letterbox(bytemuck::cast_slice(x), images, *size, *pad_value, *stretch, o);
                 }
                 Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                     let levels: Vec<_> = (0..node.inputs.len()).map(arg).collect();

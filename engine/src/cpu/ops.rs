@@ -310,15 +310,18 @@ pub fn softmax_channels(x: &[f32], s: Shape, out: &mut [f32]) {
     }
 }
 
-/// Letterbox: bilinear resize (half-pixel centres, as OpenCV's INTER_LINEAR),
-/// rounded to 8 bits like the u8 image Ultralytics resizes, padded with
-/// `pad_value`, scaled to [0, 1], planar RGB.
-pub fn letterbox(rgba: &[u8], images: &[ImageSize], size: usize, pad_value: f32, out: &mut [f32]) {
+/// Letterbox: resize with Pillow's antialiased bilinear filter (a triangle
+/// filter whose support widens with the downscale factor, separable, the
+/// horizontal pass rounded to 8 bits as Pillow's is), placed with padding
+/// `pad_value`, scaled to [0, 1], planar RGB. Pillow's filter is what the
+/// reference pipelines used, and unlike a two-tap bilinear it does not alias
+/// when a camera frame is shrunk by 2-4x.
+pub fn letterbox(rgba: &[u8], images: &[ImageSize], size: usize, pad_value: f32, stretch: bool, out: &mut [f32]) {
     let mut offset = 0;
     for (i, img) in images.iter().enumerate() {
         let px = &rgba[offset * 4..(offset + img.width * img.height) * 4];
         offset += img.width * img.height;
-        let place = LetterboxPlacement::compute(*img, size);
+        let place = LetterboxPlacement::for_mode(*img, size, stretch);
         let o = &mut out[i * 3 * size * size..(i + 1) * 3 * size * size];
         let (r, rest) = o.split_at_mut(size * size);
         let (g, b) = rest.split_at_mut(size * size);
@@ -336,26 +339,40 @@ fn letterbox_pixel(px: &[u8], img: ImageSize, place: &LetterboxPlacement, x: usi
     if u < 0 || v < 0 || u as usize >= place.new_width || v as usize >= place.new_height {
         return [pad_value; 3];
     }
-    let (x0, x1, fx) = bilinear_taps(u as usize, img.width, place.new_width);
-    let (y0, y1, fy) = bilinear_taps(v as usize, img.height, place.new_height);
-    let at = |xx: usize, yy: usize, ch: usize| px[(yy * img.width + xx) * 4 + ch] as f32;
-    let mut rgb = [0.0; 3];
-    for (ch, out) in rgb.iter_mut().enumerate() {
-        let top = at(x0, y0, ch) * (1.0 - fx) + at(x1, y0, ch) * fx;
-        let bottom = at(x0, y1, ch) * (1.0 - fx) + at(x1, y1, ch) * fx;
-        *out = (top * (1.0 - fy) + bottom * fy).round() / 255.0;
+    let (x0, wx) = resample_taps(u as usize, img.width, place.new_width);
+    let (y0, wy) = resample_taps(v as usize, img.height, place.new_height);
+    let mut acc = [0.0f32; 3];
+    for (j, wyj) in wy.iter().enumerate() {
+        let row = &px[(y0 + j) * img.width * 4..];
+        let mut h = [0.0f32; 3];
+        for (k, wxk) in wx.iter().enumerate() {
+            for ch in 0..3 {
+                h[ch] += wxk * row[(x0 + k) * 4 + ch] as f32;
+            }
+        }
+        for ch in 0..3 {
+            acc[ch] += wyj * (h[ch] + 0.5).floor().clamp(0.0, 255.0);
+        }
     }
-    rgb
+    acc.map(|a| (a + 0.5).floor().clamp(0.0, 255.0) / 255.0)
 }
 
-/// Source taps and weight for output coordinate `d` of a resize `src -> dst`.
-pub fn bilinear_taps(d: usize, src: usize, dst: usize) -> (usize, usize, f32) {
+/// Pillow's bilinear taps for output coordinate `d` of a resize `src -> dst`:
+/// the first source index and the normalised weights.
+pub fn resample_taps(d: usize, src: usize, dst: usize) -> (usize, Vec<f32>) {
     let scale = src as f32 / dst as f32;
-    let s = ((d as f32 + 0.5) * scale - 0.5).max(0.0);
-    let i0 = (s.floor() as usize).min(src - 1);
-    let i1 = (i0 + 1).min(src - 1);
-    let f = if i0 == src - 1 { 0.0 } else { s - i0 as f32 };
-    (i0, i1, f)
+    let fscale = scale.max(1.0);
+    let center = (d as f32 + 0.5) * scale;
+    let lo = ((center - fscale + 0.5).floor().max(0.0) as usize).min(src - 1);
+    let hi = ((center + fscale + 0.5).floor() as usize).clamp(lo + 1, src);
+    let mut w: Vec<f32> = (lo..hi).map(|i| (1.0 - ((i as f32 - center + 0.5) / fscale).abs()).max(0.0)).collect();
+    let sum: f32 = w.iter().sum();
+    if sum > 0.0 {
+        for v in &mut w {
+            *v /= sum;
+        }
+    }
+    (lo, w)
 }
 
 /// YOLOv8 Detect decode (DFL softmax expectation over the projection `dfl`,

@@ -227,12 +227,12 @@ impl GpuGraph {
                 let (x, s) = input(0);
                 self.flat(shaders::SOFTMAX, label, vec![x, out], &[u(s.n), u(s.c), u(s.hw()), 0], s.n * s.hw())
             }
-            Op::Letterbox { images, size, pad_value } => {
+            Op::Letterbox { images, size, pad_value, stretch } => {
                 let (x, _) = input(0);
                 let mut table = Vec::with_capacity(images.len() * 8);
                 let mut offset = 0;
                 for img in images {
-                    let place = LetterboxPlacement::compute(*img, *size);
+                    let place = LetterboxPlacement::for_mode(*img, *size, *stretch);
                     table.extend([
                         u(offset), u(img.width), u(img.height), u(place.new_width),
                         u(place.new_height), u(place.pad_x), u(place.pad_y), 0,

@@ -2,4 +2,5 @@
 //! with `load(vb, ...)` and `forward(graph, x)` (candle's layout; `forward`
 //! records ops into the engine's graph).
 
+pub mod fastestv2;
 pub mod yolov8;

@@ -62,7 +62,14 @@ struct Importer<'a> {
     exported_batch: Option<usize>,
 }
 
+/// Imports `model` as a graph of its own (inputs become graph inputs).
 pub fn import(model: &OnnxModel, opts: ImportOptions) -> Result<Imported> {
+    import_into(model, opts, Graph::new(), None)
+}
+
+/// Imports `model` into `graph`; with `feed`, the model's inputs are those
+/// existing values (e.g. a letterbox op's output) instead of new graph inputs.
+pub fn import_into(model: &OnnxModel, opts: ImportOptions, graph: Graph, feed: Option<&[ValueId]>) -> Result<Imported> {
     let mut uses: HashMap<String, usize> = HashMap::new();
     for n in &model.structure.nodes {
         for i in n.inputs.iter().filter(|i| !i.is_empty()) {
@@ -72,7 +79,7 @@ pub fn import(model: &OnnxModel, opts: ImportOptions) -> Result<Imported> {
     for o in &model.structure.outputs {
         *uses.entry(o.name.clone()).or_default() += 1;
     }
-    let mut imp = Importer { model, g: Graph::new(), vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None };
+    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None };
     for (name, t) in &model.initializers {
         imp.vals.insert(name.clone(), Val::Const(t.clone()));
     }
@@ -88,7 +95,15 @@ pub fn import(model: &OnnxModel, opts: ImportOptions) -> Result<Imported> {
             dims.push(d);
         }
         imp.exported_batch = info.dims.first().copied().flatten().map(|d| d as usize);
-        let id = imp.g.input(to_shape(&dims));
+        let id = match feed.and_then(|f| f.get(input_names.len())) {
+            Some(&v) => {
+                if imp.g.shape(v).numel() != dims.iter().product::<usize>() {
+                    return Err(imp.err_at(&info.name, "input", &format!("fed a tensor of shape {}, the model wants {dims:?}", imp.g.shape(v))));
+                }
+                imp.view(v, to_shape(&dims), &info.name)?
+            }
+            None => imp.g.input(to_shape(&dims)),
+        };
         imp.vals.insert(info.name.clone(), Val::Rt { id, dims: dims.clone() });
         input_names.push(info.name.clone());
         input_dims.push(dims);
@@ -542,10 +557,18 @@ impl Importer<'_> {
                 let new_dims = match n.op_type.as_str() {
                     "Reshape" => {
                         let mut target = self.constant(&n.inputs[1]).map_err(e)?.as_i64();
-                        // A reshape that hard-codes the exported batch follows the chosen one.
+                        // A reshape that hard-codes the exported batch follows the
+                        // chosen one: either its first dim is that batch, or (as in
+                        // ShuffleNet's `reshape(b*c/2, 2, h*w)`) the batch is folded
+                        // into the first dim and only the element count is off by
+                        // exactly b / exported_b.
                         if let (Some(b), Some(eb)) = (self.opts.batch, self.exported_batch) {
-                            if target.first() == Some(&(eb as i64)) && dims.first() == Some(&b) && b != eb {
+                            let numel: usize = dims.iter().product();
+                            let target_numel: i64 = target.iter().product();
+                            if b != eb && target.first() == Some(&(eb as i64)) && dims.first() == Some(&b) {
                                 target[0] = b as i64;
+                            } else if b != eb && target_numel > 0 && numel as i64 * eb as i64 == target_numel * b as i64 && !target.is_empty() && (target[0] * b as i64) % eb as i64 == 0 {
+                                target[0] = target[0] * b as i64 / eb as i64;
                             }
                         }
                         reshape_dims(&dims, &target, attr_i(n, "allowzero", 0) != 0).map_err(e)?

@@ -7,5 +7,5 @@ pub mod import;
 pub mod model;
 pub mod proto;
 
-pub use import::{import, ImportOptions, Imported};
+pub use import::{import, import_into, ImportOptions, Imported};
 pub use model::OnnxModel;
