@@ -190,3 +190,65 @@ fn fastestv2_from_jpeg_gpu() {
 fn fastestv2_from_jpeg_cpu() {
     check_fastestv2_from_jpeg(BackendKind::Cpu);
 }
+
+fn cosine(a: &[f32], b: &[f32]) -> f64 {
+    let dot: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64) * (*y as f64)).sum();
+    let na: f64 = a.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+    let nb: f64 = b.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+    dot / (na * nb)
+}
+
+/// The crop path end to end: each golden 256x128 crop given as an image
+/// with a full-image box goes through the crop kernel (an identity resize)
+/// and the network, all six in one submission; cosine >= 0.999 to the
+/// reference and unit length.
+fn check_embedder_crop_path(kind: BackendKind) {
+    let mut emb = sheepdog_engine::Embedder::load(common::device(kind), &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("load");
+    assert_eq!((emb.height, emb.width, emb.dim), (256, 128, 512));
+    let crops: Vec<image::RgbaImage> = ROWS.iter().map(|r| image::open(shared_file(&format!("golden/osnet-{r}.png"))).expect("png").to_rgba8()).collect();
+    let refs: Vec<&image::RgbaImage> = crops.iter().collect();
+    let boxes: Vec<sheepdog_engine::CropBox> = (0..6).map(|i| sheepdog_engine::CropBox { image: i, xyxy: [0.0, 0.0, 128.0, 256.0] }).collect();
+    let got = emb.embed(&refs, &boxes).expect("embed");
+    let vb = VarBuilder::from_safetensors(&shared_file("golden/osnet-embeddings.safetensors")).expect("golden");
+    let want = vb.get("embeddings", &[Some(6), Some(512)]).expect("embeddings").data;
+    for (i, e) in got.iter().enumerate() {
+        let c = cosine(e, &want[i * 512..(i + 1) * 512]);
+        assert!(c >= 0.999, "{}: cosine {c}", ROWS[i]);
+        assert!((e.iter().map(|v| v * v).sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn embedder_crop_path_gpu() {
+    check_embedder_crop_path(BackendKind::Gpu);
+}
+
+#[test]
+fn embedder_crop_path_cpu() {
+    check_embedder_crop_path(BackendKind::Cpu);
+}
+
+/// Detect then embed with the pixels shared on the device: the same
+/// embeddings as a separate embed call that uploads the pixels again, and
+/// different people get different embeddings.
+#[test]
+fn detect_people_shares_pixels_with_the_detector() {
+    let dev = common::device(BackendKind::Gpu);
+    let mut det = sheepdog_engine::Detector::load(dev.clone(), &shared_file("models/yolov8n-coco.safetensors"), Default::default()).expect("det");
+    let mut emb = sheepdog_engine::Embedder::load(dev, &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("emb");
+    let images: Vec<image::RgbaImage> = ["bus", "zidane"].iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    let refs: Vec<&image::RgbaImage> = images.iter().collect();
+    let people = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &refs).expect("pipeline");
+    assert_eq!((people[0].len(), people[1].len()), (4, 2));
+    let boxes: Vec<sheepdog_engine::CropBox> = people
+        .iter()
+        .enumerate()
+        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
+        .collect();
+    let separate = emb.embed(&refs, &boxes).expect("embed");
+    for (p, e) in people.iter().flatten().zip(&separate) {
+        assert!(cosine(&p.embedding, e) > 0.99999);
+    }
+    // Different people get different embeddings.
+    assert!(cosine(&people[0][0].embedding, &people[1][0].embedding) < 0.9);
+}

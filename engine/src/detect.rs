@@ -171,6 +171,12 @@ impl Detector {
         }
     }
 
+    /// The graph compiled by the last [`detect`](Self::detect) (its input 0
+    /// holds those images' pixels on the device).
+    pub fn compiled_graph(&self) -> Option<&CompiledGraph> {
+        self.compiled.as_ref().map(|(_, g)| g)
+    }
+
     /// Stretch (plain resize) instead of letterbox.
     fn stretches(&self) -> bool {
         matches!(self.net, Network::Onnx { decode: OnnxDecode::FastestV2, .. })

@@ -81,6 +81,19 @@ impl Device {
         }
     }
 
+    /// Compiles `graph` with its input `input` stored in graph `other`'s
+    /// input `other_input` (on a GPU: the same device buffer, so data
+    /// uploaded for one is read by both; on the CPU an ordinary compile).
+    pub fn compile_sharing(&self, graph: &Graph, input: usize, other: &CompiledGraph, other_input: usize) -> Result<CompiledGraph> {
+        match (self, other) {
+            (Device::Gpu(ctx), CompiledGraph::Gpu(o)) => {
+                let buffer = o.input_buffer(other_input).ok_or_else(|| EngineError::Input(format!("no input {other_input} to share")))?;
+                Ok(CompiledGraph::Gpu(Box::new(GpuGraph::new_sharing(ctx.clone(), graph, &[(input, buffer)])?)))
+            }
+            _ => self.compile(graph),
+        }
+    }
+
     pub fn compile(&self, graph: &Graph) -> Result<CompiledGraph> {
         Ok(match self {
             Device::Gpu(ctx) => CompiledGraph::Gpu(Box::new(GpuGraph::new(ctx.clone(), graph)?)),
@@ -102,5 +115,22 @@ impl CompiledGraph {
             CompiledGraph::Gpu(g) => g.run(inputs),
             CompiledGraph::Cpu(g) => g.run(inputs),
         }
+    }
+
+    /// Runs with inputs that may already be resident: on a GPU a `None`
+    /// input is used as it is in its (possibly shared) device buffer; the
+    /// CPU backend takes `fallback` bytes for it.
+    pub fn run_resident(&mut self, inputs: &[Option<&[u8]>], fallback: &[&[u8]]) -> Result<Vec<Vec<f32>>> {
+        match self {
+            CompiledGraph::Gpu(g) => g.run_resident(inputs),
+            CompiledGraph::Cpu(g) => {
+                let bytes: Vec<&[u8]> = inputs.iter().zip(fallback).map(|(i, f)| i.unwrap_or(f)).collect();
+                g.run(&bytes)
+            }
+        }
+    }
+
+    pub fn is_gpu(&self) -> bool {
+        matches!(self, CompiledGraph::Gpu(_))
     }
 }

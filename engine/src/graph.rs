@@ -224,6 +224,11 @@ pub enum Op {
     /// RGBA8 images -> letterboxed (or, with `stretch`, plainly resized),
     /// normalised `[N, 3, size, size]` input.
     Letterbox { images: Vec<ImageSize>, size: usize, pad_value: f32, stretch: bool },
+    /// Person crops for re-id: inputs (packed RGBA8 `images`, a box table of
+    /// `max_boxes` rows `[image, x1, y1, x2, y2, valid, 0, 0]`) ->
+    /// `[max_boxes, 3, out_h, out_w]`, each box resized (Pillow bilinear)
+    /// and normalised `(x/255 - mean) / std`; rows with `valid == 0` are zeros.
+    CropResize { images: Vec<ImageSize>, max_boxes: usize, out_h: usize, out_w: usize, mean: [f32; 3], std: [f32; 3] },
     /// YOLOv8 Detect-head decode: per level `[N, 4*reg_max + nc, h, w]` ->
     /// `[N, 4 + nc, 1, anchors]` (DFL expectation with the checkpoint's
     /// projection weights, dist2bbox, class sigmoid).
@@ -249,6 +254,7 @@ impl Op {
             Op::Activation(_) => "activation",
             Op::SoftmaxChannels => "softmax",
             Op::Letterbox { .. } => "letterbox",
+            Op::CropResize { .. } => "crop_resize",
             Op::Yolov8Decode { .. } => "yolov8_decode",
         }
     }
@@ -480,6 +486,14 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
                 return Err(format!("packed input has {} pixels, images need {total}", ins[0].numel()));
             }
             Ok(Shape::new(images.len(), 3, *size, *size))
+        }
+        Op::CropResize { images, max_boxes, out_h, out_w, .. } => {
+            expect_inputs(ins, 2)?;
+            let total: usize = images.iter().map(|i| i.width * i.height).sum();
+            if images.is_empty() || ins[0].numel() != total || ins[1].numel() != 8 * max_boxes || *out_h == 0 || *out_w == 0 {
+                return Err(format!("inputs {} / {} do not fit {} images and {max_boxes} boxes", ins[0], ins[1], images.len()));
+            }
+            Ok(Shape::new(*max_boxes, 3, *out_h, *out_w))
         }
         Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
             if dfl.len() != *reg_max {

@@ -33,6 +33,7 @@ pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", en
 pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", needs_activation: true };
 pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", needs_activation: false };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", needs_activation: false };
+pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", needs_activation: false };
 pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", needs_activation: false };
 
 /// All kernels (the naga validation test walks this list and checks that it
@@ -40,7 +41,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 pub const ALL: &[Kernel] =
     &[
     CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
-    ACTIVATION_OP, SOFTMAX, LETTERBOX, YOLOV8_DECODE,
+    ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE,
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
@@ -61,6 +62,7 @@ fn file_source(file: &str) -> &'static str {
         "activation_op.wgsl" => shader!("activation_op.wgsl"),
         "softmax.wgsl" => shader!("softmax.wgsl"),
         "letterbox.wgsl" => shader!("letterbox.wgsl"),
+        "crop_resize.wgsl" => shader!("crop_resize.wgsl"),
         "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
         "activation.wgsl" => ACTIVATION,
         other => panic!("no shader file {other} is compiled into the engine"),

@@ -363,6 +363,37 @@ macro_rules! backend_suite {
             }
 
             #[test]
+            fn crop_resize_of_boxes_across_two_images() {
+                let sizes = [ImageSize { width: 41, height: 30 }, ImageSize { width: 23, height: 52 }];
+                let mut rgba = Vec::new();
+                for (i, s) in sizes.iter().enumerate() {
+                    for y in 0..s.height {
+                        for x in 0..s.width {
+                            rgba.extend([(x * 5 + i * 70) as u8, (y * 4) as u8, ((x * y + 7) % 253) as u8, 255]);
+                        }
+                    }
+                }
+                // image, x1, y1, x2, y2, valid: a downscale, an upscale with a
+                // fractional box, and one padding row.
+                let boxes: Vec<f32> = [
+                    [0.0, 2.0, 1.0, 39.0, 29.0, 1.0, 0.0, 0.0],
+                    [1.0, 3.5, 10.25, 9.5, 22.0, 1.0, 0.0, 0.0],
+                    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ]
+                .concat();
+                let (mean, std) = ([0.485, 0.456, 0.406], [0.229, 0.224, 0.225]);
+                let packed: Vec<f32> = bytemuck::pod_collect_to_vec(&rgba);
+                let op = Op::CropResize { images: sizes.to_vec(), max_boxes: 3, out_h: 16, out_w: 8, mean, std };
+                let (os, got) = run_op(&dev(), op, &[(Shape::new(1, 1, 1, packed.len()), packed), (Shape::new(1, 1, 1, 24), boxes.clone())]);
+                assert_eq!(os, Shape::new(3, 3, 16, 8));
+                let want = crop_ref(&rgba, &sizes, &boxes, 16, 8, mean, std);
+                // Within one 8-bit rounding flip (1/255/std in normalised units).
+                let worst = common::max_abs(&got, &want);
+                assert!(worst <= 1.0 / 255.0 / 0.224 + 1e-4, "max diff {worst}");
+                assert!(got[2 * 3 * 128..].iter().all(|v| *v == 0.0), "padding row is zeros");
+            }
+
+            #[test]
             fn yolov8_decode_matches_dfl_reference() {
                 let (reg, nc) = (16, 3);
                 let levels = [Shape::new(2, 4 * reg + nc, 4, 4), Shape::new(2, 4 * reg + nc, 2, 2)];
@@ -413,6 +444,47 @@ fn letterbox_ref(rgba: &[u8], sizes: &[ImageSize], size: usize) -> Vec<f32> {
             }
         }
         off += s.width * s.height;
+    }
+    out
+}
+
+/// Pillow's bilinear over a box region, written from its definition in f64.
+fn crop_ref(rgba: &[u8], sizes: &[ImageSize], boxes: &[f32], oh: usize, ow: usize, mean: [f32; 3], std: [f32; 3]) -> Vec<f32> {
+    let taps = |d: usize, src: usize, start: f64, extent: f64, dst: usize| -> (usize, Vec<f64>) {
+        let scale = extent / dst as f64;
+        let fs = scale.max(1.0);
+        let center = start + (d as f64 + 0.5) * scale;
+        let lo = ((center - fs + 0.5).floor().max(0.0) as usize).min(src - 1);
+        let hi = ((center + fs + 0.5).floor().max(0.0) as usize).clamp(lo + 1, src);
+        let w: Vec<f64> = (lo..hi).map(|i| (1.0 - ((i as f64 - center + 0.5) / fs).abs()).max(0.0)).collect();
+        let sum: f64 = w.iter().sum();
+        (lo, w.iter().map(|v| v / sum).collect())
+    };
+    let n = boxes.len() / 8;
+    let mut out = vec![0.0f32; n * 3 * oh * ow];
+    for b in 0..n {
+        let r = &boxes[b * 8..b * 8 + 8];
+        if r[5] == 0.0 {
+            continue;
+        }
+        let ii = r[0] as usize;
+        let off: usize = sizes[..ii].iter().map(|s| s.width * s.height).sum();
+        let s = sizes[ii];
+        for y in 0..oh {
+            for x in 0..ow {
+                let (x0, wx) = taps(x, s.width, r[1] as f64, (r[3] - r[1]) as f64, ow);
+                let (y0, wy) = taps(y, s.height, r[2] as f64, (r[4] - r[2]) as f64, oh);
+                for ch in 0..3 {
+                    let mut acc = 0.0;
+                    for (j, wj) in wy.iter().enumerate() {
+                        let h: f64 = wx.iter().enumerate().map(|(k, wk)| wk * rgba[(off + (y0 + j) * s.width + x0 + k) * 4 + ch] as f64).sum();
+                        acc += wj * (h + 0.5).floor().clamp(0.0, 255.0);
+                    }
+                    let v = (acc + 0.5).floor().clamp(0.0, 255.0) / 255.0;
+                    out[((b * 3 + ch) * oh + y) * ow + x] = ((v - mean[ch] as f64) / std[ch] as f64) as f32;
+                }
+            }
+        }
     }
     out
 }

@@ -104,6 +104,11 @@ impl CpuGraph {
                     let (x, _) = arg(0);
                     ops::letterbox(bytemuck::cast_slice(x), images, *size, *pad_value, *stretch, o);
                 }
+                Op::CropResize { images, out_h, out_w, mean, std, .. } => {
+                    let (x, _) = arg(0);
+                    let (b, _) = arg(1);
+                    ops::crop_resize(bytemuck::cast_slice(x), images, b, *out_h, *out_w, *mean, *std, o);
+                }
                 Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                     let levels: Vec<_> = (0..node.inputs.len()).map(arg).collect();
                     ops::yolov8_decode(&levels, strides, *reg_max, *num_classes, dfl, os, o);

@@ -360,9 +360,15 @@ fn letterbox_pixel(px: &[u8], img: ImageSize, place: &LetterboxPlacement, x: usi
 /// Pillow's bilinear taps for output coordinate `d` of a resize `src -> dst`:
 /// the first source index and the normalised weights.
 pub fn resample_taps(d: usize, src: usize, dst: usize) -> (usize, Vec<f32>) {
-    let scale = src as f32 / dst as f32;
+    region_taps(d, src, 0.0, src as f32, dst)
+}
+
+/// Taps for resizing the source region `[start, start + extent)` of a line
+/// of `src` pixels to `dst` pixels (Pillow's `resize(box=...)`).
+pub fn region_taps(d: usize, src: usize, start: f32, extent: f32, dst: usize) -> (usize, Vec<f32>) {
+    let scale = extent / dst as f32;
     let fscale = scale.max(1.0);
-    let center = (d as f32 + 0.5) * scale;
+    let center = start + (d as f32 + 0.5) * scale;
     let lo = ((center - fscale + 0.5).floor().max(0.0) as usize).min(src - 1);
     let hi = ((center + fscale + 0.5).floor() as usize).clamp(lo + 1, src);
     let mut w: Vec<f32> = (lo..hi).map(|i| (1.0 - ((i as f32 - center + 0.5) / fscale).abs()).max(0.0)).collect();
@@ -373,6 +379,52 @@ pub fn resample_taps(d: usize, src: usize, dst: usize) -> (usize, Vec<f32>) {
         }
     }
     (lo, w)
+}
+
+/// Person crops: each valid box of `boxes` (rows of 8: image, x1, y1, x2,
+/// y2, valid, -, -) resized with Pillow's bilinear filter to out_h x out_w
+/// and normalised per channel.
+#[allow(clippy::too_many_arguments)]
+pub fn crop_resize(rgba: &[u8], images: &[ImageSize], boxes: &[f32], out_h: usize, out_w: usize, mean: [f32; 3], std: [f32; 3], out: &mut [f32]) {
+    let mut offsets = Vec::with_capacity(images.len());
+    let mut off = 0;
+    for img in images {
+        offsets.push(off);
+        off += img.width * img.height;
+    }
+    let plane = out_h * out_w;
+    out.par_chunks_mut(3 * plane).enumerate().for_each(|(n, o)| {
+        let b = &boxes[n * 8..n * 8 + 8];
+        let img_i = b[0] as usize;
+        if b[5] == 0.0 || img_i >= images.len() {
+            o.fill(0.0);
+            return;
+        }
+        let img = images[img_i];
+        let px = &rgba[offsets[img_i] * 4..(offsets[img_i] + img.width * img.height) * 4];
+        for y in 0..out_h {
+            let (y0, wy) = region_taps(y, img.height, b[2], b[4] - b[2], out_h);
+            for x in 0..out_w {
+                let (x0, wx) = region_taps(x, img.width, b[1], b[3] - b[1], out_w);
+                let mut acc = [0.0f32; 3];
+                for (j, wyj) in wy.iter().enumerate() {
+                    let mut h = [0.0f32; 3];
+                    for (k, wxk) in wx.iter().enumerate() {
+                        for ch in 0..3 {
+                            h[ch] += wxk * px[((y0 + j) * img.width + x0 + k) * 4 + ch] as f32;
+                        }
+                    }
+                    for ch in 0..3 {
+                        acc[ch] += wyj * (h[ch] + 0.5).floor().clamp(0.0, 255.0);
+                    }
+                }
+                for ch in 0..3 {
+                    let v = (acc[ch] + 0.5).floor().clamp(0.0, 255.0) / 255.0;
+                    o[ch * plane + y * out_w + x] = (v - mean[ch]) / std[ch];
+                }
+            }
+        }
+    });
 }
 
 /// YOLOv8 Detect decode (DFL softmax expectation over the projection `dfl`,

@@ -62,10 +62,25 @@ pub fn lower(graph: &Graph) -> Result<Graph> {
 
 impl GpuGraph {
     pub fn new(ctx: Arc<GpuContext>, graph: &Graph) -> Result<Self> {
+        Self::new_sharing(ctx, graph, &[])
+    }
+
+    /// Like `new`, but graph input `i` lives in the given buffer (another
+    /// graph's input, already on the device): pixels uploaded once feed
+    /// both the detector and the re-id crops.
+    pub fn new_sharing(ctx: Arc<GpuContext>, graph: &Graph, shared: &[(usize, wgpu::Buffer)]) -> Result<Self> {
         let graph = lower(graph)?;
         let plan = BufferPlan::new(&graph);
-        let buffers: Vec<wgpu::Buffer> =
+        let mut buffers: Vec<wgpu::Buffer> =
             plan.slot_len.iter().enumerate().map(|(i, &n)| ctx.storage_buffer(&format!("slot{i}"), (n * 4) as u64)).collect();
+        for (input, buffer) in shared {
+            let v = graph.inputs.get(*input).ok_or_else(|| EngineError::Input(format!("no graph input {input} to share")))?;
+            let need = (graph.shape(*v).numel() * 4) as u64;
+            if buffer.size() < need {
+                return Err(EngineError::Input(format!("shared buffer of {} bytes for input {input} of {need}", buffer.size())));
+            }
+            buffers[plan.slot_of[v.0]] = buffer.clone();
+        }
         let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new(), recording: 0 };
         let nodes = this.graph.nodes.clone();
         for (i, node) in nodes.iter().enumerate() {
@@ -244,6 +259,24 @@ impl GpuGraph {
                 let params = [u(*size), u(images.len()), pad_value.to_bits(), 0];
                 self.flat(shaders::LETTERBOX, label, vec![x, table_buf, out], &params, images.len() * size * size)
             }
+            Op::CropResize { images, max_boxes, out_h, out_w, mean, std } => {
+                let (x, _) = input(0);
+                let (b, _) = input(1);
+                let mut table = Vec::with_capacity(images.len() * 4);
+                let mut offset = 0;
+                for img in images {
+                    table.extend([u(offset), u(img.width), u(img.height), 0]);
+                    offset += img.width * img.height;
+                }
+                let table_buf = self.ctx.storage_buffer_init(label, bytemuck::cast_slice(&table));
+                self._constants.push(table_buf.clone());
+                let f = |v: f32| v.to_bits();
+                let params = [
+                    u(*out_h), u(*out_w), u(*max_boxes), u(images.len()),
+                    f(mean[0]), f(mean[1]), f(mean[2]), 0, f(std[0]), f(std[1]), f(std[2]), 0,
+                ];
+                self.flat(shaders::CROP_RESIZE, label, vec![x, b, table_buf, out], &params, max_boxes * out_h * out_w)
+            }
             Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                 let mut bufs = Vec::new();
                 let mut dims = [0u32; 9];
@@ -316,13 +349,30 @@ impl GpuGraph {
         self.push_specialized(kernel, &constants, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
     }
 
+    /// The device buffer holding graph input `i` (to share with another graph).
+    pub fn input_buffer(&self, i: usize) -> Option<wgpu::Buffer> {
+        self.graph.inputs.get(i).map(|v| self.buf(*v).clone())
+    }
+
     /// Records all dispatches into one compute pass; returns the encoder.
     pub fn encode(&self, inputs: &[&[u8]]) -> Result<wgpu::CommandEncoder> {
         check_inputs(&self.graph, inputs)?;
+        let opt: Vec<Option<&[u8]>> = inputs.iter().map(|b| Some(*b)).collect();
+        self.encode_resident(&opt)
+    }
+
+    /// As `encode`, where `None` leaves an input as it is on the device.
+    pub fn encode_resident(&self, inputs: &[Option<&[u8]>]) -> Result<wgpu::CommandEncoder> {
+        if inputs.len() != self.graph.inputs.len() {
+            return Err(EngineError::Input(format!("graph takes {} input(s), got {}", self.graph.inputs.len(), inputs.len())));
+        }
         for (v, bytes) in self.graph.inputs.iter().zip(inputs) {
-            let mut data = bytes.to_vec();
-            data.resize(bytes.len().next_multiple_of(4), 0);
-            self.ctx.queue.write_buffer(self.buf(*v), 0, &data);
+            let Some(bytes) = bytes else { continue };
+            let want = self.graph.shape(*v).numel() * 4;
+            if bytes.len() != want {
+                return Err(EngineError::Input(format!("input has {} bytes, its shape {} needs {want}", bytes.len(), self.graph.shape(*v))));
+            }
+            self.ctx.queue.write_buffer(self.buf(*v), 0, bytes);
         }
         let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("graph") });
         {
@@ -363,7 +413,13 @@ impl GpuGraph {
 
     /// Uploads the inputs, runs every node in one submission, reads the outputs.
     pub fn run(&mut self, inputs: &[&[u8]]) -> Result<Vec<Vec<f32>>> {
-        let encoder = self.encode(inputs)?;
+        let opt: Vec<Option<&[u8]>> = inputs.iter().map(|b| Some(*b)).collect();
+        self.run_resident(&opt)
+    }
+
+    /// As `run`, where `None` uses an input as it already is on the device.
+    pub fn run_resident(&mut self, inputs: &[Option<&[u8]>]) -> Result<Vec<Vec<f32>>> {
+        let encoder = self.encode_resident(inputs)?;
         let reads: Vec<(&wgpu::Buffer, u64)> =
             self.graph.outputs.iter().map(|v| (self.buf(*v), (self.graph.shape(*v).numel() * 4) as u64)).collect();
         let bytes = self.ctx.submit_and_read(encoder, &reads)?;
