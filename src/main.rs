@@ -22,6 +22,10 @@ struct Cli {
 enum Command {
     /// Detect objects (people) in images with a YOLO network on the engine.
     Detect(commands::detect::Args),
+    /// Re-id embeddings of person boxes in an image (OSNet on the engine).
+    Embed(commands::embed::Args),
+    /// Convert an ONNX model (with external data) to one safetensors file.
+    ImportOnnx(commands::import_onnx::Args),
     /// Benchmarks: ours beside the machine's ceiling or a peer.
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -50,6 +54,8 @@ fn main() -> ExitCode {
         .init();
     let result = match cli.command {
         Command::Detect(args) => commands::detect::run(args),
+        Command::Embed(args) => commands::embed::run(args),
+        Command::ImportOnnx(args) => commands::import_onnx::run(args),
         Command::Bench(cmd) => commands::bench::run(cmd),
         Command::Lidar(args) => commands::lidar::run(args),
         Command::Sim(args) => commands::sim::run(args),

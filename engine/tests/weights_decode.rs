@@ -114,3 +114,22 @@ fn unfused_checkpoint_folds_to_the_fused_network() {
     let err = common::rel_l2(&b, &a);
     assert!(err < 1e-5, "unfused vs fused rel L2 {err}");
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// The ONNX protobuf reader on random bytes and on a real model with a
+    /// flipped byte or a truncation: an error or a model, never a panic.
+    #[test]
+    fn onnx_decoder_never_panics(random in proptest::collection::vec(any::<u8>(), 0..256), at in 0usize..980_000, bit in 0u8..8, cut in 0usize..980_000) {
+        let _ = sheepdog_engine::onnx::proto::ModelProto::decode(&random);
+        let mut bytes = std::fs::read(shared_file("models/yolo-fastestv2-coco.onnx")).expect("model");
+        let i = at % bytes.len();
+        bytes[i] ^= 1 << bit;
+        if let Ok(m) = sheepdog_engine::onnx::proto::ModelProto::decode(&bytes) {
+            let _ = m.graph.nodes.len();
+        }
+        bytes.truncate(cut % bytes.len());
+        let _ = sheepdog_engine::onnx::proto::ModelProto::decode(&bytes);
+    }
+}

@@ -1,6 +1,8 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod detect;
+pub mod embed;
+pub mod import_onnx;
 pub mod eval;
 pub mod lidar;
 pub mod record;
