@@ -1,16 +1,21 @@
-//! `cargo bench --bench detect`: the same code as `sheepdog bench detect`,
-//! YOLOv8n 640x640 batch 1 on every available backend; prints the table and
-//! writes `benches/results/detect-<backend>.json` (one JSON object per line).
+//! `cargo bench --bench detect`: the same code as `sheepdog bench detect`
+//! and `sheepdog bench embed`, on every available backend: YOLOv8n at 640
+//! (batch 1 and the four cameras), Yolo-FastestV2 at 352 and OSNet on 16
+//! crops (with onnxruntime beside the ONNX models when it is installed).
+//! Prints the table and writes `benches/results/engine-<backend>.json`
+//! (one JSON object per row).
 
 use std::io::Write;
 
-use sheepdog_engine::bench::{bench_detect, BenchRow};
+use sheepdog_engine::bench::{bench_detect, bench_embed, BenchRow};
 use sheepdog_engine::paths::shared_file;
 use sheepdog_engine::{BackendKind, Device};
 
 fn main() {
-    let model = shared_file("models/yolov8n-coco.safetensors");
     let runs = std::env::var("SHEEPDOG_BENCH_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let yolo = shared_file("models/yolov8n-coco.safetensors");
+    let fastest = shared_file("models/yolo-fastestv2-coco.onnx");
+    let osnet = shared_file("models/osnet_x0_25_msmt17.onnx");
     println!("{}", BenchRow::table_header());
     for kind in [BackendKind::Gpu, BackendKind::Cpu] {
         let device = match Device::new(kind) {
@@ -20,19 +25,29 @@ fn main() {
                 continue;
             }
         };
-        let row = match bench_detect(&device, &model, 640, 1, runs, &|_| {}) {
-            Ok(r) => r,
-            Err(e) => {
-                eprintln!("{kind:?}: {e}");
-                std::process::exit(1);
+        let none = |_| {};
+        let rows = [
+            bench_detect(&device, &yolo, 640, 1, runs, &none),
+            bench_detect(&device, &yolo, 640, 4, runs.div_ceil(2), &none),
+            bench_detect(&device, &fastest, 352, 1, runs, &none),
+            bench_embed(&device, &osnet, 16, runs, &none),
+        ];
+        let mut lines = Vec::new();
+        for r in rows {
+            match r {
+                Ok(row) => {
+                    println!("{}", row.table_line());
+                    lines.push(serde_json::to_string(&row).unwrap_or_default());
+                }
+                Err(e) => {
+                    eprintln!("{kind:?}: {e}");
+                    std::process::exit(1);
+                }
             }
-        };
-        println!("{}", row.table_line());
+        }
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/results");
-        let path = dir.join(format!("detect-{}.json", row.backend));
-        let written = std::fs::create_dir_all(&dir)
-            .and_then(|_| std::fs::File::create(&path))
-            .and_then(|mut f| writeln!(f, "{}", serde_json::to_string(&row).unwrap_or_default()));
+        let path = dir.join(format!("engine-{}.json", device.backend_name()));
+        let written = std::fs::create_dir_all(&dir).and_then(|_| std::fs::File::create(&path)).and_then(|mut f| writeln!(f, "{}", lines.join("\n")));
         if let Err(e) = written {
             eprintln!("{}: {e}", path.display());
         }

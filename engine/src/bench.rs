@@ -22,18 +22,28 @@ pub struct BenchRow {
     pub median_ms: f64,
     pub gflops: f64,
     pub ceiling_gflops: f64,
+    /// Convolutions alone: their FLOPs over their summed per-node time in a
+    /// profiled run (on a GPU each dispatch waited for separately, so this
+    /// understates them).
+    pub conv_gflops: f64,
+    /// The peer measured in the same run (onnxruntime for ONNX models).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peer_median_ms: Option<f64>,
 }
 
 impl BenchRow {
     pub fn table_header() -> String {
         format!(
-            "{:<44} {:<7} {:<22} {:>5} {:>5} {:>11} {:>8} {:>9} {:>6}",
-            "adapter", "backend", "model", "size", "batch", "median ms", "GFLOP/s", "ceiling", "% ceil"
+            "{:<44} {:<7} {:<22} {:>5} {:>5} {:>10} {:>8} {:>8} {:>8} {:>7} {:>9}",
+            "adapter", "backend", "model", "size", "batch", "median ms", "GFLOP/s", "conv GF", "ceiling", "conv %", "peer ms"
         )
     }
     pub fn table_line(&self) -> String {
+        let peer = self.peer_median_ms.map_or("-".to_string(), |p| format!("{p:.1}"));
         format!(
-            "{:<44} {:<7} {:<22} {:>5} {:>5} {:>11.1} {:>8.2} {:>9.2} {:>5.0}%",
+            "{:<44} {:<7} {:<22} {:>5} {:>5} {:>10.1} {:>8.2} {:>8.2} {:>8.2} {:>6.0}% {:>9}",
             truncate(&self.adapter, 44),
             self.backend,
             truncate(&self.model, 22),
@@ -41,8 +51,10 @@ impl BenchRow {
             self.batch,
             self.median_ms,
             self.gflops,
+            self.conv_gflops,
             self.ceiling_gflops,
-            100.0 * self.gflops / self.ceiling_gflops.max(1e-9)
+            100.0 * self.conv_gflops / self.ceiling_gflops.max(1e-9),
+            peer
         )
     }
 }
@@ -80,14 +92,12 @@ pub fn gemm_ceiling(device: &Device, n: usize, runs: usize) -> Result<f64> {
     Ok(2.0 * (n * n * n) as f64 / t.as_secs_f64() / 1e9)
 }
 
-/// Times the detector network alone (input upload, all layers, decode and
-/// readback) on a batch of `batch` images of `size` x `size`.
-pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, runs: usize, progress: &dyn Fn(usize)) -> Result<BenchRow> {
-    let det = Detector::load_yolov8(device.clone(), model, DetectConfig { size, ..Default::default() })?;
-    let graph = det.network_graph(batch)?;
+/// Median time of `runs` runs of `graph` (after one warm-up run) and its conv FLOPs.
+fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn Fn(usize)) -> Result<(Duration, f64, f64)> {
     let flops = graph.conv_flops();
-    let mut compiled = device.compile(&graph)?;
-    let input: Vec<f32> = (0..batch * 3 * size * size).map(|i| (i % 251) as f32 / 251.0).collect();
+    let mut compiled = device.compile(graph)?;
+    let n = graph.shape(graph.inputs[0]).numel();
+    let input: Vec<f32> = (0..n).map(|i| (i % 251) as f32 / 251.0).collect();
     let bytes: &[u8] = bytemuck::cast_slice(&input);
     compiled.run(&[bytes])?; // warm-up: pipelines, first-touch allocations
     let mut times = Vec::with_capacity(runs);
@@ -97,16 +107,65 @@ pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, ru
         times.push(start.elapsed());
         progress(i + 1);
     }
-    let t = median(times);
+    let profile = compiled.profile(&[bytes])?;
+    let conv_time: f64 = profile.iter().filter(|(_, op, _)| *op == "conv2d").map(|(_, _, t)| t.as_secs_f64()).sum();
+    Ok((median(times), flops, flops / conv_time.max(1e-12) / 1e9))
+}
+
+/// onnxruntime on the same model and thread count, when the model is ONNX
+/// and `python3` with onnxruntime is there; `None` (and a note in the log)
+/// otherwise.
+pub fn onnxruntime_peer(model: &Path, batch: usize, runs: usize) -> Option<(String, f64)> {
+    if model.extension().is_none_or(|e| e != "onnx") {
+        return None;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/peers/onnxruntime_peer.py");
+    let threads = rayon::current_num_threads();
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(model)
+        .args(["--batch", &batch.to_string(), "--runs", &runs.to_string(), "--threads", &threads.to_string()])
+        .output()
+        .ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+    if let Some(err) = v.get("error").and_then(|e| e.as_str()) {
+        tracing::warn!("peer unavailable: {err}");
+        return None;
+    }
+    Some((v["peer"].as_str()?.to_string(), v["median_ms"].as_f64()?))
+}
+
+fn row(device: &Device, model: String, size: usize, batch: usize, (t, flops, conv_gflops): (Duration, f64, f64), peer: Option<(String, f64)>) -> Result<BenchRow> {
     let ceiling = gemm_ceiling(device, 1024, 5)?;
     Ok(BenchRow {
         adapter: device.adapter_name(),
         backend: device.backend_name().into(),
-        model: det.model_name().to_string(),
+        model,
         size,
         batch,
         median_ms: t.as_secs_f64() * 1e3,
         gflops: flops / t.as_secs_f64() / 1e9,
         ceiling_gflops: ceiling,
+        conv_gflops,
+        peer: peer.as_ref().map(|p| p.0.clone()),
+        peer_median_ms: peer.map(|p| p.1),
     })
+}
+
+/// Times a detector network alone (input upload, all layers, decode and
+/// readback) on a batch of `batch` images of `size` x `size` (ONNX
+/// detectors bring their own size).
+pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, runs: usize, progress: &dyn Fn(usize)) -> Result<BenchRow> {
+    let det = Detector::load(device.clone(), model, DetectConfig { size, ..Default::default() })?;
+    let size = det.config.size;
+    let timing = time_graph(device, &det.network_graph(batch)?, runs, progress)?;
+    row(device, det.model_name().to_string(), size, batch, timing, onnxruntime_peer(model, batch, runs))
+}
+
+/// Times the re-id network on a batch of `batch` crops (`size` is the crop
+/// height; OSNet's crops are 256 x 128).
+pub fn bench_embed(device: &Device, model: &Path, batch: usize, runs: usize, progress: &dyn Fn(usize)) -> Result<BenchRow> {
+    let emb = crate::Embedder::load(device.clone(), model)?;
+    let timing = time_graph(device, &emb.network_graph(batch)?, runs, progress)?;
+    row(device, emb.model_name().to_string(), emb.height, batch, timing, onnxruntime_peer(model, batch, runs))
 }

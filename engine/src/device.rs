@@ -130,6 +130,15 @@ impl CompiledGraph {
         }
     }
 
+    /// Wall time of every node (label, op, time): on a GPU each dispatch is
+    /// submitted and waited for on its own, so the total exceeds `run`'s.
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+        match self {
+            CompiledGraph::Gpu(g) => g.profile(inputs),
+            CompiledGraph::Cpu(g) => g.profile(inputs),
+        }
+    }
+
     pub fn is_gpu(&self) -> bool {
         matches!(self, CompiledGraph::Gpu(_))
     }

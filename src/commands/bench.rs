@@ -12,8 +12,29 @@ use sheepdog_engine::{BackendKind, Device};
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
-    /// Detector latency and GFLOP/s beside the adapter's GEMM ceiling.
+    /// Detector latency and GFLOP/s beside the adapter's GEMM ceiling (and onnxruntime for ONNX models).
     Detect(DetectArgs),
+    /// Re-id embedder latency on a batch of crops, beside the ceiling and onnxruntime.
+    Embed(EmbedArgs),
+}
+
+#[derive(clap::Args)]
+pub struct EmbedArgs {
+    #[arg(long, default_value = "osnet")]
+    model: String,
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
+    #[arg(long)]
+    backend: Option<String>,
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    #[arg(long, default_value_t = 10)]
+    runs: usize,
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -43,28 +64,52 @@ pub struct DetectArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Detect(args) => detect(args),
+        BenchCommand::Embed(args) => embed(args),
     }
 }
 
-fn detect(args: DetectArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(args.runs >= 1, "--runs must be at least 1");
+fn embed(args: EmbedArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.runs >= 1 && args.batch >= 1, "--runs and --batch must be at least 1");
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
     let model = resolve_model(&args.model, args.models.as_deref())?;
-    let bar = ProgressBar::new(args.runs as u64);
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs").unwrap_or_else(|_| ProgressStyle::default_bar()));
-    bar.set_message(format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
-    let row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
+    let bar = progress(args.runs, format!("{} batch {}", model.display(), args.batch));
+    let row = sheepdog_engine::bench::bench_embed(&device, &model, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
-    let line = serde_json::to_string(&row)?;
-    if args.json {
+    report(&row, args.json, args.out.as_deref())
+}
+
+fn progress(runs: usize, msg: String) -> ProgressBar {
+    let bar = ProgressBar::new(runs as u64);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_message(msg);
+    bar
+}
+
+fn report(row: &BenchRow, json: bool, out: Option<&std::path::Path>) -> anyhow::Result<ExitCode> {
+    let line = serde_json::to_string(row)?;
+    if json {
         println!("{line}");
     } else {
         println!("{}\n{}", BenchRow::table_header(), row.table_line());
+        if let Some(peer) = &row.peer {
+            println!("peer: {peer}");
+        }
     }
-    if let Some(out) = &args.out {
+    if let Some(out) = out {
         let mut f = std::fs::OpenOptions::new().create(true).append(true).open(out)?;
         writeln!(f, "{line}")?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn detect(args: DetectArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.runs >= 1 && args.batch >= 1, "--runs and --batch must be at least 1");
+    let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+    eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
+    let model = resolve_model(&args.model, args.models.as_deref())?;
+    let bar = progress(args.runs, format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
+    let row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
+    bar.finish_and_clear();
+    report(&row, args.json, args.out.as_deref())
 }

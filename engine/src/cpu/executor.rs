@@ -11,17 +11,25 @@ pub struct CpuGraph {
     graph: Graph,
     plan: BufferPlan,
     buffers: Vec<Vec<f32>>,
+    /// Wall time of every node in the last run (for profiles).
+    last_timings: Vec<(String, &'static str, std::time::Duration)>,
 }
 
 impl CpuGraph {
     pub fn new(graph: Graph) -> Self {
         let plan = BufferPlan::new(&graph);
         let buffers = plan.slot_len.iter().map(|&n| vec![0.0; n]).collect();
-        Self { graph, plan, buffers }
+        Self { graph, plan, buffers, last_timings: Vec::new() }
     }
 
     pub fn graph(&self) -> &Graph {
         &self.graph
+    }
+
+    /// Wall time of every node (label, op, time) of one run.
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+        self.run(inputs)?;
+        Ok(self.last_timings.clone())
     }
 
     /// Runs the graph; `inputs[i]` holds the bytes of graph input `i`
@@ -115,13 +123,14 @@ impl CpuGraph {
                 }
             }
             self.buffers[out_slot] = out;
-            timings.push((node.label.as_str(), start.elapsed()));
+            timings.push((node.label.clone(), node.op.name(), start.elapsed()));
         }
         if tracing::enabled!(tracing::Level::TRACE) {
-            for (label, t) in &timings {
+            for (label, _, t) in &timings {
                 tracing::trace!(node = label, ms = t.as_secs_f64() * 1e3, "cpu node time");
             }
         }
+        self.last_timings = timings;
         Ok(self
             .graph
             .outputs

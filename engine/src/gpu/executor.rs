@@ -305,7 +305,7 @@ impl GpuGraph {
         let icpg = s.c / g;
         let ocpg = c.out_channels / g;
         // Groups of >= 16 channels take the 16-wide kernel, padded to 16.
-        let wide = ocpg >= 16 && std::env::var_os("SHEEPDOG_NARROW_CONV").is_none();
+        let wide = ocpg >= 16;
         let ocb = if wide { ocpg.div_ceil(16) * 4 } else { ocpg.div_ceil(4) };
         let (kh, kw) = c.kernel;
         let taps = icpg * kh * kw;
