@@ -169,6 +169,13 @@ macro_rules! backend_suite {
                 check_conv(&dev(), conv_case(2, 24, 15, 15, 24, 3, 2, 1, 24, Activation::None), 6);
             }
             #[test]
+            fn conv_depthwise_dilated_asymmetric_padding_5x5() {
+                let c = ConvCase { n: 2, ic: 6, h: 17, w: 21, oc: 6, k: (5, 5), stride: (1, 1), pad: (2, 4, 1, 0), dilation: (2, 1), groups: 6, act: Activation::Relu };
+                check_conv(&dev(), c, 9);
+                let c = ConvCase { n: 1, ic: 4, h: 9, w: 30, oc: 4, k: (3, 3), stride: (2, 3), pad: (1, 1, 1, 1), dilation: (1, 1), groups: 4, act: Activation::None };
+                check_conv(&dev(), c, 10);
+            }
+            #[test]
             fn conv_dilated_rectangular_kernel() {
                 let c = ConvCase { n: 1, ic: 3, h: 14, w: 19, oc: 5, k: (3, 2), stride: (1, 2), pad: (2, 1, 2, 1), dilation: (2, 1), groups: 1, act: Activation::None };
                 check_conv(&dev(), c, 7);

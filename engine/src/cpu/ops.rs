@@ -5,9 +5,14 @@ use rayon::prelude::*;
 
 use crate::graph::{Activation, BinaryOp, Conv2d, ImageSize, LetterboxPlacement, Shape};
 
-/// Output pixels per im2col + GEMM task: small enough that a task's column
-/// block (K x CHUNK floats) stays in L2, large enough to amortise packing.
-const CONV_CHUNK: usize = 192;
+/// Output pixels per im2col + GEMM task: the column block (K x chunk
+/// floats) stays around 256 KiB so it lives in L2, and never under 192
+/// columns so the GEMM's packing is amortised. Thin layers (small K, as in
+/// re-id networks) get wide chunks: a call per 192 columns would be all
+/// overhead there.
+fn conv_chunk(k: usize) -> usize {
+    (65536 / k.max(1)).clamp(192, 4096) / 16 * 16
+}
 
 pub fn pad(x: &[f32], s: Shape, (top, left, bottom, right): (usize, usize, usize, usize), value: f32, out: &mut [f32]) {
     let (oh, ow) = (s.h + top + bottom, s.w + left + right);
@@ -34,13 +39,14 @@ pub fn conv2d(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
     let pointwise = kh == 1 && kw == 1 && c.stride == (1, 1) && c.padding == (0, 0, 0, 0);
     // Tasks: (batch, group, pixel chunk). Each writes a disjoint column block
     // of one group's output rows; the raw pointer makes that expressible.
-    let chunks = ohw.div_ceil(CONV_CHUNK);
+    let chunk_len = conv_chunk(k);
+    let chunks = ohw.div_ceil(chunk_len);
     let out_ptr = SendPtr(out.as_mut_ptr());
     (0..s.n * g * chunks).into_par_iter().for_each_init(Vec::new, |col, task| {
         let (ng, chunk) = (task / chunks, task % chunks);
         let (n, gi) = (ng / g, ng % g);
-        let p0 = chunk * CONV_CHUNK;
-        let cols = CONV_CHUNK.min(ohw - p0);
+        let p0 = chunk * chunk_len;
+        let cols = chunk_len.min(ohw - p0);
         let x_g = &x[(n * s.c + gi * icpg) * s.hw()..(n * s.c + (gi + 1) * icpg) * s.hw()];
         let (b_ptr, rsb) = if pointwise {
             (x_g[p0..].as_ptr(), s.hw() as isize)
@@ -129,27 +135,49 @@ fn im2col(x_g: &[f32], s: Shape, c: &Conv2d, os: Shape, p0: usize, cols: usize, 
 fn depthwise(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
     let (kh, kw) = c.kernel;
     let (pt, pl, _, _) = c.padding;
+    let (sh, sw) = c.stride;
+    let (dh, dw) = c.dilation;
     out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
         let ch = plane % s.c;
         let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
         let w = &c.weight[ch * kh * kw..(ch + 1) * kh * kw];
         let bias = c.bias.as_ref().map_or(0.0, |b| b[ch]);
+        // Output columns whose every tap is inside the row: no checks there.
+        let ox_lo = pl.div_ceil(sw).min(os.w);
+        let ox_hi = if s.w + pl >= (kw - 1) * dw + 1 { ((s.w + pl - (kw - 1) * dw - 1) / sw + 1).clamp(ox_lo, os.w) } else { ox_lo };
         for oy in 0..os.h {
-            for ox in 0..os.w {
-                let mut acc = 0.0f32;
-                for ky in 0..kh {
-                    let iy = (oy * c.stride.0 + ky * c.dilation.0) as isize - pt as isize;
-                    if iy < 0 || iy as usize >= s.h {
-                        continue;
-                    }
-                    for kx in 0..kw {
-                        let ix = (ox * c.stride.1 + kx * c.dilation.1) as isize - pl as isize;
+            let row = &mut o[oy * os.w..(oy + 1) * os.w];
+            row.fill(bias);
+            for ky in 0..kh {
+                let iy = (oy * sh + ky * dh) as isize - pt as isize;
+                if iy < 0 || iy as usize >= s.h {
+                    continue;
+                }
+                let srow = &src[iy as usize * s.w..(iy as usize + 1) * s.w];
+                for kx in 0..kw {
+                    let wv = w[ky * kw + kx];
+                    let off = (kx * dw) as isize - pl as isize;
+                    for ox in (0..ox_lo).chain(ox_hi..os.w) {
+                        let ix = (ox * sw) as isize + off;
                         if ix >= 0 && (ix as usize) < s.w {
-                            acc += src[iy as usize * s.w + ix as usize] * w[ky * kw + kx];
+                            row[ox] += wv * srow[ix as usize];
+                        }
+                    }
+                    let base = (ox_lo * sw) as isize + off;
+                    if sw == 1 {
+                        let seg = &srow[base as usize..base as usize + (ox_hi - ox_lo)];
+                        for (r, v) in row[ox_lo..ox_hi].iter_mut().zip(seg) {
+                            *r += wv * v;
+                        }
+                    } else {
+                        for (k, r) in row[ox_lo..ox_hi].iter_mut().enumerate() {
+                            *r += wv * srow[base as usize + k * sw];
                         }
                     }
                 }
-                o[oy * os.w + ox] = c.activation.apply(acc + bias);
+            }
+            for v in row.iter_mut() {
+                *v = c.activation.apply(*v);
             }
         }
     });
