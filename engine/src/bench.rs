@@ -169,3 +169,62 @@ pub fn bench_embed(device: &Device, model: &Path, batch: usize, runs: usize, pro
     let timing = time_graph(device, &emb.network_graph(batch)?, runs, progress)?;
     row(device, emb.model_name().to_string(), emb.height, batch, timing, onnxruntime_peer(model, batch, runs))
 }
+
+/// One projection benchmark row: `points` random points around the robot
+/// into four 640x480 cameras at 90 degrees (upload, clear, project, readback
+/// of the depth images and box depths).
+#[derive(Clone, Debug, Serialize)]
+pub struct ProjectionRow {
+    pub adapter: String,
+    pub backend: String,
+    pub points: usize,
+    pub cameras: usize,
+    pub boxes: usize,
+    pub median_ms: f64,
+    /// With the four depth images read back as well.
+    pub with_depth_images_ms: f64,
+    /// The CPU reference on the same input, same run.
+    pub cpu_reference_ms: f64,
+}
+
+pub fn bench_projection(device: &Device, points: usize, runs: usize) -> Result<ProjectionRow> {
+    use crate::projection::{project_cpu, ProjectionBox, ProjectionCamera, Projector};
+    let cams: Vec<ProjectionCamera> = (0..4)
+        .map(|i| {
+            let (s, c) = (i as f32 * std::f32::consts::FRAC_PI_2).sin_cos();
+            let fx = 320.0 / 40f32.to_radians().tan();
+            ProjectionCamera {
+                width: 640, height: 480, fx, fy: fx, cx: 320.0, cy: 240.0,
+                k1: -0.05, k2: 0.01, k3: 0.0, p1: 0.001, p2: -0.0005,
+                camera_from_lidar: [[s, -c, 0.0, 0.0], [0.0, 0.0, -1.0, -0.25], [c, s, 0.0, 0.0]],
+                near: 0.2,
+            }
+        })
+        .collect();
+    // A deterministic cloud: 16 rings around the sensor at ranges 2-30 m.
+    let pts: Vec<[f32; 3]> = (0..points)
+        .map(|i| {
+            let az = i as f32 * 0.013;
+            let ring = (i % 16) as f32;
+            let r = 2.0 + (i * 7919 % 2800) as f32 / 100.0;
+            let el = (-15.0 + 2.0 * ring).to_radians();
+            [r * el.cos() * az.cos(), r * el.cos() * az.sin(), r * el.sin()]
+        })
+        .collect();
+    let boxes: Vec<ProjectionBox> = (0..16).map(|i| ProjectionBox { camera: i % 4, xyxy: [40.0 * (i / 4) as f32, 100.0, 40.0 * (i / 4) as f32 + 120.0, 400.0] }).collect();
+    let mut projector = Projector::new(device, &cams, points, boxes.len(), 2048)?;
+    projector.project(&pts, &boxes)?;
+    let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        let mut t = Vec::with_capacity(runs);
+        for _ in 0..runs {
+            let start = Instant::now();
+            f()?;
+            t.push(start.elapsed());
+        }
+        Ok(median(t).as_secs_f64() * 1e3)
+    };
+    let ours = time(&mut || projector.project_with(&pts, &boxes, false).map(|_| ()))?;
+    let with_images = time(&mut || projector.project(&pts, &boxes).map(|_| ()))?;
+    let reference = time(&mut || project_cpu(&pts, &cams, &boxes, 2048).map(|_| ()))?;
+    Ok(ProjectionRow { adapter: device.adapter_name(), backend: device.backend_name().into(), points, cameras: 4, boxes: boxes.len(), median_ms: ours, with_depth_images_ms: with_images, cpu_reference_ms: reference })
+}

@@ -23,6 +23,7 @@ pub mod onnx;
 pub mod paths;
 pub mod pipeline;
 pub mod planner;
+pub mod projection;
 pub mod shaders;
 pub mod weights;
 

@@ -34,6 +34,8 @@ pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation
 pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", needs_activation: false };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", needs_activation: false };
 pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", needs_activation: false };
+pub const LIDAR_CLEAR: Kernel = Kernel { name: "lidar_clear", file: "lidar_project.wgsl", entry: "clear", needs_activation: false };
+pub const LIDAR_PROJECT: Kernel = Kernel { name: "lidar_project", file: "lidar_project.wgsl", entry: "project", needs_activation: false };
 pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", needs_activation: false };
 
 /// All kernels (the naga validation test walks this list and checks that it
@@ -41,7 +43,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 pub const ALL: &[Kernel] =
     &[
     CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
-    ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE,
+    ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_CLEAR, LIDAR_PROJECT,
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
@@ -63,6 +65,7 @@ fn file_source(file: &str) -> &'static str {
         "softmax.wgsl" => shader!("softmax.wgsl"),
         "letterbox.wgsl" => shader!("letterbox.wgsl"),
         "crop_resize.wgsl" => shader!("crop_resize.wgsl"),
+        "lidar_project.wgsl" => shader!("lidar_project.wgsl"),
         "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
         "activation.wgsl" => ACTIVATION,
         other => panic!("no shader file {other} is compiled into the engine"),

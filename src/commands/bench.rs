@@ -16,6 +16,22 @@ pub enum BenchCommand {
     Detect(DetectArgs),
     /// Re-id embedder latency on a batch of crops, beside the ceiling and onnxruntime.
     Embed(EmbedArgs),
+    /// LiDAR-to-camera projection of a sweep into four cameras, beside the CPU reference.
+    Project(ProjectArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ProjectArgs {
+    /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
+    #[arg(long)]
+    backend: Option<String>,
+    /// Points per sweep (an RS-16 sweep at 10 Hz has about 30,000).
+    #[arg(long, default_value_t = 30_000)]
+    points: usize,
+    #[arg(long, default_value_t = 20)]
+    runs: usize,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -65,7 +81,25 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Detect(args) => detect(args),
         BenchCommand::Embed(args) => embed(args),
+        BenchCommand::Project(args) => project(args),
     }
+}
+
+fn project(args: ProjectArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.runs >= 1 && args.points >= 1, "--runs and --points must be at least 1");
+    let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+    eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
+    let row = sheepdog_engine::bench::bench_projection(&device, args.points, args.runs)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&row)?);
+    } else {
+        println!("{:<46} {:<7} {:>7} {:>7} {:>5} {:>10} {:>13} {:>11}", "adapter", "backend", "points", "cameras", "boxes", "median ms", "+images ms", "CPU ref ms");
+        println!(
+            "{:<46} {:<7} {:>7} {:>7} {:>5} {:>10.2} {:>13.2} {:>11.2}",
+            row.adapter, row.backend, row.points, row.cameras, row.boxes, row.median_ms, row.with_depth_images_ms, row.cpu_reference_ms
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn embed(args: EmbedArgs) -> anyhow::Result<ExitCode> {

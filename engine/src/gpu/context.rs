@@ -169,6 +169,15 @@ impl GpuContext {
         self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &layout, entries: &entries })
     }
 
+    /// A bind group of only the `bindings` (indices into `buffers`) that the
+    /// entry point uses (auto layouts drop the others).
+    pub fn bind_group_partial(&self, pipeline: &wgpu::ComputePipeline, label: &str, buffers: &[&wgpu::Buffer], bindings: &[u32]) -> wgpu::BindGroup {
+        let layout = pipeline.get_bind_group_layout(0);
+        let entries: Vec<_> =
+            bindings.iter().map(|&i| wgpu::BindGroupEntry { binding: i, resource: buffers[i as usize].as_entire_binding() }).collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &layout, entries: &entries })
+    }
+
     /// Copies `bytes` of each buffer back to the host after `encoder`'s work.
     pub fn submit_and_read(&self, mut encoder: wgpu::CommandEncoder, reads: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>> {
         let staging: Vec<wgpu::Buffer> = reads
