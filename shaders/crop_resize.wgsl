@@ -3,7 +3,8 @@
 // out_h x out_w with Pillow's antialiased bilinear filter (as in
 // letterbox.wgsl, over the box region) and normalised (x/255 - mean) / std,
 // planar RGB. Rows with valid == 0 (padding up to the batch size) give zeros.
-// Mirrors engine::cpu::ops::crop_resize.
+// The filter is resample.wgsl's, which the engine prepends. Mirrors
+// engine::cpu::ops::crop_resize.
 
 struct Image {
     offset: u32, width: u32, height: u32, _pad: u32,
@@ -20,27 +21,6 @@ struct Params {
 @group(0) @binding(2) var<storage, read> images: array<Image>;
 @group(0) @binding(3) var<storage, read_write> output: array<f32>;
 @group(0) @binding(4) var<uniform> p: Params;
-
-struct Taps {
-    lo: u32,
-    count: u32,
-    center: f32,
-    fscale: f32,
-}
-
-// Taps of output d resizing the region [start, start + extent) of src pixels.
-fn region_taps(d: u32, src: u32, start: f32, extent: f32, dst: u32) -> Taps {
-    let scale = extent / f32(dst);
-    let fscale = max(scale, 1.0);
-    let center = start + (f32(d) + 0.5) * scale;
-    let lo = min(u32(max(floor(center - fscale + 0.5), 0.0)), src - 1u);
-    let hi = clamp(u32(max(floor(center + fscale + 0.5), 0.0)), lo + 1u, src);
-    return Taps(lo, hi - lo, center, fscale);
-}
-
-fn weight(i: u32, t: Taps) -> f32 {
-    return max(1.0 - abs((f32(i) - t.center + 0.5) / t.fscale), 0.0);
-}
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {

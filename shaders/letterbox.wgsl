@@ -3,7 +3,8 @@
 // filter whose support grows with the downscale factor, separable, the
 // horizontal pass rounded to 8 bits as Pillow does, then centred with
 // padding and scaled by 1/255. Images are packed one after another, one u32
-// (RGBA) per pixel. Mirrors engine::cpu::ops::letterbox.
+// (RGBA) per pixel. The filter is resample.wgsl's, which the engine
+// prepends. Mirrors engine::cpu::ops::letterbox.
 
 struct Image {
     offset: u32, width: u32, height: u32, new_width: u32,
@@ -23,27 +24,6 @@ fn rgb(img: Image, x: u32, y: u32) -> vec3<f32> {
     return unpack4x8unorm(pixels[img.offset + y * img.width + x]).xyz * 255.0;
 }
 
-// First source tap, tap count, centre and filter scale of output d (src -> dst).
-struct Taps {
-    lo: u32,
-    count: u32,
-    center: f32,
-    fscale: f32,
-}
-
-fn taps(d: u32, src: u32, dst: u32) -> Taps {
-    let scale = f32(src) / f32(dst);
-    let fscale = max(scale, 1.0);
-    let center = (f32(d) + 0.5) * scale;
-    let lo = min(u32(max(floor(center - fscale + 0.5), 0.0)), src - 1u);
-    let hi = clamp(u32(floor(center + fscale + 0.5)), lo + 1u, src);
-    return Taps(lo, hi - lo, center, fscale);
-}
-
-fn weight(i: u32, t: Taps) -> f32 {
-    return max(1.0 - abs((f32(i) - t.center + 0.5) / t.fscale), 0.0);
-}
-
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 64u;
@@ -57,8 +37,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let img = images[n];
     var v = vec3<f32>(bitcast<f32>(p.pad_value));
     if x >= img.pad_x && x < img.pad_x + img.new_width && y >= img.pad_y && y < img.pad_y + img.new_height {
-        let tx = taps(x - img.pad_x, img.width, img.new_width);
-        let ty = taps(y - img.pad_y, img.height, img.new_height);
+        let tx = region_taps(x - img.pad_x, img.width, 0.0, f32(img.width), img.new_width);
+        let ty = region_taps(y - img.pad_y, img.height, 0.0, f32(img.height), img.new_height);
         var wxsum = 0.0;
         for (var k = 0u; k < tx.count; k++) {
             wxsum += weight(tx.lo + k, tx);

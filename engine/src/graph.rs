@@ -393,7 +393,7 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             }
             Ok(Shape::new(s.n, c.out_channels, (ph - eff_h) / c.stride.0 + 1, (pw - eff_w) / c.stride.1 + 1))
         }
-        Op::MaxPool { kernel, stride, padding } => {
+        Op::MaxPool { kernel, stride, padding } | Op::AvgPool { kernel, stride, padding, .. } => {
             expect_inputs(ins, 1)?;
             let s = ins[0];
             let ph = s.h + 2 * padding.0;
@@ -440,16 +440,6 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
         Op::Binary(_) => {
             expect_inputs(ins, 2)?;
             broadcast(ins[0], ins[1])
-        }
-        Op::AvgPool { kernel, stride, padding, .. } => {
-            expect_inputs(ins, 1)?;
-            let s = ins[0];
-            let ph = s.h + 2 * padding.0;
-            let pw = s.w + 2 * padding.1;
-            if ph < kernel.0 || pw < kernel.1 || stride.0 == 0 || stride.1 == 0 {
-                return Err(format!("pool {kernel:?} stride {stride:?} does not fit input {s}"));
-            }
-            Ok(Shape::new(s.n, s.c, (ph - kernel.0) / stride.0 + 1, (pw - kernel.1) / stride.1 + 1))
         }
         Op::GlobalAvgPool => {
             expect_inputs(ins, 1)?;

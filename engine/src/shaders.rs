@@ -1,5 +1,6 @@
 //! Every WGSL kernel of the engine, assembled as the GPU backend compiles it.
-//! Kernels that fuse an activation get `activation.wgsl` prepended.
+//! Kernels get their prelude snippets prepended (`activation.wgsl` for
+//! fused activations, `resample.wgsl` for Pillow-style resizing).
 
 /// A compute kernel: a name for pipelines and errors, its WGSL source, and entry point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -7,7 +8,8 @@ pub struct Kernel {
     pub name: &'static str,
     pub file: &'static str,
     pub entry: &'static str,
-    pub needs_activation: bool,
+    /// Snippets prepended to the file (shared WGSL functions).
+    pub prelude: &'static [&'static str],
 }
 
 macro_rules! shader {
@@ -16,27 +18,25 @@ macro_rules! shader {
     };
 }
 
-const ACTIVATION: &str = shader!("activation.wgsl");
-
-pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", needs_activation: true };
-pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", needs_activation: true };
-pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", needs_activation: false };
-pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", needs_activation: false };
-pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", needs_activation: false };
-pub const AVGPOOL: Kernel = Kernel { name: "avgpool", file: "pool.wgsl", entry: "avg_pool", needs_activation: false };
-pub const GLOBAL_AVGPOOL: Kernel = Kernel { name: "global_avgpool", file: "global_pool.wgsl", entry: "main", needs_activation: false };
-pub const PERMUTE: Kernel = Kernel { name: "permute", file: "permute.wgsl", entry: "main", needs_activation: false };
-pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", needs_activation: false };
-pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", needs_activation: false };
-pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", needs_activation: false };
-pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", entry: "main", needs_activation: false };
-pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", needs_activation: true };
-pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", needs_activation: false };
-pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", needs_activation: false };
-pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", needs_activation: false };
-pub const LIDAR_CLEAR: Kernel = Kernel { name: "lidar_clear", file: "lidar_project.wgsl", entry: "clear", needs_activation: false };
-pub const LIDAR_PROJECT: Kernel = Kernel { name: "lidar_project", file: "lidar_project.wgsl", entry: "project", needs_activation: false };
-pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", needs_activation: false };
+pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
+pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
+pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
+pub const AVGPOOL: Kernel = Kernel { name: "avgpool", file: "pool.wgsl", entry: "avg_pool", prelude: &[] };
+pub const GLOBAL_AVGPOOL: Kernel = Kernel { name: "global_avgpool", file: "global_pool.wgsl", entry: "main", prelude: &[] };
+pub const PERMUTE: Kernel = Kernel { name: "permute", file: "permute.wgsl", entry: "main", prelude: &[] };
+pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", prelude: &[] };
+pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", prelude: &[] };
+pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", prelude: &[] };
+pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", entry: "main", prelude: &[] };
+pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", prelude: &[] };
+pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", prelude: &["resample.wgsl"] };
+pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", prelude: &["resample.wgsl"] };
+pub const LIDAR_CLEAR: Kernel = Kernel { name: "lidar_clear", file: "lidar_project.wgsl", entry: "clear", prelude: &[] };
+pub const LIDAR_PROJECT: Kernel = Kernel { name: "lidar_project", file: "lidar_project.wgsl", entry: "project", prelude: &[] };
+pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", prelude: &[] };
 
 /// All kernels (the naga validation test walks this list and checks that it
 /// covers every file in `shaders/`).
@@ -47,7 +47,7 @@ pub const ALL: &[Kernel] =
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
-pub const SNIPPETS: &[&str] = &["activation.wgsl"];
+pub const SNIPPETS: &[&str] = &["activation.wgsl", "resample.wgsl"];
 
 fn file_source(file: &str) -> &'static str {
     match file {
@@ -67,7 +67,8 @@ fn file_source(file: &str) -> &'static str {
         "crop_resize.wgsl" => shader!("crop_resize.wgsl"),
         "lidar_project.wgsl" => shader!("lidar_project.wgsl"),
         "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
-        "activation.wgsl" => ACTIVATION,
+        "activation.wgsl" => shader!("activation.wgsl"),
+        "resample.wgsl" => shader!("resample.wgsl"),
         other => panic!("no shader file {other} is compiled into the engine"),
     }
 }
@@ -75,11 +76,8 @@ fn file_source(file: &str) -> &'static str {
 impl Kernel {
     /// The complete WGSL module of this kernel.
     pub fn source(&self) -> String {
-        let body = file_source(self.file);
-        if self.needs_activation {
-            format!("{ACTIVATION}\n{body}")
-        } else {
-            body.to_string()
-        }
+        let mut src: String = self.prelude.iter().map(|p| format!("{}\n", file_source(p))).collect();
+        src.push_str(file_source(self.file));
+        src
     }
 }
