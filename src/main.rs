@@ -42,6 +42,8 @@ enum Command {
     /// Evaluations against ground truth (trajectory prediction on ETH/UCY, ...).
     #[command(subcommand)]
     Eval(commands::eval::EvalCommand),
+    /// Track people through a video (frames in a directory): YOLOv8n + OSNet + DensePeds.
+    Track(commands::track::Args),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Command::Record(args) => commands::record::run(args),
         Command::Replay(args) => commands::replay::run(args),
         Command::Eval(cmd) => commands::eval::run(cmd),
+        Command::Track(args) => commands::track::run(args),
     };
     match result {
         Ok(code) => code,

@@ -8,3 +8,4 @@ pub mod lidar;
 pub mod record;
 pub mod replay;
 pub mod sim;
+pub mod track;
