@@ -147,7 +147,7 @@ impl Detector {
     }
 
     pub fn load_yolov8(device: Device, path: &Path, config: DetectConfig) -> Result<Self> {
-        if config.size == 0 || config.size % 32 != 0 {
+        if config.size == 0 || !config.size.is_multiple_of(32) {
             return Err(EngineError::Input(format!("input size {} is not a positive multiple of 32", config.size)));
         }
         let vb = VarBuilder::from_safetensors(path)?;
@@ -300,6 +300,8 @@ fn yolov8_candidates(raw: &[f32], nc: usize, anchors: usize, conf: f32) -> Vec<(
                 best_score = s;
             }
         }
+        // Negated so that a NaN score is rejected too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(best_score > conf) {
             continue;
         }

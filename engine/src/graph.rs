@@ -358,7 +358,7 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             expect_inputs(ins, 1)?;
             let s = ins[0];
             let (kh, kw) = c.kernel;
-            if c.groups == 0 || s.c % c.groups != 0 || c.out_channels % c.groups != 0 {
+            if c.groups == 0 || !s.c.is_multiple_of(c.groups) || c.out_channels % c.groups != 0 {
                 return Err(format!(
                     "groups {} must divide input channels {} and output channels {}",
                     c.groups, s.c, c.out_channels
@@ -432,7 +432,7 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
         }
         Op::ChannelShuffle { groups } => {
             expect_inputs(ins, 1)?;
-            if *groups == 0 || ins[0].c % groups != 0 {
+            if *groups == 0 || !ins[0].c.is_multiple_of(*groups) {
                 return Err(format!("{groups} groups do not divide {} channels", ins[0].c));
             }
             Ok(ins[0])

@@ -38,6 +38,8 @@ impl ProjectionCamera {
     pub fn project(&self, p: [f32; 3]) -> Option<(f32, f32, f32)> {
         let row = |r: &[f32; 4]| r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + r[3];
         let z = row(&self.camera_from_lidar[2]);
+        // Negated so that a NaN depth is rejected too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(z > self.near) {
             return None;
         }

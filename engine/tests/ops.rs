@@ -106,6 +106,7 @@ fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
     assert!(err < TOL, "conv rel L2 {err:e} on {}", dev.adapter_name());
 }
 
+#[allow(clippy::too_many_arguments)]
 fn conv_case(n: usize, ic: usize, h: usize, w: usize, oc: usize, k: usize, stride: usize, pad: usize, groups: usize, act: Activation) -> ConvCase {
     ConvCase { n, ic, h, w, oc, k: (k, k), stride: (stride, stride), pad: (pad, pad, pad, pad), dilation: (1, 1), groups, act }
 }

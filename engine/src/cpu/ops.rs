@@ -144,7 +144,7 @@ fn depthwise(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
         let bias = c.bias.as_ref().map_or(0.0, |b| b[ch]);
         // Output columns whose every tap is inside the row: no checks there.
         let ox_lo = pl.div_ceil(sw).min(os.w);
-        let ox_hi = if s.w + pl >= (kw - 1) * dw + 1 { ((s.w + pl - (kw - 1) * dw - 1) / sw + 1).clamp(ox_lo, os.w) } else { ox_lo };
+        let ox_hi = if s.w + pl > (kw - 1) * dw { ((s.w + pl - (kw - 1) * dw - 1) / sw + 1).clamp(ox_lo, os.w) } else { ox_lo };
         for oy in 0..os.h {
             let row = &mut o[oy * os.w..(oy + 1) * os.w];
             row.fill(bias);
@@ -267,6 +267,7 @@ pub fn binary(op: BinaryOp, a: &[f32], sa: Shape, b: &[f32], sb: Shape, os: Shap
     });
 }
 
+#[allow(clippy::too_many_arguments)]
 pub fn avgpool(x: &[f32], s: Shape, kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize), count_include_pad: bool, os: Shape, out: &mut [f32]) {
     out.par_chunks_mut(os.hw()).enumerate().for_each(|(plane, o)| {
         let src = &x[plane * s.hw()..(plane + 1) * s.hw()];
@@ -479,10 +480,10 @@ pub fn yolov8_decode(levels: &[(&[f32], Shape)], strides: &[usize], reg_max: usi
             let bin = |b: usize| x[base + (side * reg_max + b) * hw];
             let m = (0..reg_max).map(bin).fold(f32::NEG_INFINITY, f32::max);
             let (mut sum, mut expect) = (0.0f32, 0.0f32);
-            for b in 0..reg_max {
+            for (b, w) in dfl.iter().enumerate().take(reg_max) {
                 let e = (bin(b) - m).exp();
                 sum += e;
-                expect += e * dfl[b];
+                expect += e * w;
             }
             *d = expect / sum;
         }

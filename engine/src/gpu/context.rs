@@ -7,6 +7,9 @@ use std::sync::{Arc, Mutex};
 use crate::error::{EngineError, Result};
 use crate::shaders::Kernel;
 
+/// A kernel with its pipeline-overridable constants.
+type PipelineKey = (Kernel, Vec<(&'static str, u32)>);
+
 /// Slack after every storage buffer: a conv tile reads at most
 /// 8 columns x stride past the last output column of a row.
 pub const READ_SLACK_BYTES: u64 = 4 * 256;
@@ -15,7 +18,7 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
-    pipelines: Mutex<HashMap<(Kernel, Vec<(&'static str, u32)>), Arc<wgpu::ComputePipeline>>>,
+    pipelines: Mutex<HashMap<PipelineKey, Arc<wgpu::ComputePipeline>>>,
 }
 
 fn rank(info: &wgpu::AdapterInfo) -> u32 {

@@ -22,7 +22,7 @@ pub struct GpuGemm {
 
 impl GpuGemm {
     pub fn new(ctx: Arc<GpuContext>, a: &[f32], b: &[f32], m: usize, n: usize, k: usize) -> Result<Self> {
-        if m % 8 != 0 || n % 16 != 0 || a.len() != m * k || b.len() != k * n {
+        if !m.is_multiple_of(8) || !n.is_multiple_of(16) || a.len() != m * k || b.len() != k * n {
             return Err(EngineError::Input(format!("gemm {m}x{k} * {k}x{n}: m must be a multiple of 8, n of 16, and the data must match")));
         }
         let mut a_t = vec![0.0f32; k * m];

@@ -31,11 +31,14 @@ pub fn decode(raw: &[f32], input_size: usize, batch: usize, b: usize, nc: usize,
             let (gy, gx) = ((cell / g) as f32, (cell % g) as f32);
             let cls = &row[4 * NUM_ANCHORS + NUM_ANCHORS..];
             let (best, best_score) = cls.iter().enumerate().fold((0, f32::NEG_INFINITY), |acc, (k, &s)| if s > acc.1 { (k, s) } else { acc });
+            // Negated comparisons so that NaN scores are rejected too.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
             if !(best_score > cls_threshold) {
                 continue;
             }
             for j in 0..NUM_ANCHORS {
                 let obj = row[4 * NUM_ANCHORS + j];
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
                 if !(obj > obj_threshold) {
                     continue;
                 }

@@ -214,7 +214,7 @@ impl YoloV8 {
     /// returns the decoded `[N, 4 + nc, 1, anchors]`.
     pub fn forward(&self, g: &mut Graph, x: ValueId) -> Result<ValueId> {
         let s = g.shape(x);
-        if s.c != 3 || s.h % 32 != 0 || s.w % 32 != 0 || s.h == 0 || s.w == 0 {
+        if s.c != 3 || !s.h.is_multiple_of(32) || !s.w.is_multiple_of(32) || s.h == 0 || s.w == 0 {
             return Err(EngineError::Input(format!("YOLOv8 needs a 3-channel input with sides that are multiples of 32, got {s}")));
         }
         let [c0, c1, c3, c5, c7] = &self.backbone_convs;

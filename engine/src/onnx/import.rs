@@ -916,7 +916,7 @@ fn reshape_dims(dims: &[usize], target: &[i64], allowzero: bool) -> std::result:
     }
     let known: usize = out.iter().product();
     if let Some(i) = infer {
-        if known == 0 || numel % known != 0 {
+        if known == 0 || !numel.is_multiple_of(known) {
             return Err(format!("cannot reshape {dims:?} to {target:?}"));
         }
         out[i] = numel / known;
