@@ -14,6 +14,8 @@ use sheepdog_nav::eval_predict::{self, PredictConfig, Report};
 pub enum EvalCommand {
     /// Trajectory prediction on ETH/UCY: F-RVO against constant velocity (ADE/FDE).
     Predict(PredictArgs),
+    /// The LiDAR + camera perception chain in the simulator against ground truth.
+    Perception(super::eval_perception::PerceptionArgs),
 }
 
 #[derive(clap::Args)]
@@ -35,6 +37,7 @@ pub struct PredictArgs {
 pub fn run(cmd: EvalCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         EvalCommand::Predict(args) => run_predict(args),
+        EvalCommand::Perception(args) => super::eval_perception::run(args),
     }
 }
 

@@ -4,6 +4,7 @@ pub mod detect;
 pub mod embed;
 pub mod import_onnx;
 pub mod eval;
+pub mod eval_perception;
 pub mod lidar;
 pub mod record;
 pub mod replay;

@@ -1,0 +1,310 @@
+//! `sheepdog eval perception`: the LiDAR + camera perception chain in the
+//! simulator against its ground truth. The robot stands at a crossing of
+//! the built-in campus; every 0.1 s the simulated RS-16's real MSOP packets
+//! are decoded, the simulated cameras give (noisy) person boxes, the engine
+//! projects the sweep into all four cameras for the per-box depths, `nav`
+//! locates each person (robust LiDAR depth, visual fallback), tracks them
+//! in the world frame and builds the social and crowd graphs. Scored: the
+//! position error of confirmed tracks by range band, ID switches, too-close
+//! pairs (warning or danger, < 2 m) and crowds (matched by Jaccard >= 0.5).
+//! Pairs and crowds are scored within the robot's working range (10 m): the
+//! truth is every visible person within 10 m, ours every track we place
+//! within 10 m.
+//!
+//! Shortcut: the simulated cameras give ground-truth boxes with noise and
+//! misses, not pixels, so the detector is not in this loop.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::process::ExitCode;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use sheepdog_engine::projection::{ProjectionBox, ProjectionCamera, Projector};
+use sheepdog_engine::{BackendKind, Device};
+use sheepdog_nav::geometry::BoxXyxy;
+use sheepdog_nav::person_position::{locate_person, BoxDepth, PinholeCamera, PositionConfig};
+use sheepdog_nav::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
+use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_nav::Vec2;
+use sheepdog_robot_io::rs16::Rs16Decoder;
+use sheepdog_robot_io::sim::lidar::SimLidar;
+use sheepdog_robot_io::sim::peds::Crowd;
+use sheepdog_robot_io::sim::world::{default_campus, World};
+use sheepdog_robot_io::sim::{camera, Scenario};
+use sheepdog_robot_io::types::{default_camera_rig, robot_from_lidar, Pose2};
+
+#[derive(clap::Args)]
+pub struct PerceptionArgs {
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    #[arg(long, default_value_t = 40)]
+    pedestrians: usize,
+    /// auto | gpu | cpu (the projection's backend).
+    #[arg(long)]
+    backend: Option<String>,
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
+}
+
+/// Pairs and crowds are scored within this distance of the robot.
+const WORKING_RANGE_M: f64 = 10.0;
+
+const BANDS: [(f64, f64, &str); 4] = [(0.0, 5.0, "0-5m"), (5.0, 10.0, "5-10m"), (10.0, 20.0, "10-20m"), (20.0, f64::INFINITY, "20m+")];
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn rows(iso: &Isometry3<f64>) -> [[f32; 4]; 3] {
+    let m = iso.to_homogeneous();
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)] as f32))
+}
+
+/// Connected components (size >= 2) of `pairs` over `nodes`.
+fn components(nodes: &BTreeSet<u32>, pairs: &BTreeSet<(u32, u32)>) -> Vec<BTreeSet<u32>> {
+    let mut seen = BTreeSet::new();
+    let mut out = Vec::new();
+    for &n in nodes {
+        if seen.contains(&n) {
+            continue;
+        }
+        let (mut comp, mut stack) = (BTreeSet::new(), vec![n]);
+        while let Some(x) = stack.pop() {
+            if comp.insert(x) {
+                stack.extend(pairs.iter().filter_map(|&(a, b)| if a == x { Some(b) } else if b == x { Some(a) } else { None }));
+            }
+        }
+        seen.extend(comp.iter().copied());
+        if comp.len() >= 2 {
+            out.push(comp);
+        }
+    }
+    out
+}
+
+fn jaccard(a: &BTreeSet<u32>, b: &BTreeSet<u32>) -> f64 {
+    a.intersection(b).count() as f64 / a.union(b).count().max(1) as f64
+}
+
+pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.duration > 0.0, "--duration must be positive");
+    let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+    let adapter = device.adapter_name();
+    eprintln!("adapter: {adapter} (backend {})", device.backend_name());
+    let defaults = Scenario::default();
+    let scn = Scenario { seed: args.seed, crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() }, ..defaults };
+    let world = World::new(default_campus());
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
+    let mut lidar = SimLidar::new(scn.lidar);
+    let mut decoder = Rs16Decoder::default();
+    // The robot stands just off the central crossing.
+    let robot = Pose2 { x: 3.0, y: 3.0, yaw: 0.3 };
+    let world_from_robot = Isometry3::from_parts(Translation3::new(robot.x, robot.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, robot.yaw));
+    let rig = default_camera_rig();
+    let lidar_mount = robot_from_lidar();
+    let proj_cams: Vec<ProjectionCamera> = rig
+        .iter()
+        .map(|c| ProjectionCamera {
+            width: c.intrinsics.width,
+            height: c.intrinsics.height,
+            fx: c.intrinsics.fx as f32,
+            fy: c.intrinsics.fy as f32,
+            cx: c.intrinsics.cx as f32,
+            cy: c.intrinsics.cy as f32,
+            k1: 0.0,
+            k2: 0.0,
+            k3: 0.0,
+            p1: 0.0,
+            p2: 0.0,
+            camera_from_lidar: rows(&(c.camera_from_robot * lidar_mount)),
+            near: 0.3,
+        })
+        .collect();
+    let nav_cams: Vec<PinholeCamera> = rig
+        .iter()
+        .map(|c| PinholeCamera {
+            width_px: c.intrinsics.width,
+            height_px: c.intrinsics.height,
+            fx: c.intrinsics.fx,
+            fy: c.intrinsics.fy,
+            cx: c.intrinsics.cx,
+            cy: c.intrinsics.cy,
+            distortion: [0.0; 5],
+            pose_robot_from_camera: c.camera_from_robot.inverse(),
+        })
+        .collect();
+    let pos_cfg = PositionConfig::default();
+    let mut projector = Projector::new(&device, &proj_cams, 60_000, 256, 4096)?;
+    let mut tracker = Tracker::new(TrackerConfig::default());
+    let graph_cfg = SocialGraphConfig::default();
+    let mut crowds = CrowdTracker::new(graph_cfg.clone());
+
+    let dt = 0.1;
+    let steps = (args.duration / dt).round() as usize;
+    let mut errors: Vec<(f64, f64)> = Vec::new(); // (range, error)
+    let mut last_track_of: HashMap<u32, u64> = HashMap::new();
+    let (mut switches, mut track_frames) = (0usize, 0usize);
+    let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
+    let (mut crowd_tp, mut crowd_fp, mut crowd_fn) = (0usize, 0usize, 0usize);
+    let (mut t_project, mut t_nav, mut cycles) = (0.0f64, 0.0f64, 0usize);
+    let mut packets = Vec::new();
+    let mut sweeps = Vec::new();
+    for step in 1..=steps {
+        let t = step as f64 * dt;
+        crowd.step(t, dt, &world, ([robot.x, robot.y], 0.4), &mut rng);
+        packets.clear();
+        lidar.emit(t, robot, &world, &crowd.peds, &mut rng, &mut packets);
+        for p in &packets {
+            if let Err(e) = decoder.push_packet(p, &mut sweeps) {
+                tracing::warn!("packet dropped: {e}");
+            }
+        }
+        let Some(sweep) = sweeps.pop() else { continue };
+        sweeps.clear();
+        let frames = camera::render(&scn.camera, t, robot, &rig, &world, &crowd.peds, &mut rng);
+        let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        // Boxes: the inner part only, so the depths come from the person's
+        // body rather than the background at the box's edges.
+        let mut boxes = Vec::new();
+        let mut owners = Vec::new();
+        for f in &frames {
+            for b in &f.truth_boxes {
+                let [x0, y0, x1, y1] = b.bbox_px;
+                let (cx, cy, hw, hh) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, (x1 - x0) * pos_cfg.inner_fraction / 2.0, (y1 - y0) * pos_cfg.inner_fraction / 2.0);
+                boxes.push(ProjectionBox { camera: f.camera.id as usize, xyxy: [(cx - hw) as f32, (cy - hh) as f32, (cx + hw) as f32, (cy + hh) as f32] });
+                owners.push((f.camera.id as usize, b.person_id, BoxXyxy::new(x0, y0, x1, y1)));
+            }
+        }
+        let start = std::time::Instant::now();
+        let projection = projector.project_with(&points, &boxes, false)?;
+        t_project += start.elapsed().as_secs_f64();
+        let start = std::time::Instant::now();
+        let mut dets = Vec::new();
+        let mut det_truth = Vec::new();
+        for ((cam, pid, bbox), depths) in owners.iter().zip(&projection.box_depths) {
+            let c = bbox.center();
+            let d: Vec<BoxDepth> = depths.iter().map(|&z| BoxDepth { u: c.x, v: c.y, depth_m: z as f64 }).collect();
+            let Some(pos) = locate_person(bbox, &d, &nav_cams[*cam], &world_from_robot, &pos_cfg) else { continue };
+            dets.push(Detection { camera: *cam as u32, box_px: Some(*bbox), position_world: Some(pos.position_world), embedding: None });
+            det_truth.push(*pid);
+        }
+        let report = tracker.update(&dets, t);
+        let mut matched: BTreeMap<u64, u32> = BTreeMap::new(); // confirmed track -> GT person
+        for (a, pid) in report.assignment.iter().zip(&det_truth) {
+            if let Some(id) = a {
+                if tracker.tracks().iter().any(|tr| tr.id == *id && tr.is_confirmed()) {
+                    matched.insert(*id, *pid);
+                }
+            }
+        }
+        let truth: HashMap<u32, [f64; 2]> = crowd.peds.iter().map(|p| (p.id, p.pos)).collect();
+        let mut people = Vec::new();
+        for (tid, pid) in &matched {
+            let Some(track) = tracker.tracks().iter().find(|tr| tr.id == *tid) else { continue };
+            let Some(ped) = &track.pedestrian else { continue };
+            let Some(gt) = truth.get(pid) else { continue };
+            let range = ((gt[0] - robot.x).powi(2) + (gt[1] - robot.y).powi(2)).sqrt();
+            errors.push((range, (ped.position - Vec2::new(gt[0], gt[1])).norm()));
+            track_frames += 1;
+            if let Some(prev) = last_track_of.insert(*pid, *tid) {
+                if prev != *tid {
+                    switches += 1;
+                }
+            }
+            if (ped.position - Vec2::new(robot.x, robot.y)).norm() < WORKING_RANGE_M {
+                people.push(Person { id: *tid, position_world: ped.position });
+            }
+        }
+        // Too-close pairs among the people tracked this cycle: ours vs truth.
+        let graph = SocialGraph::build(&people, &graph_cfg);
+        let ours: BTreeSet<(u32, u32)> = graph
+            .edges
+            .iter()
+            .filter(|e| e.label != EdgeLabel::Safe)
+            .filter_map(|e| Some((matched.get(&e.a).copied()?, matched.get(&e.b).copied()?)))
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        let near = |p: &[f64; 2]| ((p[0] - robot.x).powi(2) + (p[1] - robot.y).powi(2)).sqrt() < WORKING_RANGE_M;
+        let seen: BTreeSet<u32> = owners.iter().map(|o| o.1).filter(|pid| truth.get(pid).is_some_and(near)).collect();
+        let mut gt_pairs = BTreeSet::new();
+        for &a in &seen {
+            for &b in seen.iter().filter(|&&b| b > a) {
+                let (pa, pb) = (truth[&a], truth[&b]);
+                if ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2)).sqrt() < graph_cfg.warning_m {
+                    gt_pairs.insert((a, b));
+                }
+            }
+        }
+        pair_tp += ours.intersection(&gt_pairs).count();
+        pair_fp += ours.difference(&gt_pairs).count();
+        pair_fn += gt_pairs.difference(&ours).count();
+        // Crowds.
+        let ours_crowds: Vec<BTreeSet<u32>> = crowds
+            .update(&graph, t)
+            .iter()
+            .map(|c| c.members.iter().filter_map(|m| matched.get(m).copied()).collect::<BTreeSet<u32>>())
+            .filter(|c| c.len() >= 2)
+            .collect();
+        let gt_crowds = components(&seen, &gt_pairs);
+        let tp = gt_crowds.iter().filter(|g| ours_crowds.iter().any(|o| jaccard(g, o) >= 0.5)).count();
+        crowd_tp += tp;
+        crowd_fn += gt_crowds.len() - tp;
+        crowd_fp += ours_crowds.iter().filter(|o| !gt_crowds.iter().any(|g| jaccard(g, o) >= 0.5)).count();
+        t_nav += start.elapsed().as_secs_f64();
+        cycles += 1;
+    }
+    let ratio = |a: usize, b: usize| if a + b == 0 { f64::NAN } else { a as f64 / (a + b) as f64 };
+    let (cp, cr) = (ratio(crowd_tp, crowd_fp), ratio(crowd_tp, crowd_fn));
+    let mut all: Vec<f64> = errors.iter().map(|e| e.1).collect();
+    let mut bands = serde_json::Map::new();
+    for (lo, hi, name) in BANDS {
+        let mut v: Vec<f64> = errors.iter().filter(|e| e.0 >= lo && e.0 < hi).map(|e| e.1).collect();
+        let n = v.len();
+        bands.insert(name.into(), json!({ "median": percentile(&mut v, 0.5), "p90": percentile(&mut v, 0.9), "n": n }));
+    }
+    let mut within10: Vec<f64> = errors.iter().filter(|e| e.0 < 10.0).map(|e| e.1).collect();
+    let report = json!({
+        "adapter": adapter,
+        "seed": args.seed,
+        "sim_seconds": args.duration,
+        "cycles": cycles,
+        "pedestrians": args.pedestrians,
+        "position_error_m": { "median": percentile(&mut all, 0.5), "p90": percentile(&mut all, 0.9), "within_10m_median": percentile(&mut within10, 0.5), "by_band": bands },
+        "id_switches_per_100": 100.0 * switches as f64 / track_frames.max(1) as f64,
+        "track_frames": track_frames,
+        "pairs": { "precision": ratio(pair_tp, pair_fp), "recall": ratio(pair_tp, pair_fn), "true": pair_tp + pair_fn },
+        "crowds": { "precision": cp, "recall": cr, "f1": 2.0 * cp * cr / (cp + cr), "true": crowd_tp + crowd_fn },
+        "timings_ms_per_cycle": { "projection": 1e3 * t_project / cycles.max(1) as f64, "position_tracking_graphs": 1e3 * t_nav / cycles.max(1) as f64 },
+        "shortcut": "simulated cameras give ground-truth boxes with noise and misses (no detector in the loop)",
+    });
+    let text = serde_json::to_string_pretty(&report)?;
+    if let Some(out) = &args.out {
+        std::fs::write(out, format!("{text}\n"))?;
+    }
+    if args.json {
+        println!("{text}");
+    } else {
+        println!("{cycles} cycles, {track_frames} track-frames");
+        println!("position error: median {:.3} m, p90 {:.3} m (within 10 m: median {:.3} m)", report["position_error_m"]["median"].as_f64().unwrap_or(f64::NAN), report["position_error_m"]["p90"].as_f64().unwrap_or(f64::NAN), report["position_error_m"]["within_10m_median"].as_f64().unwrap_or(f64::NAN));
+        for (_, _, name) in BANDS {
+            let b = &report["position_error_m"]["by_band"][name];
+            println!("  {name:>7}: median {:.3} p90 {:.3} ({} samples)", b["median"].as_f64().unwrap_or(f64::NAN), b["p90"].as_f64().unwrap_or(f64::NAN), b["n"]);
+        }
+        println!("ID switches per 100 track-frames: {:.2}", report["id_switches_per_100"].as_f64().unwrap_or(f64::NAN));
+        println!("too-close pairs: precision {:.3} recall {:.3}", report["pairs"]["precision"].as_f64().unwrap_or(f64::NAN), report["pairs"]["recall"].as_f64().unwrap_or(f64::NAN));
+        println!("crowds: precision {:.3} recall {:.3} F1 {:.3}", cp, cr, report["crowds"]["f1"].as_f64().unwrap_or(f64::NAN));
+    }
+    Ok(ExitCode::SUCCESS)
+}
