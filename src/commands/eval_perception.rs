@@ -51,6 +51,11 @@ pub struct PerceptionArgs {
     json: bool,
     #[arg(long)]
     out: Option<std::path::PathBuf>,
+    /// Bird's-eye PNG of the last cycle within the working range: tracks
+    /// with their recent trails and IDs, the social graph's edges, the
+    /// crowds, and the true positions (grey) beside them.
+    #[arg(long)]
+    png: Option<std::path::PathBuf>,
 }
 
 /// Pairs and crowds are scored within this distance of the robot.
@@ -161,6 +166,8 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let (mut t_project, mut t_nav, mut cycles) = (0.0f64, 0.0f64, 0usize);
     let mut packets = Vec::new();
     let mut sweeps = Vec::new();
+    let mut trails: BTreeMap<u64, Vec<Vec2>> = BTreeMap::new();
+    let mut last_scene: Option<(SocialGraph, Vec<sheepdog_nav::social_graph::Crowd>, Vec<[f64; 2]>)> = None;
     for step in 1..=steps {
         let t = step as f64 * dt;
         crowd.step(t, dt, &world, ([robot.x, robot.y], 0.4), &mut rng);
@@ -251,8 +258,15 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         pair_fp += ours.difference(&gt_pairs).count();
         pair_fn += gt_pairs.difference(&ours).count();
         // Crowds.
-        let ours_crowds: Vec<BTreeSet<u32>> = crowds
-            .update(&graph, t)
+        let current = crowds.update(&graph, t).to_vec();
+        for p in &people {
+            let trail = trails.entry(p.id).or_default();
+            trail.push(p.position_world);
+            if trail.len() > 30 {
+                trail.remove(0);
+            }
+        }
+        let ours_crowds: Vec<BTreeSet<u32>> = current
             .iter()
             .map(|c| c.members.iter().filter_map(|m| matched.get(m).copied()).collect::<BTreeSet<u32>>())
             .filter(|c| c.len() >= 2)
@@ -264,6 +278,13 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         crowd_fp += ours_crowds.iter().filter(|o| !gt_crowds.iter().any(|g| jaccard(g, o) >= 0.5)).count();
         t_nav += start.elapsed().as_secs_f64();
         cycles += 1;
+        if args.png.is_some() {
+            let gt: Vec<[f64; 2]> = crowd.peds.iter().map(|p| p.pos).filter(|p| near(p)).collect();
+            last_scene = Some((graph, current, gt));
+        }
+    }
+    if let (Some(path), Some((graph, current, gt))) = (&args.png, &last_scene) {
+        draw_scene(path, graph, current, gt, &trails, Vec2::new(robot.x, robot.y))?;
     }
     let ratio = |a: usize, b: usize| if a + b == 0 { f64::NAN } else { a as f64 / (a + b) as f64 };
     let (cp, cr) = (ratio(crowd_tp, crowd_fp), ratio(crowd_tp, crowd_fn));
@@ -307,4 +328,37 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         println!("crowds: precision {:.3} recall {:.3} F1 {:.3}", cp, cr, report["crowds"]["f1"].as_f64().unwrap_or(f64::NAN));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The bird's-eye picture of one cycle (see `--png`).
+fn draw_scene(
+    path: &std::path::Path,
+    graph: &SocialGraph,
+    current: &[sheepdog_nav::social_graph::Crowd],
+    truth: &[[f64; 2]],
+    trails: &BTreeMap<u64, Vec<Vec2>>,
+    robot: Vec2,
+) -> anyhow::Result<()> {
+    use sheepdog_nav::draw::{disc, draw_birds_eye, line, BirdsEyeView};
+    let view = BirdsEyeView { width_px: 720, height_px: 720, center_world: robot, px_per_m: 34.0, draw_safe_edges: false };
+    let mut img = draw_birds_eye(graph, current, &view);
+    for p in truth {
+        disc(&mut img, view.to_pixel(Vec2::new(p[0], p[1])), 3.0, image::Rgb([150, 150, 150]));
+    }
+    for (id, trail) in trails {
+        if !graph.people.iter().any(|p| p.id == *id) {
+            continue;
+        }
+        for w in trail.windows(2) {
+            line(&mut img, view.to_pixel(w[0]), view.to_pixel(w[1]), 1.5, image::Rgb([60, 90, 200]));
+        }
+    }
+    let r = view.to_pixel(robot);
+    disc(&mut img, r, 8.0, image::Rgb([220, 30, 30]));
+    let mut rgba = image::DynamicImage::ImageRgb8(img).to_rgba8();
+    for p in &graph.people {
+        let q = view.to_pixel(p.position_world);
+        sheepdog_engine::draw::draw_text(&mut rgba, (q.x + 6.0).max(0.0) as u32, (q.y - 4.0).max(0.0) as u32, &p.id.to_string(), 1, image::Rgba([20, 20, 20, 255]));
+    }
+    rgba.save(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
