@@ -56,6 +56,9 @@ pub struct PerceptionArgs {
     /// crowds, and the true positions (grey) beside them.
     #[arg(long)]
     png: Option<std::path::PathBuf>,
+    /// Tracker settings (TOML, every key optional; see `TrackerConfig`).
+    #[arg(long, value_name = "FILE.toml")]
+    tracker: Option<std::path::PathBuf>,
 }
 
 /// Pairs and crowds are scored within this distance of the robot.
@@ -152,7 +155,14 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         .collect();
     let pos_cfg = PositionConfig::default();
     let mut projector = Projector::new(&device, &proj_cams, 60_000, 256, 4096)?;
-    let mut tracker = Tracker::new(TrackerConfig::default());
+    let tracker_cfg: TrackerConfig = match &args.tracker {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        }
+        None => TrackerConfig::default(),
+    };
+    let mut tracker = Tracker::new(tracker_cfg);
     let graph_cfg = SocialGraphConfig::default();
     let mut crowds = CrowdTracker::new(graph_cfg.clone());
 
@@ -161,6 +171,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let mut errors: Vec<(f64, f64)> = Vec::new(); // (range, error)
     let mut last_track_of: HashMap<u32, u64> = HashMap::new();
     let (mut switches, mut track_frames) = (0usize, 0usize);
+    let (mut near_switches, mut near_frames) = (0usize, 0usize);
     let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
     let (mut crowd_tp, mut crowd_fp, mut crowd_fn) = (0usize, 0usize, 0usize);
     let (mut t_project, mut t_nav, mut cycles) = (0.0f64, 0.0f64, 0usize);
@@ -225,9 +236,12 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             let range = ((gt[0] - robot.x).powi(2) + (gt[1] - robot.y).powi(2)).sqrt();
             errors.push((range, (ped.position - Vec2::new(gt[0], gt[1])).norm()));
             track_frames += 1;
+            let in_range = range < WORKING_RANGE_M;
+            near_frames += usize::from(in_range);
             if let Some(prev) = last_track_of.insert(*pid, *tid) {
                 if prev != *tid {
                     switches += 1;
+                    near_switches += usize::from(in_range);
                 }
             }
             if (ped.position - Vec2::new(robot.x, robot.y)).norm() < WORKING_RANGE_M {
@@ -304,6 +318,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         "pedestrians": args.pedestrians,
         "position_error_m": { "median": percentile(&mut all, 0.5), "p90": percentile(&mut all, 0.9), "within_10m_median": percentile(&mut within10, 0.5), "by_band": bands },
         "id_switches_per_100": 100.0 * switches as f64 / track_frames.max(1) as f64,
+        "id_switches_per_100_within_10m": 100.0 * near_switches as f64 / near_frames.max(1) as f64,
         "track_frames": track_frames,
         "pairs": { "precision": ratio(pair_tp, pair_fp), "recall": ratio(pair_tp, pair_fn), "true": pair_tp + pair_fn },
         "crowds": { "precision": cp, "recall": cr, "f1": 2.0 * cp * cr / (cp + cr), "true": crowd_tp + crowd_fn },
@@ -323,7 +338,11 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             let b = &report["position_error_m"]["by_band"][name];
             println!("  {name:>7}: median {:.3} p90 {:.3} ({} samples)", b["median"].as_f64().unwrap_or(f64::NAN), b["p90"].as_f64().unwrap_or(f64::NAN), b["n"]);
         }
-        println!("ID switches per 100 track-frames: {:.2}", report["id_switches_per_100"].as_f64().unwrap_or(f64::NAN));
+        println!(
+            "ID switches per 100 track-frames: {:.2} (within 10 m: {:.2})",
+            report["id_switches_per_100"].as_f64().unwrap_or(f64::NAN),
+            report["id_switches_per_100_within_10m"].as_f64().unwrap_or(f64::NAN)
+        );
         println!("too-close pairs: precision {:.3} recall {:.3}", report["pairs"]["precision"].as_f64().unwrap_or(f64::NAN), report["pairs"]["recall"].as_f64().unwrap_or(f64::NAN));
         println!("crowds: precision {:.3} recall {:.3} F1 {:.3}", cp, cr, report["crowds"]["f1"].as_f64().unwrap_or(f64::NAN));
     }
