@@ -261,7 +261,7 @@ macro_rules! backend_suite {
             fn binary_ops_broadcast_like_numpy() {
                 let sa = Shape::new(2, 5, 3, 7);
                 let a = random(sa.numel(), 40);
-                for (sb, seed) in [(Shape::new(2, 5, 1, 1), 41), (Shape::new(1, 5, 3, 1), 42), (Shape::new(1, 1, 1, 7), 43), (sa, 44)] {
+                for (sb, seed) in [(Shape::new(2, 5, 1, 1), 41), (Shape::new(1, 5, 1, 1), 47), (Shape::new(1, 5, 3, 1), 42), (Shape::new(1, 1, 1, 7), 43), (sa, 44)] {
                     let b: Vec<f32> = random(sb.numel(), seed).iter().map(|v| v + 2.0).collect();
                     for op in [BinaryOp::Add, BinaryOp::Sub, BinaryOp::Mul, BinaryOp::Div] {
                         let (os, got) = run_op(&dev(), Op::Binary(op), &[(sa, a.clone()), (sb, b.clone())]);

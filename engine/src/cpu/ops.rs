@@ -245,6 +245,17 @@ pub fn binary(op: BinaryOp, a: &[f32], sa: Shape, b: &[f32], sb: Shape, os: Shap
         out.par_iter_mut().zip(a.par_iter().zip(b)).for_each(|(o, (a, b))| *o = op.apply(*a, *b));
         return;
     }
+    // A per-channel operand (squeeze-excitation gates, `[N, C, H, W] * [N, C, 1, 1]`):
+    // one scalar per plane.
+    if sa == os && sb.h == 1 && sb.w == 1 && sb.c == os.c && (sb.n == os.n || sb.n == 1) {
+        out.par_chunks_mut(os.hw()).zip(a.par_chunks(os.hw())).enumerate().for_each(|(plane, (o, x))| {
+            let s = b[if sb.n == 1 { plane % os.c } else { plane }];
+            for (o, x) in o.iter_mut().zip(x) {
+                *o = op.apply(*x, s);
+            }
+        });
+        return;
+    }
     // Strides with 0 on broadcast axes.
     let strides = |s: Shape| {
         let st = [s.c * s.h * s.w, s.h * s.w, s.w, 1];
