@@ -22,9 +22,11 @@ pub struct BenchRow {
     pub median_ms: f64,
     pub gflops: f64,
     pub ceiling_gflops: f64,
-    /// Convolutions alone: their FLOPs over their summed per-node time in a
-    /// profiled run (on a GPU each dispatch waited for separately, so this
-    /// understates them).
+    /// Convolutions alone: their FLOPs over their time, taken as the median
+    /// run's latency times the convolutions' share of a profiled run (the
+    /// profile waits for every dispatch separately, which inflates each by
+    /// a fixed cost; scaling by the share rather than using the profiled
+    /// times keeps that cost out).
     pub conv_gflops: f64,
     /// The peer measured in the same run (onnxruntime for ONNX models).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -108,8 +110,11 @@ fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn
         progress(i + 1);
     }
     let profile = compiled.profile(&[bytes])?;
-    let conv_time: f64 = profile.iter().filter(|(_, op, _)| *op == "conv2d").map(|(_, _, t)| t.as_secs_f64()).sum();
-    Ok((median(times), flops, flops / conv_time.max(1e-12) / 1e9))
+    let conv: f64 = profile.iter().filter(|(_, op, _)| *op == "conv2d").map(|(_, _, t)| t.as_secs_f64()).sum();
+    let all: f64 = profile.iter().map(|(_, _, t)| t.as_secs_f64()).sum();
+    let t = median(times);
+    let conv_time = t.as_secs_f64() * conv / all.max(1e-12);
+    Ok((t, flops, flops / conv_time.max(1e-12) / 1e9))
 }
 
 /// onnxruntime on the same model and thread count, when the model is ONNX
