@@ -44,24 +44,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let img = images[img_i];
     let tx = region_taps(x, img.width, boxes[b + 1u], boxes[b + 3u] - boxes[b + 1u], p.out_w);
     let ty = region_taps(y, img.height, boxes[b + 2u], boxes[b + 4u] - boxes[b + 2u], p.out_h);
-    var wxsum = 0.0;
-    for (var k = 0u; k < tx.count; k++) {
-        wxsum += weight(tx.lo + k, tx);
-    }
-    var wysum = 0.0;
-    for (var j = 0u; j < ty.count; j++) {
-        wysum += weight(ty.lo + j, ty);
-    }
-    var acc = vec3<f32>(0.0);
-    for (var j = 0u; j < ty.count; j++) {
-        var h = vec3<f32>(0.0);
-        let row = img.offset + (ty.lo + j) * img.width;
-        for (var k = 0u; k < tx.count; k++) {
-            h += (weight(tx.lo + k, tx) / wxsum) * unpack4x8unorm(pixels[row + tx.lo + k]).xyz * 255.0;
-        }
-        acc += (weight(ty.lo + j, ty) / wysum) * clamp(floor(h + 0.5), vec3<f32>(0.0), vec3<f32>(255.0));
-    }
-    let v = clamp(floor(acc + 0.5), vec3<f32>(0.0), vec3<f32>(255.0)) / 255.0;
+    let v = resample_rgb(img.offset, img.width, tx, ty);
     output[o] = (v.x - p.mean_r) / p.std_r;
     output[o + plane] = (v.y - p.mean_g) / p.std_g;
     output[o + 2u * plane] = (v.z - p.mean_b) / p.std_b;

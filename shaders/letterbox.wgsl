@@ -20,10 +20,6 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> output: array<f32>;
 @group(0) @binding(3) var<uniform> p: Params;
 
-fn rgb(img: Image, x: u32, y: u32) -> vec3<f32> {
-    return unpack4x8unorm(pixels[img.offset + y * img.width + x]).xyz * 255.0;
-}
-
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 64u;
@@ -39,25 +35,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if x >= img.pad_x && x < img.pad_x + img.new_width && y >= img.pad_y && y < img.pad_y + img.new_height {
         let tx = region_taps(x - img.pad_x, img.width, 0.0, f32(img.width), img.new_width);
         let ty = region_taps(y - img.pad_y, img.height, 0.0, f32(img.height), img.new_height);
-        var wxsum = 0.0;
-        for (var k = 0u; k < tx.count; k++) {
-            wxsum += weight(tx.lo + k, tx);
-        }
-        var wysum = 0.0;
-        for (var j = 0u; j < ty.count; j++) {
-            wysum += weight(ty.lo + j, ty);
-        }
-        var acc = vec3<f32>(0.0);
-        for (var j = 0u; j < ty.count; j++) {
-            var h = vec3<f32>(0.0);
-            for (var k = 0u; k < tx.count; k++) {
-                h += (weight(tx.lo + k, tx) / wxsum) * rgb(img, tx.lo + k, ty.lo + j);
-            }
-            // Pillow rounds the horizontal pass to 8 bits. floor(x + 0.5),
-            // not round(): WGSL's round() goes half to even.
-            acc += (weight(ty.lo + j, ty) / wysum) * clamp(floor(h + 0.5), vec3<f32>(0.0), vec3<f32>(255.0));
-        }
-        v = clamp(floor(acc + 0.5), vec3<f32>(0.0), vec3<f32>(255.0)) / 255.0;
+        v = resample_rgb(img.offset, img.width, tx, ty);
     }
     let o = n * 3u * plane + y * p.size + x;
     output[o] = v.x;

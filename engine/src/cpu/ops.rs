@@ -365,25 +365,28 @@ pub fn letterbox(rgba: &[u8], images: &[ImageSize], size: usize, pad_value: f32,
         let o = &mut out[i * 3 * size * size..(i + 1) * 3 * size * size];
         let (r, rest) = o.split_at_mut(size * size);
         let (g, b) = rest.split_at_mut(size * size);
+        // Column taps are shared by every row; row taps by every column.
+        let cols: Vec<(usize, Vec<f32>)> = (0..place.new_width).map(|u| resample_taps(u, img.width, place.new_width)).collect();
         r.par_chunks_mut(size).zip(g.par_chunks_mut(size)).zip(b.par_chunks_mut(size)).enumerate().for_each(|(y, ((r, g), b))| {
+            let inside_y = y >= place.pad_y && y < place.pad_y + place.new_height;
+            let ty = inside_y.then(|| resample_taps(y - place.pad_y, img.height, place.new_height));
             for x in 0..size {
-                let [vr, vg, vb] = letterbox_pixel(px, *img, &place, x, y, pad_value);
+                let [vr, vg, vb] = match (&ty, x.checked_sub(place.pad_x).and_then(|u| cols.get(u))) {
+                    (Some(ty), Some(tx)) => resample_rgb(px, img.width, tx, ty),
+                    _ => [pad_value; 3],
+                };
                 (r[x], g[x], b[x]) = (vr, vg, vb);
             }
         });
     }
 }
 
-fn letterbox_pixel(px: &[u8], img: ImageSize, place: &LetterboxPlacement, x: usize, y: usize, pad_value: f32) -> [f32; 3] {
-    let (u, v) = (x as isize - place.pad_x as isize, y as isize - place.pad_y as isize);
-    if u < 0 || v < 0 || u as usize >= place.new_width || v as usize >= place.new_height {
-        return [pad_value; 3];
-    }
-    let (x0, wx) = resample_taps(u as usize, img.width, place.new_width);
-    let (y0, wy) = resample_taps(v as usize, img.height, place.new_height);
+/// One output pixel (0..1 RGB) of RGBA8 `px` (rows of `width`) from its
+/// taps: separable, the horizontal pass rounded to 8 bits as Pillow does.
+fn resample_rgb(px: &[u8], width: usize, (x0, wx): &(usize, Vec<f32>), (y0, wy): &(usize, Vec<f32>)) -> [f32; 3] {
     let mut acc = [0.0f32; 3];
     for (j, wyj) in wy.iter().enumerate() {
-        let row = &px[(y0 + j) * img.width * 4..];
+        let row = &px[(y0 + j) * width * 4..];
         let mut h = [0.0f32; 3];
         for (k, wxk) in wx.iter().enumerate() {
             for ch in 0..3 {
@@ -442,25 +445,14 @@ pub fn crop_resize(rgba: &[u8], images: &[ImageSize], boxes: &[f32], out_h: usiz
         }
         let img = images[img_i];
         let px = &rgba[offsets[img_i] * 4..(offsets[img_i] + img.width * img.height) * 4];
+        // Taps depend on the column alone (or the row alone): compute each once.
+        let cols: Vec<(usize, Vec<f32>)> = (0..out_w).map(|x| region_taps(x, img.width, b[1], b[3] - b[1], out_w)).collect();
         for y in 0..out_h {
-            let (y0, wy) = region_taps(y, img.height, b[2], b[4] - b[2], out_h);
-            for x in 0..out_w {
-                let (x0, wx) = region_taps(x, img.width, b[1], b[3] - b[1], out_w);
-                let mut acc = [0.0f32; 3];
-                for (j, wyj) in wy.iter().enumerate() {
-                    let mut h = [0.0f32; 3];
-                    for (k, wxk) in wx.iter().enumerate() {
-                        for ch in 0..3 {
-                            h[ch] += wxk * px[((y0 + j) * img.width + x0 + k) * 4 + ch] as f32;
-                        }
-                    }
-                    for ch in 0..3 {
-                        acc[ch] += wyj * (h[ch] + 0.5).floor().clamp(0.0, 255.0);
-                    }
-                }
+            let ty = region_taps(y, img.height, b[2], b[4] - b[2], out_h);
+            for (x, tx) in cols.iter().enumerate() {
+                let rgb = resample_rgb(px, img.width, tx, &ty);
                 for ch in 0..3 {
-                    let v = (acc[ch] + 0.5).floor().clamp(0.0, 255.0) / 255.0;
-                    o[ch * plane + y * out_w + x] = (v - mean[ch]) / std[ch];
+                    o[ch * plane + y * out_w + x] = (rgb[ch] - mean[ch]) / std[ch];
                 }
             }
         }
