@@ -249,24 +249,30 @@ impl Detector {
 
     /// Detects in a batch of RGBA images: one submission for all of them.
     pub fn detect(&mut self, images: &[&image::RgbaImage]) -> Result<Vec<Vec<Detection>>> {
-        if images.is_empty() {
+        self.detect_packed(&crate::embed::sizes_of(images), &crate::embed::pack(images))
+    }
+
+    /// As [`detect`](Self::detect), on images already packed one after
+    /// another (RGBA8) with their `sizes`: callers that need the packed
+    /// pixels again (the re-id crops) pack once.
+    pub fn detect_packed(&mut self, sizes: &[ImageSize], packed: &[u8]) -> Result<Vec<Vec<Detection>>> {
+        if sizes.is_empty() {
             return Ok(Vec::new());
         }
-        let sizes: Vec<ImageSize> = images.iter().map(|i| ImageSize { width: i.width() as usize, height: i.height() as usize }).collect();
+        let want: usize = sizes.iter().map(|s| s.width * s.height * 4).sum();
+        if packed.len() != want {
+            return Err(EngineError::Input(format!("{} packed bytes for images needing {want}", packed.len())));
+        }
         if let Some(bad) = sizes.iter().find(|s| s.width == 0 || s.height == 0) {
             return Err(EngineError::Input(format!("empty image {}x{}", bad.width, bad.height)));
         }
-        if self.compiled.as_ref().is_none_or(|(s, _)| *s != sizes) {
-            let graph = self.image_graph(&sizes)?;
-            self.compiled = Some((sizes.clone(), self.device.compile(&graph)?));
-        }
-        let mut packed = Vec::with_capacity(sizes.iter().map(|s| s.width * s.height * 4).sum());
-        for img in images {
-            packed.extend_from_slice(img.as_raw());
+        if self.compiled.as_ref().is_none_or(|(s, _)| s != sizes) {
+            let graph = self.image_graph(sizes)?;
+            self.compiled = Some((sizes.to_vec(), self.device.compile(&graph)?));
         }
         let Some((_, compiled)) = self.compiled.as_mut() else { unreachable!("compiled above") };
-        let out = compiled.run(&[&packed])?;
-        Ok(self.postprocess_batch(&out[0], &sizes))
+        let out = compiled.run(&[packed])?;
+        Ok(self.postprocess_batch(&out[0], sizes))
     }
 }
 

@@ -18,7 +18,9 @@ pub struct PersonObservation {
 
 /// People with their embeddings, per image.
 pub fn detect_people(detector: &mut Detector, embedder: &mut Embedder, images: &[&image::RgbaImage]) -> Result<Vec<Vec<PersonObservation>>> {
-    let detections = detector.detect(images)?;
+    let sizes = sizes_of(images);
+    let packed = pack(images);
+    let detections = detector.detect_packed(&sizes, &packed)?;
     let mut boxes = Vec::new();
     let mut owners = Vec::new();
     for (i, dets) in detections.iter().enumerate() {
@@ -31,8 +33,6 @@ pub fn detect_people(detector: &mut Detector, embedder: &mut Embedder, images: &
     if boxes.is_empty() {
         return Ok(out);
     }
-    let sizes = sizes_of(images);
-    let packed = pack(images);
     let embeddings = match detector.compiled_graph() {
         Some(graph) => embedder.embed_sharing(&sizes, &packed, &boxes, graph)?,
         None => embedder.embed(images, &boxes)?,

@@ -12,7 +12,7 @@ pub struct CpuGraph {
     plan: BufferPlan,
     buffers: Vec<Vec<f32>>,
     /// Wall time of every node in the last run (for profiles).
-    last_timings: Vec<(String, &'static str, std::time::Duration)>,
+    last_timings: Vec<(usize, std::time::Duration)>,
 }
 
 impl CpuGraph {
@@ -29,7 +29,7 @@ impl CpuGraph {
     /// Wall time of every node (label, op, time) of one run.
     pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
         self.run(inputs)?;
-        Ok(self.last_timings.clone())
+        Ok(self.last_timings.iter().map(|&(i, t)| (self.graph.nodes[i].label.clone(), self.graph.nodes[i].op.name(), t)).collect())
     }
 
     /// Runs the graph; `inputs[i]` holds the bytes of graph input `i`
@@ -40,8 +40,10 @@ impl CpuGraph {
             let buf = &mut self.buffers[self.plan.slot_of[v.0]];
             bytemuck::cast_slice_mut::<f32, u8>(buf)[..bytes.len()].copy_from_slice(bytes);
         }
-        let mut timings = Vec::new();
-        for node in &self.graph.nodes {
+        // Node indices, not labels: no allocation per node on the hot path.
+        let mut timings = std::mem::take(&mut self.last_timings);
+        timings.clear();
+        for (ni, node) in self.graph.nodes.iter().enumerate() {
             let start = Instant::now();
             if matches!(node.op, Op::Reshape { .. }) {
                 continue; // shares its input's buffer
@@ -123,11 +125,11 @@ impl CpuGraph {
                 }
             }
             self.buffers[out_slot] = out;
-            timings.push((node.label.clone(), node.op.name(), start.elapsed()));
+            timings.push((ni, start.elapsed()));
         }
         if tracing::enabled!(tracing::Level::TRACE) {
-            for (label, _, t) in &timings {
-                tracing::trace!(node = label, ms = t.as_secs_f64() * 1e3, "cpu node time");
+            for &(i, t) in &timings {
+                tracing::trace!(node = self.graph.nodes[i].label.as_str(), ms = t.as_secs_f64() * 1e3, "cpu node time");
             }
         }
         self.last_timings = timings;
