@@ -7,7 +7,7 @@
 #[path = "../engine/tests/common/mod.rs"]
 mod common;
 
-use sheepdog_engine::projection::{project_cpu, Projection, ProjectionBox, ProjectionCamera, Projector};
+use sheepdog_engine::projection::{Projection, ProjectionBox, ProjectionCamera, Projector};
 use sheepdog_engine::BackendKind;
 
 /// Camera `i` looks along yaw i*90deg from 0.25 m below the LiDAR.
@@ -142,5 +142,4 @@ fn gpu_matches_cpu_reference_and_golden_depth_image() {
     }
     let golden = image::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_luma16();
     assert!(golden == img, "front depth image differs from {}", path.display());
-    let _ = project_cpu; // the reference is what Projector::Cpu runs
 }

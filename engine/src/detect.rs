@@ -276,16 +276,27 @@ impl Detector {
     }
 }
 
-/// Whether a safetensors file was written by `sheepdog import-onnx`.
+/// Whether a safetensors file was written by `sheepdog import-onnx` (its
+/// header's metadata says `format: sheepdog-onnx-v1`). Only the header is read.
 pub fn is_imported_onnx(path: &Path) -> bool {
+    use std::io::Read;
     let Ok(mut f) = std::fs::File::open(path) else { return false };
     let mut len = [0u8; 8];
-    if std::io::Read::read_exact(&mut f, &mut len).is_err() {
+    if f.read_exact(&mut len).is_err() {
         return false;
     }
-    let n = u64::from_le_bytes(len).min(100 << 20) as usize;
-    let mut header = vec![0u8; n];
-    std::io::Read::read_exact(&mut f, &mut header).is_ok() && header.windows(13).any(|w| w == b"sheepdog.onnx")
+    // safetensors caps headers at 100 MB; a larger length is not one.
+    let n = u64::from_le_bytes(len);
+    if n > 100 << 20 {
+        return false;
+    }
+    let mut header = vec![0u8; n as usize];
+    if f.read_exact(&mut header).is_err() {
+        return false;
+    }
+    serde_json::from_slice::<serde_json::Value>(&header)
+        .ok()
+        .is_some_and(|h| h["__metadata__"]["format"] == crate::onnx::model::IMPORTED_FORMAT)
 }
 
 /// Score threshold, class-wise NMS and letterbox undo over one image's raw

@@ -11,6 +11,9 @@ use serde::{Deserialize, Serialize};
 use super::proto::{dtype, ModelProto, NodeProto, TensorProto, ValueInfo};
 use crate::error::{EngineError, Result};
 
+/// The `format` metadata value of an `import-onnx` safetensors file.
+pub const IMPORTED_FORMAT: &str = "sheepdog-onnx-v1";
+
 /// A host tensor: f32 data or integer data (shapes, indices).
 #[derive(Clone, Debug, PartialEq)]
 pub enum HostData {
@@ -121,7 +124,7 @@ impl OnnxModel {
             .map(|(n, d, s, b)| safetensors::tensor::TensorView::new(*d, s.clone(), b).map(|v| (n.clone(), v)))
             .collect::<std::result::Result<Vec<_>, _>>()
             .map_err(|e| EngineError::Weights { path: out.to_path_buf(), reason: e.to_string() })?;
-        let meta = HashMap::from([("sheepdog.onnx".to_string(), structure), ("format".to_string(), "sheepdog-onnx-v1".to_string())]);
+        let meta = HashMap::from([("sheepdog.onnx".to_string(), structure), ("format".to_string(), IMPORTED_FORMAT.to_string())]);
         safetensors::serialize_to_file(views, &Some(meta), out).map_err(|e| EngineError::Weights { path: out.to_path_buf(), reason: e.to_string() })
     }
 
