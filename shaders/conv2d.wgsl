@@ -11,23 +11,8 @@
 // Weights are laid out [group][tap = (ic*kh + ky)*kw + kx][oc block of 4]
 // with each group's output channels padded to a multiple of 4.
 
-struct Params {
-    ic: u32, ih: u32, iw: u32, oc: u32,
-    oh: u32, ow: u32, groups: u32, icpg: u32,
-    ocpg: u32, ocb: u32, kh: u32, kw: u32,
-    sh: u32, sw: u32, dh: u32, dw: u32,
-    act: u32, alpha: u32, ow4: u32, _pad: u32,
-}
-
-// Kernel size, fixed per pipeline so that the tap loops unroll.
-override KH: u32 = 3u;
-override KW: u32 = 3u;
-
-@group(0) @binding(0) var<storage, read> input: array<f32>;
-@group(0) @binding(1) var<storage, read> weight: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> bias: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> output: array<f32>;
-@group(0) @binding(4) var<uniform> p: Params;
+// Params, bindings and the KH/KW constants come from conv_common.wgsl,
+// which the engine prepends.
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {

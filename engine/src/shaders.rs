@@ -18,8 +18,8 @@ macro_rules! shader {
     };
 }
 
-pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", prelude: &["activation.wgsl"] };
-pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", prelude: &["activation.wgsl", "conv_common.wgsl"] };
+pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", prelude: &["activation.wgsl", "conv_common.wgsl"] };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
@@ -47,7 +47,7 @@ pub const ALL: &[Kernel] =
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
-pub const SNIPPETS: &[&str] = &["activation.wgsl", "resample.wgsl"];
+pub const SNIPPETS: &[&str] = &["activation.wgsl", "resample.wgsl", "conv_common.wgsl"];
 
 fn file_source(file: &str) -> &'static str {
     match file {
@@ -69,6 +69,7 @@ fn file_source(file: &str) -> &'static str {
         "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
         "activation.wgsl" => shader!("activation.wgsl"),
         "resample.wgsl" => shader!("resample.wgsl"),
+        "conv_common.wgsl" => shader!("conv_common.wgsl"),
         other => panic!("no shader file {other} is compiled into the engine"),
     }
 }
