@@ -10,14 +10,19 @@
 //! - Visual: the ray through the foot point (bottom centre) meets the ground
 //!   plane; if the feet are cut off by the image border, the box height with a
 //!   1.7 m person prior gives the range instead.
-//! - When both exist and differ by more than `disagreement_margin_m`, something
-//!   occludes the person from the LiDAR (or the cluster is background): the
-//!   visual estimate is trusted, as the seed paper does.
+//! - The visual estimate also picks the LiDAR cluster: the person is the
+//!   nearest cluster that agrees with it within its own uncertainty (which
+//!   grows with range: a 2-pixel error at the foot point is centimetres at
+//!   2 m, metres at 15 m). When no cluster agrees, something occludes the
+//!   person from the LiDAR (or only background shows): the visual estimate
+//!   is trusted, as the seed paper does.
+//! - Every estimate comes with its ground-plane covariance (range and
+//!   bearing errors), which the tracker's filter and gates use.
 //!
 //! Camera frame: x right, y down, z forward (optical axis); robot frame: x
 //! forward, y left, z up, ground at z = 0.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::BoxXyxy;
@@ -107,10 +112,27 @@ pub struct PositionConfig {
     pub min_cluster_fraction: f64,
     /// Height of a standing person for the box-height estimate, metres.
     pub person_height_m: f64,
-    /// LiDAR and visual ranges further apart than this: trust the visual one, metres.
+    /// A LiDAR cluster agrees with the visual depth when they differ by less
+    /// than this margin plus `visual_gate_sigmas` times the visual estimate's
+    /// standard deviation, metres.
     pub disagreement_margin_m: f64,
+    pub visual_gate_sigmas: f64,
+    /// Standard deviation of a box edge, pixels (the detector's or the
+    /// simulated camera's box noise).
+    pub box_noise_px: f64,
+    /// Spread of people's heights around `person_height_m`, metres.
+    pub person_height_sigma_m: f64,
+    /// Standard deviation of a LiDAR cluster's depth as the person's depth
+    /// (body shape and pose, not the sensor's centimetres), metres.
+    pub lidar_depth_sigma_m: f64,
     /// Box edges within this of the image border count as cut off, pixels.
     pub border_px: f64,
+    /// Every estimate sees the near side of the body (LiDAR returns from the
+    /// front surface, the foot point at the nearest edge of the feet), so the
+    /// person's centre is this much farther from the camera, horizontally:
+    /// about half a torso's depth for real people; the simulator's people are
+    /// 0.25 m-radius capsules.
+    pub body_depth_offset_m: f64,
 }
 
 impl Default for PositionConfig {
@@ -121,8 +143,13 @@ impl Default for PositionConfig {
             min_inliers: 3,
             min_cluster_fraction: 0.3,
             person_height_m: 1.7,
-            disagreement_margin_m: 1.0,
+            disagreement_margin_m: 0.5,
+            visual_gate_sigmas: 3.0,
+            box_noise_px: 2.0,
+            person_height_sigma_m: 0.08,
+            lidar_depth_sigma_m: 0.08,
             border_px: 2.0,
+            body_depth_offset_m: 0.12,
         }
     }
 }
@@ -145,13 +172,29 @@ pub struct PersonPosition {
     /// The LiDAR cluster's depth and the visual depth (camera z), when available.
     pub lidar_depth_m: Option<f64>,
     pub visual_depth_m: Option<f64>,
+    /// Covariance of `position_world` (ground plane, m^2): the chosen source's
+    /// depth error along the viewing ray, the box centre's bearing error across it.
+    pub covariance_world: Matrix2<f64>,
 }
 
-/// Exhaustive 1D RANSAC: the depth of the nearest cluster with enough support.
-pub fn robust_depth(depths: &[f64], cfg: &PositionConfig) -> Option<f64> {
+/// One cluster of a box's LiDAR depths.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthCluster {
+    /// Median depth of the cluster's inliers, metres.
+    pub depth_m: f64,
+    /// Number of inliers.
+    pub support: usize,
+}
+
+/// Exhaustive 1D RANSAC over a box's depths: every depth is a hypothesis and
+/// its inliers are the depths within `inlier_band_m`; the clusters are the
+/// hypotheses with enough support, nearest first, each at the median of the
+/// best-supported hypothesis's inliers within its band (the cluster's centre
+/// rather than its front edge), and no two within one band of each other.
+pub fn depth_clusters(depths: &[f64], cfg: &PositionConfig) -> Vec<DepthCluster> {
     let mut d: Vec<f64> = depths.iter().copied().filter(|x| x.is_finite() && *x > 0.0).collect();
     if d.is_empty() {
-        return None;
+        return Vec::new();
     }
     d.sort_by(|a, b| a.total_cmp(b));
     // Support of each hypothesis (sorted, so a two-pointer window counts inliers).
@@ -169,16 +212,26 @@ pub fn robust_depth(depths: &[f64], cfg: &PositionConfig) -> Option<f64> {
     }
     let best = support.iter().copied().max().unwrap_or(0);
     let needed = cfg.min_inliers.max((cfg.min_cluster_fraction * best as f64).ceil() as usize).max(1);
-    // Nearest hypothesis with enough support; then the best-supported one within
-    // its band (the cluster's centre rather than its front edge).
-    let first = (0..n).find(|&i| support[i] >= needed)?;
-    let centre = (first..n)
-        .take_while(|&j| d[j] <= d[first] + cfg.inlier_band_m)
-        .max_by_key(|&j| support[j])
-        .unwrap_or(first);
-    let inliers: Vec<f64> =
-        d.iter().copied().filter(|x| (x - d[centre]).abs() <= cfg.inlier_band_m).collect();
-    Some(inliers[inliers.len() / 2])
+    let mut clusters = Vec::new();
+    let mut i = 0;
+    while i < n {
+        if support[i] < needed {
+            i += 1;
+            continue;
+        }
+        let centre = (i..n).take_while(|&j| d[j] <= d[i] + cfg.inlier_band_m).max_by_key(|&j| support[j]).unwrap_or(i);
+        let inliers: Vec<f64> = d.iter().copied().filter(|x| (x - d[centre]).abs() <= cfg.inlier_band_m).collect();
+        clusters.push(DepthCluster { depth_m: inliers[inliers.len() / 2], support: inliers.len() });
+        // The next cluster starts beyond this one's band.
+        let end = d[centre] + cfg.inlier_band_m;
+        i = (centre..n).find(|&j| d[j] > end).unwrap_or(n);
+    }
+    clusters
+}
+
+/// The depth of the nearest cluster with enough support (see [`depth_clusters`]).
+pub fn robust_depth(depths: &[f64], cfg: &PositionConfig) -> Option<f64> {
+    depth_clusters(depths, cfg).first().map(|c| c.depth_m)
 }
 
 /// Position of the person in `bbox` seen by `camera`, from the LiDAR depths in
@@ -204,9 +257,11 @@ pub fn locate_person(
         .filter(|p| (p.u - c.x).abs() <= hw && (p.v - c.y).abs() <= hh)
         .map(|p| p.depth_m)
         .collect();
-    let lidar = robust_depth(&inner, cfg);
+    let clusters = depth_clusters(&inner, cfg);
 
-    // Visual depth (camera z): foot point on the ground, else box height.
+    // Visual depth (camera z) and its standard deviation: foot point on the
+    // ground (d = fy h / dv, so a pixel moves it by d^2 / (fy h)), else the
+    // box height (d = fy H / h_px: relative error of the height and of the prior).
     let feet_visible = b.y1 < h - cfg.border_px;
     let head_visible = b.y0 > cfg.border_px;
     let origin = camera.pose_robot_from_camera.translation.vector;
@@ -215,19 +270,32 @@ pub fn locate_person(
     let height_depth = head_visible
         .then(|| camera.fy * cfg.person_height_m / b.height())
         .filter(|d| d.is_finite() && *d > 0.0);
-    let (visual, visual_source) = match (foot_depth, height_depth) {
-        (Some(d), _) => (Some(d), PositionSource::FootPoint),
-        (None, Some(d)) => (Some(d), PositionSource::BoxHeight),
-        (None, None) => (None, PositionSource::BoxHeight),
+    let visual = match (foot_depth, height_depth) {
+        (Some(d), _) => Some((d, d * d * cfg.box_noise_px / (camera.fy * origin.z.abs().max(0.1)), PositionSource::FootPoint)),
+        (None, Some(d)) => {
+            let rel = (std::f64::consts::SQRT_2 * cfg.box_noise_px / b.height()).hypot(cfg.person_height_sigma_m / cfg.person_height_m);
+            Some((d, d * rel, PositionSource::BoxHeight))
+        }
+        (None, None) => None,
     };
 
-    let (depth, source) = match (lidar, visual) {
-        (Some(l), Some(v)) if (l - v).abs() > cfg.disagreement_margin_m => {
-            tracing::debug!(lidar = l, visual = v, "LiDAR and visual depth disagree: trusting the visual estimate");
-            (v, visual_source)
+    // The LiDAR cluster that is the person: the nearest one that agrees with
+    // the visual estimate, or simply the nearest when there is none.
+    let lidar = match visual {
+        Some((v, sigma, _)) => {
+            let gate = cfg.disagreement_margin_m + cfg.visual_gate_sigmas * sigma;
+            clusters.iter().find(|k| (k.depth_m - v).abs() <= gate).map(|k| k.depth_m)
         }
-        (Some(l), _) => (l, PositionSource::Lidar),
-        (None, Some(v)) => (v, visual_source),
+        None => clusters.first().map(|k| k.depth_m),
+    };
+    let (depth, depth_sigma, source) = match (lidar, visual) {
+        (Some(l), _) => (l, cfg.lidar_depth_sigma_m, PositionSource::Lidar),
+        (None, Some((v, sigma, src))) => {
+            if !clusters.is_empty() {
+                tracing::debug!(visual = v, clusters = clusters.len(), "no LiDAR cluster agrees with the visual depth: trusting the visual estimate");
+            }
+            (v, sigma, src)
+        }
         (None, None) => {
             tracing::warn!(?bbox, "no LiDAR depth and no usable visual estimate for a person box");
             return None;
@@ -240,14 +308,27 @@ pub fn locate_person(
     } else {
         origin + camera.ray_robot(c.x, c.y) * depth
     };
-    let position_robot = Vector3::new(p.x, p.y, 0.0);
+    let radial = Vector3::new(p.x - origin.x, p.y - origin.y, 0.0);
+    let radial_len = radial.norm();
+    let centre = if radial_len > 1e-9 { p + radial * (cfg.body_depth_offset_m / radial_len) } else { p };
+    let position_robot = Vector3::new(centre.x, centre.y, 0.0);
     let world = pose_world_from_robot.transform_point(&Point3::from(position_robot));
+    // Covariance: depth error along the horizontal viewing direction, the box
+    // centre's horizontal pixel error across it.
+    let along = pose_world_from_robot.rotation * radial;
+    let along = Vec2::new(along.x, along.y).try_normalize(1e-9).unwrap_or(Vec2::new(1.0, 0.0));
+    let across = Vec2::new(-along.y, along.x);
+    let range = radial_len + cfg.body_depth_offset_m;
+    let bearing_sigma_m = range * cfg.box_noise_px / (std::f64::consts::SQRT_2 * camera.fx);
+    let covariance_world = along * along.transpose() * depth_sigma.powi(2) + across * across.transpose() * bearing_sigma_m.powi(2);
     Some(PersonPosition {
         position_robot,
         position_world: Vec2::new(world.x, world.y),
         source,
-        lidar_depth_m: lidar,
-        visual_depth_m: visual,
+        // What the LiDAR saw first when no cluster was the person.
+        lidar_depth_m: lidar.or(clusters.first().map(|k| k.depth_m)),
+        visual_depth_m: visual.map(|v| v.0),
+        covariance_world,
     })
 }
 
@@ -304,6 +385,30 @@ mod tests {
             .collect()
     }
 
+    /// The synthetic scenes put the person's surface at their centre.
+    fn surface_at_centre() -> PositionConfig {
+        PositionConfig { body_depth_offset_m: 0.0, ..PositionConfig::default() }
+    }
+
+    #[test]
+    fn centre_is_behind_the_seen_surface() {
+        let cam = camera();
+        let cfg = PositionConfig { body_depth_offset_m: 0.25, ..PositionConfig::default() };
+        // A 0.25 m-radius person centred at (6, 2): the LiDAR sees the near
+        // side, 0.25 m closer along the horizontal ray from the camera.
+        let centre = Vector3::new(6.0, 2.0, 0.0);
+        let dir = centre / centre.norm();
+        let surface = centre - dir * 0.25;
+        let b = person_box(&cam, centre.x, centre.y);
+        let pts = points_in_box(&b, surface.x, 40, 0.0);
+        let r = locate_person(&b, &pts, &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::Lidar);
+        assert!((r.position_robot - centre).norm() < 0.08, "{}", r.position_robot);
+        // Without the offset the estimate sits on the surface, 0.25 m short.
+        let r0 = locate_person(&b, &pts, &cam, &Isometry3::identity(), &surface_at_centre()).unwrap();
+        assert!(((r0.position_robot - centre).norm() - 0.25).abs() < 0.08, "{}", r0.position_robot);
+    }
+
     #[test]
     fn distortion_round_trip() {
         let cam = camera();
@@ -316,7 +421,7 @@ mod tests {
 
     #[test]
     fn robust_depth_takes_nearest_consistent_cluster() {
-        let cfg = PositionConfig::default();
+        let cfg = surface_at_centre();
         // Two stray near returns, the person at 5 m, background at 12 m (larger).
         let mut d = vec![1.0, 2.5];
         d.extend((0..10).map(|k| 5.0 + 0.02 * k as f64));
@@ -329,7 +434,7 @@ mod tests {
     #[test]
     fn lidar_position_of_a_person() {
         let cam = camera();
-        let cfg = PositionConfig::default();
+        let cfg = surface_at_centre();
         let b = person_box(&cam, 5.0, 1.0);
         let mut pts = points_in_box(&b, 5.0, 40, 0.1);
         // Background seen around the person's outline.
@@ -346,7 +451,7 @@ mod tests {
     #[test]
     fn occluded_person_falls_back_to_visual() {
         let cam = camera();
-        let cfg = PositionConfig::default();
+        let cfg = surface_at_centre();
         let b = person_box(&cam, 6.0, -0.5);
         // A pole at 2 m covers most of the box; a few returns from the person.
         let mut pts = points_in_box(&b, 2.0, 30, 0.05);
@@ -358,9 +463,44 @@ mod tests {
     }
 
     #[test]
+    fn visual_estimate_picks_the_person_behind_an_occluder() {
+        let cam = camera();
+        let cfg = surface_at_centre();
+        let b = person_box(&cam, 6.0, -0.5);
+        // A pole at 2 m in front covers much of the box, but enough of the
+        // person shows: the cluster that agrees with the foot point wins.
+        let mut pts = points_in_box(&b, 2.0, 30, 0.05);
+        pts.extend(points_in_box(&b, 6.03, 20, 0.05));
+        let clusters = depth_clusters(&pts.iter().map(|p| p.depth_m).collect::<Vec<_>>(), &cfg);
+        assert_eq!(clusters.len(), 2, "{clusters:?}");
+        let r = locate_person(&b, &pts, &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!(r.source, PositionSource::Lidar);
+        assert!((r.lidar_depth_m.unwrap() - 6.03).abs() < 0.05, "{:?}", r.lidar_depth_m);
+        assert!((r.position_robot - Vector3::new(6.03, -0.5, 0.0)).norm() < 0.08, "{}", r.position_robot);
+    }
+
+    #[test]
+    fn covariance_follows_the_source() {
+        let cam = camera();
+        let cfg = surface_at_centre();
+        let b = person_box(&cam, 12.0, 0.0);
+        let lidar = locate_person(&b, &points_in_box(&b, 12.0, 40, 0.05), &cam, &Isometry3::identity(), &cfg).unwrap();
+        let visual = locate_person(&b, &[], &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert_eq!((lidar.source, visual.source), (PositionSource::Lidar, PositionSource::FootPoint));
+        // Straight ahead: x is along the ray, y across it.
+        let (l, v) = (lidar.covariance_world, visual.covariance_world);
+        assert!((l[(0, 0)].sqrt() - cfg.lidar_depth_sigma_m).abs() < 1e-9, "{l}");
+        // Foot point at 12 m from 1.2 m up: 12^2 * 2 px / (400 px * 1.2 m) = 0.6 m.
+        assert!((v[(0, 0)].sqrt() - 0.6).abs() < 0.01, "{v}");
+        // Bearing error across the ray is the same for both: 12 m * 2 px / (sqrt 2 * 400 px).
+        assert!((l[(1, 1)].sqrt() - 12.0 * 2.0 / (std::f64::consts::SQRT_2 * 400.0)).abs() < 1e-3, "{l}");
+        assert!((l[(1, 1)] - v[(1, 1)]).abs() < 1e-5 && l[(0, 1)].abs() < 1e-6, "{l} {v}");
+    }
+
+    #[test]
     fn no_lidar_and_cut_feet_use_box_height() {
         let cam = camera();
-        let cfg = PositionConfig::default();
+        let cfg = surface_at_centre();
         // 1.8 m away the feet are below the image: only the box height is
         // usable, and the clipped box is shorter than the person, so the
         // estimate errs long (by the cut fraction), not wildly.
@@ -379,7 +519,7 @@ mod tests {
     #[test]
     fn bad_boxes_are_refused() {
         let cam = camera();
-        let cfg = PositionConfig::default();
+        let cfg = surface_at_centre();
         let id = Isometry3::identity();
         assert!(locate_person(&BoxXyxy::new(f64::NAN, 0.0, 10.0, 10.0), &[], &cam, &id, &cfg).is_none());
         assert!(locate_person(&BoxXyxy::new(700.0, 10.0, 800.0, 100.0), &[], &cam, &id, &cfg).is_none());
