@@ -74,6 +74,7 @@ fn main() {
                     camera: 0,
                     box_px: Some(BoxXyxy::new(u - 15.0, v - 80.0, u + 15.0, v)),
                     position_world: Some(p),
+                    position_covariance: None,
                     embedding: Some(e),
                 }
             })

@@ -7,9 +7,11 @@
 //! in the world frame and builds the social and crowd graphs. Scored: the
 //! position error of confirmed tracks by range band, ID switches, too-close
 //! pairs (warning or danger, < 2 m) and crowds (matched by Jaccard >= 0.5).
-//! Pairs and crowds are scored within the robot's working range (10 m): the
-//! truth is every visible person within 10 m, ours every track we place
-//! within 10 m.
+//! Pairs and crowds are scored within the robot's working range (10 m),
+//! drawn on the truth as detection benchmarks draw their regions: the truth
+//! is every visible person within 10 m, ours the confirmed tracks matched to
+//! them this cycle, at our estimated positions (an estimate may fall just
+//! outside the region; that is an error of distance, not of membership).
 //!
 //! Shortcut: the simulated cameras give ground-truth boxes with noise and
 //! misses, not pixels, so the detector is not in this loop.
@@ -153,7 +155,8 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             pose_robot_from_camera: c.camera_from_robot.inverse(),
         })
         .collect();
-    let pos_cfg = PositionConfig::default();
+    // The simulator's people are capsules of this radius.
+    let pos_cfg = PositionConfig { body_depth_offset_m: sheepdog_robot_io::sim::peds::PED_RADIUS_M, ..PositionConfig::default() };
     let mut projector = Projector::new(&device, &proj_cams, 60_000, 256, 4096)?;
     let tracker_cfg: TrackerConfig = match &args.tracker {
         Some(path) => {
@@ -215,7 +218,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             let c = bbox.center();
             let d: Vec<BoxDepth> = depths.iter().map(|&z| BoxDepth { u: c.x, v: c.y, depth_m: z as f64 }).collect();
             let Some(pos) = locate_person(bbox, &d, &nav_cams[*cam], &world_from_robot, &pos_cfg) else { continue };
-            dets.push(Detection { camera: *cam as u32, box_px: Some(*bbox), position_world: Some(pos.position_world), embedding: None });
+            dets.push(Detection { camera: *cam as u32, box_px: Some(*bbox), position_world: Some(pos.position_world), position_covariance: Some(pos.covariance_world), embedding: None });
             det_truth.push(*pid);
         }
         let report = tracker.update(&dets, t);
@@ -244,7 +247,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
                     near_switches += usize::from(in_range);
                 }
             }
-            if (ped.position - Vec2::new(robot.x, robot.y)).norm() < WORKING_RANGE_M {
+            if in_range {
                 people.push(Person { id: *tid, position_world: ped.position });
             }
         }

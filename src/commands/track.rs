@@ -113,7 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|p| {
                 let [x1, y1, x2, y2] = p.detection.box_xyxy.map(f64::from);
-                Detection { camera: 0, box_px: Some(BoxXyxy::new(x1, y1, x2, y2)), position_world: None, embedding: Some(p.embedding.clone()) }
+                Detection { camera: 0, box_px: Some(BoxXyxy::new(x1, y1, x2, y2)), position_world: None, position_covariance: None, embedding: Some(p.embedding.clone()) }
             })
             .collect();
         let report = tracker.update(&dets, i as f64 / args.fps);
