@@ -18,6 +18,7 @@ fn knobs() -> Vec<(&'static str, Vec<f64>, Setter)> {
         ("history.speed_prior_min_mps", vec![0.5, 1.0, 1.3, 1.6], |c, v| c.history.speed_prior_min_mps = v),
         ("history.slow_follow_mps", vec![0.0, 0.3, 0.5, 0.7], |c, v| c.history.slow_follow_mps = v),
         ("history.slow_follow_min_cos", vec![-1.0, 0.5, 0.8, 0.9, 0.95], |c, v| c.history.slow_follow_min_cos = v),
+        ("history.smooth_track_roughness", vec![0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5], |c, v| c.history.smooth_track_roughness = v),
         ("frvo.relaxation_time_s", vec![0.0, 0.4, 0.7, 1.0, 1.5, 2.0, 4.0, 8.0], |c, v| c.frvo.relaxation_time_s = v),
         ("frvo.neighbor_range_m", vec![1.0, 2.0, 3.0, 5.0, 8.0], |c, v| c.frvo.neighbor_range_m = v),
         ("frvo.time_horizon_s", vec![0.5, 1.0, 2.0, 3.0], |c, v| c.frvo.time_horizon_s = v),

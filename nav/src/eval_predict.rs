@@ -271,6 +271,75 @@ pub struct Report {
     pub scenes: BTreeMap<String, SceneReport>,
     pub average: ModelPair,
     pub config: PredictConfig,
+    /// Leave-one-scene-out check of the settings in [`LOO_GRID`] (absent when
+    /// not run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leave_one_out: Option<LeaveOneOut>,
+}
+
+/// The held-out figures of one scene in a leave-one-scene-out check.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HeldOutScene {
+    pub frvo: Metrics,
+    pub cv: Metrics,
+    /// The grid value chosen on the other four scenes.
+    pub chosen: f64,
+}
+
+/// Leave-one-scene-out check of one setting: for every scene, the value of the
+/// grid with the lowest mean F-RVO ADE over the *other four* scenes is chosen
+/// and the scene is scored with it; the average is over the five held-out scores.
+/// The other settings stay at their configured values.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LeaveOneOut {
+    /// The setting chosen per held-out scene, and its candidate values.
+    pub setting: String,
+    pub grid: Vec<f64>,
+    pub scenes: BTreeMap<String, HeldOutScene>,
+    pub average: ModelPair,
+    /// Average F-RVO ADE over average CV ADE.
+    pub ade_ratio: f64,
+}
+
+/// The setting [`leave_one_out`] re-chooses per held-out scene and its grid:
+/// the roughness below which a track counts as smooth (0 = never).
+pub const LOO_SETTING: &str = "history.smooth_track_roughness";
+pub const LOO_GRID: &[f64] = &[0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5];
+
+/// Leave-one-scene-out over [`LOO_GRID`] (every grid value is scored on every
+/// scene once; the choice per held-out scene is then a look-up).
+pub fn leave_one_out(scenes: &[(String, Vec<Window>)], cfg: &PredictConfig) -> LeaveOneOut {
+    let per_value: Vec<Vec<SceneReport>> = LOO_GRID
+        .iter()
+        .map(|&v| {
+            let mut c = cfg.clone();
+            c.history.smooth_track_roughness = v;
+            scenes.iter().map(|(_, w)| score(w, &c)).collect()
+        })
+        .collect();
+    let mut held = BTreeMap::new();
+    for (i, (name, _)) in scenes.iter().enumerate() {
+        let train_ade = |g: usize| -> f64 {
+            per_value[g].iter().enumerate().filter(|&(j, _)| j != i).map(|(_, r)| r.frvo.ade).sum()
+        };
+        // Lowest training ADE; ties go to the earlier (smaller) value.
+        let best = (0..LOO_GRID.len()).fold(0, |b, g| if train_ade(g) < train_ade(b) - 1e-12 { g } else { b });
+        let r = per_value[best][i];
+        held.insert(name.clone(), HeldOutScene { frvo: r.frvo, cv: r.cv, chosen: LOO_GRID[best] });
+    }
+    let n = held.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&HeldOutScene) -> f64| held.values().map(f).sum::<f64>() / n;
+    let average = ModelPair {
+        frvo: Metrics { ade: mean(&|r| r.frvo.ade), fde: mean(&|r| r.frvo.fde) },
+        cv: Metrics { ade: mean(&|r| r.cv.ade), fde: mean(&|r| r.cv.fde) },
+    };
+    LeaveOneOut {
+        setting: LOO_SETTING.to_string(),
+        grid: LOO_GRID.to_vec(),
+        scenes: held,
+        ade_ratio: average.frvo.ade / average.cv.ade,
+        average,
+    }
 }
 
 /// Scores both models on a set of windows.
@@ -329,12 +398,16 @@ pub fn evaluate_loaded(scenes: &[(String, Vec<Window>)], cfg: &PredictConfig) ->
         frvo: Metrics { ade: mean(&|r| r.frvo.ade), fde: mean(&|r| r.frvo.fde) },
         cv: Metrics { ade: mean(&|r| r.cv.ade), fde: mean(&|r| r.cv.fde) },
     };
-    Report { scenes: reports, average, config: cfg.clone() }
+    Report { scenes: reports, average, config: cfg.clone(), leave_one_out: None }
 }
 
-/// The full evaluation on the ETH/UCY directory `dir`.
+/// The full evaluation on the ETH/UCY directory `dir`, with the
+/// leave-one-scene-out check.
 pub fn evaluate(dir: &Path, cfg: &PredictConfig) -> Result<Report, NavError> {
-    Ok(evaluate_loaded(&load_scenes(dir)?, cfg))
+    let scenes = load_scenes(dir)?;
+    let mut report = evaluate_loaded(&scenes, cfg);
+    report.leave_one_out = Some(leave_one_out(&scenes, cfg));
+    Ok(report)
 }
 
 #[cfg(test)]

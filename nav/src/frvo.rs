@@ -314,6 +314,23 @@ pub struct HistoryConfig {
     /// Someone whose preferred speed is below this stands still (annotation jitter
     /// is not walking), metres per second.
     pub stand_speed_mps: f64,
+    /// Tracks smoother than this keep their latest velocity as the preferred one
+    /// instead of the averaged one (0 = off). Smoothness is the [`roughness`] of
+    /// the observed track: mean |second difference| over mean |first difference|.
+    /// Averaging displacements only pays where they are noisy (hand-clicked or
+    /// detected positions, zig-zag of a standing person); on a smooth track the
+    /// averaged velocity lags behind a real, persistent change of pace or heading,
+    /// and the latest displacement is the better estimate.
+    pub smooth_track_roughness: f64,
+    /// Positions (the latest ones) in the least-squares straight-line fit that
+    /// gives the current velocity of a *rough* track (roughness at least
+    /// `smooth_track_roughness`): its slope. 2 (or less) = the last displacement.
+    /// Smooth tracks always take the last displacement.
+    pub velocity_fit_positions: usize,
+    /// If at least 3: the preferred velocity of a rough track is the slope of a
+    /// least-squares line through its last this many positions instead of the
+    /// decaying mean of displacements (`preferred_window`, `preferred_decay`).
+    pub preferred_fit_positions: usize,
 }
 
 impl Default for HistoryConfig {
@@ -331,8 +348,50 @@ impl Default for HistoryConfig {
             speed_prior_min_mps: 1.3,
             slow_follow_mps: 0.5,
             slow_follow_min_cos: 0.5,
+            smooth_track_roughness: 0.15,
+            velocity_fit_positions: 2,
+            preferred_fit_positions: 0,
         }
     }
+}
+
+/// How rough an observed track is: the mean length of its second differences
+/// (changes of displacement) over the mean length of its displacements (the
+/// latter floored at 1 mm, so a standing person's jitter counts as very rough).
+/// Dimensionless and independent of the frame rate's units; `None` with fewer
+/// than three positions. Pure measurement noise of std `s` on a walk of `d` per
+/// frame gives about `2.2 s / d`; a smooth curve of turn rate `w` rad per frame
+/// gives `w`.
+pub fn roughness(history: &[Vec2]) -> Option<f64> {
+    let n = history.len();
+    if n < 3 {
+        return None;
+    }
+    let d1: f64 = history.windows(2).map(|w| (w[1] - w[0]).norm()).sum::<f64>() / (n - 1) as f64;
+    let d2: f64 = history.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).norm()).sum::<f64>() / (n - 2) as f64;
+    Some(d2 / d1.max(1e-3))
+}
+
+/// Least-squares straight-line fit of the last `positions` points of `history`
+/// (oldest first, `dt` apart): the slope, a velocity. With two points it is the
+/// finite difference; with more, white position noise of variance `s^2` gives a
+/// velocity error of variance `s^2 / (dt^2 sum (t_k - mean t)^2)` instead of
+/// `2 s^2 / dt^2`.
+pub fn least_squares_velocity(history: &[Vec2], dt: f64, positions: usize) -> Vec2 {
+    let m = positions.min(history.len());
+    if m < 2 {
+        return Vec2::zeros();
+    }
+    let pts = &history[history.len() - m..];
+    let mean_t = (m - 1) as f64 / 2.0;
+    let mean_p = pts.iter().fold(Vec2::zeros(), |a, p| a + p) / m as f64;
+    let (mut num, mut den) = (Vec2::zeros(), 0.0);
+    for (k, p) in pts.iter().enumerate() {
+        let t = k as f64 - mean_t;
+        num += t * (p - mean_p);
+        den += t * t;
+    }
+    num / (den * dt)
 }
 
 /// Weighted mean of the last `window` displacements of `history` (oldest first),
@@ -357,9 +416,25 @@ fn weighted_velocity(history: &[Vec2], dt: f64, window: usize, decay: f64) -> Ve
 /// Velocity and preferred velocity of a pedestrian observed at `history`
 /// (positions `dt` seconds apart, oldest first).
 pub fn estimate_from_history(history: &[Vec2], dt: f64, cfg: &HistoryConfig) -> (Vec2, Vec2) {
-    let velocity = weighted_velocity(history, dt, cfg.velocity_window, 1.0);
-    let window = if cfg.adaptive { self_validated_window(history, cfg) } else { cfg.preferred_window };
-    let mut preferred = weighted_velocity(history, dt, window, cfg.preferred_decay);
+    let smooth = cfg.smooth_track_roughness > 0.0
+        && roughness(history).is_some_and(|r| r < cfg.smooth_track_roughness);
+    let velocity = if !smooth && cfg.velocity_fit_positions > 2 {
+        least_squares_velocity(history, dt, cfg.velocity_fit_positions)
+    } else {
+        weighted_velocity(history, dt, cfg.velocity_window, 1.0)
+    };
+    let window = if smooth {
+        1
+    } else if cfg.adaptive {
+        self_validated_window(history, cfg)
+    } else {
+        cfg.preferred_window
+    };
+    let mut preferred = if !smooth && cfg.preferred_fit_positions >= 3 {
+        least_squares_velocity(history, dt, cfg.preferred_fit_positions)
+    } else {
+        weighted_velocity(history, dt, window, cfg.preferred_decay)
+    };
     if cfg.keep_speed {
         let speed = weighted_speed(history, dt, cfg.preferred_window, cfg.preferred_decay);
         let n = preferred.norm();
@@ -470,6 +545,9 @@ mod tests {
             slow_follow_mps: 0.0,
             slow_follow_min_cos: -1.0,
             stand_speed_mps: 0.0,
+            smooth_track_roughness: 0.0,
+            velocity_fit_positions: 2,
+            preferred_fit_positions: 0,
         }
     }
 
@@ -598,6 +676,98 @@ mod tests {
         assert_eq!(p, Vec2::zeros());
         assert!(!direction_consistent(&jitter, 3, 0.8));
         assert!(direction_consistent(&slowing, 3, 0.8));
+    }
+
+    #[test]
+    fn least_squares_velocity_on_known_tracks() {
+        // Exact straight walk (0.5, -0.25) m/s sampled every 0.4 s: every fit length
+        // recovers it, the two-point fit is the finite difference.
+        let walk: Vec<Vec2> = (0..8).map(|k| Vec2::new(1.0 + 0.2 * k as f64, 3.0 - 0.1 * k as f64)).collect();
+        for m in 2..=8 {
+            let v = least_squares_velocity(&walk, 0.4, m);
+            assert!((v - Vec2::new(0.5, -0.25)).norm() < 1e-12, "{m}: {v}");
+        }
+        // Zig-zag noise +-0.05 m across a 1 m/s walk along x over 4 points
+        // (y = +e, -e, +e, -e): slope in y = sum t y / sum t^2 with t = -1.5..1.5
+        // = -2 e / 5 = -0.4 e per frame; the last difference is -2 e.
+        let e = 0.05;
+        let zig: Vec<Vec2> =
+            (0..4).map(|k| Vec2::new(0.4 * k as f64, if k % 2 == 0 { e } else { -e })).collect();
+        let v = least_squares_velocity(&zig, 0.4, 4);
+        assert!((v - Vec2::new(1.0, -0.4 * e / 0.4)).norm() < 1e-12, "{v}");
+        let d = least_squares_velocity(&zig, 0.4, 2);
+        assert!((d - Vec2::new(1.0, -2.0 * e / 0.4)).norm() < 1e-12, "{d}");
+        // Too few points: no velocity.
+        assert_eq!(least_squares_velocity(&zig[..1], 0.4, 4), Vec2::zeros());
+    }
+
+    #[test]
+    fn roughness_values() {
+        // Straight constant walk: no second differences at all.
+        let walk: Vec<Vec2> = (0..8).map(|k| Vec2::new(0.4 * k as f64, 0.0)).collect();
+        assert!(roughness(&walk).unwrap() < 1e-12);
+        // A circle arc turning 0.1 rad per frame: |d2| / |d1| = 2 sin(0.05) ~ 0.1.
+        let arc: Vec<Vec2> = (0..8).map(|k| 4.0 * Vec2::new((0.1 * k as f64).cos(), (0.1 * k as f64).sin())).collect();
+        let r = roughness(&arc).unwrap();
+        assert!((r - 2.0 * 0.05f64.sin()).abs() < 1e-12, "{r}");
+        // Walk with +-2 cm zig-zag across it (0.4 m per frame): every second
+        // difference is 8 cm across; displacements are sqrt(0.4^2 + 0.04^2).
+        let zig: Vec<Vec2> =
+            (0..8).map(|k| Vec2::new(0.4 * k as f64, if k % 2 == 0 { 0.02 } else { -0.02 })).collect();
+        let r = roughness(&zig).unwrap();
+        assert!((r - 0.08 / (0.4f64.powi(2) + 0.04f64.powi(2)).sqrt()).abs() < 1e-12, "{r}");
+        assert_eq!(roughness(&zig[..2]), None);
+    }
+
+    #[test]
+    fn smooth_tracks_keep_their_latest_velocity_rough_ones_are_averaged() {
+        let c = HistoryConfig { smooth_track_roughness: 0.15, ..plain_history(4, 1.0) };
+        // Smooth acceleration from 1.0 to 1.35 m/s (0.05 m/s per frame): roughness
+        // 0.02 / ~0.47 ~ 0.04 -> preferred = the latest displacement, 1.35 m/s.
+        let mut x = 0.0;
+        let mut accel = vec![Vec2::zeros()];
+        for k in 0..7 {
+            x += 0.4 * (1.05 + 0.05 * k as f64);
+            accel.push(Vec2::new(x, 0.0));
+        }
+        assert!(roughness(&accel).unwrap() < 0.15);
+        let (v, p) = estimate_from_history(&accel, 0.4, &c);
+        assert!((v - Vec2::new(1.35, 0.0)).norm() < 1e-12, "{v}");
+        assert_eq!(p, v);
+        // Without the gate the 4-step mean (1.275 m/s) lags behind.
+        let (_, p) = estimate_from_history(&accel, 0.4, &plain_history(4, 1.0));
+        assert!((p - Vec2::new(1.275, 0.0)).norm() < 1e-12, "{p}");
+        // A zig-zag (roughness ~0.2) is averaged: the 4-step mean cancels it.
+        let zig: Vec<Vec2> =
+            (0..8).map(|k| Vec2::new(0.4 * k as f64, if k % 2 == 0 { 0.02 } else { -0.02 })).collect();
+        let (v, p) = estimate_from_history(&zig, 0.4, &c);
+        assert!((p - Vec2::new(1.0, 0.0)).norm() < 1e-12, "{p}");
+        assert!((v - Vec2::new(1.0, -0.1)).norm() < 1e-12, "{v}");
+        // ... and with a 4-point least-squares fit its current velocity is smoothed too.
+        let c4 = HistoryConfig { velocity_fit_positions: 4, ..c.clone() };
+        let (v, _) = estimate_from_history(&zig, 0.4, &c4);
+        assert!((v - Vec2::new(1.0, -0.4 * 0.02 / 0.4)).norm() < 1e-12, "{v}");
+    }
+
+    /// Two friends walking side by side, 0.6 m apart (closer than their bodies
+    /// plus the personal space would allow strangers), neither converging nor
+    /// diverging: F-RVO must not push them apart or slow them down.
+    #[test]
+    fn side_by_side_group_walkers_keep_their_spacing() {
+        let config = FrvoConfig::default();
+        let a = Pedestrian::new(Vec2::new(0.0, 0.0), Vec2::new(1.2, 0.0), Vec2::new(1.2, 0.0));
+        let b = Pedestrian::new(Vec2::new(0.0, 0.6), Vec2::new(1.2, 0.0), Vec2::new(1.2, 0.0));
+        let traj = predict(&[a, b], &config, 0.4, 12, 4);
+        for (k, (pa, pb)) in traj[0].iter().zip(&traj[1]).enumerate() {
+            let gap = pb - pa;
+            assert!((gap - Vec2::new(0.0, 0.6)).norm() < 1e-9, "step {k}: gap {gap}");
+            let t = 0.4 * (k + 1) as f64;
+            assert!((pa - Vec2::new(1.2 * t, 0.0)).norm() < 1e-9, "step {k}: {pa}");
+        }
+        // Also the plain settings (no accepted closeness): their velocities are
+        // parallel, so the relative velocity is zero and outside every obstacle.
+        let traj = predict(&[a, b], &cfg(), 0.4, 12, 4);
+        assert!((traj[1][11] - traj[0][11] - Vec2::new(0.0, 0.6)).norm() < 1e-9);
     }
 
     #[test]

@@ -82,9 +82,23 @@ fn frvo_beats_constant_velocity_on_average() {
     assert_eq!(r.scenes.keys().cloned().collect::<Vec<_>>(), ["eth", "hotel", "univ", "zara1", "zara2"]);
     let ratio = r.average.frvo.ade / r.average.cv.ade;
     eprintln!("F-RVO / CV average ADE = {ratio:.3}");
-    // Regression guard on the tuned defaults (the issue's target is 0.9; see the README).
-    assert!(ratio < 0.93, "F-RVO ADE {} vs CV {}", r.average.frvo.ade, r.average.cv.ade);
+    // The issue's target: at most 0.9 x CV on the five-scene average.
+    assert!(ratio <= 0.9, "F-RVO ADE {} vs CV {}", r.average.frvo.ade, r.average.cv.ade);
     assert!(r.average.frvo.fde < r.average.cv.fde);
+    // Smooth tracks keep their latest velocity, so no scene is worse than CV.
+    for (name, s) in &r.scenes {
+        assert!(s.frvo.ade <= s.cv.ade, "{name}: F-RVO ADE {} vs CV {}", s.frvo.ade, s.cv.ade);
+    }
+    // Leave-one-scene-out: each scene scored with the smoothness threshold
+    // chosen on the other four.
+    let loo = r.leave_one_out.as_ref().expect("leave-one-out figures");
+    assert_eq!(loo.scenes.len(), 5);
+    for (name, s) in &loo.scenes {
+        assert!(loo.grid.contains(&s.chosen), "{name}: {}", s.chosen);
+        assert_eq!(s.cv.ade, r.scenes[name].cv.ade);
+    }
+    eprintln!("leave-one-out F-RVO / CV average ADE = {:.3}", loo.ade_ratio);
+    assert!(loo.ade_ratio <= 0.9, "leave-one-out ratio {}", loo.ade_ratio);
     // The JSON has the shape the issue asks for.
     let v = serde_json::to_value(&r).unwrap();
     for scene in ["eth", "hotel", "univ", "zara1", "zara2"] {
@@ -94,4 +108,5 @@ fn frvo_beats_constant_velocity_on_average() {
         assert!(v["scenes"][scene]["samples"].is_u64());
     }
     assert!(v["average"]["frvo"]["ade"].is_f64() && v["average"]["cv"]["fde"].is_f64());
+    assert!(v["leave_one_out"]["average"]["frvo"]["ade"].is_f64());
 }

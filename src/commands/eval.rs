@@ -95,4 +95,25 @@ fn print_table(r: &Report, seconds: f64) {
         "target F-RVO ADE <= {TARGET_RATIO} x CV on the average: {ratio:.3} ({}); {seconds:.1} s",
         if ratio <= TARGET_RATIO { "met" } else { "not met" }
     );
+    if let Some(loo) = &r.leave_one_out {
+        println!("leave-one-scene-out ({} chosen on the other four scenes from {:?}):", loo.setting, loo.grid);
+        for (name, s) in &loo.scenes {
+            println!(
+                "{:<8} {:>8} {:>10.3} {:>10.3} {:>8.3} {:>8.3} {:>10.3}  (chosen {})",
+                name,
+                "",
+                s.frvo.ade,
+                s.frvo.fde,
+                s.cv.ade,
+                s.cv.fde,
+                s.frvo.ade / s.cv.ade,
+                s.chosen
+            );
+        }
+        let a = &loo.average;
+        println!(
+            "{:<8} {:>8} {:>10.3} {:>10.3} {:>8.3} {:>8.3} {:>10.3}",
+            "average", "", a.frvo.ade, a.frvo.fde, a.cv.ade, a.cv.fde, loo.ade_ratio
+        );
+    }
 }
