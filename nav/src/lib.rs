@@ -10,6 +10,7 @@
 //! - [`social_graph`]: social graph (safe / warning / danger edges) and crowd graph.
 //! - [`draw`]: bird's-eye PNG of people, social edges and crowds.
 //! - [`person_position`]: robust LiDAR depth (RANSAC) and visual fallback to a world position.
+//! - [`perception`]: the assembled cycle (detect, embed, project, locate, track, graphs), timed per stage.
 //! - [`shared`]: where the read-only shared data lives.
 
 pub mod draw;
@@ -20,6 +21,7 @@ pub mod frvo;
 pub mod geometry;
 pub mod hungarian;
 pub mod lp;
+pub mod perception;
 pub mod person_position;
 pub mod shared;
 pub mod social_graph;

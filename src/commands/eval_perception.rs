@@ -23,12 +23,11 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
-use sheepdog_engine::projection::{ProjectionBox, ProjectionCamera, Projector};
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_nav::geometry::BoxXyxy;
-use sheepdog_nav::person_position::{locate_person, BoxDepth, PinholeCamera, PositionConfig};
+use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
+use sheepdog_nav::person_position::{PinholeCamera, PositionConfig};
 use sheepdog_nav::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_nav::tracking::TrackerConfig;
 use sheepdog_nav::Vec2;
 use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::lidar::SimLidar;
@@ -76,11 +75,6 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-fn rows(iso: &Isometry3<f64>) -> [[f32; 4]; 3] {
-    let m = iso.to_homogeneous();
-    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)] as f32))
-}
-
 /// Connected components (size >= 2) of `pairs` over `nodes`.
 fn components(nodes: &BTreeSet<u32>, pairs: &BTreeSet<(u32, u32)>) -> Vec<BTreeSet<u32>> {
     let mut seen = BTreeSet::new();
@@ -122,42 +116,22 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     // The robot stands just off the central crossing.
     let robot = Pose2 { x: 3.0, y: 3.0, yaw: 0.3 };
     let world_from_robot = Isometry3::from_parts(Translation3::new(robot.x, robot.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, robot.yaw));
-    let rig = default_camera_rig();
-    let lidar_mount = robot_from_lidar();
-    let proj_cams: Vec<ProjectionCamera> = rig
+    let cameras = default_camera_rig();
+    let rig: Vec<RigCamera> = cameras
         .iter()
-        .map(|c| ProjectionCamera {
-            width: c.intrinsics.width,
-            height: c.intrinsics.height,
-            fx: c.intrinsics.fx as f32,
-            fy: c.intrinsics.fy as f32,
-            cx: c.intrinsics.cx as f32,
-            cy: c.intrinsics.cy as f32,
-            k1: 0.0,
-            k2: 0.0,
-            k3: 0.0,
-            p1: 0.0,
-            p2: 0.0,
-            camera_from_lidar: rows(&(c.camera_from_robot * lidar_mount)),
-            near: 0.3,
+        .map(|c| RigCamera {
+            camera: PinholeCamera {
+                width_px: c.intrinsics.width,
+                height_px: c.intrinsics.height,
+                fx: c.intrinsics.fx,
+                fy: c.intrinsics.fy,
+                cx: c.intrinsics.cx,
+                cy: c.intrinsics.cy,
+                distortion: [0.0; 5],
+                pose_robot_from_camera: c.camera_from_robot.inverse(),
+            },
         })
         .collect();
-    let nav_cams: Vec<PinholeCamera> = rig
-        .iter()
-        .map(|c| PinholeCamera {
-            width_px: c.intrinsics.width,
-            height_px: c.intrinsics.height,
-            fx: c.intrinsics.fx,
-            fy: c.intrinsics.fy,
-            cx: c.intrinsics.cx,
-            cy: c.intrinsics.cy,
-            distortion: [0.0; 5],
-            pose_robot_from_camera: c.camera_from_robot.inverse(),
-        })
-        .collect();
-    // The simulator's people are capsules of this radius.
-    let pos_cfg = PositionConfig { body_depth_offset_m: sheepdog_robot_io::sim::peds::PED_RADIUS_M, ..PositionConfig::default() };
-    let mut projector = Projector::new(&device, &proj_cams, 60_000, 256, 4096)?;
     let tracker_cfg: TrackerConfig = match &args.tracker {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -165,7 +139,15 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         }
         None => TrackerConfig::default(),
     };
-    let mut tracker = Tracker::new(tracker_cfg);
+    let cycle_cfg = PerceptionConfig {
+        // The simulator's people are capsules of this radius.
+        position: PositionConfig { body_depth_offset_m: sheepdog_robot_io::sim::peds::PED_RADIUS_M, ..PositionConfig::default() },
+        tracker: tracker_cfg,
+        working_range_m: WORKING_RANGE_M,
+        ..PerceptionConfig::default()
+    };
+    // The simulated cameras give boxes, not pictures: no detector, no embedder.
+    let mut cycle = PerceptionCycle::new(&device, rig, robot_from_lidar(), None, None, cycle_cfg, 60_000)?;
     let graph_cfg = SocialGraphConfig::default();
     let mut crowds = CrowdTracker::new(graph_cfg.clone());
 
@@ -177,7 +159,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let (mut near_switches, mut near_frames) = (0usize, 0usize);
     let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
     let (mut crowd_tp, mut crowd_fp, mut crowd_fn) = (0usize, 0usize, 0usize);
-    let (mut t_project, mut t_nav, mut cycles) = (0.0f64, 0.0f64, 0usize);
+    let (mut timings, mut cycles) = (StageTimings::default(), 0usize);
     let mut packets = Vec::new();
     let mut sweeps = Vec::new();
     let mut trails: BTreeMap<u64, Vec<Vec2>> = BTreeMap::new();
@@ -194,39 +176,27 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         }
         let Some(sweep) = sweeps.pop() else { continue };
         sweeps.clear();
-        let frames = camera::render(&scn.camera, t, robot, &rig, &world, &crowd.peds, &mut rng);
+        let frames = camera::render(&scn.camera, t, robot, &cameras, &world, &crowd.peds, &mut rng);
         let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        // Boxes: the inner part only, so the depths come from the person's
-        // body rather than the background at the box's edges.
-        let mut boxes = Vec::new();
+        // The cycle keeps the boxes in input order: camera by camera.
+        let mut inputs: Vec<CameraInput> = (0..cameras.len()).map(|_| CameraInput::Missing).collect();
         let mut owners = Vec::new();
         for f in &frames {
-            for b in &f.truth_boxes {
-                let [x0, y0, x1, y1] = b.bbox_px;
-                let (cx, cy, hw, hh) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, (x1 - x0) * pos_cfg.inner_fraction / 2.0, (y1 - y0) * pos_cfg.inner_fraction / 2.0);
-                boxes.push(ProjectionBox { camera: f.camera.id as usize, xyxy: [(cx - hw) as f32, (cy - hh) as f32, (cx + hw) as f32, (cy + hh) as f32] });
-                owners.push((f.camera.id as usize, b.person_id, BoxXyxy::new(x0, y0, x1, y1)));
+            inputs[f.camera.id as usize] = CameraInput::Boxes(f.truth_boxes.iter().map(|b| b.bbox_px).collect());
+        }
+        for cam in 0..cameras.len() {
+            if let Some(f) = frames.iter().find(|f| f.camera.id as usize == cam) {
+                owners.extend(f.truth_boxes.iter().map(|b| b.person_id));
             }
         }
-        let start = std::time::Instant::now();
-        let projection = projector.project_with(&points, &boxes, false)?;
-        t_project += start.elapsed().as_secs_f64();
-        let start = std::time::Instant::now();
-        let mut dets = Vec::new();
-        let mut det_truth = Vec::new();
-        for ((cam, pid, bbox), depths) in owners.iter().zip(&projection.box_depths) {
-            let c = bbox.center();
-            let d: Vec<BoxDepth> = depths.iter().map(|&z| BoxDepth { u: c.x, v: c.y, depth_m: z as f64 }).collect();
-            let Some(pos) = locate_person(bbox, &d, &nav_cams[*cam], &world_from_robot, &pos_cfg) else { continue };
-            dets.push(Detection { camera: *cam as u32, box_px: Some(*bbox), position_world: Some(pos.position_world), position_covariance: Some(pos.covariance_world), embedding: None });
-            det_truth.push(*pid);
-        }
-        let report = tracker.update(&dets, t);
+        let out = cycle.run(&CycleInput { time_s: t, cameras: inputs, sweep_lidar: &points, pose_world_from_robot: world_from_robot })?;
+        timings.accumulate(&out.timings);
+        let tracker = cycle.tracker();
         let mut matched: BTreeMap<u64, u32> = BTreeMap::new(); // confirmed track -> GT person
-        for (a, pid) in report.assignment.iter().zip(&det_truth) {
-            if let Some(id) = a {
-                if tracker.tracks().iter().any(|tr| tr.id == *id && tr.is_confirmed()) {
-                    matched.insert(*id, *pid);
+        for (o, pid) in out.observations.iter().zip(&owners) {
+            if let Some(id) = o.track_id {
+                if tracker.tracks().iter().any(|tr| tr.id == id && tr.is_confirmed()) {
+                    matched.insert(id, *pid);
                 }
             }
         }
@@ -261,7 +231,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             .map(|(a, b)| (a.min(b), a.max(b)))
             .collect();
         let near = |p: &[f64; 2]| ((p[0] - robot.x).powi(2) + (p[1] - robot.y).powi(2)).sqrt() < WORKING_RANGE_M;
-        let seen: BTreeSet<u32> = owners.iter().map(|o| o.1).filter(|pid| truth.get(pid).is_some_and(near)).collect();
+        let seen: BTreeSet<u32> = owners.iter().copied().filter(|pid| truth.get(pid).is_some_and(near)).collect();
         let mut gt_pairs = BTreeSet::new();
         for &a in &seen {
             for &b in seen.iter().filter(|&&b| b > a) {
@@ -293,7 +263,6 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         crowd_tp += tp;
         crowd_fn += gt_crowds.len() - tp;
         crowd_fp += ours_crowds.iter().filter(|o| !gt_crowds.iter().any(|g| jaccard(g, o) >= 0.5)).count();
-        t_nav += start.elapsed().as_secs_f64();
         cycles += 1;
         if args.png.is_some() {
             let gt: Vec<[f64; 2]> = crowd.peds.iter().map(|p| p.pos).filter(|p| near(p)).collect();
@@ -325,7 +294,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         "track_frames": track_frames,
         "pairs": { "precision": ratio(pair_tp, pair_fp), "recall": ratio(pair_tp, pair_fn), "true": pair_tp + pair_fn },
         "crowds": { "precision": cp, "recall": cr, "f1": 2.0 * cp * cr / (cp + cr), "true": crowd_tp + crowd_fn },
-        "timings_ms_per_cycle": { "projection": 1e3 * t_project / cycles.max(1) as f64, "position_tracking_graphs": 1e3 * t_nav / cycles.max(1) as f64 },
+        "timings_ms_per_cycle": timings.scaled(1.0 / cycles.max(1) as f64),
         "shortcut": "simulated cameras give ground-truth boxes with noise and misses (no detector in the loop)",
     });
     let text = serde_json::to_string_pretty(&report)?;
