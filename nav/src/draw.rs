@@ -131,14 +131,21 @@ pub fn draw_birds_eye(graph: &SocialGraph, crowds: &[Crowd], view: &BirdsEyeView
             y += 1.0;
         }
     }
+    draw_graph(&mut img, graph, crowds, view);
+    img
+}
+
+/// Draws the graph over an existing picture of the same view: edges (safe
+/// first, so that warning and danger are drawn over them), crowd boxes, then
+/// the people on top.
+pub fn draw_graph(img: &mut RgbImage, graph: &SocialGraph, crowds: &[Crowd], view: &BirdsEyeView) {
     let pos = |id: u64| graph.people.iter().find(|p| p.id == id).map(|p| p.position_world);
-    // Safe first so that warning and danger edges are drawn over them.
     let mut edges: Vec<_> = graph.edges.iter().filter(|e| view.draw_safe_edges || e.label != EdgeLabel::Safe).collect();
     edges.sort_by_key(|e| e.label as u8);
     for e in edges {
         if let (Some(a), Some(b)) = (pos(e.a), pos(e.b)) {
             let t = if e.label == EdgeLabel::Safe { 1.0 } else { 3.0 };
-            line(&mut img, view.to_pixel(a), view.to_pixel(b), t, edge_colour(e.label));
+            line(img, view.to_pixel(a), view.to_pixel(b), t, edge_colour(e.label));
         }
     }
     for c in crowds {
@@ -147,14 +154,13 @@ pub fn draw_birds_eye(graph: &SocialGraph, crowds: &[Crowd], view: &BirdsEyeView
         let hi = c.extent_max_world.add_scalar(0.5);
         let corners = [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)];
         for k in 0..4 {
-            line(&mut img, view.to_pixel(corners[k]), view.to_pixel(corners[(k + 1) % 4]), 2.0, CROWD);
+            line(img, view.to_pixel(corners[k]), view.to_pixel(corners[(k + 1) % 4]), 2.0, CROWD);
         }
     }
     let r = (0.25 * view.px_per_m).clamp(3.0, 12.0);
     for p in &graph.people {
-        disc(&mut img, view.to_pixel(p.position_world), r, NODE);
+        disc(img, view.to_pixel(p.position_world), r, NODE);
     }
-    img
 }
 
 /// Draws the social graph over a camera image: every person's box, outlined in

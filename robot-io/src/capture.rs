@@ -158,10 +158,13 @@ pub fn record_udp(msop_port: u16, difop_port: u16, duration: Duration, mcap: &Pa
 /// LiDAR traffic. Recording errors stop nothing mid-run; the first one is
 /// returned at the end.
 pub fn run_sim_recorded(scn: &Scenario, speed: Option<f64>, png: Option<&Path>, mcap: Option<&Path>, pcap: Option<&Path>, progress: bool) -> Result<SimReport> {
-    run_sim_recorded_with(scn, speed, png, mcap, pcap, progress, 10)
+    run_sim_recorded_with(scn, speed, png, mcap, pcap, progress, 10, None)
 }
 
-/// As [`run_sim_recorded`], recording every `cloud_every`-th sweep as a point cloud.
+/// As [`run_sim_recorded`], recording every `cloud_every`-th sweep as a point
+/// cloud, and handing every event to `observer` too (the perception cycle
+/// of `sheepdog sim` listens there).
+#[allow(clippy::too_many_arguments)]
 pub fn run_sim_recorded_with(
     scn: &Scenario,
     speed: Option<f64>,
@@ -170,6 +173,7 @@ pub fn run_sim_recorded_with(
     pcap: Option<&Path>,
     progress: bool,
     cloud_every: u64,
+    mut observer: Option<&mut dyn FnMut(SimEvent<'_>)>,
 ) -> Result<SimReport> {
     let mut rec = mcap.map(Recorder::create).transpose()?;
     if let Some(r) = rec.as_mut() {
@@ -179,8 +183,12 @@ pub fn run_sim_recorded_with(
     let mut first_err: Option<crate::RobotIoError> = None;
     let lidar_ip = ([192, 168, 1, 200], 0u16);
     let host_ip = [192, 168, 1, 102];
+    let want_obs = mcap.is_some() || pcap.is_some() || observer.is_some();
     let report = {
         let mut obs = |e: SimEvent<'_>| {
+            if let Some(o) = observer.as_mut() {
+                o(e);
+            }
             let r = (|| -> Result<()> {
                 match e {
                     SimEvent::Packet { t, port, bytes } => {
@@ -214,7 +222,6 @@ pub fn run_sim_recorded_with(
                 first_err.get_or_insert(e);
             }
         };
-        let want_obs = mcap.is_some() || pcap.is_some();
         run(scn, RunOptions { speed, png: png.map(|p| p.to_path_buf()), observer: if want_obs { Some(&mut obs) } else { None }, progress })?
     };
     if let Some(e) = first_err {

@@ -24,8 +24,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
-use sheepdog_nav::person_position::{PinholeCamera, PositionConfig};
+use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, StageTimings};
 use sheepdog_nav::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
 use sheepdog_nav::tracking::TrackerConfig;
 use sheepdog_nav::Vec2;
@@ -117,21 +116,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let robot = Pose2 { x: 3.0, y: 3.0, yaw: 0.3 };
     let world_from_robot = Isometry3::from_parts(Translation3::new(robot.x, robot.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, robot.yaw));
     let cameras = default_camera_rig();
-    let rig: Vec<RigCamera> = cameras
-        .iter()
-        .map(|c| RigCamera {
-            camera: PinholeCamera {
-                width_px: c.intrinsics.width,
-                height_px: c.intrinsics.height,
-                fx: c.intrinsics.fx,
-                fy: c.intrinsics.fy,
-                cx: c.intrinsics.cx,
-                cy: c.intrinsics.cy,
-                distortion: [0.0; 5],
-                pose_robot_from_camera: c.camera_from_robot.inverse(),
-            },
-        })
-        .collect();
+    let rig = super::sim_perception::rig_of(&cameras);
     let tracker_cfg: TrackerConfig = match &args.tracker {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -139,13 +124,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         }
         None => TrackerConfig::default(),
     };
-    let cycle_cfg = PerceptionConfig {
-        // The simulator's people are capsules of this radius.
-        position: PositionConfig { body_depth_offset_m: sheepdog_robot_io::sim::peds::PED_RADIUS_M, ..PositionConfig::default() },
-        tracker: tracker_cfg,
-        working_range_m: WORKING_RANGE_M,
-        ..PerceptionConfig::default()
-    };
+    let cycle_cfg = PerceptionConfig { tracker: tracker_cfg, ..super::sim_perception::sim_config(WORKING_RANGE_M) };
     // The simulated cameras give boxes, not pictures: no detector, no embedder.
     let mut cycle = PerceptionCycle::new(&device, rig, robot_from_lidar(), None, None, cycle_cfg, 60_000)?;
     let graph_cfg = SocialGraphConfig::default();

@@ -9,4 +9,5 @@ pub mod lidar;
 pub mod record;
 pub mod replay;
 pub mod sim;
+pub mod sim_perception;
 pub mod track;

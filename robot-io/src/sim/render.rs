@@ -9,7 +9,8 @@ use super::peds::Pedestrian;
 use super::world::{ObstacleKind, World};
 use crate::error::{Result, RobotIoError};
 
-const PX_PER_M: f64 = 10.0;
+/// Scale of the picture; the world origin is at its centre, x right, y up.
+pub const PX_PER_M: f64 = 10.0;
 
 struct Canvas {
     img: RgbImage,

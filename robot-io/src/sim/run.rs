@@ -97,6 +97,7 @@ impl Scenario {
 }
 
 /// What a run emits along the way (for recording).
+#[derive(Clone, Copy)]
 pub enum SimEvent<'a> {
     /// A UDP payload as it went over loopback (port 6699/7788/8007/8080).
     Packet { t: f64, port: u16, bytes: &'a [u8] },

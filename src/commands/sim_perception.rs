@@ -1,0 +1,200 @@
+//! The perception cycle riding along a simulator run (`sheepdog sim`): every
+//! decoded sweep, with the latest boxes of each simulated camera, goes
+//! through `nav::perception`; at the end the tracks (with their trails and
+//! IDs), the social graph's edges and the crowds are drawn over the run's
+//! bird's-eye PNG. Also the rig conversion that `eval perception` shares.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use serde_json::json;
+use sheepdog_engine::Device;
+use sheepdog_nav::draw::{disc, draw_graph, line, BirdsEyeView};
+use sheepdog_nav::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
+use sheepdog_nav::person_position::{PinholeCamera, PositionConfig};
+use sheepdog_nav::Vec2;
+use sheepdog_robot_io::sim::run::SimEvent;
+use sheepdog_robot_io::types::{robot_from_lidar, CameraInfo, Pose2};
+
+/// A camera whose latest frame is older than this counts as missing, seconds.
+const STALE_FRAME_S: f64 = 0.25;
+/// Trail length drawn behind each track, cycles.
+const TRAIL_CYCLES: usize = 30;
+
+/// The robot-io rig as the perception cycle sees it.
+pub fn rig_of(cameras: &[CameraInfo]) -> Vec<RigCamera> {
+    cameras
+        .iter()
+        .map(|c| RigCamera {
+            camera: PinholeCamera {
+                width_px: c.intrinsics.width,
+                height_px: c.intrinsics.height,
+                fx: c.intrinsics.fx,
+                fy: c.intrinsics.fy,
+                cx: c.intrinsics.cx,
+                cy: c.intrinsics.cy,
+                distortion: [0.0; 5],
+                pose_robot_from_camera: c.camera_from_robot.inverse(),
+            },
+        })
+        .collect()
+}
+
+/// Where the simulator's robot stands, as an isometry.
+pub fn world_from_robot(p: Pose2) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(p.x, p.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw))
+}
+
+/// The cycle's settings for the simulator: its people are capsules of
+/// `PED_RADIUS_M`, so that is the depth behind the seen surface.
+pub fn sim_config(working_range_m: f64) -> PerceptionConfig {
+    PerceptionConfig {
+        position: PositionConfig { body_depth_offset_m: sheepdog_robot_io::sim::peds::PED_RADIUS_M, ..PositionConfig::default() },
+        working_range_m,
+        ..PerceptionConfig::default()
+    }
+}
+
+pub struct SimPerception {
+    cycle: PerceptionCycle,
+    /// Latest person boxes per camera, with their time.
+    boxes: Vec<Option<(f64, Vec<[f64; 4]>)>>,
+    trails: BTreeMap<u64, Vec<Vec2>>,
+    last: Option<(CycleOutput, Vec2)>,
+    timings: StageTimings,
+    cycles: usize,
+    most_people: usize,
+    most_crowds: usize,
+    crowd_ids: std::collections::BTreeSet<u64>,
+    error: Option<String>,
+}
+
+impl SimPerception {
+    pub fn new(device: &Device, cameras: &[CameraInfo], working_range_m: f64) -> anyhow::Result<Self> {
+        let cycle = PerceptionCycle::new(device, rig_of(cameras), robot_from_lidar(), None, None, sim_config(working_range_m), 60_000)?;
+        Ok(Self {
+            cycle,
+            boxes: vec![None; cameras.len()],
+            trails: BTreeMap::new(),
+            last: None,
+            timings: StageTimings::default(),
+            cycles: 0,
+            most_people: 0,
+            most_crowds: 0,
+            crowd_ids: Default::default(),
+            error: None,
+        })
+    }
+
+    /// Feeds one simulator event. An engine failure is kept (reported at the
+    /// end) and stops the cycle, never the run.
+    pub fn on_event(&mut self, e: SimEvent<'_>) {
+        if self.error.is_some() {
+            return;
+        }
+        match e {
+            SimEvent::Camera { t, frame } => {
+                if let Some(slot) = self.boxes.get_mut(frame.camera.id as usize) {
+                    *slot = Some((t, frame.truth_boxes.iter().map(|b| b.bbox_px).collect()));
+                }
+            }
+            SimEvent::Sweep { t, sweep, pose_world } => {
+                let cameras = self
+                    .boxes
+                    .iter()
+                    .map(|b| match b {
+                        Some((tb, boxes)) if t - tb <= STALE_FRAME_S => CameraInput::Boxes(boxes.clone()),
+                        _ => CameraInput::Missing,
+                    })
+                    .collect();
+                let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+                let input = CycleInput { time_s: t, cameras, sweep_lidar: &points, pose_world_from_robot: world_from_robot(pose_world) };
+                match self.cycle.run(&input) {
+                    Ok(out) => self.absorb(out, Vec2::new(pose_world.x, pose_world.y)),
+                    Err(e) => self.error = Some(e.to_string()),
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn absorb(&mut self, out: CycleOutput, robot: Vec2) {
+        self.cycles += 1;
+        self.timings.accumulate(&out.timings);
+        self.most_people = self.most_people.max(out.graph.people.len());
+        self.most_crowds = self.most_crowds.max(out.crowds.len());
+        self.crowd_ids.extend(out.crowds.iter().map(|c| c.id));
+        for p in &out.graph.people {
+            let trail = self.trails.entry(p.id).or_default();
+            trail.push(p.position_world);
+            if trail.len() > TRAIL_CYCLES {
+                trail.remove(0);
+            }
+        }
+        // Forget the trails of people who left the graph long ago.
+        let live: std::collections::BTreeSet<u64> = self.cycle.tracker().tracks().iter().map(|t| t.id).collect();
+        self.trails.retain(|id, _| live.contains(id));
+        self.last = Some((out, robot));
+    }
+
+    /// Summary for the report (means per cycle).
+    pub fn summary(&self) -> anyhow::Result<serde_json::Value> {
+        if let Some(e) = &self.error {
+            anyhow::bail!("{e}");
+        }
+        let last = self.last.as_ref().map(|(o, _)| o);
+        Ok(json!({
+            "cycles": self.cycles,
+            "timings_ms_per_cycle": self.timings.scaled(1.0 / self.cycles.max(1) as f64),
+            "most_people_in_graph": self.most_people,
+            "most_crowds": self.most_crowds,
+            "crowds_seen": self.crowd_ids.len(),
+            "last_cycle": last.map(|o| json!({
+                "people": o.graph.people.len(),
+                "edges_warning_or_danger": o.graph.edges.iter().filter(|e| e.label != sheepdog_nav::social_graph::EdgeLabel::Safe).count(),
+                "crowds": o.crowds.iter().map(|c| json!({"id": c.id, "members": c.members, "age_s": c.age_s})).collect::<Vec<_>>(),
+            })),
+        }))
+    }
+
+    /// Draws the last cycle over the run's picture: the working range around
+    /// the robot, track trails and IDs, warning and danger edges, crowd boxes.
+    pub fn draw_over(&self, png: &Path, half_extent_m: f64) -> anyhow::Result<()> {
+        let Some((out, robot)) = &self.last else { return Ok(()) };
+        let mut img = image::open(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?.to_rgb8();
+        // The simulator's picture: the world origin at the centre, PX_PER_M.
+        let view = BirdsEyeView {
+            width_px: img.width(),
+            height_px: img.height(),
+            center_world: Vec2::zeros(),
+            px_per_m: sheepdog_robot_io::sim::render::PX_PER_M,
+            draw_safe_edges: false,
+        };
+        debug_assert!((img.width() as f64 - 2.0 * half_extent_m * view.px_per_m).abs() < 2.0);
+        let range = self.cycle.config().working_range_m;
+        if range > 0.0 {
+            let n = 180;
+            for k in 0..n {
+                let (a, b) = (k as f64 / n as f64 * std::f64::consts::TAU, (k + 1) as f64 / n as f64 * std::f64::consts::TAU);
+                let p = |a: f64| view.to_pixel(robot + Vec2::new(a.cos(), a.sin()) * range);
+                line(&mut img, p(a), p(b), 1.0, image::Rgb([90, 90, 200]));
+            }
+        }
+        for (id, trail) in &self.trails {
+            if out.graph.people.iter().any(|p| p.id == *id) {
+                for w in trail.windows(2) {
+                    line(&mut img, view.to_pixel(w[0]), view.to_pixel(w[1]), 1.0, image::Rgb([60, 90, 200]));
+                }
+            }
+        }
+        draw_graph(&mut img, &out.graph, &out.crowds, &view);
+        disc(&mut img, view.to_pixel(*robot), 5.0, image::Rgb([220, 30, 30]));
+        let mut rgba = image::DynamicImage::ImageRgb8(img).to_rgba8();
+        for p in &out.graph.people {
+            let q = view.to_pixel(p.position_world);
+            sheepdog_engine::draw::draw_text(&mut rgba, (q.x + 4.0).max(0.0) as u32, (q.y - 4.0).max(0.0) as u32, &p.id.to_string(), 1, image::Rgba([20, 20, 20, 255]));
+        }
+        rgba.save(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))
+    }
+}
