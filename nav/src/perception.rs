@@ -28,13 +28,13 @@ use sheepdog_engine::projection::{ProjectionBox, ProjectionCamera, Projector};
 use sheepdog_engine::Device;
 
 use crate::geometry::BoxXyxy;
-use crate::person_position::{locate_person, BoxDepth, PersonPosition, PinholeCamera, PositionConfig};
+use crate::person_position::{locate_person_behind, BoxDepth, PersonPosition, PinholeCamera, PositionConfig, PositionSource};
 use crate::social_graph::{Crowd, CrowdTracker, Person, SocialGraph, SocialGraphConfig};
 use crate::tracking::{Detection, Tracker, TrackerConfig};
 use crate::Vec2;
 
 /// Everything the cycle can be told (TOML, every key optional).
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PerceptionConfig {
     pub position: PositionConfig,
@@ -43,6 +43,34 @@ pub struct PerceptionConfig {
     /// People farther than this from the robot stay out of the graphs, metres
     /// (0: no limit).
     pub working_range_m: f64,
+    /// Two boxes in one camera whose intersection covers at least this
+    /// fraction of the smaller one: the farther person is partly behind the
+    /// nearer, and the nearer one's LiDAR surface is not theirs.
+    pub occlusion_overlap: f64,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            position: PositionConfig::default(),
+            tracker: TrackerConfig::default(),
+            graph: SocialGraphConfig::default(),
+            working_range_m: 0.0,
+            occlusion_overlap: 0.3,
+        }
+    }
+}
+
+/// Intersection of two boxes over the smaller one's area.
+fn overlap_of_smaller(a: &BoxXyxy, b: &BoxXyxy) -> f64 {
+    let w = (a.x1.min(b.x1) - a.x0.max(b.x0)).max(0.0);
+    let h = (a.y1.min(b.y1) - a.y0.max(b.y0)).max(0.0);
+    let smaller = a.area().min(b.area());
+    if smaller > 0.0 {
+        w * h / smaller
+    } else {
+        0.0
+    }
 }
 
 /// One camera of the rig: its intrinsics and pose on the robot.
@@ -280,14 +308,29 @@ impl PerceptionCycle {
         let projection = self.projector.project_with(&points, &proj_boxes, false)?;
         timings.project_ms = ms(t);
 
-        // 4. World positions. The projection already kept only the inner box,
-        // so every depth counts (placed at the box centre for the filter).
+        // 4. World positions, front to back in each camera (lower foot point =
+        // nearer on the ground): a person claims their LiDAR surface, and a
+        // box overlapping a nearer one may not take that surface as its own.
+        // The projection already kept only the inner box, so every depth
+        // counts (placed at the box centre for the filter).
         let t = Instant::now();
-        for (&i, depths) in usable.iter().zip(&projection.box_depths) {
-            let o = &mut observations[i];
-            let c = o.box_px.center();
-            let d: Vec<BoxDepth> = depths.iter().map(|&z| BoxDepth { u: c.x, v: c.y, depth_m: z as f64 }).collect();
-            o.position = locate_person(&o.box_px, &d, &self.rig[o.camera].camera, &input.pose_world_from_robot, &self.cfg.position);
+        let mut order: Vec<usize> = (0..usable.len()).collect();
+        order.sort_by(|&a, &b| {
+            let (oa, ob) = (&observations[usable[a]], &observations[usable[b]]);
+            oa.camera.cmp(&ob.camera).then(ob.box_px.y1.total_cmp(&oa.box_px.y1))
+        });
+        for (rank, &k) in order.iter().enumerate() {
+            let i = usable[k];
+            let (bbox, cam) = (observations[i].box_px, observations[i].camera);
+            let claimed: Vec<f64> = order[..rank]
+                .iter()
+                .map(|&q| &observations[usable[q]])
+                .filter(|o| o.camera == cam && overlap_of_smaller(&o.box_px, &bbox) >= self.cfg.occlusion_overlap)
+                .filter_map(|o| o.position.as_ref().filter(|p| p.source == PositionSource::Lidar).and_then(|p| p.lidar_depth_m))
+                .collect();
+            let c = bbox.center();
+            let d: Vec<BoxDepth> = projection.box_depths[k].iter().map(|&z| BoxDepth { u: c.x, v: c.y, depth_m: z as f64 }).collect();
+            observations[i].position = locate_person_behind(&bbox, &d, &self.rig[cam].camera, &input.pose_world_from_robot, &self.cfg.position, &claimed);
         }
         timings.locate_ms = ms(t);
 

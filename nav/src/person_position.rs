@@ -244,6 +244,23 @@ pub fn locate_person(
     pose_world_from_robot: &Isometry3<f64>,
     cfg: &PositionConfig,
 ) -> Option<PersonPosition> {
+    locate_person_behind(bbox, depths, camera, pose_world_from_robot, cfg, &[])
+}
+
+/// As [`locate_person`] for a person partly hidden behind others whose
+/// surfaces are already claimed: LiDAR clusters within one inlier band of a
+/// claimed depth belong to the people in front and are not this person's.
+/// (Where the visual estimate is too coarse to tell two people a metre apart
+/// in depth, at 15 m and beyond, both boxes would otherwise take the front
+/// person's cluster and collapse onto one position.)
+pub fn locate_person_behind(
+    bbox: &BoxXyxy,
+    depths: &[BoxDepth],
+    camera: &PinholeCamera,
+    pose_world_from_robot: &Isometry3<f64>,
+    cfg: &PositionConfig,
+    claimed_depths_m: &[f64],
+) -> Option<PersonPosition> {
     let (w, h) = (camera.width_px as f64, camera.height_px as f64);
     if !bbox.is_finite() || bbox.area() <= 0.0 || bbox.x1 < 0.0 || bbox.y1 < 0.0 || bbox.x0 > w || bbox.y0 > h {
         tracing::warn!(?bbox, "unusable person box (non-finite, empty or outside the image)");
@@ -257,7 +274,9 @@ pub fn locate_person(
         .filter(|p| (p.u - c.x).abs() <= hw && (p.v - c.y).abs() <= hh)
         .map(|p| p.depth_m)
         .collect();
-    let clusters = depth_clusters(&inner, cfg);
+    // Points on surfaces claimed by people in front are not this person's.
+    let own: Vec<f64> = inner.iter().copied().filter(|d| claimed_depths_m.iter().all(|c| (d - c).abs() > cfg.inlier_band_m)).collect();
+    let clusters = depth_clusters(&own, cfg);
 
     // Visual depth (camera z) and its standard deviation: foot point on the
     // ground (d = fy h / dv, so a pixel moves it by d^2 / (fy h)), else the
@@ -477,6 +496,26 @@ mod tests {
         assert_eq!(r.source, PositionSource::Lidar);
         assert!((r.lidar_depth_m.unwrap() - 6.03).abs() < 0.05, "{:?}", r.lidar_depth_m);
         assert!((r.position_robot - Vector3::new(6.03, -0.5, 0.0)).norm() < 0.08, "{}", r.position_robot);
+    }
+
+    #[test]
+    fn a_claimed_surface_belongs_to_the_person_in_front() {
+        let cam = camera();
+        let cfg = surface_at_centre();
+        // Far away, two people overlap in the image: the front one at 18 m
+        // shows most of the points, the one behind at 19.5 m fewer.
+        let b = person_box(&cam, 19.5, 0.2);
+        let mut pts = points_in_box(&b, 18.0, 60, 0.05);
+        pts.extend(points_in_box(&b, 19.5, 30, 0.05));
+        let alone = locate_person(&b, &pts, &cam, &Isometry3::identity(), &cfg).unwrap();
+        assert!((alone.lidar_depth_m.unwrap() - 18.0).abs() < 0.1, "the front surface is the nearest: {:?}", alone.lidar_depth_m);
+        let behind = locate_person_behind(&b, &pts, &cam, &Isometry3::identity(), &cfg, &[18.02]).unwrap();
+        assert_eq!(behind.source, PositionSource::Lidar);
+        assert!((behind.lidar_depth_m.unwrap() - 19.5).abs() < 0.1, "{:?}", behind.lidar_depth_m);
+        // Nothing left but the claimed surface: the visual estimate.
+        let only_front = points_in_box(&b, 18.0, 30, 0.05);
+        let r = locate_person_behind(&b, &only_front, &cam, &Isometry3::identity(), &cfg, &[18.0]).unwrap();
+        assert_eq!(r.source, PositionSource::FootPoint);
     }
 
     #[test]

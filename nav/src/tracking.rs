@@ -97,6 +97,11 @@ pub struct TrackerConfig {
     pub initial_velocity_sigma_mps: f64,
     /// Image plane: alpha-beta gain on the foot point's pixel velocity.
     pub filter_beta: f64,
+    /// Same-camera weight = box IoU x (floor + (1 - floor) x world-square
+    /// IoU): 1 ignores the world positions, 0 lets them veto.
+    pub world_weight_floor: f64,
+    /// Image plane: gain of the box's width and height towards each detection's (1: no smoothing).
+    pub box_size_alpha: f64,
     /// Time constant of the preferred velocity (the smoothed velocity), seconds.
     pub preferred_time_constant_s: f64,
     /// Another camera's detection this close to a track matched this cycle is the same person, metres.
@@ -124,6 +129,8 @@ impl Default for TrackerConfig {
             measurement_sigma_m: 0.1,
             initial_velocity_sigma_mps: 1.0,
             filter_beta: 0.5,
+            world_weight_floor: 0.5,
+            box_size_alpha: 0.3,
             preferred_time_constant_s: 1.0,
             duplicate_radius_m: 0.5,
             max_dt_s: 1.0,
@@ -406,37 +413,44 @@ impl Tracker {
         }
     }
 
-    /// Step-two weight (0: no match; otherwise at least `min_iou`): box IoU
-    /// in the same camera, else the IoU of person-sized squares around the
-    /// positions (widened by the uncertainty). Deliberately not gated by the Mahalanobis distance: people
-    /// swerve and LiDAR clusters jump, the innovations are heavy-tailed, and
-    /// on the simulator a world veto split more tracks than it saved
+    /// Step-two weight (0: no match): box IoU in the same camera (at least
+    /// `min_iou`), scaled down where the world positions disagree (see
+    /// `world_weight_floor`); else the IoU of person-sized squares around the
+    /// positions (widened by the uncertainty), at least `min_iou`.
+    /// Deliberately not gated by the Mahalanobis distance: people swerve and
+    /// LiDAR clusters jump, the innovations are heavy-tailed, and on the
+    /// simulator a world veto split more tracks than it saved
     /// (2.43 vs 2.30 ID switches per 100 track-frames); likelihood weights
     /// let wide, long-lost tracks compete with fresh ones and swapped
     /// neighbours' IDs on ETH/UCY (2.2 vs 0.35 on HOTEL).
     fn overlap(&self, t: &Track, d: &Detection) -> f64 {
-        let iou = match (t.box_px, d.box_px) {
-            (Some(a), Some(b)) if t.camera == d.camera => a.iou(&b),
-            _ => match (t.position_world(), d.position_world) {
-                (Some(p), Some(q)) => {
-                    // Person-sized squares, widened to two standard deviations
-                    // of the detection's error along each axis (not the track's: a
-                    // long-lost track's wide covariance would let it steal
-                    // its neighbours' detections).
-                    let s = self.measurement_covariance(d);
-                    let half = 0.5 * self.cfg.world_box_m;
-                    let (hx, hy) = (half.max(2.0 * s[(0, 0)].max(0.0).sqrt()), half.max(2.0 * s[(1, 1)].max(0.0).sqrt()));
-                    let rect = |c: Vec2| BoxXyxy::new(c.x - hx, c.y - hy, c.x + hx, c.y + hy);
-                    rect(p).iou(&rect(q))
+        let world = self.world_overlap(t, d);
+        match (t.box_px, d.box_px) {
+            (Some(a), Some(b)) if t.camera == d.camera => {
+                let image = a.iou(&b);
+                if image < self.cfg.min_iou {
+                    return 0.0;
                 }
-                _ => 0.0,
-            },
-        };
-        if iou >= self.cfg.min_iou {
-            iou
-        } else {
-            0.0
+                // Overlapping boxes of people at different depths: the
+                // world positions tell them apart, without a veto.
+                let floor = self.cfg.world_weight_floor.clamp(0.0, 1.0);
+                world.map_or(image, |w| image * (floor + (1.0 - floor) * w))
+            }
+            _ => world.filter(|w| *w >= self.cfg.min_iou).unwrap_or(0.0),
         }
+    }
+
+    /// IoU of person-sized squares around the track's and the detection's
+    /// world positions, widened to two standard deviations of the
+    /// detection's error along each axis (not the track's: a long-lost
+    /// track's wide covariance would let it steal its neighbours' detections).
+    fn world_overlap(&self, t: &Track, d: &Detection) -> Option<f64> {
+        let (p, q) = (t.position_world()?, d.position_world?);
+        let s = self.measurement_covariance(d);
+        let half = 0.5 * self.cfg.world_box_m;
+        let (hx, hy) = (half.max(2.0 * s[(0, 0)].max(0.0).sqrt()), half.max(2.0 * s[(1, 1)].max(0.0).sqrt()));
+        let rect = |c: Vec2| BoxXyxy::new(c.x - hx, c.y - hy, c.x + hx, c.y + hy);
+        Some(rect(p).iou(&rect(q)))
     }
 
     /// Folds detection `d` into track `ti` (a hit).
@@ -503,7 +517,18 @@ impl Tracker {
                 t.box_velocity_px = Vec2::zeros();
                 t.box_preferred_px = Vec2::zeros();
             }
-            t.box_px = Some(b);
+            // The box keeps the detection's foot point and a smoothed size:
+            // far away a person is a few pixels wide and the detector's edge
+            // noise alone would make consecutive boxes miss each other.
+            t.box_px = Some(match t.box_px.filter(|_| t.camera == d.camera) {
+                Some(prev) if cfg.box_size_alpha < 1.0 => {
+                    let a = cfg.box_size_alpha.clamp(0.0, 1.0);
+                    let (w, h) = (prev.width() + a * (b.width() - prev.width()), prev.height() + a * (b.height() - prev.height()));
+                    let f = b.foot();
+                    BoxXyxy::new(f.x - 0.5 * w, f.y - h, f.x + 0.5 * w, f.y)
+                }
+                _ => b,
+            });
             t.camera = d.camera;
         }
         if let Some(e) = &d.embedding {
@@ -568,7 +593,9 @@ impl Tracker {
         track_free.retain(|i| !matches.iter().any(|m| m.0 == *i));
         det_free.retain(|j| !matches.iter().any(|m| m.1 == *j));
 
-        // Step two: IoU Hungarian on the rest.
+        // Step two: IoU Hungarian on the rest. (A DeepSORT-style matching
+        // cascade, tracks seen last cycle first, was measured here: fewer ID
+        // switches beyond 10 m, more within, so not used.)
         if !track_free.is_empty() && !det_free.is_empty() {
             let mut w = WeightMatrix::filled(track_free.len(), det_free.len(), 0.0);
             for (r, &i) in track_free.iter().enumerate() {

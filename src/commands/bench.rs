@@ -18,6 +18,8 @@ pub enum BenchCommand {
     Embed(EmbedArgs),
     /// LiDAR-to-camera projection of a sweep into four cameras, beside the CPU reference.
     Project(ProjectArgs),
+    /// The whole perception cycle on four camera pictures and one sweep, per stage.
+    Cycle(super::bench_cycle::CycleArgs),
 }
 
 #[derive(clap::Args)]
@@ -82,6 +84,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Detect(args) => detect(args),
         BenchCommand::Embed(args) => embed(args),
         BenchCommand::Project(args) => project(args),
+        BenchCommand::Cycle(args) => super::bench_cycle::run(args),
     }
 }
 

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod bench_cycle;
 pub mod detect;
 pub mod embed;
 pub mod import_onnx;
