@@ -291,13 +291,12 @@ impl PerceptionCycle {
 
         // 3. Depths inside the inner part of every usable box.
         let t = Instant::now();
-        let f = self.cfg.position.inner_fraction;
         let usable: Vec<usize> = (0..observations.len()).filter(|&i| observations[i].box_px.is_finite() && observations[i].box_px.area() > 0.0).collect();
         let proj_boxes: Vec<ProjectionBox> = usable
             .iter()
             .map(|&i| {
                 let o = &observations[i];
-                let (c, hw, hh) = (o.box_px.center(), 0.5 * f * o.box_px.width(), 0.5 * f * o.box_px.height());
+                let (c, (hw, hh)) = (o.box_px.center(), self.cfg.position.inner_half_size(&o.box_px));
                 ProjectionBox { camera: o.camera, xyxy: [(c.x - hw) as f32, (c.y - hh) as f32, (c.x + hw) as f32, (c.y + hh) as f32] }
             })
             .collect();

@@ -8,8 +8,10 @@
 //!   person is the nearest consistent surface in their own box; background
 //!   shows through around them), and the inliers' median is the depth.
 //! - Visual: the ray through the foot point (bottom centre) meets the ground
-//!   plane; if the feet are cut off by the image border, the box height with a
-//!   1.7 m person prior gives the range instead.
+//!   plane, and the box height with a 1.7 m person prior gives the range too;
+//!   with both in view, their inverse-variance mean (the foot point is sharp
+//!   near a low camera and vague far from it, the box height the opposite);
+//!   with the feet cut off by the image border, the box height alone.
 //! - The visual estimate also picks the LiDAR cluster: the person is the
 //!   nearest cluster that agrees with it within its own uncertainty (which
 //!   grows with range: a 2-pixel error at the foot point is centimetres at
@@ -106,6 +108,10 @@ pub struct PositionConfig {
     pub inner_fraction: f64,
     /// Depths within this of a hypothesis are its inliers, metres.
     pub inlier_band_m: f64,
+    /// ...but at least this many pixels either side of the centre
+    /// horizontally: far away a person is a few pixels wide, box noise can
+    /// halve that, and the LiDAR's columns are a pixel or two apart.
+    pub min_inner_half_width_px: f64,
     /// A cluster needs at least this many points...
     pub min_inliers: usize,
     /// ...and at least this fraction of the largest cluster's count.
@@ -140,6 +146,7 @@ impl Default for PositionConfig {
         Self {
             inner_fraction: 0.5,
             inlier_band_m: 0.25,
+            min_inner_half_width_px: 3.0,
             min_inliers: 3,
             min_cluster_fraction: 0.3,
             person_height_m: 1.7,
@@ -151,6 +158,13 @@ impl Default for PositionConfig {
             border_px: 2.0,
             body_depth_offset_m: 0.12,
         }
+    }
+}
+
+impl PositionConfig {
+    /// Half width and half height of the part of `b` whose LiDAR points count.
+    pub fn inner_half_size(&self, b: &BoxXyxy) -> (f64, f64) {
+        ((0.5 * self.inner_fraction * b.width()).max(self.min_inner_half_width_px), 0.5 * self.inner_fraction * b.height())
     }
 }
 
@@ -268,7 +282,7 @@ pub fn locate_person_behind(
     }
     let b = BoxXyxy::new(bbox.x0.max(0.0), bbox.y0.max(0.0), bbox.x1.min(w), bbox.y1.min(h));
     let c = b.center();
-    let (hw, hh) = (0.5 * cfg.inner_fraction * b.width(), 0.5 * cfg.inner_fraction * b.height());
+    let (hw, hh) = cfg.inner_half_size(&b);
     let inner: Vec<f64> = depths
         .iter()
         .filter(|p| (p.u - c.x).abs() <= hw && (p.v - c.y).abs() <= hh)
@@ -289,12 +303,21 @@ pub fn locate_person_behind(
     let height_depth = head_visible
         .then(|| camera.fy * cfg.person_height_m / b.height())
         .filter(|d| d.is_finite() && *d > 0.0);
-    let visual = match (foot_depth, height_depth) {
-        (Some(d), _) => Some((d, d * d * cfg.box_noise_px / (camera.fy * origin.z.abs().max(0.1)), PositionSource::FootPoint)),
-        (None, Some(d)) => {
-            let rel = (std::f64::consts::SQRT_2 * cfg.box_noise_px / b.height()).hypot(cfg.person_height_sigma_m / cfg.person_height_m);
-            Some((d, d * rel, PositionSource::BoxHeight))
+    let foot = foot_depth.map(|d| (d, d * d * cfg.box_noise_px / (camera.fy * origin.z.abs().max(0.1))));
+    let height = height_depth.map(|d| {
+        let rel = (std::f64::consts::SQRT_2 * cfg.box_noise_px / b.height()).hypot(cfg.person_height_sigma_m / cfg.person_height_m);
+        (d, d * rel)
+    });
+    // Both: their inverse-variance mean (near, the foot point dominates; far,
+    // from a low camera, the box height does), labelled by the weightier.
+    let visual = match (foot, height) {
+        (Some((f, sf)), Some((hd, sh))) => {
+            let (wf, wh) = (sf.powi(-2), sh.powi(-2));
+            let source = if wf >= wh { PositionSource::FootPoint } else { PositionSource::BoxHeight };
+            Some(((f * wf + hd * wh) / (wf + wh), (wf + wh).sqrt().recip(), source))
         }
+        (Some((f, sf)), None) => Some((f, sf, PositionSource::FootPoint)),
+        (None, Some((hd, sh))) => Some((hd, sh, PositionSource::BoxHeight)),
         (None, None) => None,
     };
 
@@ -322,7 +345,7 @@ pub fn locate_person_behind(
     };
     // The foot point's ground intersection itself, or the point at that depth on
     // the ray through the box centre (rays have camera z = 1), dropped to the ground.
-    let p = if source == PositionSource::FootPoint {
+    let p = if source != PositionSource::Lidar && foot_depth.is_some() {
         origin + foot_ray * depth
     } else {
         origin + camera.ray_robot(c.x, c.y) * depth
@@ -529,8 +552,13 @@ mod tests {
         // Straight ahead: x is along the ray, y across it.
         let (l, v) = (lidar.covariance_world, visual.covariance_world);
         assert!((l[(0, 0)].sqrt() - cfg.lidar_depth_sigma_m).abs() < 1e-9, "{l}");
-        // Foot point at 12 m from 1.2 m up: 12^2 * 2 px / (400 px * 1.2 m) = 0.6 m.
-        assert!((v[(0, 0)].sqrt() - 0.6).abs() < 0.01, "{v}");
+        // Foot point at 12 m from 1.2 m up: 12^2 * 2 px / (400 px * 1.2 m) =
+        // 0.6 m; box height (400 * 1.7 / 12 = 56.7 px): 12 m x hypot(sqrt 2 x
+        // 2 / 56.7, 0.08 / 1.7) = 0.82 m; together 1 / sqrt(1/0.6^2 + 1/0.82^2).
+        let sh = 12.0 * (std::f64::consts::SQRT_2 * 2.0 / (400.0 * 1.7 / 12.0)).hypot(0.08 / 1.7);
+        let fused = (0.6f64.powi(-2) + sh.powi(-2)).sqrt().recip();
+        assert!((v[(0, 0)].sqrt() - fused).abs() < 0.01, "{v} vs {fused}");
+        assert!(fused < 0.5, "{fused}");
         // Bearing error across the ray is the same for both: 12 m * 2 px / (sqrt 2 * 400 px).
         assert!((l[(1, 1)].sqrt() - 12.0 * 2.0 / (std::f64::consts::SQRT_2 * 400.0)).abs() < 1e-3, "{l}");
         assert!((l[(1, 1)] - v[(1, 1)]).abs() < 1e-5 && l[(0, 1)].abs() < 1e-6, "{l} {v}");

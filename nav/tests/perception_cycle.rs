@@ -92,12 +92,12 @@ fn check(kind: BackendKind) {
             assert!(out.timings.total_ms >= out.timings.project_ms);
         }
     }
-    // An empty sweep: the foot point still places the person.
+    // An empty sweep: the visual estimate (foot point and box height) still places the person.
     let out = cycle
         .run(&CycleInput { time_s: 0.3, cameras: vec![CameraInput::Boxes(vec![good]), CameraInput::Missing], sweep_lidar: &[], pose_world_from_robot: world_from_robot })
         .expect("empty sweep");
     let p = out.observations[0].position.as_ref().expect("visual estimate");
-    assert_eq!(p.source, PositionSource::FootPoint);
+    assert!(matches!(p.source, PositionSource::FootPoint | PositionSource::BoxHeight), "{:?}", p.source);
     assert!((p.position_world - Vec2::new(10.0 + x, 5.0 + y)).norm() < 0.3, "{:?}", p.position_world);
     assert_eq!(out.observations[0].track_id, Some(cycle.tracker().tracks()[0].id), "same track");
     // The wrong number of camera inputs is an error, not a panic.
