@@ -97,6 +97,9 @@ pub struct TrackerConfig {
     pub initial_velocity_sigma_mps: f64,
     /// Image plane: alpha-beta gain on the foot point's pixel velocity.
     pub filter_beta: f64,
+    /// Step three re-acquires a lost track only within this distance of its
+    /// prediction, however wide its covariance has grown, metres.
+    pub reacquire_radius_m: f64,
     /// Same-camera weight = box IoU x (floor + (1 - floor) x world-square
     /// IoU): 1 ignores the world positions, 0 lets them veto.
     pub world_weight_floor: f64,
@@ -118,7 +121,7 @@ impl Default for TrackerConfig {
         Self {
             n_init: 3,
             tentative_max_misses: 0,
-            max_lost_misses: 30,
+            max_lost_misses: 50,
             gate_chi2: 9.21,
             appearance_gate_box_heights: 0.5,
             min_cosine: 0.6,
@@ -129,6 +132,7 @@ impl Default for TrackerConfig {
             measurement_sigma_m: 0.1,
             initial_velocity_sigma_mps: 1.0,
             filter_beta: 0.5,
+            reacquire_radius_m: 1.0,
             world_weight_floor: 0.5,
             box_size_alpha: 0.3,
             preferred_time_constant_s: 1.0,
@@ -190,6 +194,8 @@ pub struct UpdateReport {
     /// Detections matched in step one (appearance) and step two (IoU).
     pub matched_appearance: usize,
     pub matched_iou: usize,
+    /// Detections matched to lost tracks by their world gate (step three).
+    pub reacquired: usize,
     /// Detections merged into a track seen this cycle by another camera.
     pub merged_duplicates: usize,
     pub created: Vec<u64>,
@@ -612,6 +618,33 @@ impl Tracker {
             report.matched_iou = matches.len() - before;
         }
 
+        // Step three: re-acquisition. A person reappearing after an occlusion,
+        // or whose box jumped this cycle, may not overlap the predicted box,
+        // but is still inside the world gate of their confirmed track, whose covariance has grown with
+        // every missed cycle (within `reacquire_radius_m`, or a crowded
+        // doorway would hand newcomers the IDs of those who left); only detections that would otherwise start a
+        // new track are considered, so this cannot take anyone's match away.
+        track_free.retain(|i| !matches.iter().any(|m| m.0 == *i));
+        det_free.retain(|j| !matches.iter().any(|m| m.1 == *j));
+        let unmatched: Vec<usize> = track_free.iter().copied().filter(|&i| self.tracks[i].hits >= self.cfg.n_init).collect();
+        if !unmatched.is_empty() && !det_free.is_empty() {
+            let mut w = WeightMatrix::filled(unmatched.len(), det_free.len(), 0.0);
+            for (r, &i) in unmatched.iter().enumerate() {
+                for (c, &j) in det_free.iter().enumerate() {
+                    let Some(d) = clean[j].as_ref() else { continue };
+                    let near = self.tracks[i].position_world().zip(d.position_world).is_some_and(|(p, q)| (p - q).norm() <= self.cfg.reacquire_radius_m);
+                    if let Some(m2) = self.mahalanobis2(&self.tracks[i], d).filter(|m2| near && *m2 <= self.cfg.gate_chi2) {
+                        w.set(r, c, 1.0 - m2 / (2.0 * self.cfg.gate_chi2));
+                    }
+                }
+            }
+            let before = matches.len();
+            for (r, c) in matched_pairs(&w, 1e-12) {
+                matches.push((unmatched[r], det_free[c]));
+            }
+            report.reacquired = matches.len() - before;
+        }
+
         for &(i, j) in &matches {
             if let Some(d) = clean[j].as_ref() {
                 self.correct(i, d, dt);
@@ -756,6 +789,38 @@ mod tests {
         // The track's own covariance reflects the anisotropy.
         let p = with_cov.tracks()[0].covariance;
         assert!(p[(0, 0)] > 10.0 * p[(1, 1)], "{p}");
+    }
+
+    /// After five hidden cycles the person's box no longer overlaps the
+    /// coasting one (the camera's view of them jumped), but their world
+    /// position is where the track predicts: step three keeps the ID.
+    #[test]
+    fn reappearing_person_is_reacquired_by_the_world_gate() {
+        let mut tracker = Tracker::new(TrackerConfig::default());
+        let det = |t: f64, box_x: f64| Detection {
+            camera: 0,
+            box_px: Some(BoxXyxy::new(box_x, 100.0, box_x + 20.0, 160.0)),
+            position_world: Some(Vec2::new(10.0 + 1.0 * t, 2.0)),
+            position_covariance: Some(Matrix2::identity() * 0.05f64.powi(2)),
+            embedding: None,
+        };
+        for k in 0..10 {
+            let t = 0.1 * k as f64;
+            tracker.update(&[det(t, 300.0 + 5.0 * k as f64)], t);
+        }
+        for k in 10..15 {
+            tracker.update(&[], 0.1 * k as f64);
+        }
+        // Back at t = 1.5 s, 2.5 m further on; the box is 200 px from the coasting one.
+        let r = tracker.update(&[det(1.5, 570.0)], 1.5);
+        assert_eq!(r.reacquired, 1, "{r:?}");
+        assert_eq!(r.assignment, vec![Some(1)]);
+        assert!(r.created.is_empty());
+        // A stranger 3 m away from any prediction is not taken for them.
+        let far = Detection { position_world: Some(Vec2::new(11.5, 5.0)), ..det(1.6, 100.0) };
+        let r = tracker.update(&[far], 1.6);
+        assert_eq!(r.reacquired, 0);
+        assert_eq!(r.created.len(), 1);
     }
 
     #[test]

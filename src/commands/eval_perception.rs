@@ -136,6 +136,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let mut last_track_of: HashMap<u32, u64> = HashMap::new();
     let (mut switches, mut track_frames) = (0usize, 0usize);
     let (mut near_switches, mut near_frames) = (0usize, 0usize);
+    let mut band_counts = [(0usize, 0usize); BANDS.len()]; // (switches, track-frames)
     let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
     let (mut crowd_tp, mut crowd_fp, mut crowd_fn) = (0usize, 0usize, 0usize);
     let (mut timings, mut cycles) = (StageTimings::default(), 0usize);
@@ -190,8 +191,11 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             track_frames += 1;
             let in_range = range < WORKING_RANGE_M;
             near_frames += usize::from(in_range);
+            let band = BANDS.iter().position(|(lo, hi, _)| range >= *lo && range < *hi).unwrap_or(BANDS.len() - 1);
+            band_counts[band].1 += 1;
             if let Some(prev) = last_track_of.insert(*pid, *tid) {
                 if prev != *tid {
+                    band_counts[band].0 += 1;
                     switches += 1;
                     near_switches += usize::from(in_range);
                 }
@@ -270,6 +274,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         "position_error_m": { "median": percentile(&mut all, 0.5), "p90": percentile(&mut all, 0.9), "within_10m_median": percentile(&mut within10, 0.5), "by_band": bands },
         "id_switches_per_100": 100.0 * switches as f64 / track_frames.max(1) as f64,
         "id_switches_per_100_within_10m": 100.0 * near_switches as f64 / near_frames.max(1) as f64,
+        "id_switches_per_100_by_band": BANDS.iter().zip(&band_counts).map(|((_, _, name), (s, n))| (name.to_string(), json!(100.0 * *s as f64 / (*n).max(1) as f64))).collect::<serde_json::Map<_, _>>(),
         "track_frames": track_frames,
         "pairs": { "precision": ratio(pair_tp, pair_fp), "recall": ratio(pair_tp, pair_fn), "true": pair_tp + pair_fn },
         "crowds": { "precision": cp, "recall": cr, "f1": 2.0 * cp * cr / (cp + cr), "true": crowd_tp + crowd_fn },
@@ -290,9 +295,10 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             println!("  {name:>7}: median {:.3} p90 {:.3} ({} samples)", b["median"].as_f64().unwrap_or(f64::NAN), b["p90"].as_f64().unwrap_or(f64::NAN), b["n"]);
         }
         println!(
-            "ID switches per 100 track-frames: {:.2} (within 10 m: {:.2})",
+            "ID switches per 100 track-frames: {:.2} (within 10 m: {:.2}; {})",
             report["id_switches_per_100"].as_f64().unwrap_or(f64::NAN),
-            report["id_switches_per_100_within_10m"].as_f64().unwrap_or(f64::NAN)
+            report["id_switches_per_100_within_10m"].as_f64().unwrap_or(f64::NAN),
+            BANDS.iter().map(|(_, _, name)| format!("{name} {:.2}", report["id_switches_per_100_by_band"][name].as_f64().unwrap_or(f64::NAN))).collect::<Vec<_>>().join(", ")
         );
         println!("too-close pairs: precision {:.3} recall {:.3}", report["pairs"]["precision"].as_f64().unwrap_or(f64::NAN), report["pairs"]["recall"].as_f64().unwrap_or(f64::NAN));
         println!("crowds: precision {:.3} recall {:.3} F1 {:.3}", cp, cr, report["crowds"]["f1"].as_f64().unwrap_or(f64::NAN));
