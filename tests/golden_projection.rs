@@ -143,3 +143,56 @@ fn gpu_matches_cpu_reference_and_golden_depth_image() {
     let golden = image::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_luma16();
     assert!(golden == img, "front depth image differs from {}", path.display());
 }
+
+/// Box depths as sorted multisets and depth images pixel by pixel, GPU
+/// against the CPU reference (equal up to FMA rounding: 1e-5 m, and a
+/// point on a pixel boundary may land one pixel over).
+fn assert_same(gpu: &Projection, cpu: &Projection, what: &str) {
+    assert_eq!(gpu.box_hits, cpu.box_hits, "{what}: box hits");
+    for (b, (g, r)) in gpu.box_depths.iter().zip(&cpu.box_depths).enumerate() {
+        let (mut g, mut r) = (g.clone(), r.clone());
+        g.sort_by(f32::total_cmp);
+        r.sort_by(f32::total_cmp);
+        assert_eq!(g.len(), r.len(), "{what}: box {b} depth count");
+        let worst = g.iter().zip(&r).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{what}: box {b} depths differ by up to {worst}");
+    }
+    assert_eq!(gpu.depth.len(), cpu.depth.len(), "{what}: images");
+    for (c, (g, r)) in gpu.depth.iter().zip(&cpu.depth).enumerate() {
+        let differ = g.iter().zip(r).filter(|(a, b)| !(a.is_infinite() && b.is_infinite()) && (*a - *b).abs() > 1e-5).count();
+        assert!(differ * 500 <= g.len(), "{what}: camera {c}: {differ} pixels differ");
+        let hit = |img: &[f32]| img.iter().filter(|d| d.is_finite()).count();
+        assert!(hit(g).abs_diff(hit(r)) * 500 <= g.len(), "{what}: camera {c}: {} vs {} pixels hit", hit(g), hit(r));
+    }
+}
+
+/// One projector over several sweeps, with and without depth images: the
+/// GPU keeps its depth images empty between calls by resetting only the
+/// pixels a sweep touched, so a later sweep must not see an earlier one.
+#[test]
+fn gpu_projector_reused_across_sweeps_matches_cpu() {
+    let cams = rig();
+    let boxes = [
+        person_box(&cams),
+        ProjectionBox { camera: 1, xyxy: [300.0, 200.0, 340.0, 280.0] },
+        ProjectionBox { camera: 0, xyxy: [0.0, 0.0, 640.0, 480.0] },
+        ProjectionBox { camera: 3, xyxy: [0.0, 0.0, 640.0, 480.0] },
+    ];
+    let full = scene();
+    let near_wall: Vec<[f32; 3]> = (0..2000).map(|i| [1.5, -1.0 + (i % 50) as f32 * 0.04, -0.5 + (i / 50) as f32 * 0.025]).collect();
+    let mut gpu = Projector::new(&common::device(BackendKind::Gpu), &cams, full.len(), boxes.len(), 16384).expect("gpu projector");
+    let mut cpu = Projector::new(&common::device(BackendKind::Cpu), &cams, full.len(), boxes.len(), 16384).expect("cpu projector");
+    // The cap holds every hit, so the kept depths are all of them (above
+    // the cap which ones are kept is unspecified).
+    for (step, (pts, nb, images)) in
+        [(&full, 4, true), (&near_wall, 4, true), (&full, 2, false), (&near_wall, 3, true), (&full, 4, true)].into_iter().enumerate()
+    {
+        let g = gpu.project_with(pts, &boxes[..nb], images).expect("gpu project");
+        let mut r = cpu.project_with(pts, &boxes[..nb], images).expect("cpu project");
+        if !images {
+            assert!(g.depth.is_empty(), "sweep {step}: images not asked for");
+            r.depth.clear();
+        }
+        assert_same(&g, &r, &format!("sweep {step}"));
+    }
+}

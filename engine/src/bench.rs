@@ -176,8 +176,8 @@ pub fn bench_embed(device: &Device, model: &Path, batch: usize, runs: usize, pro
 }
 
 /// One projection benchmark row: `points` random points around the robot
-/// into four 640x480 cameras at 90 degrees (upload, clear, project, readback
-/// of the depth images and box depths).
+/// into four 640x480 cameras at 90 degrees (upload, project, readback of the
+/// box depths; and again with the depth images).
 #[derive(Clone, Debug, Serialize)]
 pub struct ProjectionRow {
     pub adapter: String,

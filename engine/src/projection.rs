@@ -8,7 +8,8 @@ use std::sync::Arc;
 
 use crate::device::Device;
 use crate::error::{EngineError, Result};
-use crate::gpu::context::{flat_workgroups, GpuContext};
+use crate::gpu::context::GpuContext;
+use crate::gpu::readback::Readback;
 use crate::shaders;
 
 /// A camera as the projection sees it: pinhole intrinsics with
@@ -107,8 +108,10 @@ pub fn project_cpu(points: &[[f32; 3]], cameras: &[ProjectionCamera], boxes: &[P
     Ok(Projection { depth, box_depths, box_hits })
 }
 
-/// Projection on the GPU: buffers sized once for `max_points` and
-/// `max_boxes`; each call is one submission (clear + project) and one readback.
+/// Projection on the GPU. Everything is made once for `max_points` and
+/// `max_boxes` (buffers, bind groups, the readback buffer); a call writes
+/// the points, zeroes a few counters, runs one dispatch (two with depth
+/// images) and reads back only what it filled, in one submission.
 pub struct GpuProjector {
     ctx: Arc<GpuContext>,
     cameras: Vec<ProjectionCamera>,
@@ -118,40 +121,79 @@ pub struct GpuProjector {
     points: wgpu::Buffer,
     camera_buf: wgpu::Buffer,
     boxes: wgpu::Buffer,
-    depth: wgpu::Buffer,
-    counts: wgpu::Buffer,
+    counters: wgpu::Buffer,
     box_depth: wgpu::Buffer,
+    touched: wgpu::Buffer,
     params: wgpu::Buffer,
-    clear: Arc<wgpu::ComputePipeline>,
     project: Arc<wgpu::ComputePipeline>,
-    pixels: usize,
+    gather: Arc<wgpu::ComputePipeline>,
+    project_bg: wgpu::BindGroup,
+    gather_bg: wgpu::BindGroup,
+    readback: Readback,
+    staging_points: Vec<[f32; 4]>,
+    /// The depth images, kept empty between calls (see the shader's header).
+    _depth: wgpu::Buffer,
 }
+
+/// Threads of the project and gather kernels' grid-stride loops (a few
+/// workgroups keep every core busy; more only add per-workgroup cost on
+/// software adapters and were no faster there).
+const PROJECT_THREADS: u32 = 64 * 32;
+const GATHER_THREADS: u32 = 64 * 32;
+/// Cameras and boxes are uniform arrays of these fixed sizes (see the
+/// shader): on llvmpipe uniform loads at a loop-uniform index are far
+/// cheaper than the per-lane gathers of a storage buffer.
+const MAX_CAMERAS: usize = 8;
+const MAX_BOXES: usize = 1024;
 
 impl GpuProjector {
     pub fn new(ctx: Arc<GpuContext>, cameras: &[ProjectionCamera], max_points: usize, max_boxes: usize, cap: usize) -> Result<Self> {
-        if cameras.is_empty() {
-            return Err(EngineError::Input("projection needs at least one camera".into()));
+        if cameras.is_empty() || cameras.len() > MAX_CAMERAS {
+            return Err(EngineError::Input(format!("projection takes 1 to {MAX_CAMERAS} cameras, not {}", cameras.len())));
+        }
+        if max_boxes > MAX_BOXES {
+            return Err(EngineError::Input(format!("projection takes at most {MAX_BOXES} boxes per sweep, not {max_boxes}")));
+        }
+        // The depth image compares depths by their bits, which order like
+        // the values only for positive floats.
+        if let Some((i, c)) = cameras.iter().enumerate().find(|(_, c)| !(c.near >= 0.0 && c.near.is_finite())) {
+            return Err(EngineError::Input(format!("camera {i}: near plane {} must be finite and >= 0", c.near)));
         }
         let pixels: usize = cameras.iter().map(|c| (c.width * c.height) as usize).sum();
-        let points = ctx.storage_buffer("lidar.points", (max_points.max(1) * 16) as u64);
-        let camera_buf = ctx.storage_buffer("lidar.cameras", (cameras.len() * 112) as u64);
-        let boxes = ctx.storage_buffer("lidar.boxes", (max_boxes.max(1) * 16) as u64);
+        let (max_points, max_boxes, cap) = (max_points.max(1), max_boxes.max(1), cap.max(1));
+        // Each point lands on at most one pixel per camera.
+        let touched_cap = max_points * cameras.len();
+        let points = ctx.storage_buffer("lidar.points", (max_points * 16) as u64);
+        let camera_buf = ctx.uniform_buffer("lidar.cameras", &[0u32; MAX_CAMERAS * 28]);
+        let boxes = ctx.uniform_buffer("lidar.boxes", &[0u32; MAX_BOXES * 4]);
         let depth = ctx.storage_buffer("lidar.depth", (pixels * 4) as u64);
-        let counts = ctx.storage_buffer("lidar.box_count", (max_boxes.max(1) * 4) as u64);
-        let box_depth = ctx.storage_buffer("lidar.box_depth", (max_boxes.max(1) * cap.max(1) * 4) as u64);
-        let params = ctx.uniform_buffer("lidar.params", &[0, 0, 0, 0]);
-        let clear = ctx.pipeline(shaders::LIDAR_CLEAR)?;
-        let project = ctx.pipeline(shaders::LIDAR_PROJECT)?;
-        Ok(Self { ctx, cameras: cameras.to_vec(), max_points, max_boxes, cap, points, camera_buf, boxes, depth, counts, box_depth, params, clear, project, pixels })
+        let counters = ctx.storage_buffer("lidar.counters", ((1 + max_boxes) * 4) as u64);
+        let box_depth = ctx.storage_buffer("lidar.box_depth", (max_boxes * cap * 4) as u64);
+        let touched = ctx.storage_buffer("lidar.touched", (touched_cap * 8) as u64);
+        let params = ctx.uniform_buffer("lidar.params", &[0; 8]);
+        let project = ctx.pipeline_specialized(shaders::LIDAR_PROJECT, &[("CAMERAS", cameras.len() as u32)])?;
+        let gather = ctx.pipeline(shaders::LIDAR_GATHER)?;
+        let buffers = [&points, &camera_buf, &boxes, &depth, &counters, &box_depth, &touched, &params];
+        let project_bg = ctx.bind_group(&project, "lidar.project", &buffers);
+        let gather_bg = ctx.bind_group_partial(&gather, "lidar.gather", &buffers, &[3, 4, 6, 7]);
+        let readback = Readback::new(&ctx, "lidar.readback", (((1 + max_boxes) + max_boxes * cap) * 4 + touched_cap * 8) as u64);
+        // wgpu zero-fills new buffers; cleared here as well so the "empty
+        // image" invariant does not rest on that alone.
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&depth, 0, None);
+        ctx.queue.submit([encoder.finish()]);
+        Ok(Self {
+            ctx, cameras: cameras.to_vec(), max_points, max_boxes, cap, points, camera_buf, boxes, counters, box_depth, touched,
+            params, project, gather, project_bg, gather_bg, readback, staging_points: Vec::new(), _depth: depth,
+        })
     }
 
     pub fn project(&mut self, points: &[[f32; 3]], boxes: &[ProjectionBox]) -> Result<Projection> {
         self.project_with(points, boxes, true)
     }
 
-    /// With `read_depth` false only the box depths come back (the cycle's
-    /// path: the depth images stay on the device, saving a 1.2 Mpixel
-    /// readback per sweep).
+    /// With `read_depth` false only the box depths are computed and come
+    /// back (the cycle's path: no depth images at all).
     pub fn project_with(&mut self, points: &[[f32; 3]], boxes: &[ProjectionBox], read_depth: bool) -> Result<Projection> {
         check_boxes(&self.cameras, boxes)?;
         if points.len() > self.max_points || boxes.len() > self.max_boxes {
@@ -163,8 +205,15 @@ impl GpuProjector {
                 self.max_boxes
             )));
         }
-        // Non-finite points are dropped here, as the CPU reference skips them.
-        let pts: Vec<[f32; 4]> = points.iter().filter(|p| p.iter().all(|v| v.is_finite())).map(|p| [p[0], p[1], p[2], 1.0]).collect();
+        let q = &self.ctx.queue;
+        // Non-finite points are dropped here, as the CPU reference skips
+        // them (into a buffer kept across calls).
+        self.staging_points.clear();
+        self.staging_points.extend(points.iter().filter(|p| p.iter().all(|v| v.is_finite())).map(|p| [p[0], p[1], p[2], 1.0]));
+        let n_points = self.staging_points.len();
+        if n_points > 0 {
+            q.write_buffer(&self.points, 0, bytemuck::cast_slice(&self.staging_points));
+        }
         // The kernel walks each camera's boxes as one run: sort by camera.
         let mut order: Vec<usize> = (0..boxes.len()).collect();
         order.sort_by_key(|&i| boxes[i].camera);
@@ -184,57 +233,64 @@ impl GpuProjector {
             offset += cam.width * cam.height;
         }
         let box_words: Vec<f32> = order.iter().flat_map(|&i| boxes[i].xyxy).collect();
-        let q = &self.ctx.queue;
         q.write_buffer(&self.camera_buf, 0, bytemuck::cast_slice(&cam_words));
-        if !pts.is_empty() {
-            q.write_buffer(&self.points, 0, bytemuck::cast_slice(&pts));
-        }
         if !box_words.is_empty() {
             q.write_buffer(&self.boxes, 0, bytemuck::cast_slice(&box_words));
         }
-        q.write_buffer(&self.params, 0, bytemuck::cast_slice(&[pts.len() as u32, self.cameras.len() as u32, boxes.len() as u32, self.cap as u32]));
-        let buffers = [&self.points, &self.camera_buf, &self.boxes, &self.depth, &self.counts, &self.box_depth, &self.params];
-        let clear_bg = self.ctx.bind_group_partial(&self.clear, "lidar.clear", &buffers, &[3, 4]);
-        let project_bg = self.ctx.bind_group(&self.project, "lidar.project", &buffers);
+        let touched_cap = (self.max_points * self.cameras.len()) as u32;
+        let params = [n_points as u32, self.cameras.len() as u32, boxes.len() as u32, self.cap as u32, u32::from(read_depth), touched_cap, GATHER_THREADS, PROJECT_THREADS];
+        q.write_buffer(&self.params, 0, bytemuck::cast_slice(&params));
+        let counter_bytes = ((1 + boxes.len()) * 4) as u64;
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        {
+        encoder.clear_buffer(&self.counters, 0, Some(counter_bytes));
+        if n_points > 0 {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            let (x, y) = flat_workgroups(self.pixels.max(self.max_boxes));
-            pass.set_pipeline(&self.clear);
-            pass.set_bind_group(0, &clear_bg, &[]);
-            pass.dispatch_workgroups(x, y, 1);
-            if !pts.is_empty() {
-                let (x, y) = flat_workgroups(pts.len());
-                pass.set_pipeline(&self.project);
-                pass.set_bind_group(0, &project_bg, &[]);
-                pass.dispatch_workgroups(x, y, 1);
+            pass.set_pipeline(&self.project);
+            pass.set_bind_group(0, &self.project_bg, &[]);
+            pass.dispatch_workgroups(PROJECT_THREADS / 64, 1, 1);
+            if read_depth {
+                pass.set_pipeline(&self.gather);
+                pass.set_bind_group(0, &self.gather_bg, &[]);
+                pass.dispatch_workgroups(GATHER_THREADS / 64, 1, 1);
             }
         }
-        let mut reads = vec![(&self.counts, (boxes.len().max(1) * 4) as u64), (&self.box_depth, (boxes.len().max(1) * self.cap.max(1) * 4) as u64)];
+        // Only what this call can have filled: its boxes' slots and, with
+        // images, as many touched pixels as its points can reach.
+        let mut reads = vec![(&self.counters, counter_bytes), (&self.box_depth, (boxes.len() * self.cap * 4) as u64)];
         if read_depth {
-            reads.push((&self.depth, (self.pixels * 4) as u64));
+            reads.push((&self.touched, (n_points * self.cameras.len() * 8) as u64));
         }
-        let out = self.ctx.submit_and_read(encoder, &reads)?;
-        let counts: Vec<u32> = bytemuck::pod_collect_to_vec(&out[0]);
-        let depths: Vec<f32> = bytemuck::pod_collect_to_vec(&out[1]);
-        let mut depth = Vec::with_capacity(self.cameras.len());
-        if read_depth {
-            let raw_depth: Vec<u32> = bytemuck::pod_collect_to_vec(&out[2]);
-            let mut start = 0;
-            for cam in &self.cameras {
-                let n = (cam.width * cam.height) as usize;
-                depth.push(raw_depth[start..start + n].iter().map(|&b| if b == u32::MAX { f32::INFINITY } else { f32::from_bits(b) }).collect());
-                start += n;
+        let cap = self.cap;
+        let cameras = &self.cameras;
+        self.readback.submit_and_read(&self.ctx, encoder, &reads, |regions| {
+            let counts: &[u32] = bytemuck::cast_slice(regions[0]);
+            let depths: &[f32] = bytemuck::cast_slice(regions[1]);
+            let mut box_depths = vec![Vec::new(); boxes.len()];
+            let mut box_hits = vec![0usize; boxes.len()];
+            for (slot, &i) in order.iter().enumerate() {
+                let hits = counts[1 + slot] as usize;
+                box_hits[i] = hits;
+                box_depths[i] = depths[slot * cap..slot * cap + hits.min(cap)].to_vec();
             }
-        }
-        let mut box_depths = vec![Vec::new(); boxes.len()];
-        let mut box_hits = vec![0usize; boxes.len()];
-        for (slot, &i) in order.iter().enumerate() {
-            let hits = counts[slot] as usize;
-            box_hits[i] = hits;
-            box_depths[i] = depths[slot * self.cap..slot * self.cap + hits.min(self.cap)].to_vec();
-        }
-        Ok(Projection { depth, box_depths, box_hits })
+            let mut depth = Vec::new();
+            if read_depth {
+                let pairs: &[[u32; 2]] = bytemuck::cast_slice(regions[2]);
+                let touched = (counts[0] as usize).min(pairs.len());
+                depth = cameras.iter().map(|c| vec![f32::INFINITY; (c.width * c.height) as usize]).collect();
+                for &[pix, bits] in &pairs[..touched] {
+                    // Camera images lie back to back in the device buffer.
+                    let mut rest = pix as usize;
+                    for img in depth.iter_mut() {
+                        if rest < img.len() {
+                            img[rest] = f32::from_bits(bits);
+                            break;
+                        }
+                        rest -= img.len();
+                    }
+                }
+            }
+            Projection { depth, box_depths, box_hits }
+        })
     }
 }
 

@@ -34,7 +34,7 @@ pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation
 pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", prelude: &[] };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", prelude: &["resample.wgsl"] };
 pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", prelude: &["resample.wgsl"] };
-pub const LIDAR_CLEAR: Kernel = Kernel { name: "lidar_clear", file: "lidar_project.wgsl", entry: "clear", prelude: &[] };
+pub const LIDAR_GATHER: Kernel = Kernel { name: "lidar_gather", file: "lidar_project.wgsl", entry: "gather", prelude: &[] };
 pub const LIDAR_PROJECT: Kernel = Kernel { name: "lidar_project", file: "lidar_project.wgsl", entry: "project", prelude: &[] };
 pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", prelude: &[] };
 
@@ -43,7 +43,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 pub const ALL: &[Kernel] =
     &[
     CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
-    ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_CLEAR, LIDAR_PROJECT,
+    ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_GATHER, LIDAR_PROJECT,
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.

@@ -4,6 +4,7 @@
 pub mod context;
 pub mod executor;
 pub mod gemm;
+pub mod readback;
 
 pub use context::GpuContext;
 pub use executor::GpuGraph;
