@@ -20,6 +20,8 @@ macro_rules! shader {
 
 pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: "main", prelude: &["activation.wgsl", "conv_common.wgsl"] };
 pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", prelude: &["activation.wgsl", "conv_common.wgsl"] };
+pub const CONV2D_DEPTHWISE: Kernel =
+    Kernel { name: "conv2d_depthwise", file: "conv2d_depthwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
@@ -42,7 +44,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 /// covers every file in `shaders/`).
 pub const ALL: &[Kernel] =
     &[
-    CONV2D, CONV2D_WIDE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
+    CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
     ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_GATHER, LIDAR_PROJECT,
 ];
 
@@ -53,6 +55,7 @@ fn file_source(file: &str) -> &'static str {
     match file {
         "conv2d.wgsl" => shader!("conv2d.wgsl"),
         "conv2d_wide.wgsl" => shader!("conv2d_wide.wgsl"),
+        "conv2d_depthwise.wgsl" => shader!("conv2d_depthwise.wgsl"),
         "gemm.wgsl" => shader!("gemm.wgsl"),
         "pad.wgsl" => shader!("pad.wgsl"),
         "pool.wgsl" => shader!("pool.wgsl"),

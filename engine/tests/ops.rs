@@ -177,6 +177,15 @@ macro_rules! backend_suite {
                 check_conv(&dev(), c, 10);
             }
             #[test]
+            fn conv_depthwise_shufflenet_shapes_and_column_tails() {
+                // FastestV2's blocks (batch 4, rows not a multiple of the
+                // kernel's 8-column tile), one without padding, one 1x1.
+                check_conv(&dev(), conv_case(4, 48, 22, 22, 48, 3, 1, 1, 48, Activation::None), 11);
+                check_conv(&dev(), conv_case(4, 96, 11, 11, 96, 3, 2, 1, 96, Activation::Relu), 12);
+                check_conv(&dev(), conv_case(2, 8, 9, 17, 8, 3, 1, 0, 8, Activation::Silu), 13);
+                check_conv(&dev(), conv_case(1, 5, 3, 9, 5, 1, 1, 0, 5, Activation::None), 14);
+            }
+            #[test]
             fn conv_dilated_rectangular_kernel() {
                 let c = ConvCase { n: 1, ic: 3, h: 14, w: 19, oc: 5, k: (3, 2), stride: (1, 2), pad: (2, 1, 2, 1), dilation: (2, 1), groups: 1, act: Activation::None };
                 check_conv(&dev(), c, 7);

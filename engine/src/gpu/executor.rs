@@ -31,8 +31,15 @@ pub struct GpuGraph {
     recording: usize,
 }
 
-/// GPU lowering: convolutions read pre-padded inputs, so a padded conv
-/// becomes pad + conv. Everything else maps one to one.
+/// Whether a convolution runs on the depthwise kernel (one input and one
+/// output channel per group), which pads by itself.
+fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
+    c.groups == input.c && c.out_channels == input.c
+}
+
+/// GPU lowering: the general convolutions read pre-padded inputs, so a
+/// padded conv becomes pad + conv (depthwise ones pad in their kernel).
+/// Everything else maps one to one.
 pub fn lower(graph: &Graph) -> Result<Graph> {
     let mut out = Graph::new();
     let mut map = vec![None; graph.shapes.len()];
@@ -40,7 +47,7 @@ pub fn lower(graph: &Graph) -> Result<Graph> {
     for node in &graph.nodes {
         let new_value = match &node.op {
             Op::Input => out.input(graph.shape(node.output)),
-            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) => {
+            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) && !is_depthwise(c, graph.shape(node.inputs[0])) => {
                 let (top, left, bottom, right) = c.padding;
                 let x = get(&map, node.inputs[0]);
                 let padded = out.push(Op::Pad { top, left, bottom, right, value: 0.0 }, &[x], format!("{}.pad", node.label))?;
@@ -300,7 +307,33 @@ impl GpuGraph {
         }
     }
 
+    fn record_depthwise(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
+        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(c.weight.as_slice()));
+        let bias: Vec<f32> = c.bias.as_ref().map_or_else(|| vec![0.0; s.c], |b| b.to_vec());
+        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&bias));
+        self._constants.push(wbuf.clone());
+        self._constants.push(bbuf.clone());
+        let (code, alpha) = c.activation.code();
+        let u = |x: usize| x as u32;
+        let tiles_x = os.w.div_ceil(8);
+        let planes = s.n * s.c;
+        if planes > 65535 {
+            return Err(EngineError::Gpu(format!("{planes} depthwise planes exceed one dispatch")));
+        }
+        let (pt, pl, _, _) = c.padding;
+        let params = [u(s.c), u(s.h), u(s.w), u(os.h), u(os.w), u(pt), u(pl), u(tiles_x), code, alpha.to_bits(), u(planes), 0];
+        let constants = [
+            ("KH", u(c.kernel.0)), ("KW", u(c.kernel.1)), ("SH", u(c.stride.0)), ("SW", u(c.stride.1)),
+            ("DH", u(c.dilation.0)), ("DW", u(c.dilation.1)),
+        ];
+        let groups_x = u((os.h * tiles_x).div_ceil(64));
+        self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], &params, (groups_x, u(planes), 1))
+    }
+
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
+        if is_depthwise(c, s) {
+            return self.record_depthwise(label, c, x, s, out, os);
+        }
         let g = c.groups;
         let icpg = s.c / g;
         let ocpg = c.out_channels / g;
