@@ -31,6 +31,13 @@ pub struct GpuGraph {
     recording: usize,
 }
 
+/// Dispatch rows (y, z) for `planes` (n, c) planes, y at most 65535
+/// (kernels rebuild the plane as `gid.y + gid.z * num_workgroups.y`).
+fn plane_rows(planes: usize) -> (u32, u32) {
+    let y = planes.clamp(1, 65535);
+    (y as u32, planes.div_ceil(y).max(1) as u32)
+}
+
 /// Whether a convolution runs on the depthwise kernel (one input and one
 /// output channel per group), which pads by itself.
 fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
@@ -202,10 +209,20 @@ impl GpuGraph {
                     let out_dims = [os.n, os.c, os.h, os.w];
                     (0..4).map(|i| if dims[i] == out_dims[i] { u(full[i]) } else { 0 }).collect::<Vec<u32>>()
                 };
-                let mut params = vec![u(os.numel()), op.code(), u(os.c), u(os.h), u(os.w), 0, 0, 0];
-                params.extend(strides(sa));
-                params.extend(strides(sb));
-                self.flat(shaders::BINARY, label, vec![a, b, out], &params, os.numel())
+                // How an operand's pixel offset follows from the output pixel
+                // (see elementwise.wgsl): the full plane, broadcast, or general.
+                let mode = |st: &[u32]| match (st[2], st[3]) {
+                    (h, 1) if h == u(os.w) || os.h == 1 => 1,
+                    (0, 0) => 2,
+                    _ => 0,
+                };
+                let (sta, stb) = (strides(sa), strides(sb));
+                let planes = os.n * os.c;
+                let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), 0];
+                params.extend(&sta);
+                params.extend(&stb);
+                let (y, z) = plane_rows(planes);
+                self.push(shaders::BINARY, label, vec![a, b, out], &params, (u(os.hw().div_ceil(4).div_ceil(64)), y, z))
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
