@@ -1,6 +1,11 @@
 // Channel moves: `copy` places `count` channels of the source (from channel
 // `src_c0`) at channel `dst_c0` of the destination (concat and split are
 // sequences of these); `shuffle` is ShuffleNet's channel shuffle.
+//
+// A dispatch row (gid.y + gid.z * num_workgroups.y) is one destination
+// plane, split into batch and channel once per invocation, and each
+// invocation moves 4 consecutive pixels: on llvmpipe a per-element integer
+// division (scalarised there) cost more than the move itself.
 
 struct Params {
     n: u32, hw: u32, src_c: u32, src_c0: u32,
@@ -11,28 +16,36 @@ struct Params {
 @group(0) @binding(1) var<storage, read_write> output: array<f32>;
 @group(0) @binding(2) var<uniform> p: Params;
 
+fn move4(src: u32, dst: u32, px0: u32) {
+    for (var j = 0u; j < 4u; j++) {
+        let px = px0 + j;
+        if px >= p.hw {
+            return;
+        }
+        output[dst + px] = input[src + px];
+    }
+}
+
 @compute @workgroup_size(64)
 fn copy(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
-    if i >= p.n * p.count * p.hw {
+    let plane = gid.y + gid.z * nwg.y;
+    if plane >= p.n * p.count {
         return;
     }
-    let px = i % p.hw;
-    let c = (i / p.hw) % p.count;
-    let n = i / (p.hw * p.count);
-    output[(n * p.dst_c + p.dst_c0 + c) * p.hw + px] = input[(n * p.src_c + p.src_c0 + c) * p.hw + px];
+    let c = plane % p.count;
+    let n = plane / p.count;
+    move4((n * p.src_c + p.src_c0 + c) * p.hw, (n * p.dst_c + p.dst_c0 + c) * p.hw, gid.x * 4u);
 }
 
 @compute @workgroup_size(64)
 fn shuffle(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
-    if i >= p.n * p.src_c * p.hw {
+    let plane = gid.y + gid.z * nwg.y;
+    if plane >= p.n * p.src_c {
         return;
     }
-    let px = i % p.hw;
-    let co = (i / p.hw) % p.src_c;
-    let n = i / (p.hw * p.src_c);
+    let co = plane % p.src_c;
+    let n = plane / p.src_c;
     let per = p.src_c / p.groups;
     let ci = (co % p.groups) * per + co / p.groups;
-    output[i] = input[(n * p.src_c + ci) * p.hw + px];
+    move4((n * p.src_c + ci) * p.hw, plane * p.hw, gid.x * 4u);
 }

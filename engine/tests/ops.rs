@@ -348,6 +348,32 @@ macro_rules! backend_suite {
             }
 
             #[test]
+            fn permute_with_odd_sizes_and_shufflenet_pattern() {
+                // Totals not a multiple of the GPU kernel's 8-element run, and
+                // runs that carry across several axes.
+                for (dims, perm) in [(vec![3, 5, 7], vec![2, 0, 1]), (vec![24, 2, 11], vec![1, 0, 2]), (vec![1, 1, 13], vec![2, 1, 0])] {
+                    let n: usize = dims.iter().product();
+                    let x = random(n, 50);
+                    let mut g = Graph::new();
+                    let xi = g.input(Shape::new(1, 1, 1, n));
+                    let out_dims: Vec<usize> = perm.iter().map(|&a| dims[a]).collect();
+                    let y = g.push(Op::Permute { dims: dims.clone(), perm: perm.clone(), shape: Shape::new(1, 1, 1, n) }, &[xi], "permute").unwrap();
+                    g.mark_output(y);
+                    let got = dev().compile(&g).unwrap().run(&[bytemuck::cast_slice(&x)]).unwrap().remove(0);
+                    let in_st = [dims[1] * dims[2], dims[2], 1];
+                    let mut k = 0;
+                    for a in 0..out_dims[0] { for b in 0..out_dims[1] { for c in 0..out_dims[2] {
+                        let mut src = 0;
+                        for (o, v) in [a, b, c].into_iter().enumerate() {
+                            src += v * in_st[perm[o]];
+                        }
+                        assert_eq!(got[k], x[src], "{dims:?} {perm:?} at {k}");
+                        k += 1;
+                    }}}
+                }
+            }
+
+            #[test]
             fn softmax_over_channels() {
                 let s = Shape::new(2, 17, 3, 5);
                 let x: Vec<f32> = random(s.numel(), 17).iter().map(|v| v * 20.0).collect();

@@ -148,6 +148,13 @@ impl GpuGraph {
         self.push(kernel, label, bindings, params, (x, y, 1))
     }
 
+    /// A kernel whose dispatch rows are `planes` planes of `hw` pixels, 4
+    /// pixels per invocation (the channel moves and the binary op).
+    fn planes(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], planes: usize, hw: usize) -> Result<()> {
+        let (y, z) = plane_rows(planes);
+        self.push(kernel, label, bindings, params, (hw.div_ceil(4 * 64).max(1) as u32, y, z))
+    }
+
     fn record(&mut self, node: &Node) -> Result<()> {
         let os = self.graph.shape(node.output);
         let out = self.buf(node.output).clone();
@@ -185,7 +192,7 @@ impl GpuGraph {
                 for i in 0..node.inputs.len() {
                     let (x, s) = input(i);
                     let params = [u(s.n), u(s.hw()), u(s.c), 0, u(os.c), u(c0), u(s.c), 0];
-                    self.flat(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.numel())?;
+                    self.planes(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.n * s.c, s.hw())?;
                     c0 += s.c;
                 }
                 Ok(())
@@ -193,12 +200,12 @@ impl GpuGraph {
             Op::SliceChannels { start, len } => {
                 let (x, s) = input(0);
                 let params = [u(s.n), u(s.hw()), u(s.c), u(*start), u(os.c), 0, u(*len), 0];
-                self.flat(shaders::COPY_CHANNELS, label, vec![x, out], &params, os.numel())
+                self.planes(shaders::COPY_CHANNELS, label, vec![x, out], &params, s.n * len, s.hw())
             }
             Op::ChannelShuffle { groups } => {
                 let (x, s) = input(0);
                 let params = [u(s.n), u(s.hw()), u(s.c), 0, u(s.c), 0, u(s.c), u(*groups)];
-                self.flat(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, os.numel())
+                self.planes(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, s.n * s.c, s.hw())
             }
             Op::Binary(op) => {
                 let (a, sa) = input(0);
@@ -221,8 +228,7 @@ impl GpuGraph {
                 let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), 0];
                 params.extend(&sta);
                 params.extend(&stb);
-                let (y, z) = plane_rows(planes);
-                self.push(shaders::BINARY, label, vec![a, b, out], &params, (u(os.hw().div_ceil(4).div_ceil(64)), y, z))
+                self.planes(shaders::BINARY, label, vec![a, b, out], &params, planes, os.hw())
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
@@ -255,7 +261,8 @@ impl GpuGraph {
                 params.extend([0, 0]);
                 params.extend(st);
                 params.extend([0, 0]);
-                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel())
+                // 8 elements per invocation (see permute.wgsl)
+                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel().div_ceil(8))
             }
             Op::Activation(act) => {
                 let (x, _) = input(0);
