@@ -3,16 +3,16 @@
 //
 // Why planes and modes: on llvmpipe an integer division by a runtime value
 // is scalarised (no SIMD integer divide), and decomposing every element's
-// flat index into n, c, y, x cost more than the arithmetic. So a dispatch
-// row (gid.y, gid.z) is one (n, c) plane, split into n and c once per
-// invocation, and each invocation does 4 consecutive pixels of it. An
+// flat index into n, c, y, x cost more than the arithmetic. So each
+// invocation does 4 consecutive pixels of one (n, c) plane, splitting its
+// index into plane, n and c once for all 4. An
 // operand's pixel offset is the pixel itself (mode 1: the operand has the
 // full plane), 0 (mode 2: broadcast over the plane), or, only in mode 0,
 // y * stride_h + x * stride_w.
 
 struct Params {
     planes: u32, op: u32, c: u32, w: u32,
-    hw: u32, a_mode: u32, b_mode: u32, _p0: u32,
+    hw: u32, a_mode: u32, b_mode: u32, quads: u32, // quads = ceil(hw / 4)
     // element strides of a and b per axis (n, c, h, w), 0 where broadcast
     a_n: u32, a_c: u32, a_h: u32, a_w: u32,
     b_n: u32, b_c: u32, b_h: u32, b_w: u32,
@@ -33,7 +33,8 @@ fn pixel_offset(mode: u32, px: u32, sh: u32, sw: u32) -> u32 {
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let plane = gid.y + gid.z * nwg.y;
+    let i = gid.x + gid.y * nwg.x * 64u;
+    let plane = i / p.quads;
     if plane >= p.planes {
         return;
     }
@@ -41,7 +42,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let c = plane % p.c;
     let base_a = n * p.a_n + c * p.a_c;
     let base_b = n * p.b_n + c * p.b_c;
-    let px0 = gid.x * 4u;
+    let px0 = (i % p.quads) * 4u;
     for (var j = 0u; j < 4u; j++) {
         let px = px0 + j;
         if px >= p.hw {

@@ -288,11 +288,12 @@ macro_rules! backend_suite {
 
             #[test]
             fn binary_over_more_planes_than_one_dispatch_row() {
-                // 70,000 (n, c) planes: the GPU kernel's plane rows spill into z.
-                let (sa, sb) = (Shape::new(2, 35_000, 1, 3), Shape::new(1, 35_000, 1, 1));
+                // 4.2 M (n, c) planes of 3 pixels: one invocation each, more than
+                // 65535 workgroups, so the GPU dispatch spills into y.
+                let (sa, sb) = (Shape::new(2, 2_100_000, 1, 3), Shape::new(1, 2_100_000, 1, 1));
                 let (a, b) = (random(sa.numel(), 48), random(sb.numel(), 49));
                 let (_, got) = run_op(&dev(), Op::Binary(BinaryOp::Mul), &[(sa, a.clone()), (sb, b.clone())]);
-                let want: Vec<f32> = (0..sa.numel()).map(|i| a[i] * b[(i / 3) % 35_000]).collect();
+                let want: Vec<f32> = (0..sa.numel()).map(|i| a[i] * b[(i / 3) % 2_100_000]).collect();
                 assert_eq!(got, want);
             }
 

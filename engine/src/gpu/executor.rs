@@ -31,13 +31,6 @@ pub struct GpuGraph {
     recording: usize,
 }
 
-/// Dispatch rows (y, z) for `planes` (n, c) planes, y at most 65535
-/// (kernels rebuild the plane as `gid.y + gid.z * num_workgroups.y`).
-fn plane_rows(planes: usize) -> (u32, u32) {
-    let y = planes.clamp(1, 65535);
-    (y as u32, planes.div_ceil(y).max(1) as u32)
-}
-
 /// Whether a convolution runs on the depthwise kernel (one input and one
 /// output channel per group), which pads by itself.
 fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
@@ -148,11 +141,14 @@ impl GpuGraph {
         self.push(kernel, label, bindings, params, (x, y, 1))
     }
 
-    /// A kernel whose dispatch rows are `planes` planes of `hw` pixels, 4
-    /// pixels per invocation (the channel moves and the binary op).
+    /// A kernel over `planes` planes of `hw` pixels, 4 pixels of one plane
+    /// per invocation (the channel moves and the binary op); `params` gets
+    /// the invocations per plane appended.
     fn planes(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], planes: usize, hw: usize) -> Result<()> {
-        let (y, z) = plane_rows(planes);
-        self.push(kernel, label, bindings, params, (hw.div_ceil(4 * 64).max(1) as u32, y, z))
+        let quads = hw.div_ceil(4).max(1);
+        let mut params = params.to_vec();
+        params.push(quads as u32);
+        self.flat(kernel, label, bindings, &params, planes * quads)
     }
 
     fn record(&mut self, node: &Node) -> Result<()> {
@@ -225,10 +221,11 @@ impl GpuGraph {
                 };
                 let (sta, stb) = (strides(sa), strides(sb));
                 let planes = os.n * os.c;
-                let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), 0];
+                let quads = os.hw().div_ceil(4).max(1);
+                let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), u(quads)];
                 params.extend(&sta);
                 params.extend(&stb);
-                self.planes(shaders::BINARY, label, vec![a, b, out], &params, planes, os.hw())
+                self.flat(shaders::BINARY, label, vec![a, b, out], &params, planes * quads)
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
