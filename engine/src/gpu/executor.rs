@@ -174,9 +174,10 @@ impl GpuGraph {
                 let (x, s) = input(0);
                 let params = [
                     u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), 0,
+                    u(padding.0), u(padding.1), u(os.numel()), 0, u(os.n * os.c * os.h), u(os.w.div_ceil(4)), 0, 0,
                 ];
-                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.numel())
+                // 4 outputs of a row per invocation (see pool.wgsl)
+                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.n * os.c * os.h * os.w.div_ceil(4))
             }
             Op::Upsample { scale_h, scale_w } => {
                 let (x, s) = input(0);
@@ -231,7 +232,7 @@ impl GpuGraph {
                 let (x, s) = input(0);
                 let params = [
                     u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad),
+                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad), 0, 0, 0, 0,
                 ];
                 self.flat(shaders::AVGPOOL, label, vec![x, out], &params, os.numel())
             }
