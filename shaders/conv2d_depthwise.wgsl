@@ -22,6 +22,9 @@ override SH: u32 = 1u;
 override SW: u32 = 1u;
 override DH: u32 = 1u;
 override DW: u32 = 1u;
+// Widest input window kept in registers (8 outputs of a 5x5 stride-2
+// dilation-2 kernel need 23); wider windows load per tap.
+const WMAX: u32 = 24u;
 
 @group(0) @binding(0) var<storage, read> input: array<f32>;
 // [channel][ky][kx]
@@ -44,20 +47,39 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let src = plane * p.ih * p.iw;
     let iw = i32(p.iw);
     var acc = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    // The input columns one row of the 8 outputs reads, over all kx taps.
+    let win = 7u * SW + (KW - 1u) * DW + 1u;
+    let ix0 = i32(ox0 * SW) - i32(p.pl);
     for (var ky = 0u; ky < KH; ky++) {
         let iy = i32(oy * SH + ky * DH) - i32(p.pt);
         if iy < 0 || iy >= i32(p.ih) {
             continue;
         }
         let row = src + u32(iy) * p.iw;
-        for (var kx = 0u; kx < KW; kx++) {
-            let w = weight[(ch * KH + ky) * KW + kx];
-            let ix0 = i32(ox0 * SW + kx * DW) - i32(p.pl);
-            for (var j = 0u; j < 8u; j++) {
-                let ix = ix0 + i32(j * SW);
-                let inside = ix >= 0 && ix < iw;
-                let v = input[row + u32(clamp(ix, 0, iw - 1))];
-                acc[j] += w * select(0.0, v, inside);
+        if win <= WMAX {
+            // Each input column loaded once per row and reused by every
+            // tap that reads it (for 3x3 stride 1: 10 loads instead of 24;
+            // loads, gathers on llvmpipe, are what this kernel spends on).
+            var xs: array<f32, WMAX>;
+            for (var t = 0u; t < win; t++) {
+                let ix = ix0 + i32(t);
+                xs[t] = select(0.0, input[row + u32(clamp(ix, 0, iw - 1))], ix >= 0 && ix < iw);
+            }
+            for (var kx = 0u; kx < KW; kx++) {
+                let w = weight[(ch * KH + ky) * KW + kx];
+                for (var j = 0u; j < 8u; j++) {
+                    acc[j] += w * xs[j * SW + kx * DW];
+                }
+            }
+        } else {
+            for (var kx = 0u; kx < KW; kx++) {
+                let w = weight[(ch * KH + ky) * KW + kx];
+                for (var j = 0u; j < 8u; j++) {
+                    let ix = ix0 + i32(j * SW + kx * DW);
+                    let inside = ix >= 0 && ix < iw;
+                    let v = input[row + u32(clamp(ix, 0, iw - 1))];
+                    acc[j] += w * select(0.0, v, inside);
+                }
             }
         }
     }

@@ -179,11 +179,13 @@ macro_rules! backend_suite {
             #[test]
             fn conv_depthwise_shufflenet_shapes_and_column_tails() {
                 // FastestV2's blocks (batch 4, rows not a multiple of the
-                // kernel's 8-column tile), one without padding, one 1x1.
+                // GPU kernel's 8-column tile), one without padding, one 1x1.
                 check_conv(&dev(), conv_case(4, 48, 22, 22, 48, 3, 1, 1, 48, Activation::None), 11);
                 check_conv(&dev(), conv_case(4, 96, 11, 11, 96, 3, 2, 1, 96, Activation::Relu), 12);
                 check_conv(&dev(), conv_case(2, 8, 9, 17, 8, 3, 1, 0, 8, Activation::Silu), 13);
                 check_conv(&dev(), conv_case(1, 5, 3, 9, 5, 1, 1, 0, 5, Activation::None), 14);
+                // 5x5 stride 3: an input window wider than the kernel keeps in registers.
+                check_conv(&dev(), conv_case(2, 6, 20, 41, 6, 5, 3, 2, 6, Activation::Relu), 15);
             }
             #[test]
             fn conv_dilated_rectangular_kernel() {
