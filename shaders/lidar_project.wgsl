@@ -47,9 +47,10 @@ struct Params {
 }
 
 @group(0) @binding(0) var<storage, read> points: array<vec4<f32>>;
-// Uniform, not storage: llvmpipe loads a storage element lane by lane (a
-// gather), a uniform one at a loop-uniform index once. Sizes match
-// MAX_CAMERAS and MAX_BOXES in engine/src/projection.rs.
+// Uniform, not storage: measured faster on lavapipe (about 4.5 -> 3.3 ms
+// for a 30,000-point sweep on a loaded machine), presumably because
+// llvmpipe reads a storage element lane by lane. Sizes match MAX_CAMERAS
+// and MAX_BOXES in engine/src/projection.rs.
 @group(0) @binding(1) var<uniform> cameras: array<Camera, 8>;
 @group(0) @binding(2) var<uniform> boxes: array<Box, 1024>;
 // NOT of the nearest depth's bits per pixel, 0 = no point (see above)

@@ -141,8 +141,7 @@ pub struct GpuProjector {
 const PROJECT_THREADS: u32 = 64 * 32;
 const GATHER_THREADS: u32 = 64 * 32;
 /// Cameras and boxes are uniform arrays of these fixed sizes (see the
-/// shader): on llvmpipe uniform loads at a loop-uniform index are far
-/// cheaper than the per-lane gathers of a storage buffer.
+/// shader): measured faster than storage buffers on lavapipe.
 const MAX_CAMERAS: usize = 8;
 const MAX_BOXES: usize = 1024;
 
