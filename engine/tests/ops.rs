@@ -177,6 +177,17 @@ macro_rules! backend_suite {
                 check_conv(&dev(), c, 10);
             }
             #[test]
+            fn conv_depthwise_shufflenet_shapes_and_column_tails() {
+                // FastestV2's blocks (batch 4, rows not a multiple of the
+                // GPU kernel's 8-column tile), one without padding, one 1x1.
+                check_conv(&dev(), conv_case(4, 48, 22, 22, 48, 3, 1, 1, 48, Activation::None), 11);
+                check_conv(&dev(), conv_case(4, 96, 11, 11, 96, 3, 2, 1, 96, Activation::Relu), 12);
+                check_conv(&dev(), conv_case(2, 8, 9, 17, 8, 3, 1, 0, 8, Activation::Silu), 13);
+                check_conv(&dev(), conv_case(1, 5, 3, 9, 5, 1, 1, 0, 5, Activation::None), 14);
+                // 5x5 stride 3: an input window wider than the kernel keeps in registers.
+                check_conv(&dev(), conv_case(2, 6, 20, 41, 6, 5, 3, 2, 6, Activation::Relu), 15);
+            }
+            #[test]
             fn conv_dilated_rectangular_kernel() {
                 let c = ConvCase { n: 1, ic: 3, h: 14, w: 19, oc: 5, k: (3, 2), stride: (1, 2), pad: (2, 1, 2, 1), dilation: (2, 1), groups: 1, act: Activation::None };
                 check_conv(&dev(), c, 7);
@@ -278,6 +289,17 @@ macro_rules! backend_suite {
             }
 
             #[test]
+            fn binary_over_more_planes_than_one_dispatch_row() {
+                // 4.2 M (n, c) planes of 3 pixels: one invocation each, more than
+                // 65535 workgroups, so the GPU dispatch spills into y.
+                let (sa, sb) = (Shape::new(2, 2_100_000, 1, 3), Shape::new(1, 2_100_000, 1, 1));
+                let (a, b) = (random(sa.numel(), 48), random(sb.numel(), 49));
+                let (_, got) = run_op(&dev(), Op::Binary(BinaryOp::Mul), &[(sa, a.clone()), (sb, b.clone())]);
+                let want: Vec<f32> = (0..sa.numel()).map(|i| a[i] * b[(i / 3) % 2_100_000]).collect();
+                assert_eq!(got, want);
+            }
+
+            #[test]
             fn avgpool_and_global_avgpool() {
                 let s = Shape::new(2, 3, 9, 8);
                 let x = random(s.numel(), 45);
@@ -326,6 +348,32 @@ macro_rules! backend_suite {
                     assert_eq!(got[k], x[b * st[0] + a * st[1] + d * st[2] + e * st[3] + c * st[4]]);
                     k += 1;
                 }}}}}
+            }
+
+            #[test]
+            fn permute_with_odd_sizes_and_shufflenet_pattern() {
+                // Totals not a multiple of the GPU kernel's 8-element run, and
+                // runs that carry across several axes.
+                for (dims, perm) in [(vec![3, 5, 7], vec![2, 0, 1]), (vec![24, 2, 11], vec![1, 0, 2]), (vec![1, 1, 13], vec![2, 1, 0])] {
+                    let n: usize = dims.iter().product();
+                    let x = random(n, 50);
+                    let mut g = Graph::new();
+                    let xi = g.input(Shape::new(1, 1, 1, n));
+                    let out_dims: Vec<usize> = perm.iter().map(|&a| dims[a]).collect();
+                    let y = g.push(Op::Permute { dims: dims.clone(), perm: perm.clone(), shape: Shape::new(1, 1, 1, n) }, &[xi], "permute").unwrap();
+                    g.mark_output(y);
+                    let got = dev().compile(&g).unwrap().run(&[bytemuck::cast_slice(&x)]).unwrap().remove(0);
+                    let in_st = [dims[1] * dims[2], dims[2], 1];
+                    let mut k = 0;
+                    for a in 0..out_dims[0] { for b in 0..out_dims[1] { for c in 0..out_dims[2] {
+                        let mut src = 0;
+                        for (o, v) in [a, b, c].into_iter().enumerate() {
+                            src += v * in_st[perm[o]];
+                        }
+                        assert_eq!(got[k], x[src], "{dims:?} {perm:?} at {k}");
+                        k += 1;
+                    }}}
+                }
             }
 
             #[test]

@@ -31,8 +31,15 @@ pub struct GpuGraph {
     recording: usize,
 }
 
-/// GPU lowering: convolutions read pre-padded inputs, so a padded conv
-/// becomes pad + conv. Everything else maps one to one.
+/// Whether a convolution runs on the depthwise kernel (one input and one
+/// output channel per group), which pads by itself.
+fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
+    c.groups == input.c && c.out_channels == input.c
+}
+
+/// GPU lowering: the general convolutions read pre-padded inputs, so a
+/// padded conv becomes pad + conv (depthwise ones pad in their kernel).
+/// Everything else maps one to one.
 pub fn lower(graph: &Graph) -> Result<Graph> {
     let mut out = Graph::new();
     let mut map = vec![None; graph.shapes.len()];
@@ -40,7 +47,7 @@ pub fn lower(graph: &Graph) -> Result<Graph> {
     for node in &graph.nodes {
         let new_value = match &node.op {
             Op::Input => out.input(graph.shape(node.output)),
-            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) => {
+            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) && !is_depthwise(c, graph.shape(node.inputs[0])) => {
                 let (top, left, bottom, right) = c.padding;
                 let x = get(&map, node.inputs[0]);
                 let padded = out.push(Op::Pad { top, left, bottom, right, value: 0.0 }, &[x], format!("{}.pad", node.label))?;
@@ -134,6 +141,16 @@ impl GpuGraph {
         self.push(kernel, label, bindings, params, (x, y, 1))
     }
 
+    /// A kernel over `planes` planes of `hw` pixels, 4 pixels of one plane
+    /// per invocation (the channel moves and the binary op); `params` gets
+    /// the invocations per plane appended.
+    fn planes(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], planes: usize, hw: usize) -> Result<()> {
+        let quads = hw.div_ceil(4).max(1);
+        let mut params = params.to_vec();
+        params.push(quads as u32);
+        self.flat(kernel, label, bindings, &params, planes * quads)
+    }
+
     fn record(&mut self, node: &Node) -> Result<()> {
         let os = self.graph.shape(node.output);
         let out = self.buf(node.output).clone();
@@ -157,9 +174,10 @@ impl GpuGraph {
                 let (x, s) = input(0);
                 let params = [
                     u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), 0,
+                    u(padding.0), u(padding.1), u(os.numel()), 0, u(os.n * os.c * os.h), u(os.w.div_ceil(4)), 0, 0,
                 ];
-                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.numel())
+                // 4 outputs of a row per invocation (see pool.wgsl)
+                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.n * os.c * os.h * os.w.div_ceil(4))
             }
             Op::Upsample { scale_h, scale_w } => {
                 let (x, s) = input(0);
@@ -171,7 +189,7 @@ impl GpuGraph {
                 for i in 0..node.inputs.len() {
                     let (x, s) = input(i);
                     let params = [u(s.n), u(s.hw()), u(s.c), 0, u(os.c), u(c0), u(s.c), 0];
-                    self.flat(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.numel())?;
+                    self.planes(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.n * s.c, s.hw())?;
                     c0 += s.c;
                 }
                 Ok(())
@@ -179,12 +197,12 @@ impl GpuGraph {
             Op::SliceChannels { start, len } => {
                 let (x, s) = input(0);
                 let params = [u(s.n), u(s.hw()), u(s.c), u(*start), u(os.c), 0, u(*len), 0];
-                self.flat(shaders::COPY_CHANNELS, label, vec![x, out], &params, os.numel())
+                self.planes(shaders::COPY_CHANNELS, label, vec![x, out], &params, s.n * len, s.hw())
             }
             Op::ChannelShuffle { groups } => {
                 let (x, s) = input(0);
                 let params = [u(s.n), u(s.hw()), u(s.c), 0, u(s.c), 0, u(s.c), u(*groups)];
-                self.flat(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, os.numel())
+                self.planes(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, s.n * s.c, s.hw())
             }
             Op::Binary(op) => {
                 let (a, sa) = input(0);
@@ -195,16 +213,26 @@ impl GpuGraph {
                     let out_dims = [os.n, os.c, os.h, os.w];
                     (0..4).map(|i| if dims[i] == out_dims[i] { u(full[i]) } else { 0 }).collect::<Vec<u32>>()
                 };
-                let mut params = vec![u(os.numel()), op.code(), u(os.c), u(os.h), u(os.w), 0, 0, 0];
-                params.extend(strides(sa));
-                params.extend(strides(sb));
-                self.flat(shaders::BINARY, label, vec![a, b, out], &params, os.numel())
+                // How an operand's pixel offset follows from the output pixel
+                // (see elementwise.wgsl): the full plane, broadcast, or general.
+                let mode = |st: &[u32]| match (st[2], st[3]) {
+                    (h, 1) if h == u(os.w) || os.h == 1 => 1,
+                    (0, 0) => 2,
+                    _ => 0,
+                };
+                let (sta, stb) = (strides(sa), strides(sb));
+                let planes = os.n * os.c;
+                let quads = os.hw().div_ceil(4).max(1);
+                let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), u(quads)];
+                params.extend(&sta);
+                params.extend(&stb);
+                self.flat(shaders::BINARY, label, vec![a, b, out], &params, planes * quads)
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
                 let params = [
                     u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad),
+                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad), 0, 0, 0, 0,
                 ];
                 self.flat(shaders::AVGPOOL, label, vec![x, out], &params, os.numel())
             }
@@ -231,7 +259,8 @@ impl GpuGraph {
                 params.extend([0, 0]);
                 params.extend(st);
                 params.extend([0, 0]);
-                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel())
+                // 8 elements per invocation (see permute.wgsl)
+                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel().div_ceil(8))
             }
             Op::Activation(act) => {
                 let (x, _) = input(0);
@@ -300,7 +329,33 @@ impl GpuGraph {
         }
     }
 
+    fn record_depthwise(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
+        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(c.weight.as_slice()));
+        let bias: Vec<f32> = c.bias.as_ref().map_or_else(|| vec![0.0; s.c], |b| b.to_vec());
+        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&bias));
+        self._constants.push(wbuf.clone());
+        self._constants.push(bbuf.clone());
+        let (code, alpha) = c.activation.code();
+        let u = |x: usize| x as u32;
+        let tiles_x = os.w.div_ceil(8);
+        let planes = s.n * s.c;
+        if planes > 65535 {
+            return Err(EngineError::Gpu(format!("{planes} depthwise planes exceed one dispatch")));
+        }
+        let (pt, pl, _, _) = c.padding;
+        let params = [u(s.c), u(s.h), u(s.w), u(os.h), u(os.w), u(pt), u(pl), u(tiles_x), code, alpha.to_bits(), u(planes), 0];
+        let constants = [
+            ("KH", u(c.kernel.0)), ("KW", u(c.kernel.1)), ("SH", u(c.stride.0)), ("SW", u(c.stride.1)),
+            ("DH", u(c.dilation.0)), ("DW", u(c.dilation.1)),
+        ];
+        let groups_x = u((os.h * tiles_x).div_ceil(64));
+        self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], &params, (groups_x, u(planes), 1))
+    }
+
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
+        if is_depthwise(c, s) {
+            return self.record_depthwise(label, c, x, s, out, os);
+        }
         let g = c.groups;
         let icpg = s.c / g;
         let ocpg = c.out_channels / g;
