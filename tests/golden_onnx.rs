@@ -252,3 +252,49 @@ fn detect_people_shares_pixels_with_the_detector() {
     // Different people get different embeddings.
     assert!(cosine(&people[0][0].embedding, &people[1][0].embedding) < 0.9);
 }
+
+/// The embedder keeps a few compiled batch sizes: a person's embedding does
+/// not depend on how many others share the batch (the padding rows), and
+/// after the detector recompiles for other images the shared pixels are
+/// the new ones (no graph reads a stale detector buffer).
+#[test]
+fn embeddings_independent_of_batch_and_image_changes() {
+    let dev = common::device(BackendKind::Gpu);
+    let mut det = sheepdog_engine::Detector::load(dev.clone(), &shared_file("models/yolov8n-coco.safetensors"), Default::default()).expect("det");
+    let mut emb = sheepdog_engine::Embedder::load(dev, &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("emb");
+    let images: Vec<image::RgbaImage> = ["bus", "zidane"].iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    let both: Vec<&image::RgbaImage> = images.iter().collect();
+    let first = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &both).expect("pipeline");
+    let zidane_only = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &both[1..]).expect("pipeline");
+    assert_eq!(zidane_only[0].len(), first[1].len());
+    for (a, b) in first[1].iter().zip(&zidane_only[0]) {
+        assert!(cosine(&a.embedding, &b.embedding) > 0.9999, "zidane alone vs in a pair");
+    }
+    // The first sizes again, new pixels (mirrored): the detector compiles a
+    // new graph; the embeddings must be those of the new pixels.
+    let mirrored: Vec<image::RgbaImage> = images.iter().map(image::imageops::flip_horizontal).collect();
+    let mirrored_refs: Vec<&image::RgbaImage> = mirrored.iter().collect();
+    let again = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &mirrored_refs).expect("pipeline");
+    let again_boxes: Vec<sheepdog_engine::CropBox> = again
+        .iter()
+        .enumerate()
+        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
+        .collect();
+    let uploaded = emb.embed(&mirrored_refs, &again_boxes).expect("embed");
+    assert!(!uploaded.is_empty());
+    for (p, e) in again.iter().flatten().zip(&uploaded) {
+        assert!(cosine(&p.embedding, e) > 0.9999, "shared pixels after the detector recompiled");
+    }
+    // One box, then five: batches of 4 and 8, the same vectors as the batch of six.
+    let boxes: Vec<sheepdog_engine::CropBox> = first
+        .iter()
+        .enumerate()
+        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
+        .collect();
+    for n in [1, 5] {
+        let sub = emb.embed(&both, &boxes[..n]).expect("embed");
+        for (e, p) in sub.iter().zip(first.iter().flatten()) {
+            assert!(cosine(e, &p.embedding) > 0.9999, "{n} boxes");
+        }
+    }
+}

@@ -30,7 +30,19 @@ pub struct Embedder {
     pub width: usize,
     pub dim: usize,
     model_name: String,
-    compiled: Option<((Vec<ImageSize>, usize), CompiledGraph)>,
+    /// Compiled crop+network graphs by (image sizes, batch), most recent last.
+    compiled: Vec<((Vec<ImageSize>, usize), CompiledGraph)>,
+}
+
+/// Compiled batch sizes kept at once (each holds its activations).
+const COMPILED_KEPT: usize = 4;
+
+/// The batch a graph is compiled for: the number of crops rounded up to a
+/// multiple of 4, so a changing number of people reuses a few compiled
+/// graphs while computing at most 3 padding crops (a power of two wasted up
+/// to half the work: 18 people ran as 32).
+fn batch_for(crops: usize) -> usize {
+    crops.div_ceil(4) * 4
 }
 
 impl Embedder {
@@ -49,7 +61,7 @@ impl Embedder {
             other => return Err(werr(format!("re-id output must be [1, D], got {other:?}"))),
         };
         let model_name = path.file_stem().map_or("reid".into(), |s| s.to_string_lossy().into_owned());
-        Ok(Self { device, model, height, width, dim, model_name, compiled: None })
+        Ok(Self { device, model, height, width, dim, model_name, compiled: Vec::new() })
     }
 
     pub fn model_name(&self) -> &str {
@@ -105,21 +117,32 @@ impl Embedder {
             return Ok(Vec::new());
         }
         let table = box_table(sizes, boxes)?;
-        // Batch sizes in powers of two so a changing number of people
-        // reuses a handful of compiled graphs' worth of shapes.
-        let max_boxes = boxes.len().next_power_of_two();
+        let max_boxes = batch_for(boxes.len());
         let mut rows = table;
         rows.resize(8 * max_boxes, 0.0);
         let key = (sizes.to_vec(), max_boxes);
-        if self.compiled.as_ref().is_none_or(|(k, _)| *k != key) {
-            let graph = self.crop_graph(sizes, max_boxes)?;
-            let compiled = match share {
-                Some(other) => self.device.compile_sharing(&graph, 0, other, 0)?,
-                None => self.device.compile(&graph)?,
-            };
-            self.compiled = Some((key, compiled));
+        // Graphs for other image sizes go: a sharing graph reads the buffer
+        // of the detector graph compiled for its sizes, and the detector
+        // keeps only its latest one.
+        self.compiled.retain(|(k, _)| k.0 == key.0);
+        match self.compiled.iter().position(|(k, _)| *k == key) {
+            Some(i) => {
+                let entry = self.compiled.remove(i);
+                self.compiled.push(entry);
+            }
+            None => {
+                let graph = self.crop_graph(sizes, max_boxes)?;
+                let compiled = match share {
+                    Some(other) => self.device.compile_sharing(&graph, 0, other, 0)?,
+                    None => self.device.compile(&graph)?,
+                };
+                if self.compiled.len() >= COMPILED_KEPT {
+                    self.compiled.remove(0);
+                }
+                self.compiled.push((key, compiled));
+            }
         }
-        let Some((_, compiled)) = self.compiled.as_mut() else { unreachable!("compiled above") };
+        let Some((_, compiled)) = self.compiled.last_mut() else { unreachable!("compiled above") };
         let box_bytes: &[u8] = bytemuck::cast_slice(&rows);
         let out = if share.is_some() && compiled.is_gpu() {
             compiled.run_resident(&[None, Some(box_bytes)], &[packed, box_bytes])?
