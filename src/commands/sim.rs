@@ -102,7 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let perception_summary = match &perception {
         Some(p) => {
-            p.draw_over(&png, scn.world.half_extent_m)?;
+            p.draw_over(&png)?;
             Some(p.summary()?)
         }
         None => None,

@@ -10,7 +10,8 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde_json::json;
 use sheepdog_engine::Device;
-use sheepdog_nav::draw::{disc, draw_graph, line, BirdsEyeView};
+use sheepdog_nav::draw::{disc, draw_birds_eye, draw_graph, line, BirdsEyeView};
+use sheepdog_nav::social_graph::SocialGraph;
 use sheepdog_nav::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
 use sheepdog_nav::person_position::{PinholeCamera, PositionConfig};
 use sheepdog_nav::Vec2;
@@ -159,42 +160,71 @@ impl SimPerception {
     }
 
     /// Draws the last cycle over the run's picture: the working range around
-    /// the robot, track trails and IDs, warning and danger edges, crowd boxes.
-    pub fn draw_over(&self, png: &Path, half_extent_m: f64) -> anyhow::Result<()> {
+    /// the robot, track trails and IDs, warning and danger edges, crowd
+    /// boxes; and, in the top-right corner, the same at three times the
+    /// scale (the map's 10 px per metre leave a person a few pixels wide).
+    pub fn draw_over(&self, png: &Path) -> anyhow::Result<()> {
         let Some((out, robot)) = &self.last else { return Ok(()) };
         let mut img = image::open(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?.to_rgb8();
         // The simulator's picture: the world origin at the centre, PX_PER_M.
-        let view = BirdsEyeView {
+        let map = BirdsEyeView {
             width_px: img.width(),
             height_px: img.height(),
             center_world: Vec2::zeros(),
             px_per_m: sheepdog_robot_io::sim::render::PX_PER_M,
             draw_safe_edges: false,
         };
-        debug_assert!((img.width() as f64 - 2.0 * half_extent_m * view.px_per_m).abs() < 2.0);
+        self.draw_view(&mut img, out, *robot, &map);
+        let side = (img.width().min(img.height()) * 3 / 10).max(120);
+        let range = self.cycle.config().working_range_m;
+        let across_m = if range > 0.0 { 2.4 * range } else { 24.0 };
+        let zoom = BirdsEyeView { width_px: side, height_px: side, center_world: *robot, px_per_m: side as f64 / across_m, draw_safe_edges: false };
+        let mut inset = draw_birds_eye(&SocialGraph::default(), &[], &zoom);
+        self.draw_view(&mut inset, out, *robot, &zoom);
+        let x0 = img.width().saturating_sub(side + 12);
+        for (x, y, p) in inset.enumerate_pixels() {
+            img.put_pixel(x0 + x, 12 + y, *p);
+        }
+        for k in 0..=side + 1 {
+            for (x, y) in [(x0 + k, 11), (x0 + k, 12 + side), (x0 - 1, 11 + k), (x0 + side, 11 + k)] {
+                if x < img.width() && y < img.height() {
+                    img.put_pixel(x, y, image::Rgb([40, 40, 40]));
+                }
+            }
+        }
+        let mut rgba = image::DynamicImage::ImageRgb8(img).to_rgba8();
+        let labels = |rgba: &mut image::RgbaImage, view: &BirdsEyeView, dx: u32, dy: u32| {
+            for p in &out.graph.people {
+                let q = view.to_pixel(p.position_world);
+                if q.x >= 0.0 && q.y >= 4.0 && q.x < view.width_px as f64 - 16.0 && q.y < view.height_px as f64 {
+                    sheepdog_engine::draw::draw_text(rgba, dx + (q.x + 4.0) as u32, dy + (q.y - 4.0) as u32, &p.id.to_string(), 1, image::Rgba([20, 20, 20, 255]));
+                }
+            }
+        };
+        labels(&mut rgba, &map, 0, 0);
+        labels(&mut rgba, &zoom, x0, 12);
+        rgba.save(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))
+    }
+
+    /// The last cycle in one view: working-range circle, trails, graph, robot.
+    fn draw_view(&self, img: &mut image::RgbImage, out: &CycleOutput, robot: Vec2, view: &BirdsEyeView) {
         let range = self.cycle.config().working_range_m;
         if range > 0.0 {
             let n = 180;
             for k in 0..n {
                 let (a, b) = (k as f64 / n as f64 * std::f64::consts::TAU, (k + 1) as f64 / n as f64 * std::f64::consts::TAU);
                 let p = |a: f64| view.to_pixel(robot + Vec2::new(a.cos(), a.sin()) * range);
-                line(&mut img, p(a), p(b), 1.0, image::Rgb([90, 90, 200]));
+                line(img, p(a), p(b), 1.0, image::Rgb([90, 90, 200]));
             }
         }
         for (id, trail) in &self.trails {
             if out.graph.people.iter().any(|p| p.id == *id) {
                 for w in trail.windows(2) {
-                    line(&mut img, view.to_pixel(w[0]), view.to_pixel(w[1]), 1.0, image::Rgb([60, 90, 200]));
+                    line(img, view.to_pixel(w[0]), view.to_pixel(w[1]), 1.0, image::Rgb([60, 90, 200]));
                 }
             }
         }
-        draw_graph(&mut img, &out.graph, &out.crowds, &view);
-        disc(&mut img, view.to_pixel(*robot), 5.0, image::Rgb([220, 30, 30]));
-        let mut rgba = image::DynamicImage::ImageRgb8(img).to_rgba8();
-        for p in &out.graph.people {
-            let q = view.to_pixel(p.position_world);
-            sheepdog_engine::draw::draw_text(&mut rgba, (q.x + 4.0).max(0.0) as u32, (q.y - 4.0).max(0.0) as u32, &p.id.to_string(), 1, image::Rgba([20, 20, 20, 255]));
-        }
-        rgba.save(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))
+        draw_graph(img, &out.graph, &out.crowds, view);
+        disc(img, view.to_pixel(robot), (0.3 * view.px_per_m).clamp(4.0, 8.0), image::Rgb([220, 30, 30]));
     }
 }
