@@ -37,6 +37,11 @@ impl BoxXyxy {
     pub fn foot(&self) -> Vec2 {
         Vec2::new(0.5 * (self.x0 + self.x1), self.y1)
     }
+    /// The same box widened symmetrically to at least `width` (unchanged if wider).
+    pub fn widened_to(&self, width: f64) -> Self {
+        let grow = 0.5 * (width - self.width()).max(0.0);
+        Self { x0: self.x0 - grow, x1: self.x1 + grow, ..*self }
+    }
     /// The same box moved so that its foot point is at `foot`.
     pub fn with_foot(&self, foot: Vec2) -> Self {
         let d = foot - self.foot();

@@ -100,6 +100,10 @@ pub struct TrackerConfig {
     /// Step three re-acquires a lost track only within this distance of its
     /// prediction, however wide its covariance has grown, metres.
     pub reacquire_radius_m: f64,
+    /// Boxes narrower than this are compared at this width, pixels (a person
+    /// 10 m from an 80°, 640 px camera; farther ones are narrower and their
+    /// boxes' edge noise is a large part of their width).
+    pub iou_min_width_px: f64,
     /// Same-camera weight = box IoU x (floor + (1 - floor) x world-square
     /// IoU): 1 ignores the world positions, 0 lets them veto.
     pub world_weight_floor: f64,
@@ -133,6 +137,7 @@ impl Default for TrackerConfig {
             initial_velocity_sigma_mps: 1.0,
             filter_beta: 0.5,
             reacquire_radius_m: 1.0,
+            iou_min_width_px: 20.0,
             world_weight_floor: 0.5,
             box_size_alpha: 0.3,
             preferred_time_constant_s: 1.0,
@@ -433,7 +438,11 @@ impl Tracker {
         let world = self.world_overlap(t, d);
         match (t.box_px, d.box_px) {
             (Some(a), Some(b)) if t.camera == d.camera => {
-                let image = a.iou(&b);
+                // Far away a person is a few pixels wide and box noise alone
+                // can make two boxes of them miss each other: both are
+                // compared at least `iou_min_width_px` wide.
+                let w = self.cfg.iou_min_width_px;
+                let image = a.widened_to(w).iou(&b.widened_to(w));
                 if image < self.cfg.min_iou {
                     return 0.0;
                 }
@@ -618,18 +627,27 @@ impl Tracker {
             report.matched_iou = matches.len() - before;
         }
 
-        // Step three: re-acquisition. A person reappearing after an occlusion,
-        // or whose box jumped this cycle, may not overlap the predicted box,
-        // but is still inside the world gate of their confirmed track, whose covariance has grown with
-        // every missed cycle (within `reacquire_radius_m`, or a crowded
-        // doorway would hand newcomers the IDs of those who left); only detections that would otherwise start a
-        // new track are considered, so this cannot take anyone's match away.
+        // Step three: re-acquisition. A person reappearing after an
+        // occlusion, or whose box jumped this cycle, may not overlap the
+        // predicted box but is still inside the world gate of their confirmed
+        // track (and within `reacquire_radius_m` of it, however wide its
+        // covariance has grown, or a crowded doorway would hand newcomers the
+        // IDs of those who left). Only detections that would otherwise start
+        // a new track take part, so no match is taken away; and tracks take
+        // part in order of their misses (a cascade, as DeepSORT's): a wide,
+        // long-lost track is closer in Mahalanobis terms to everything and
+        // must not win over the track that saw this person last cycle.
         track_free.retain(|i| !matches.iter().any(|m| m.0 == *i));
         det_free.retain(|j| !matches.iter().any(|m| m.1 == *j));
-        let unmatched: Vec<usize> = track_free.iter().copied().filter(|&i| self.tracks[i].hits >= self.cfg.n_init).collect();
-        if !unmatched.is_empty() && !det_free.is_empty() {
-            let mut w = WeightMatrix::filled(unmatched.len(), det_free.len(), 0.0);
-            for (r, &i) in unmatched.iter().enumerate() {
+        let mut unmatched: Vec<usize> = track_free.iter().copied().filter(|&i| self.tracks[i].hits >= self.cfg.n_init).collect();
+        unmatched.sort_by_key(|&i| self.tracks[i].misses);
+        let before = matches.len();
+        for tier in unmatched.chunk_by(|&a, &b| self.tracks[a].misses == self.tracks[b].misses) {
+            if det_free.is_empty() {
+                break;
+            }
+            let mut w = WeightMatrix::filled(tier.len(), det_free.len(), 0.0);
+            for (r, &i) in tier.iter().enumerate() {
                 for (c, &j) in det_free.iter().enumerate() {
                     let Some(d) = clean[j].as_ref() else { continue };
                     let near = self.tracks[i].position_world().zip(d.position_world).is_some_and(|(p, q)| (p - q).norm() <= self.cfg.reacquire_radius_m);
@@ -638,12 +656,11 @@ impl Tracker {
                     }
                 }
             }
-            let before = matches.len();
-            for (r, c) in matched_pairs(&w, 1e-12) {
-                matches.push((unmatched[r], det_free[c]));
-            }
-            report.reacquired = matches.len() - before;
+            let tier_matches: Vec<(usize, usize)> = matched_pairs(&w, 1e-12).into_iter().map(|(r, c)| (tier[r], det_free[c])).collect();
+            det_free.retain(|j| !tier_matches.iter().any(|m| m.1 == *j));
+            matches.extend(tier_matches);
         }
+        report.reacquired = matches.len() - before;
 
         for &(i, j) in &matches {
             if let Some(d) = clean[j].as_ref() {
