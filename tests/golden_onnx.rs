@@ -228,23 +228,34 @@ fn embedder_crop_path_cpu() {
     check_embedder_crop_path(BackendKind::Cpu);
 }
 
+/// YOLOv8n and OSNet on the GPU adapter, and the shared photos `names`.
+fn detector_embedder_images(names: &[&str]) -> (sheepdog_engine::Detector, sheepdog_engine::Embedder, Vec<image::RgbaImage>) {
+    let dev = common::device(BackendKind::Gpu);
+    let det = sheepdog_engine::Detector::load(dev.clone(), &shared_file("models/yolov8n-coco.safetensors"), Default::default()).expect("det");
+    let emb = sheepdog_engine::Embedder::load(dev, &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("emb");
+    let images = names.iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    (det, emb, images)
+}
+
+/// The crop boxes of every person found, image by image.
+fn crop_boxes(people: &[Vec<sheepdog_engine::pipeline::PersonObservation>]) -> Vec<sheepdog_engine::CropBox> {
+    people
+        .iter()
+        .enumerate()
+        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
+        .collect()
+}
+
 /// Detect then embed with the pixels shared on the device: the same
 /// embeddings as a separate embed call that uploads the pixels again, and
 /// different people get different embeddings.
 #[test]
 fn detect_people_shares_pixels_with_the_detector() {
-    let dev = common::device(BackendKind::Gpu);
-    let mut det = sheepdog_engine::Detector::load(dev.clone(), &shared_file("models/yolov8n-coco.safetensors"), Default::default()).expect("det");
-    let mut emb = sheepdog_engine::Embedder::load(dev, &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("emb");
-    let images: Vec<image::RgbaImage> = ["bus", "zidane"].iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    let (mut det, mut emb, images) = detector_embedder_images(&["bus", "zidane"]);
     let refs: Vec<&image::RgbaImage> = images.iter().collect();
     let people = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &refs).expect("pipeline");
     assert_eq!((people[0].len(), people[1].len()), (4, 2));
-    let boxes: Vec<sheepdog_engine::CropBox> = people
-        .iter()
-        .enumerate()
-        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
-        .collect();
+    let boxes = crop_boxes(&people);
     let separate = emb.embed(&refs, &boxes).expect("embed");
     for (p, e) in people.iter().flatten().zip(&separate) {
         assert!(cosine(&p.embedding, e) > 0.99999);
@@ -259,10 +270,7 @@ fn detect_people_shares_pixels_with_the_detector() {
 /// the new ones (no graph reads a stale detector buffer).
 #[test]
 fn embeddings_independent_of_batch_and_image_changes() {
-    let dev = common::device(BackendKind::Gpu);
-    let mut det = sheepdog_engine::Detector::load(dev.clone(), &shared_file("models/yolov8n-coco.safetensors"), Default::default()).expect("det");
-    let mut emb = sheepdog_engine::Embedder::load(dev, &shared_file("models/osnet_x0_25_msmt17.onnx")).expect("emb");
-    let images: Vec<image::RgbaImage> = ["bus", "zidane"].iter().map(|n| image::open(shared_file(&format!("images/{n}.jpg"))).expect("img").to_rgba8()).collect();
+    let (mut det, mut emb, images) = detector_embedder_images(&["bus", "zidane"]);
     let both: Vec<&image::RgbaImage> = images.iter().collect();
     let first = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &both).expect("pipeline");
     let zidane_only = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &both[1..]).expect("pipeline");
@@ -275,22 +283,14 @@ fn embeddings_independent_of_batch_and_image_changes() {
     let mirrored: Vec<image::RgbaImage> = images.iter().map(image::imageops::flip_horizontal).collect();
     let mirrored_refs: Vec<&image::RgbaImage> = mirrored.iter().collect();
     let again = sheepdog_engine::pipeline::detect_people(&mut det, &mut emb, &mirrored_refs).expect("pipeline");
-    let again_boxes: Vec<sheepdog_engine::CropBox> = again
-        .iter()
-        .enumerate()
-        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
-        .collect();
+    let again_boxes = crop_boxes(&again);
     let uploaded = emb.embed(&mirrored_refs, &again_boxes).expect("embed");
     assert!(!uploaded.is_empty());
     for (p, e) in again.iter().flatten().zip(&uploaded) {
         assert!(cosine(&p.embedding, e) > 0.9999, "shared pixels after the detector recompiled");
     }
     // One box, then five: batches of 4 and 8, the same vectors as the batch of six.
-    let boxes: Vec<sheepdog_engine::CropBox> = first
-        .iter()
-        .enumerate()
-        .flat_map(|(i, ps)| ps.iter().map(move |p| sheepdog_engine::CropBox { image: i, xyxy: p.detection.box_xyxy }))
-        .collect();
+    let boxes = crop_boxes(&first);
     for n in [1, 5] {
         let sub = emb.embed(&both, &boxes[..n]).expect("embed");
         for (e, p) in sub.iter().zip(first.iter().flatten()) {
