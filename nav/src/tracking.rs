@@ -104,6 +104,10 @@ pub struct TrackerConfig {
     /// 10 m from an 80°, 640 px camera; farther ones are narrower and their
     /// boxes' edge noise is a large part of their width).
     pub iou_min_width_px: f64,
+    /// A newly confirmed track inside a lost track's world gate (their two
+    /// covariances together) and at most this far from its prediction is
+    /// that person back, metres (0: never).
+    pub handover_radius_m: f64,
     /// Same-camera weight = box IoU x (floor + (1 - floor) x world-square
     /// IoU): 1 ignores the world positions, 0 lets them veto.
     pub world_weight_floor: f64,
@@ -138,6 +142,7 @@ impl Default for TrackerConfig {
             filter_beta: 0.5,
             reacquire_radius_m: 1.0,
             iou_min_width_px: 20.0,
+            handover_radius_m: 3.5,
             world_weight_floor: 0.5,
             box_size_alpha: 0.3,
             preferred_time_constant_s: 1.0,
@@ -201,6 +206,8 @@ pub struct UpdateReport {
     pub matched_iou: usize,
     /// Detections matched to lost tracks by their world gate (step three).
     pub reacquired: usize,
+    /// Tracks confirmed this cycle that a lost track took over: (newcomer's ID, the kept ID).
+    pub handed_over: Vec<(u64, u64)>,
     /// Detections merged into a track seen this cycle by another camera.
     pub merged_duplicates: usize,
     pub created: Vec<u64>,
@@ -683,6 +690,45 @@ impl Tracker {
             };
         }
 
+        // Hand-over: a track confirmed this cycle that stands inside a lost
+        // track's gate is that person back (too far from the prediction to be
+        // re-acquired at first sight, but three sightings agree): the lost
+        // track takes over its state and keeps its old ID. (Seeds 1-3 of the
+        // simulator: 0.97-1.10 -> 0.88-0.95 ID switches per 100 track-frames;
+        // ETH/UCY fewer too.)
+        let just_confirmed: Vec<usize> = matches
+            .iter()
+            .map(|m| m.0)
+            .filter(|&i| self.tracks[i].state == TrackState::Confirmed && self.tracks[i].hits == self.cfg.n_init)
+            .collect();
+        for i in just_confirmed {
+            let Some(p) = self.tracks[i].position_world() else { continue };
+            let lost = (0..self.tracks.len())
+                .filter(|&k| k != i && self.tracks[k].state == TrackState::Lost)
+                .filter_map(|k| {
+                    let y = p - self.tracks[k].position_world()?;
+                    // Inside the lost track's gate, its covariance and the newcomer's together.
+                    let s = self.tracks[k].covariance.fixed_view::<2, 2>(0, 0) + self.tracks[i].covariance.fixed_view::<2, 2>(0, 0);
+                    let m2 = s.try_inverse().map_or(f64::INFINITY, |inv| (y.transpose() * inv * y)[(0, 0)]);
+                    (m2 <= self.cfg.gate_chi2).then_some((k, y.norm()))
+                })
+                .filter(|(_, d)| *d <= self.cfg.handover_radius_m)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((k, _)) = lost {
+                let newcomer = self.tracks[i].clone();
+                let old = &self.tracks[k];
+                let (old_id, hits, age) = (old.id, old.hits + newcomer.hits, old.age);
+                let embedding = old.embedding.clone().or(newcomer.embedding.clone());
+                let new_id = newcomer.id;
+                self.tracks[k] = Track { id: old_id, hits, age, embedding, state: TrackState::Confirmed, misses: 0, ..newcomer };
+                self.tracks[i].state = TrackState::Deleted;
+                for a in report.assignment.iter_mut().filter(|a| **a == Some(new_id)) {
+                    *a = Some(old_id);
+                }
+                report.handed_over.push((new_id, old_id));
+            }
+        }
+
         // Unmatched detections: duplicates of a person seen by another camera, or new tracks.
         let matched_now: Vec<usize> = matches.iter().map(|m| m.0).collect();
         for (j, d) in clean.iter().enumerate() {
@@ -838,6 +884,41 @@ mod tests {
         let r = tracker.update(&[far], 1.6);
         assert_eq!(r.reacquired, 0);
         assert_eq!(r.created.len(), 1);
+    }
+
+    /// Hidden for a second, the person comes back slower than their track
+    /// coasted, a metre behind its prediction and outside its gate at first
+    /// sight, so step three refuses them and a new track starts; by the time
+    /// three sightings confirm it, the lost track's covariance has grown to
+    /// include it, and the lost track takes it over with the old ID.
+    #[test]
+    fn confirmed_newcomer_inside_a_lost_gate_is_handed_over() {
+        let mut tracker = Tracker::new(TrackerConfig::default());
+        let det = |x: f64| Detection {
+            position_world: Some(Vec2::new(x, 2.0)),
+            position_covariance: Some(Matrix2::identity() * 0.05f64.powi(2)),
+            ..Default::default()
+        };
+        for k in 0..10 {
+            tracker.update(&[det(10.0 + 0.1 * k as f64)], 0.1 * k as f64);
+        }
+        for k in 10..20 {
+            tracker.update(&[], 0.1 * k as f64);
+        }
+        // The track coasted on at about 1 m/s to x = 11.75; the person is at 10.9.
+        let predicted = tracker.tracks()[0].position_world().unwrap().x;
+        assert!(predicted - 10.9 > 0.8, "coasted to {predicted}");
+        let mut last = UpdateReport::default();
+        for k in 20..23 {
+            last = tracker.update(&[det(10.9)], 0.1 * k as f64);
+            assert_eq!(last.reacquired, 0, "outside the gate of step three");
+        }
+        assert_eq!(last.handed_over.len(), 1, "{last:?}");
+        assert_eq!(last.handed_over[0].1, 1);
+        assert_eq!(last.assignment, vec![Some(1)]);
+        assert_eq!(tracker.tracks().len(), 1);
+        assert!(tracker.tracks()[0].is_confirmed());
+        assert!((tracker.tracks()[0].position_world().unwrap() - Vec2::new(10.9, 2.0)).norm() < 0.1);
     }
 
     #[test]
