@@ -112,9 +112,31 @@ fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn
     let profile = compiled.profile(&[bytes])?;
     let conv: f64 = profile.iter().filter(|(_, op, _)| *op == "conv2d").map(|(_, _, t)| t.as_secs_f64()).sum();
     let all: f64 = profile.iter().map(|(_, _, t)| t.as_secs_f64()).sum();
+    log_profile(&profile);
     let t = median(times);
     let conv_time = t.as_secs_f64() * conv / all.max(1e-12);
     Ok((t, flops, flops / conv_time.max(1e-12) / 1e9))
+}
+
+/// The profile in the log (`--log sheepdog_engine=debug` for the time per
+/// op kind, `trace` for every node): where to look before optimising.
+fn log_profile(profile: &[(String, &'static str, Duration)]) {
+    let mut per_op: Vec<(&'static str, f64, usize)> = Vec::new();
+    for (label, op, t) in profile {
+        let ms = t.as_secs_f64() * 1e3;
+        tracing::trace!(node = label.as_str(), op, ms, "profiled node");
+        match per_op.iter_mut().find(|(o, _, _)| o == op) {
+            Some(e) => {
+                e.1 += ms;
+                e.2 += 1;
+            }
+            None => per_op.push((op, ms, 1)),
+        }
+    }
+    per_op.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (op, ms, nodes) in per_op {
+        tracing::debug!(op, ms, nodes, "profile per op (each dispatch waited for on its own)");
+    }
 }
 
 /// onnxruntime on the same model and thread count, when the model is ONNX

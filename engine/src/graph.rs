@@ -196,6 +196,8 @@ pub enum Op {
     /// Zero-padded copy; the convolution kernels read pre-padded inputs so
     /// their inner loops carry no bounds checks.
     Pad { top: usize, left: usize, bottom: usize, right: usize, value: f32 },
+    /// `act(conv(x) + bias)`, or with a second input (a residual of the
+    /// output's shape, fused from a following Add) `act(conv(x) + bias + r)`.
     Conv2d(Conv2d),
     MaxPool { kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize) },
     /// Nearest-neighbour upsampling by integer factors.
@@ -208,6 +210,10 @@ pub enum Op {
     ChannelShuffle { groups: usize },
     /// Elementwise `a op b` with broadcasting.
     Binary(BinaryOp),
+    /// `x * g + y` (inputs x, g, y) with `g` one value per (n, c) plane
+    /// (`[N, C, 1, 1]`) and `y` of x's shape: OSNet's gated sum of streams
+    /// in one pass (fused from a Mul and an Add by the ONNX importer).
+    ScaleAdd,
     /// Average pooling; `count_include_pad` divides by the full window.
     AvgPool { kernel: (usize, usize), stride: (usize, usize), padding: (usize, usize), count_include_pad: bool },
     /// Mean over each (n, c) plane: `[N, C, H, W] -> [N, C, 1, 1]`.
@@ -247,6 +253,7 @@ impl Op {
             Op::SliceChannels { .. } => "slice_channels",
             Op::ChannelShuffle { .. } => "channel_shuffle",
             Op::Binary(_) => "binary",
+            Op::ScaleAdd => "scale_add",
             Op::AvgPool { .. } => "avgpool",
             Op::GlobalAvgPool => "global_avgpool",
             Op::Reshape { .. } => "reshape",
@@ -355,7 +362,9 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             Ok(Shape::new(s.n, s.c, s.h + top + bottom, s.w + left + right))
         }
         Op::Conv2d(c) => {
-            expect_inputs(ins, 1)?;
+            if ins.len() != 1 && ins.len() != 2 {
+                return Err(format!("expects 1 input (or 2 with a residual), got {}", ins.len()));
+            }
             let s = ins[0];
             let (kh, kw) = c.kernel;
             if c.groups == 0 || !s.c.is_multiple_of(c.groups) || c.out_channels % c.groups != 0 {
@@ -391,7 +400,13 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
             if ph < eff_h || pw < eff_w {
                 return Err(format!("kernel {kh}x{kw} larger than padded input {ph}x{pw}"));
             }
-            Ok(Shape::new(s.n, c.out_channels, (ph - eff_h) / c.stride.0 + 1, (pw - eff_w) / c.stride.1 + 1))
+            let out = Shape::new(s.n, c.out_channels, (ph - eff_h) / c.stride.0 + 1, (pw - eff_w) / c.stride.1 + 1);
+            if let Some(r) = ins.get(1) {
+                if *r != out {
+                    return Err(format!("residual {r} does not have the output's shape {out}"));
+                }
+            }
+            Ok(out)
         }
         Op::MaxPool { kernel, stride, padding } | Op::AvgPool { kernel, stride, padding, .. } => {
             expect_inputs(ins, 1)?;
@@ -440,6 +455,14 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
         Op::Binary(_) => {
             expect_inputs(ins, 2)?;
             broadcast(ins[0], ins[1])
+        }
+        Op::ScaleAdd => {
+            expect_inputs(ins, 3)?;
+            let (x, g, y) = (ins[0], ins[1], ins[2]);
+            if g != Shape::new(x.n, x.c, 1, 1) || y != x {
+                return Err(format!("x {x}, gate {g}, addend {y}: the gate must be {}x{}x1x1 and the addend x's shape", x.n, x.c));
+            }
+            Ok(x)
         }
         Op::GlobalAvgPool => {
             expect_inputs(ins, 1)?;

@@ -22,6 +22,8 @@ pub const CONV2D: Kernel = Kernel { name: "conv2d", file: "conv2d.wgsl", entry: 
 pub const CONV2D_WIDE: Kernel = Kernel { name: "conv2d_wide", file: "conv2d_wide.wgsl", entry: "main", prelude: &["activation.wgsl", "conv_common.wgsl"] };
 pub const CONV2D_DEPTHWISE: Kernel =
     Kernel { name: "conv2d_depthwise", file: "conv2d_depthwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const CONV2D_POINTWISE: Kernel =
+    Kernel { name: "conv2d_pointwise", file: "conv2d_pointwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
@@ -32,6 +34,7 @@ pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", e
 pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", prelude: &[] };
 pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", prelude: &[] };
 pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", entry: "main", prelude: &[] };
+pub const SCALE_ADD: Kernel = Kernel { name: "scale_add", file: "scale_add.wgsl", entry: "main", prelude: &[] };
 pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", prelude: &[] };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", prelude: &["resample.wgsl"] };
@@ -44,7 +47,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 /// covers every file in `shaders/`).
 pub const ALL: &[Kernel] =
     &[
-    CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY,
+    CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, CONV2D_POINTWISE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY, SCALE_ADD,
     ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_GATHER, LIDAR_PROJECT,
 ];
 
@@ -56,6 +59,7 @@ fn file_source(file: &str) -> &'static str {
         "conv2d.wgsl" => shader!("conv2d.wgsl"),
         "conv2d_wide.wgsl" => shader!("conv2d_wide.wgsl"),
         "conv2d_depthwise.wgsl" => shader!("conv2d_depthwise.wgsl"),
+        "conv2d_pointwise.wgsl" => shader!("conv2d_pointwise.wgsl"),
         "gemm.wgsl" => shader!("gemm.wgsl"),
         "pad.wgsl" => shader!("pad.wgsl"),
         "pool.wgsl" => shader!("pool.wgsl"),
@@ -64,6 +68,7 @@ fn file_source(file: &str) -> &'static str {
         "upsample.wgsl" => shader!("upsample.wgsl"),
         "channels.wgsl" => shader!("channels.wgsl"),
         "elementwise.wgsl" => shader!("elementwise.wgsl"),
+        "scale_add.wgsl" => shader!("scale_add.wgsl"),
         "activation_op.wgsl" => shader!("activation_op.wgsl"),
         "softmax.wgsl" => shader!("softmax.wgsl"),
         "letterbox.wgsl" => shader!("letterbox.wgsl"),

@@ -106,6 +106,43 @@ fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
     assert!(err < TOL, "conv rel L2 {err:e} on {}", dev.adapter_name());
 }
 
+/// A conv with a fused residual: `act(conv(x) + bias + r)` against the f64
+/// conv reference plus the residual added in f64.
+fn check_conv_residual(dev: &Device, case: ConvCase, seed: u64) {
+    let s = Shape::new(case.n, case.ic, case.h, case.w);
+    let x = random(s.numel(), seed);
+    let conv = Conv2d {
+        weight: Arc::new(random(case.oc * case.ic / case.groups * case.k.0 * case.k.1, seed + 1)),
+        bias: Some(Arc::new(random(case.oc, seed + 2))),
+        out_channels: case.oc,
+        kernel: case.k,
+        stride: case.stride,
+        padding: case.pad,
+        dilation: case.dilation,
+        groups: case.groups,
+        activation: Activation::None,
+    };
+    let linear = conv_ref(&x, s, &conv);
+    let residual = random(linear.len(), seed + 3);
+    let want: Vec<f32> = linear.iter().zip(&residual).map(|(&y, &r)| act64(case.act, y as f64 + r as f64) as f32).collect();
+    let mut g = Graph::new();
+    let xi = g.input(s);
+    let conv = Conv2d { activation: case.act, ..conv };
+    let os = {
+        let mut probe = Graph::new();
+        let pi = probe.input(s);
+        let po = probe.push(Op::Conv2d(conv.clone()), &[pi], "probe").expect("valid conv");
+        probe.shape(po)
+    };
+    let ri = g.input(os);
+    let out = g.push(Op::Conv2d(conv), &[xi, ri], "conv_residual").expect("valid conv with residual");
+    g.mark_output(out);
+    let mut compiled = dev.compile(&g).expect("compile");
+    let got = compiled.run(&[bytemuck::cast_slice(x.as_slice()), bytemuck::cast_slice(residual.as_slice())]).expect("run").remove(0);
+    let err = rel_l2(&got, &want);
+    assert!(err < TOL, "conv + residual rel L2 {err:e} on {}", dev.adapter_name());
+}
+
 #[allow(clippy::too_many_arguments)]
 fn conv_case(n: usize, ic: usize, h: usize, w: usize, oc: usize, k: usize, stride: usize, pad: usize, groups: usize, act: Activation) -> ConvCase {
     ConvCase { n, ic, h, w, oc, k: (k, k), stride: (stride, stride), pad: (pad, pad, pad, pad), dilation: (1, 1), groups, act }
@@ -154,6 +191,40 @@ macro_rules! backend_suite {
             #[test]
             fn conv1x1_pointwise_channels_not_multiple_of_4() {
                 check_conv(&dev(), conv_case(3, 13, 9, 7, 10, 1, 1, 0, 1, Activation::None), 3);
+            }
+            #[test]
+            fn conv1x1_pointwise_kernel_tails() {
+                // planes of a multiple of 4 pixels take the pointwise kernel:
+                // partial 16-pixel blocks (hw 20, 36), channels not a multiple of 8
+                check_conv(&dev(), conv_case(3, 13, 4, 5, 10, 1, 1, 0, 1, Activation::Relu), 31);
+                check_conv(&dev(), conv_case(2, 7, 6, 6, 21, 1, 1, 0, 1, Activation::LeakyRelu(0.1)), 32);
+                check_conv(&dev(), conv_case(1, 1, 2, 2, 3, 1, 1, 0, 1, Activation::Sigmoid), 33);
+                // OSNet x0.25 shapes (128x64 crops: 16x8 and 32x16 planes)
+                check_conv(&dev(), conv_case(4, 32, 16, 8, 128, 1, 1, 0, 1, Activation::None), 34);
+                check_conv(&dev(), conv_case(5, 64, 32, 16, 16, 1, 1, 0, 1, Activation::Relu), 35);
+            }
+            #[test]
+            fn conv_with_fused_residual() {
+                // pointwise kernel epilogue (hw 20), and the lowered fallbacks:
+                // a 1x1 on planes of 63 pixels, a padded 3x3
+                check_conv_residual(&dev(), conv_case(3, 13, 4, 5, 10, 1, 1, 0, 1, Activation::Relu), 41);
+                check_conv_residual(&dev(), conv_case(2, 24, 8, 8, 48, 1, 1, 0, 1, Activation::None), 42);
+                check_conv_residual(&dev(), conv_case(2, 5, 9, 7, 6, 1, 1, 0, 1, Activation::Relu), 43);
+                check_conv_residual(&dev(), conv_case(1, 4, 7, 6, 5, 3, 1, 1, 1, Activation::Silu), 44);
+            }
+            #[test]
+            fn scale_add_gated_sum() {
+                // planes of 7x5 (a partial quad) and 1x1, batch 3
+                for (s, seed) in [(Shape::new(3, 5, 7, 5), 51), (Shape::new(2, 9, 1, 1), 52), (Shape::new(1, 16, 64, 32), 53)] {
+                    let g = Shape::new(s.n, s.c, 1, 1);
+                    let (x, gv, y) = (random(s.numel(), seed), random(g.numel(), seed + 1), random(s.numel(), seed + 2));
+                    let want: Vec<f32> =
+                        (0..s.numel()).map(|i| (x[i] as f64 * gv[i / s.hw()] as f64 + y[i] as f64) as f32).collect();
+                    let (os, got) = run_op(&dev(), Op::ScaleAdd, &[(s, x), (g, gv), (s, y)]);
+                    assert_eq!(os, s);
+                    let err = rel_l2(&got, &want);
+                    assert!(err < TOL, "scale_add {s} rel L2 {err:e}");
+                }
             }
             #[test]
             fn conv5x5_leaky_relu_asymmetric_padding() {

@@ -65,7 +65,11 @@ impl CpuGraph {
                 }
                 Op::Conv2d(c) => {
                     let (x, s) = arg(0);
-                    ops::conv2d(x, s, c, os, o);
+                    if node.inputs.len() == 2 {
+                        ops::conv2d_residual(x, s, c, arg(1).0, os, o);
+                    } else {
+                        ops::conv2d(x, s, c, os, o);
+                    }
                 }
                 Op::MaxPool { kernel, stride, padding } => {
                     let (x, s) = arg(0);
@@ -94,6 +98,10 @@ impl CpuGraph {
                 Op::Binary(op) => {
                     let ((a, sa), (b, sb)) = (arg(0), arg(1));
                     ops::binary(*op, a, sa, b, sb, os, o);
+                }
+                Op::ScaleAdd => {
+                    let ((x, s), (g, _), (y, _)) = (arg(0), arg(1), arg(2));
+                    ops::scale_add(x, g, y, s, o);
                 }
                 Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                     let (x, s) = arg(0);

@@ -73,6 +73,15 @@ pub fn conv2d(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
     });
 }
 
+/// `act(conv(x) + bias + residual)`: the convolution with a residual add
+/// fused before its activation (the GPU's pointwise kernel epilogue).
+pub fn conv2d_residual(x: &[f32], s: Shape, c: &Conv2d, residual: &[f32], os: Shape, out: &mut [f32]) {
+    let linear = Conv2d { activation: Activation::None, ..c.clone() };
+    conv2d(x, s, &linear, os, out);
+    let act = c.activation;
+    out.par_iter_mut().zip(residual.par_iter()).for_each(|(o, r)| *o = act.apply(*o + r));
+}
+
 #[derive(Clone, Copy)]
 struct SendPtr(*mut f32);
 unsafe impl Send for SendPtr {}
@@ -237,6 +246,17 @@ pub fn channel_shuffle(x: &[f32], s: Shape, groups: usize, out: &mut [f32]) {
             out[(n * s.c + co) * hw..(n * s.c + co + 1) * hw].copy_from_slice(&x[(n * s.c + ci) * hw..(n * s.c + ci + 1) * hw]);
         }
     }
+}
+
+/// `x * g + y`, `g` one value per (n, c) plane (mirrors scale_add.wgsl).
+pub fn scale_add(x: &[f32], g: &[f32], y: &[f32], s: Shape, out: &mut [f32]) {
+    let hw = s.hw().max(1);
+    out.par_chunks_mut(hw).zip(x.par_chunks(hw).zip(y.par_chunks(hw))).enumerate().for_each(|(plane, (o, (x, y)))| {
+        let gv = g[plane];
+        for ((o, x), y) in o.iter_mut().zip(x).zip(y) {
+            *o = x * gv + y;
+        }
+    });
 }
 
 /// `a op b` with numpy broadcasting over the 4-D shapes.

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use crate::cpu::executor::check_inputs;
 use crate::error::{EngineError, Result};
 use crate::gpu::context::{flat_workgroups, GpuContext};
-use crate::graph::{Conv2d, Graph, LetterboxPlacement, Node, Op, Shape};
+use crate::graph::{Activation, BinaryOp, Conv2d, Graph, LetterboxPlacement, Node, Op, Shape, ValueId};
 use crate::planner::BufferPlan;
 use crate::shaders::{self, Kernel};
 
@@ -37,22 +37,37 @@ fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
     c.groups == input.c && c.out_channels == input.c
 }
 
+/// Whether a convolution runs on the pointwise kernel: 1x1, stride 1, no
+/// padding, one group, and planes of a multiple of 4 pixels (its loads are
+/// vec4 along the pixels).
+fn is_pointwise(c: &Conv2d, input: Shape) -> bool {
+    c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1 && input.hw().is_multiple_of(4)
+}
+
 /// GPU lowering: the general convolutions read pre-padded inputs, so a
 /// padded conv becomes pad + conv (depthwise ones pad in their kernel).
 /// Everything else maps one to one.
 pub fn lower(graph: &Graph) -> Result<Graph> {
     let mut out = Graph::new();
     let mut map = vec![None; graph.shapes.len()];
-    let get = |map: &Vec<Option<crate::graph::ValueId>>, v: crate::graph::ValueId| map[v.0].expect("topological order");
+    let get = |map: &Vec<Option<ValueId>>, v: ValueId| map[v.0].expect("topological order");
     for node in &graph.nodes {
         let new_value = match &node.op {
             Op::Input => out.input(graph.shape(node.output)),
-            Op::Conv2d(c) if c.padding != (0, 0, 0, 0) && !is_depthwise(c, graph.shape(node.inputs[0])) => {
-                let (top, left, bottom, right) = c.padding;
+            // A residual only the pointwise kernel fuses: elsewhere conv, add, activation.
+            Op::Conv2d(c) if node.inputs.len() == 2 && !is_pointwise(c, graph.shape(node.inputs[0])) => {
                 let x = get(&map, node.inputs[0]);
-                let padded = out.push(Op::Pad { top, left, bottom, right, value: 0.0 }, &[x], format!("{}.pad", node.label))?;
-                let conv = Conv2d { padding: (0, 0, 0, 0), ..c.clone() };
-                out.push(Op::Conv2d(conv), &[padded], node.label.clone())?
+                let r = get(&map, node.inputs[1]);
+                let linear = Conv2d { activation: Activation::None, ..c.clone() };
+                let y = lower_conv(&mut out, &linear, x, graph.shape(node.inputs[0]), &node.label)?;
+                let sum = out.push(Op::Binary(BinaryOp::Add), &[y, r], format!("{}.residual", node.label))?;
+                match c.activation {
+                    Activation::None => sum,
+                    act => out.push(Op::Activation(act), &[sum], format!("{}.act", node.label))?,
+                }
+            }
+            Op::Conv2d(c) if node.inputs.len() == 1 => {
+                lower_conv(&mut out, c, get(&map, node.inputs[0]), graph.shape(node.inputs[0]), &node.label)?
             }
             op => {
                 let inputs: Vec<_> = node.inputs.iter().map(|&v| get(&map, v)).collect();
@@ -65,6 +80,17 @@ pub fn lower(graph: &Graph) -> Result<Graph> {
         out.mark_output(get(&map, *v));
     }
     Ok(out)
+}
+
+/// A single-input conv: padded convs (except depthwise ones) become pad + conv.
+fn lower_conv(out: &mut Graph, c: &Conv2d, x: ValueId, s: Shape, label: &str) -> Result<ValueId> {
+    if c.padding == (0, 0, 0, 0) || is_depthwise(c, s) {
+        return out.push(Op::Conv2d(c.clone()), &[x], label.to_string());
+    }
+    let (top, left, bottom, right) = c.padding;
+    let padded = out.push(Op::Pad { top, left, bottom, right, value: 0.0 }, &[x], format!("{label}.pad"))?;
+    let conv = Conv2d { padding: (0, 0, 0, 0), ..c.clone() };
+    out.push(Op::Conv2d(conv), &[padded], label.to_string())
 }
 
 impl GpuGraph {
@@ -166,6 +192,12 @@ impl GpuGraph {
                 let params = [u(s.h), u(s.w), u(os.h), u(os.w), u(*top), u(*left), u(os.numel()), value.to_bits()];
                 self.flat(shaders::PAD, label, vec![x, out], &params, os.numel())
             }
+            Op::Conv2d(c) if node.inputs.len() == 2 => {
+                // lower() left only pointwise convs with a residual
+                let (x, s) = input(0);
+                let (r, _) = input(1);
+                self.record_pointwise(label, c, x, s, Some(r), out)
+            }
             Op::Conv2d(c) => {
                 let (x, s) = input(0);
                 self.record_conv(label, c, x, s, out, os)
@@ -227,6 +259,12 @@ impl GpuGraph {
                 params.extend(&sta);
                 params.extend(&stb);
                 self.flat(shaders::BINARY, label, vec![a, b, out], &params, planes * quads)
+            }
+            Op::ScaleAdd => {
+                let ((x, s), (g, _), (y, _)) = (input(0), input(1), input(2));
+                let quads = s.hw().div_ceil(4).max(1);
+                let planes = s.n * s.c;
+                self.flat(shaders::SCALE_ADD, label, vec![x, g, y, out], &[u(planes), u(s.hw()), u(quads), 0], planes * quads)
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
@@ -352,9 +390,64 @@ impl GpuGraph {
         self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], &params, (groups_x, u(planes), 1))
     }
 
+    /// A 1x1 convolution as a GEMM over pixels (conv2d_pointwise.wgsl),
+    /// with `residual` (a tensor of the output's shape) added before the
+    /// activation when given.
+    #[allow(clippy::too_many_arguments)] // one more than record_conv: the residual
+    fn record_pointwise(
+        &mut self,
+        label: &str,
+        c: &Conv2d,
+        x: wgpu::Buffer,
+        s: Shape,
+        residual: Option<wgpu::Buffer>,
+        out: wgpu::Buffer,
+    ) -> Result<()> {
+        let (ic, oc) = (s.c, c.out_channels);
+        // Output channels padded to the kernel's block of 8 (2 vec4).
+        let ocp = oc.div_ceil(8) * 8;
+        let mut w = vec![0.0f32; ic * ocp];
+        let mut b = vec![0.0f32; ocp];
+        for o in 0..oc {
+            for i in 0..ic {
+                w[i * ocp + o] = c.weight[o * ic + i];
+            }
+            b[o] = c.bias.as_ref().map_or(0.0, |bias| bias[o]);
+        }
+        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(&w));
+        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&b));
+        self._constants.push(wbuf.clone());
+        self._constants.push(bbuf.clone());
+        let (code, alpha) = c.activation.code();
+        let u = |x: usize| x as u32;
+        let hw4 = s.hw() / 4;
+        let blocks = hw4.div_ceil(4);
+        let total = s.n * blocks;
+        let groups_x = total.div_ceil(64);
+        if groups_x > 65535 || ocp / 8 > 65535 {
+            return Err(EngineError::Gpu(format!("pointwise conv of {s} to {oc} channels exceeds one dispatch")));
+        }
+        let params = [u(ic), u(oc), u(hw4), u(ocp / 4), u(blocks), u(total), code, alpha.to_bits()];
+        let has_residual = residual.is_some();
+        // Without a residual the bias buffer stands in for the binding (read
+        // only, never read: RESIDUAL is false).
+        let res = residual.unwrap_or_else(|| bbuf.clone());
+        self.push_specialized(
+            shaders::CONV2D_POINTWISE,
+            &[("RESIDUAL", u32::from(has_residual))],
+            label,
+            vec![x, wbuf, bbuf, res, out],
+            &params,
+            (u(groups_x), u(ocp / 8), 1),
+        )
+    }
+
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
         if is_depthwise(c, s) {
             return self.record_depthwise(label, c, x, s, out, os);
+        }
+        if is_pointwise(c, s) {
+            return self.record_pointwise(label, c, x, s, None, out);
         }
         let g = c.groups;
         let icpg = s.c / g;

@@ -497,6 +497,16 @@ impl Importer<'_> {
             "Add" | "Sub" | "Mul" | "Div" => {
                 let (a, da) = rt(self, 0)?;
                 let (b, db) = rt(self, 1)?;
+                if n.op_type == "Add" && da == db {
+                    if let Some(y) = self.fuse_residual(&n.inputs[0], a, &n.inputs[1], b) {
+                        self.set_rt(&out, y, da);
+                        return Ok(());
+                    }
+                    if let Some(y) = self.fuse_scale_add(&n.inputs[0], a, &n.inputs[1], b) {
+                        self.set_rt(&out, y, da);
+                        return Ok(());
+                    }
+                }
                 let dims = broadcast_dims(&da, &db).map_err(e)?;
                 if dims.len() > 4 {
                     return Err(EngineError::Input(format!("broadcast of rank {} (at most 4)", dims.len())));
@@ -836,12 +846,71 @@ impl Importer<'_> {
         None
     }
 
+    /// `conv + other` as the conv with `other` as its residual input, when
+    /// the conv is a linear 1x1 (the GPU's pointwise kernel adds it in its
+    /// epilogue), feeds nothing else, and `other` exists before the conv
+    /// runs (nodes are in execution order). Returns the fused value.
+    fn fuse_residual(&mut self, name_a: &str, a: ValueId, name_b: &str, b: ValueId) -> Option<ValueId> {
+        for (name, conv, other) in [(name_a, a, b), (name_b, b, a)] {
+            let Some(idx) = self.sole_conv_producer(name, conv) else { continue };
+            if conv == other || self.g.shape(conv) != self.g.shape(other) {
+                continue;
+            }
+            let node = &self.g.nodes[idx];
+            let Op::Conv2d(c) = &node.op else { continue };
+            let pointwise = c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1;
+            if node.inputs.len() != 1 || c.activation != Activation::None || !pointwise {
+                continue;
+            }
+            if self.g.nodes[..idx].iter().any(|nd| nd.output == other) {
+                self.g.nodes[idx].inputs.push(other);
+                return Some(conv);
+            }
+        }
+        None
+    }
+
+    /// `x * g + other` (g per channel, `[N, C, 1, 1]`) as one ScaleAdd in
+    /// place of the Mul, when the product feeds nothing else and `other`
+    /// exists before the Mul runs. Returns the fused value.
+    fn fuse_scale_add(&mut self, name_a: &str, a: ValueId, name_b: &str, b: ValueId) -> Option<ValueId> {
+        for (name, prod, other) in [(name_a, a, b), (name_b, b, a)] {
+            if self.uses.get(name).copied().unwrap_or(0) != 1 || prod == other {
+                continue;
+            }
+            let Some(&idx) = self.producer.get(&prod) else { continue };
+            let node = &self.g.nodes[idx];
+            if !matches!(node.op, Op::Binary(BinaryOp::Mul)) || node.inputs.len() != 2 {
+                continue;
+            }
+            let out = self.g.shape(prod);
+            let gate = Shape::new(out.n, out.c, 1, 1);
+            let (p, q) = (node.inputs[0], node.inputs[1]);
+            let (x, g) = match (self.g.shape(p), self.g.shape(q)) {
+                (sp, sq) if sp == out && sq == gate => (p, q),
+                (sp, sq) if sq == out && sp == gate => (q, p),
+                _ => continue,
+            };
+            if self.g.shape(other) != out || !self.g.nodes[..idx].iter().any(|nd| nd.output == other) {
+                continue;
+            }
+            let node = &mut self.g.nodes[idx];
+            node.op = Op::ScaleAdd;
+            node.inputs = vec![x, g, other];
+            return Some(prod);
+        }
+        None
+    }
+
     fn batch_norm(&mut self, n: &NodeProto, _label: &str, out: &str) -> Result<()> {
         let e = EngineError::Input;
         let (x, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
         let eps = attr_f(n, "epsilon", 1e-5);
         let p: Vec<Vec<f32>> = (1..5).map(|i| self.constant(&n.inputs[i]).map(|c| c.as_f32())).collect::<std::result::Result<_, _>>().map_err(e)?;
         let idx = self.sole_conv_producer(&n.inputs[0], x).ok_or_else(|| e("BatchNormalization is supported only right after a Conv that feeds nothing else".into()))?;
+        if self.g.nodes[idx].inputs.len() != 1 {
+            return Err(e("BatchNormalization after a conv with a fused residual".into()));
+        }
         let Op::Conv2d(c) = &mut self.g.nodes[idx].op else { return Err(e("not a conv".into())) };
         if c.activation != Activation::None {
             return Err(e("BatchNormalization after an activation".into()));
