@@ -24,6 +24,7 @@ pub const CONV2D_DEPTHWISE: Kernel =
     Kernel { name: "conv2d_depthwise", file: "conv2d_depthwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const CONV2D_POINTWISE: Kernel =
     Kernel { name: "conv2d_pointwise", file: "conv2d_pointwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
+pub const CONV2D_FC: Kernel = Kernel { name: "conv2d_fc", file: "conv2d_fc.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
 pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
@@ -47,7 +48,7 @@ pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_
 /// covers every file in `shaders/`).
 pub const ALL: &[Kernel] =
     &[
-    CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, CONV2D_POINTWISE, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY, SCALE_ADD,
+    CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, CONV2D_POINTWISE, CONV2D_FC, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY, SCALE_ADD,
     ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_GATHER, LIDAR_PROJECT,
 ];
 
@@ -60,6 +61,7 @@ fn file_source(file: &str) -> &'static str {
         "conv2d_wide.wgsl" => shader!("conv2d_wide.wgsl"),
         "conv2d_depthwise.wgsl" => shader!("conv2d_depthwise.wgsl"),
         "conv2d_pointwise.wgsl" => shader!("conv2d_pointwise.wgsl"),
+        "conv2d_fc.wgsl" => shader!("conv2d_fc.wgsl"),
         "gemm.wgsl" => shader!("gemm.wgsl"),
         "pad.wgsl" => shader!("pad.wgsl"),
         "pool.wgsl" => shader!("pool.wgsl"),

@@ -204,6 +204,13 @@ macro_rules! backend_suite {
                 check_conv(&dev(), conv_case(5, 64, 32, 16, 16, 1, 1, 0, 1, Activation::Relu), 35);
             }
             #[test]
+            fn conv1x1_on_1x1_planes_fully_connected() {
+                // OSNet's gates and final Gemm; output channels not a multiple of 4
+                check_conv(&dev(), conv_case(16, 128, 1, 1, 512, 1, 1, 0, 1, Activation::None), 61);
+                check_conv(&dev(), conv_case(5, 7, 1, 1, 10, 1, 1, 0, 1, Activation::Relu), 62);
+                check_conv(&dev(), conv_case(3, 16, 1, 1, 1, 1, 1, 0, 1, Activation::Sigmoid), 63);
+            }
+            #[test]
             fn conv_with_fused_residual() {
                 // pointwise kernel epilogue (hw 20), and the lowered fallbacks:
                 // a 1x1 on planes of 63 pixels, a padded 3x3

@@ -44,6 +44,12 @@ fn is_pointwise(c: &Conv2d, input: Shape) -> bool {
     c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1 && input.hw().is_multiple_of(4)
 }
 
+/// Whether a convolution is a fully connected layer for conv2d_fc.wgsl:
+/// 1x1 kernel and stride, no padding, one group, 1x1 planes.
+fn is_fully_connected(c: &Conv2d, input: Shape) -> bool {
+    c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1 && input.hw() == 1
+}
+
 /// GPU lowering: the general convolutions read pre-padded inputs, so a
 /// padded conv becomes pad + conv (depthwise ones pad in their kernel).
 /// Everything else maps one to one.
@@ -442,12 +448,41 @@ impl GpuGraph {
         )
     }
 
+    /// A fully connected layer (1x1 conv on 1x1 planes) on conv2d_fc.wgsl.
+    fn record_fc(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer) -> Result<()> {
+        let (ic, oc) = (s.c, c.out_channels);
+        let ocb = oc.div_ceil(4);
+        let mut w = vec![0.0f32; ic * ocb * 4];
+        let mut b = vec![0.0f32; ocb * 4];
+        for o in 0..oc {
+            for i in 0..ic {
+                w[i * ocb * 4 + o] = c.weight[o * ic + i];
+            }
+            b[o] = c.bias.as_ref().map_or(0.0, |bias| bias[o]);
+        }
+        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(&w));
+        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&b));
+        self._constants.push(wbuf.clone());
+        self._constants.push(bbuf.clone());
+        let (code, alpha) = c.activation.code();
+        let u = |x: usize| x as u32;
+        let groups = (s.n * ocb).div_ceil(64);
+        if groups > 65535 {
+            return Err(EngineError::Gpu(format!("fully connected layer of {s} to {oc} channels exceeds one dispatch")));
+        }
+        let params = [u(s.n), u(ic), u(oc), u(ocb), code, alpha.to_bits(), 0, 0];
+        self.push(shaders::CONV2D_FC, label, vec![x, wbuf, bbuf, out], &params, (u(groups), 1, 1))
+    }
+
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
         if is_depthwise(c, s) {
             return self.record_depthwise(label, c, x, s, out, os);
         }
         if is_pointwise(c, s) {
             return self.record_pointwise(label, c, x, s, None, out);
+        }
+        if is_fully_connected(c, s) {
+            return self.record_fc(label, c, x, s, out);
         }
         let g = c.groups;
         let icpg = s.c / g;
