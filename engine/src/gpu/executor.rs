@@ -387,12 +387,14 @@ impl GpuGraph {
             return Err(EngineError::Gpu(format!("{planes} depthwise planes exceed one dispatch")));
         }
         let (pt, pl, _, _) = c.padding;
-        let params = [u(s.c), u(s.h), u(s.w), u(os.h), u(os.w), u(pt), u(pl), u(tiles_x), code, alpha.to_bits(), u(planes), 0];
+        // Two output rows per invocation.
+        let tiles = os.h.div_ceil(2) * tiles_x;
+        let params = [u(s.c), u(s.h), u(s.w), u(os.h), u(os.w), u(pt), u(pl), u(tiles_x), code, alpha.to_bits(), u(planes), u(tiles)];
         let constants = [
             ("KH", u(c.kernel.0)), ("KW", u(c.kernel.1)), ("SH", u(c.stride.0)), ("SW", u(c.stride.1)),
             ("DH", u(c.dilation.0)), ("DW", u(c.dilation.1)),
         ];
-        let groups_x = u((os.h * tiles_x).div_ceil(64));
+        let groups_x = u(tiles.div_ceil(64));
         self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], &params, (groups_x, u(planes), 1))
     }
 
