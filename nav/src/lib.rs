@@ -6,6 +6,7 @@
 //! - [`eth_ucy`]: the ETH/UCY trajectory files, parsed with errors naming file and line.
 //! - [`eval_predict`]: the standard 8-observed / 12-predicted ADE/FDE protocol.
 //! - [`hungarian`]: maximum-weight rectangular assignment.
+//! - [`mot`]: ID-switch bookkeeping against ground truth.
 //! - [`tracking`]: DensePeds-style tracker (F-RVO prediction, appearance then IoU matching).
 //! - [`social_graph`]: social graph (safe / warning / danger edges) and crowd graph.
 //! - [`draw`]: bird's-eye PNG of people, social edges and crowds.
@@ -21,6 +22,7 @@ pub mod frvo;
 pub mod geometry;
 pub mod hungarian;
 pub mod lp;
+pub mod mot;
 pub mod perception;
 pub mod person_position;
 pub mod shared;

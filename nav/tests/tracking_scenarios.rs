@@ -1,54 +1,14 @@
 //! The tracker on synthetic crossing pedestrians and on real ETH/UCY
 //! trajectories fed as noisy detections; scored against ground truth IDs.
 
-use std::collections::HashMap;
+mod common;
 
-use rand::{rngs::StdRng, Rng, SeedableRng};
-use sheepdog_nav::eth_ucy;
+use common::{gaussian, run_eth_ucy, score_update};
+use rand::{rngs::StdRng, SeedableRng};
 use sheepdog_nav::geometry::BoxXyxy;
-use sheepdog_nav::shared::shared_path;
+use sheepdog_nav::mot::IdSwitchCounter;
 use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
 use sheepdog_nav::Vec2;
-
-fn gaussian(rng: &mut StdRng, sigma: f64) -> f64 {
-    // Box-Muller.
-    let u1: f64 = rng.gen_range(1e-12..1.0);
-    let u2: f64 = rng.gen_range(0.0..1.0);
-    sigma * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
-/// Ground truth ID -> track ID bookkeeping in the MOT sense: an ID switch is a
-/// ground-truth person whose confirmed track differs from the one it had last.
-#[derive(Default)]
-struct Score {
-    last: HashMap<i64, u64>,
-    switches: usize,
-    track_frames: usize,
-    gt_frames: usize,
-}
-
-impl Score {
-    fn add(&mut self, tracker: &Tracker, gt: i64, track: Option<u64>) {
-        self.gt_frames += 1;
-        let Some(id) = track else { return };
-        let confirmed = tracker.tracks().iter().any(|t| t.id == id && t.is_confirmed());
-        if !confirmed {
-            return;
-        }
-        self.track_frames += 1;
-        if let Some(prev) = self.last.insert(gt, id) {
-            if prev != id {
-                self.switches += 1;
-            }
-        }
-    }
-    fn switches_per_100(&self) -> f64 {
-        100.0 * self.switches as f64 / self.track_frames.max(1) as f64
-    }
-    fn coverage(&self) -> f64 {
-        self.track_frames as f64 / self.gt_frames.max(1) as f64
-    }
-}
 
 /// Four walkers at 1.3 m/s: two pass head-on 0.6 m apart, the other two cross
 /// their path at right angles at the same moment, so that all four are within a
@@ -82,7 +42,7 @@ fn crossing_scenario_is_tight_but_physical() {
 fn synthetic_crossing_world_positions_no_id_switch() {
     let mut rng = StdRng::seed_from_u64(7);
     let mut tracker = Tracker::new(TrackerConfig::default());
-    let mut score = Score::default();
+    let mut score = IdSwitchCounter::default();
     for k in 0..80 {
         let t = 0.1 * k as f64;
         let truth = crossing_positions(t);
@@ -94,14 +54,12 @@ fn synthetic_crossing_world_positions_no_id_switch() {
             })
             .collect();
         let r = tracker.update(&dets, t);
-        for ((gt, _), id) in truth.iter().zip(r.assignment) {
-            score.add(&tracker, *gt, id);
-        }
+        score_update(&mut score, &tracker, truth.iter().map(|(gt, _)| *gt), &r.assignment);
     }
-    assert_eq!(score.switches, 0, "ID switches at the crossing");
-    assert_eq!(score.last.len(), 4);
+    assert_eq!(score.switches(), 0, "ID switches at the crossing");
+    assert_eq!(score.people_tracked(), 4);
     // Confirmed after 3 hits each: 4 * (80 - 2) track-frames.
-    assert_eq!(score.track_frames, 4 * 78);
+    assert_eq!(score.track_frames(), 4 * 78);
     // Exactly four IDs were ever created.
     assert_eq!(tracker.tracks().iter().map(|t| t.id).max(), Some(4));
 }
@@ -124,7 +82,7 @@ fn synthetic_crossing_boxes_and_embeddings_no_id_switch() {
     let dim = 64;
     let identity: Vec<Vec<f32>> = (0..5).map(|_| (0..dim).map(|_| gaussian(&mut rng, 1.0) as f32).collect()).collect();
     let mut tracker = Tracker::new(TrackerConfig::default());
-    let mut score = Score::default();
+    let mut score = IdSwitchCounter::default();
     for k in 0..80 {
         let t = 0.1 * k as f64;
         let truth = crossing_positions(t);
@@ -141,59 +99,25 @@ fn synthetic_crossing_boxes_and_embeddings_no_id_switch() {
             })
             .collect();
         let r = tracker.update(&dets, t);
-        for ((gt, _), id) in truth.iter().zip(r.assignment) {
-            score.add(&tracker, *gt, id);
-        }
+        score_update(&mut score, &tracker, truth.iter().map(|(gt, _)| *gt), &r.assignment);
     }
-    assert_eq!(score.switches, 0);
-    assert_eq!(score.track_frames, 4 * 78);
+    assert_eq!(score.switches(), 0);
+    assert_eq!(score.track_frames(), 4 * 78);
     assert_eq!(tracker.tracks().iter().map(|t| t.id).max(), Some(4));
-}
-
-/// Real trajectories (ETH/UCY ground truth, 2.5 fps) as world detections with
-/// 5 cm noise and 5 % of detections missed. Target of issue 5: < 1 ID switch
-/// per 100 track-frames.
-fn run_eth_ucy(file: &str, seed: u64) -> Score {
-    let path = shared_path(&format!("data/eth-ucy/{file}"));
-    assert!(path.is_file(), "missing shared data file {}", path.display());
-    let rec = eth_ucy::load(&path).unwrap_or_else(|e| panic!("{e}"));
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut tracker = Tracker::new(TrackerConfig::default());
-    let mut score = Score::default();
-    for (&frame, people) in &rec.frames {
-        let t = frame as f64 / eth_ucy::FRAME_STEP as f64 * eth_ucy::FRAME_DT_S;
-        let mut gts = Vec::new();
-        let mut dets = Vec::new();
-        for (&ped, &p) in people {
-            if rng.gen_bool(0.05) {
-                continue;
-            }
-            gts.push(ped);
-            dets.push(Detection {
-                position_world: Some(p + Vec2::new(gaussian(&mut rng, 0.05), gaussian(&mut rng, 0.05))),
-                ..Default::default()
-            });
-        }
-        let r = tracker.update(&dets, t);
-        for (gt, id) in gts.into_iter().zip(r.assignment) {
-            score.add(&tracker, gt, id);
-        }
-    }
-    score
 }
 
 #[test]
 fn eth_ucy_ground_truth_as_detections() {
     for (file, seed) in [("crowds_zara01.txt", 1), ("biwi_hotel.txt", 2), ("students003.txt", 3)] {
-        let s = run_eth_ucy(file, seed);
+        let s = run_eth_ucy(file, seed, &TrackerConfig::default());
         eprintln!(
             "{file}: {} track-frames, {} ID switches ({:.3} per 100), coverage {:.3}",
-            s.track_frames,
-            s.switches,
+            s.track_frames(),
+            s.switches(),
             s.switches_per_100(),
             s.coverage()
         );
-        assert!(s.track_frames > 1000, "{file}");
+        assert!(s.track_frames() > 1000, "{file}");
         assert!(s.switches_per_100() < 1.0, "{file}: {:.3} ID switches per 100 track-frames", s.switches_per_100());
         // Each person is confirmed after 3 hits; short tracks and misses cost a little.
         assert!(s.coverage() > 0.85, "{file}: coverage {:.3}", s.coverage());

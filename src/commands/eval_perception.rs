@@ -27,6 +27,7 @@ use sheepdog_engine::{BackendKind, Device};
 use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, StageTimings};
 use sheepdog_nav::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
 use sheepdog_nav::tracking::TrackerConfig;
+use sheepdog_nav::mot::IdSwitchCounter;
 use sheepdog_nav::Vec2;
 use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::lidar::SimLidar;
@@ -133,8 +134,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let dt = 0.1;
     let steps = (args.duration / dt).round() as usize;
     let mut errors: Vec<(f64, f64)> = Vec::new(); // (range, error)
-    let mut last_track_of: HashMap<u32, u64> = HashMap::new();
-    let (mut switches, mut track_frames) = (0usize, 0usize);
+    let mut id_switches: IdSwitchCounter<u32> = IdSwitchCounter::default();
     let (mut near_switches, mut near_frames) = (0usize, 0usize);
     let mut band_counts = [(0usize, 0usize); BANDS.len()]; // (switches, track-frames)
     let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
@@ -188,18 +188,13 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
             let Some(gt) = truth.get(pid) else { continue };
             let range = ((gt[0] - robot.x).powi(2) + (gt[1] - robot.y).powi(2)).sqrt();
             errors.push((range, (ped.position - Vec2::new(gt[0], gt[1])).norm()));
-            track_frames += 1;
+            let switched = id_switches.record(*pid, Some(*tid));
             let in_range = range < WORKING_RANGE_M;
             near_frames += usize::from(in_range);
+            near_switches += usize::from(in_range && switched);
             let band = BANDS.iter().position(|(lo, hi, _)| range >= *lo && range < *hi).unwrap_or(BANDS.len() - 1);
             band_counts[band].1 += 1;
-            if let Some(prev) = last_track_of.insert(*pid, *tid) {
-                if prev != *tid {
-                    band_counts[band].0 += 1;
-                    switches += 1;
-                    near_switches += usize::from(in_range);
-                }
-            }
+            band_counts[band].0 += usize::from(switched);
             if in_range {
                 people.push(Person { id: *tid, position_world: ped.position });
             }
@@ -272,10 +267,10 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         "cycles": cycles,
         "pedestrians": args.pedestrians,
         "position_error_m": { "median": percentile(&mut all, 0.5), "p90": percentile(&mut all, 0.9), "within_10m_median": percentile(&mut within10, 0.5), "by_band": bands },
-        "id_switches_per_100": 100.0 * switches as f64 / track_frames.max(1) as f64,
+        "id_switches_per_100": id_switches.switches_per_100(),
         "id_switches_per_100_within_10m": 100.0 * near_switches as f64 / near_frames.max(1) as f64,
         "id_switches_per_100_by_band": BANDS.iter().zip(&band_counts).map(|((_, _, name), (s, n))| (name.to_string(), json!(100.0 * *s as f64 / (*n).max(1) as f64))).collect::<serde_json::Map<_, _>>(),
-        "track_frames": track_frames,
+        "track_frames": id_switches.track_frames(),
         "pairs": { "precision": ratio(pair_tp, pair_fp), "recall": ratio(pair_tp, pair_fn), "true": pair_tp + pair_fn },
         "crowds": { "precision": cp, "recall": cr, "f1": 2.0 * cp * cr / (cp + cr), "true": crowd_tp + crowd_fn },
         "timings_ms_per_cycle": timings.scaled(1.0 / cycles.max(1) as f64),
@@ -288,7 +283,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         println!("{text}");
     } else {
-        println!("{cycles} cycles, {track_frames} track-frames");
+        println!("{cycles} cycles, {} track-frames", id_switches.track_frames());
         println!("position error: median {:.3} m, p90 {:.3} m (within 10 m: median {:.3} m)", report["position_error_m"]["median"].as_f64().unwrap_or(f64::NAN), report["position_error_m"]["p90"].as_f64().unwrap_or(f64::NAN), report["position_error_m"]["within_10m_median"].as_f64().unwrap_or(f64::NAN));
         for (_, _, name) in BANDS {
             let b = &report["position_error_m"]["by_band"][name];
