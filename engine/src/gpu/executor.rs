@@ -414,18 +414,7 @@ impl GpuGraph {
         let (ic, oc) = (s.c, c.out_channels);
         // Output channels padded to the kernel's block of 8 (2 vec4).
         let ocp = oc.div_ceil(8) * 8;
-        let mut w = vec![0.0f32; ic * ocp];
-        let mut b = vec![0.0f32; ocp];
-        for o in 0..oc {
-            for i in 0..ic {
-                w[i * ocp + o] = c.weight[o * ic + i];
-            }
-            b[o] = c.bias.as_ref().map_or(0.0, |bias| bias[o]);
-        }
-        let wbuf = self.ctx.storage_buffer_init(&format!("{label}.weight"), bytemuck::cast_slice(&w));
-        let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&b));
-        self._constants.push(wbuf.clone());
-        self._constants.push(bbuf.clone());
+        let (wbuf, bbuf) = self.upload_1x1(label, c, ic, ocp);
         let (code, alpha) = c.activation.code();
         let u = |x: usize| x as u32;
         let hw4 = s.hw() / 4;
@@ -450,15 +439,16 @@ impl GpuGraph {
         )
     }
 
-    /// A fully connected layer (1x1 conv on 1x1 planes) on conv2d_fc.wgsl.
-    fn record_fc(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer) -> Result<()> {
-        let (ic, oc) = (s.c, c.out_channels);
-        let ocb = oc.div_ceil(4);
-        let mut w = vec![0.0f32; ic * ocb * 4];
-        let mut b = vec![0.0f32; ocb * 4];
+    /// A 1x1 conv's weights transposed to `[in][out]` rows of `padded_oc`
+    /// (zeros beyond `out_channels`) and its bias padded alike, on the device
+    /// and kept alive with the graph: the layout both 1x1 kernels read.
+    fn upload_1x1(&mut self, label: &str, c: &Conv2d, ic: usize, padded_oc: usize) -> (wgpu::Buffer, wgpu::Buffer) {
+        let oc = c.out_channels;
+        let mut w = vec![0.0f32; ic * padded_oc];
+        let mut b = vec![0.0f32; padded_oc];
         for o in 0..oc {
             for i in 0..ic {
-                w[i * ocb * 4 + o] = c.weight[o * ic + i];
+                w[i * padded_oc + o] = c.weight[o * ic + i];
             }
             b[o] = c.bias.as_ref().map_or(0.0, |bias| bias[o]);
         }
@@ -466,6 +456,14 @@ impl GpuGraph {
         let bbuf = self.ctx.storage_buffer_init(&format!("{label}.bias"), bytemuck::cast_slice(&b));
         self._constants.push(wbuf.clone());
         self._constants.push(bbuf.clone());
+        (wbuf, bbuf)
+    }
+
+    /// A fully connected layer (1x1 conv on 1x1 planes) on conv2d_fc.wgsl.
+    fn record_fc(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer) -> Result<()> {
+        let (ic, oc) = (s.c, c.out_channels);
+        let ocb = oc.div_ceil(4);
+        let (wbuf, bbuf) = self.upload_1x1(label, c, ic, ocb * 4);
         let (code, alpha) = c.activation.code();
         let u = |x: usize| x as u32;
         let groups = (s.n * ocb).div_ceil(64);
