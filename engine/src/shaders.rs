@@ -1,6 +1,7 @@
 //! Every WGSL kernel of the engine, assembled as the GPU backend compiles it.
 //! Kernels get their prelude snippets prepended (`activation.wgsl` for
-//! fused activations, `resample.wgsl` for Pillow-style resizing).
+//! fused activations, `resample.wgsl` for Pillow-style resizing,
+//! `flat_io.wgsl` for the bindings and flat index of element kernels).
 
 /// A compute kernel: a name for pipelines and errors, its WGSL source, and entry point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -26,18 +27,18 @@ pub const CONV2D_POINTWISE: Kernel =
     Kernel { name: "conv2d_pointwise", file: "conv2d_pointwise.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const CONV2D_FC: Kernel = Kernel { name: "conv2d_fc", file: "conv2d_fc.wgsl", entry: "main", prelude: &["activation.wgsl"] };
 pub const GEMM: Kernel = Kernel { name: "gemm", file: "gemm.wgsl", entry: "main", prelude: &[] };
-pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &[] };
+pub const PAD: Kernel = Kernel { name: "pad", file: "pad.wgsl", entry: "main", prelude: &["flat_io.wgsl"] };
 pub const MAXPOOL: Kernel = Kernel { name: "maxpool", file: "pool.wgsl", entry: "max_pool", prelude: &[] };
 pub const AVGPOOL: Kernel = Kernel { name: "avgpool", file: "pool.wgsl", entry: "avg_pool", prelude: &[] };
-pub const GLOBAL_AVGPOOL: Kernel = Kernel { name: "global_avgpool", file: "global_pool.wgsl", entry: "main", prelude: &[] };
+pub const GLOBAL_AVGPOOL: Kernel = Kernel { name: "global_avgpool", file: "global_pool.wgsl", entry: "main", prelude: &["flat_io.wgsl"] };
 pub const PERMUTE: Kernel = Kernel { name: "permute", file: "permute.wgsl", entry: "main", prelude: &[] };
-pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", prelude: &[] };
+pub const UPSAMPLE: Kernel = Kernel { name: "upsample", file: "upsample.wgsl", entry: "main", prelude: &["flat_io.wgsl"] };
 pub const COPY_CHANNELS: Kernel = Kernel { name: "copy_channels", file: "channels.wgsl", entry: "copy", prelude: &[] };
 pub const CHANNEL_SHUFFLE: Kernel = Kernel { name: "channel_shuffle", file: "channels.wgsl", entry: "shuffle", prelude: &[] };
 pub const BINARY: Kernel = Kernel { name: "binary", file: "elementwise.wgsl", entry: "main", prelude: &[] };
 pub const SCALE_ADD: Kernel = Kernel { name: "scale_add", file: "scale_add.wgsl", entry: "main", prelude: &[] };
-pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", prelude: &["activation.wgsl"] };
-pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", prelude: &[] };
+pub const ACTIVATION_OP: Kernel = Kernel { name: "activation", file: "activation_op.wgsl", entry: "main", prelude: &["activation.wgsl", "flat_io.wgsl"] };
+pub const SOFTMAX: Kernel = Kernel { name: "softmax", file: "softmax.wgsl", entry: "main", prelude: &["flat_io.wgsl"] };
 pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl", entry: "main", prelude: &["resample.wgsl"] };
 pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", prelude: &["resample.wgsl"] };
 pub const LIDAR_GATHER: Kernel = Kernel { name: "lidar_gather", file: "lidar_project.wgsl", entry: "gather", prelude: &[] };
@@ -53,7 +54,7 @@ pub const ALL: &[Kernel] =
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
-pub const SNIPPETS: &[&str] = &["activation.wgsl", "resample.wgsl", "conv_common.wgsl"];
+pub const SNIPPETS: &[&str] = &["activation.wgsl", "resample.wgsl", "conv_common.wgsl", "flat_io.wgsl"];
 
 fn file_source(file: &str) -> &'static str {
     match file {
@@ -80,6 +81,7 @@ fn file_source(file: &str) -> &'static str {
         "activation.wgsl" => shader!("activation.wgsl"),
         "resample.wgsl" => shader!("resample.wgsl"),
         "conv_common.wgsl" => shader!("conv_common.wgsl"),
+        "flat_io.wgsl" => shader!("flat_io.wgsl"),
         other => panic!("no shader file {other} is compiled into the engine"),
     }
 }
