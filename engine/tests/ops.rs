@@ -86,10 +86,9 @@ struct ConvCase {
     act: Activation,
 }
 
-fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
-    let s = Shape::new(case.n, case.ic, case.h, case.w);
-    let x = random(s.numel(), seed);
-    let conv = Conv2d {
+/// The conv of `case` with random weights and bias (seeds `seed + 1`, `seed + 2`).
+fn random_conv(case: &ConvCase, seed: u64, activation: Activation) -> Conv2d {
+    Conv2d {
         weight: Arc::new(random(case.oc * case.ic / case.groups * case.k.0 * case.k.1, seed + 1)),
         bias: Some(Arc::new(random(case.oc, seed + 2))),
         out_channels: case.oc,
@@ -98,8 +97,14 @@ fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
         padding: case.pad,
         dilation: case.dilation,
         groups: case.groups,
-        activation: case.act,
-    };
+        activation,
+    }
+}
+
+fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
+    let s = Shape::new(case.n, case.ic, case.h, case.w);
+    let x = random(s.numel(), seed);
+    let conv = random_conv(&case, seed, case.act);
     let want = conv_ref(&x, s, &conv);
     let (_, got) = run_op(dev, Op::Conv2d(conv), &[(s, x)]);
     let err = rel_l2(&got, &want);
@@ -111,17 +116,7 @@ fn check_conv(dev: &Device, case: ConvCase, seed: u64) {
 fn check_conv_residual(dev: &Device, case: ConvCase, seed: u64) {
     let s = Shape::new(case.n, case.ic, case.h, case.w);
     let x = random(s.numel(), seed);
-    let conv = Conv2d {
-        weight: Arc::new(random(case.oc * case.ic / case.groups * case.k.0 * case.k.1, seed + 1)),
-        bias: Some(Arc::new(random(case.oc, seed + 2))),
-        out_channels: case.oc,
-        kernel: case.k,
-        stride: case.stride,
-        padding: case.pad,
-        dilation: case.dilation,
-        groups: case.groups,
-        activation: Activation::None,
-    };
+    let conv = random_conv(&case, seed, Activation::None);
     let linear = conv_ref(&x, s, &conv);
     let residual = random(linear.len(), seed + 3);
     let want: Vec<f32> = linear.iter().zip(&residual).map(|(&y, &r)| act64(case.act, y as f64 + r as f64) as f32).collect();
