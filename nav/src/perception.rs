@@ -85,7 +85,7 @@ pub enum CameraInput<'a> {
     Image(&'a image::RgbaImage),
     /// Person boxes (x0, y0, x1, y1 pixels) from a camera that detects by
     /// itself, as the simulator's do; no pixels, so no embeddings.
-    Boxes(Vec<[f64; 4]>),
+    Boxes(&'a [[f64; 4]]),
     /// Nothing this cycle (a camera that stopped, a dropped frame).
     Missing,
 }

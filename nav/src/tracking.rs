@@ -442,7 +442,6 @@ impl Tracker {
     /// let wide, long-lost tracks compete with fresh ones and swapped
     /// neighbours' IDs on ETH/UCY (2.2 vs 0.35 on HOTEL).
     fn overlap(&self, t: &Track, d: &Detection) -> f64 {
-        let world = self.world_overlap(t, d);
         match (t.box_px, d.box_px) {
             (Some(a), Some(b)) if t.camera == d.camera => {
                 // Far away a person is a few pixels wide and box noise alone
@@ -456,9 +455,9 @@ impl Tracker {
                 // Overlapping boxes of people at different depths: the
                 // world positions tell them apart, without a veto.
                 let floor = self.cfg.world_weight_floor.clamp(0.0, 1.0);
-                world.map_or(image, |w| image * (floor + (1.0 - floor) * w))
+                self.world_overlap(t, d).map_or(image, |w| image * (floor + (1.0 - floor) * w))
             }
-            _ => world.filter(|w| *w >= self.cfg.min_iou).unwrap_or(0.0),
+            _ => self.world_overlap(t, d).filter(|w| *w >= self.cfg.min_iou).unwrap_or(0.0),
         }
     }
 

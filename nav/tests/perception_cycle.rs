@@ -74,7 +74,7 @@ fn check(kind: BackendKind) {
     for k in 0..3 {
         let input = CycleInput {
             time_s: 0.1 * k as f64,
-            cameras: vec![CameraInput::Boxes(boxes.clone()), CameraInput::Missing],
+            cameras: vec![CameraInput::Boxes(&boxes), CameraInput::Missing],
             sweep_lidar: &points,
             pose_world_from_robot: world_from_robot,
         };
@@ -94,7 +94,7 @@ fn check(kind: BackendKind) {
     }
     // An empty sweep: the visual estimate (foot point and box height) still places the person.
     let out = cycle
-        .run(&CycleInput { time_s: 0.3, cameras: vec![CameraInput::Boxes(vec![good]), CameraInput::Missing], sweep_lidar: &[], pose_world_from_robot: world_from_robot })
+        .run(&CycleInput { time_s: 0.3, cameras: vec![CameraInput::Boxes(&[good]), CameraInput::Missing], sweep_lidar: &[], pose_world_from_robot: world_from_robot })
         .expect("empty sweep");
     let p = out.observations[0].position.as_ref().expect("visual estimate");
     assert!(matches!(p.source, PositionSource::FootPoint | PositionSource::BoxHeight), "{:?}", p.source);

@@ -158,17 +158,17 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         sweeps.clear();
         let frames = camera::render(&scn.camera, t, robot, &cameras, &world, &crowd.peds, &mut rng);
         let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        // The cycle keeps the boxes in input order: camera by camera.
-        let mut inputs: Vec<CameraInput> = (0..cameras.len()).map(|_| CameraInput::Missing).collect();
+        // The cycle keeps the boxes in input order, camera by camera, and so
+        // do the boxes' owners here.
+        let mut boxes: Vec<Option<Vec<[f64; 4]>>> = vec![None; cameras.len()];
         let mut owners = Vec::new();
-        for f in &frames {
-            inputs[f.camera.id as usize] = CameraInput::Boxes(f.truth_boxes.iter().map(|b| b.bbox_px).collect());
-        }
-        for cam in 0..cameras.len() {
+        for (cam, slot) in boxes.iter_mut().enumerate() {
             if let Some(f) = frames.iter().find(|f| f.camera.id as usize == cam) {
+                *slot = Some(f.truth_boxes.iter().map(|b| b.bbox_px).collect());
                 owners.extend(f.truth_boxes.iter().map(|b| b.person_id));
             }
         }
+        let inputs: Vec<CameraInput> = boxes.iter().map(|b| b.as_deref().map_or(CameraInput::Missing, CameraInput::Boxes)).collect();
         let out = cycle.run(&CycleInput { time_s: t, cameras: inputs, sweep_lidar: &points, pose_world_from_robot: world_from_robot })?;
         timings.accumulate(&out.timings);
         let tracker = cycle.tracker();

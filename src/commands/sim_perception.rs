@@ -105,7 +105,7 @@ impl SimPerception {
                     .boxes
                     .iter()
                     .map(|b| match b {
-                        Some((tb, boxes)) if t - tb <= STALE_FRAME_S => CameraInput::Boxes(boxes.clone()),
+                        Some((tb, boxes)) if t - tb <= STALE_FRAME_S => CameraInput::Boxes(boxes),
                         _ => CameraInput::Missing,
                     })
                     .collect();
