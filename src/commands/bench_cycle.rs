@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use sheepdog_engine::detect::resolve_model;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
-use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionCycle, StageTimings};
+use sheepdog_perception::perception::{CameraInput, CycleInput, PerceptionCycle, StageTimings};
 use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::lidar::SimLidar;
 use sheepdog_robot_io::sim::peds::Crowd;

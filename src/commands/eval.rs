@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use sheepdog_nav::eval_predict::{self, PredictConfig, Report};
+use sheepdog_perception::eval_predict::{self, PredictConfig, Report};
 
 #[derive(clap::Subcommand)]
 pub enum EvalCommand {
@@ -45,7 +45,7 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<ExitCode> {
 const TARGET_RATIO: f64 = 0.9;
 
 fn run_predict(args: PredictArgs) -> anyhow::Result<ExitCode> {
-    let dir = args.data.unwrap_or_else(|| sheepdog_nav::shared::shared_path("data/eth-ucy"));
+    let dir = args.data.unwrap_or_else(|| sheepdog_perception::shared::shared_path("data/eth-ucy"));
     let cfg = match &args.config {
         Some(path) => PredictConfig::from_toml_file(path)?,
         None => PredictConfig::default(),

@@ -24,11 +24,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, StageTimings};
-use sheepdog_nav::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
-use sheepdog_nav::tracking::TrackerConfig;
-use sheepdog_nav::mot::IdSwitchCounter;
-use sheepdog_nav::Vec2;
+use sheepdog_perception::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, StageTimings};
+use sheepdog_perception::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
+use sheepdog_perception::tracking::TrackerConfig;
+use sheepdog_perception::mot::IdSwitchCounter;
+use sheepdog_perception::Vec2;
 use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::lidar::SimLidar;
 use sheepdog_robot_io::sim::peds::Crowd;
@@ -143,7 +143,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let mut packets = Vec::new();
     let mut sweeps = Vec::new();
     let mut trails: BTreeMap<u64, Vec<Vec2>> = BTreeMap::new();
-    let mut last_scene: Option<(SocialGraph, Vec<sheepdog_nav::social_graph::Crowd>, Vec<[f64; 2]>)> = None;
+    let mut last_scene: Option<(SocialGraph, Vec<sheepdog_perception::social_graph::Crowd>, Vec<[f64; 2]>)> = None;
     for step in 1..=steps {
         let t = step as f64 * dt;
         crowd.step(t, dt, &world, ([robot.x, robot.y], 0.4), &mut rng);
@@ -305,12 +305,12 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
 fn draw_scene(
     path: &std::path::Path,
     graph: &SocialGraph,
-    current: &[sheepdog_nav::social_graph::Crowd],
+    current: &[sheepdog_perception::social_graph::Crowd],
     truth: &[[f64; 2]],
     trails: &BTreeMap<u64, Vec<Vec2>>,
     robot: Vec2,
 ) -> anyhow::Result<()> {
-    use sheepdog_nav::draw::{disc, draw_birds_eye, line, BirdsEyeView};
+    use sheepdog_perception::draw::{disc, draw_birds_eye, line, BirdsEyeView};
     let view = BirdsEyeView { width_px: 720, height_px: 720, center_world: robot, px_per_m: 34.0, draw_safe_edges: false };
     let mut img = draw_birds_eye(graph, current, &view);
     for p in truth {

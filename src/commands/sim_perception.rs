@@ -10,11 +10,11 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde_json::json;
 use sheepdog_engine::Device;
-use sheepdog_nav::draw::{disc, draw_birds_eye, draw_graph, line, BirdsEyeView};
-use sheepdog_nav::social_graph::SocialGraph;
-use sheepdog_nav::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
-use sheepdog_nav::person_position::{PinholeCamera, PositionConfig};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::draw::{disc, draw_birds_eye, draw_graph, line, BirdsEyeView};
+use sheepdog_perception::social_graph::SocialGraph;
+use sheepdog_perception::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
+use sheepdog_perception::person_position::{PinholeCamera, PositionConfig};
+use sheepdog_perception::Vec2;
 use sheepdog_robot_io::sim::run::SimEvent;
 use sheepdog_robot_io::types::{robot_from_lidar, CameraInfo, Pose2};
 
@@ -153,7 +153,7 @@ impl SimPerception {
             "crowds_seen": self.crowd_ids.len(),
             "last_cycle": last.map(|o| json!({
                 "people": o.graph.people.len(),
-                "edges_warning_or_danger": o.graph.edges.iter().filter(|e| e.label != sheepdog_nav::social_graph::EdgeLabel::Safe).count(),
+                "edges_warning_or_danger": o.graph.edges.iter().filter(|e| e.label != sheepdog_perception::social_graph::EdgeLabel::Safe).count(),
                 "crowds": o.crowds.iter().map(|c| json!({"id": c.id, "members": c.members, "age_s": c.age_s})).collect::<Vec<_>>(),
             })),
         }))

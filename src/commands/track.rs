@@ -15,11 +15,11 @@ use sheepdog_engine::detect::resolve_model;
 use sheepdog_engine::draw::draw_text;
 use sheepdog_engine::pipeline::detect_people;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
-use sheepdog_nav::draw::draw_camera_overlay;
-use sheepdog_nav::geometry::BoxXyxy;
-use sheepdog_nav::social_graph::{Person, SocialGraph, SocialGraphConfig};
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::draw::draw_camera_overlay;
+use sheepdog_perception::geometry::BoxXyxy;
+use sheepdog_perception::social_graph::{Person, SocialGraph, SocialGraphConfig};
+use sheepdog_perception::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_perception::Vec2;
 
 /// The height the monocular distance estimate assumes for a standing person.
 const PERSON_HEIGHT_M: f64 = 1.7;

@@ -1,15 +1,15 @@
 //! Runs the ETH/UCY prediction evaluation with the default (or a TOML-less,
 //! JSON-given) configuration and prints the table: a quick loop for tuning.
-//! `cargo run -p sheepdog-nav --example predict_eval [-- '<PredictConfig JSON>']`
+//! `cargo run -p sheepdog-perception --example predict_eval [-- '<PredictConfig JSON>']`
 
-use sheepdog_nav::eval_predict::{evaluate_loaded, load_scenes, PredictConfig};
+use sheepdog_perception::eval_predict::{evaluate_loaded, load_scenes, PredictConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cfg: PredictConfig = match std::env::args().nth(1) {
         Some(json) => serde_json::from_str(&json)?,
         None => PredictConfig::default(),
     };
-    let dir = sheepdog_nav::shared::shared_path("data/eth-ucy");
+    let dir = sheepdog_perception::shared::shared_path("data/eth-ucy");
     let scenes = load_scenes(&dir)?;
     let t = std::time::Instant::now();
     let r = evaluate_loaded(&scenes, &cfg);

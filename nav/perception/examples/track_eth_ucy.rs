@@ -1,12 +1,12 @@
 //! The tracker on ETH/UCY ground truth fed as noisy detections (the scenario
 //! test's protocol), with an optional JSON `TrackerConfig`; `--write` records
 //! the figures in benches/results/nav-track-eth-ucy.json.
-//! `cargo run -p sheepdog-nav --example track_eth_ucy -- ['<TrackerConfig JSON>'] [--write]`
+//! `cargo run -p sheepdog-perception --example track_eth_ucy -- ['<TrackerConfig JSON>'] [--write]`
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use sheepdog_nav::tracking::TrackerConfig;
+use sheepdog_perception::tracking::TrackerConfig;
 
 fn main() {
     let cfg: TrackerConfig =
@@ -38,7 +38,7 @@ fn main() {
         );
     }
     if std::env::args().any(|a| a == "--write") {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/results/nav-track-eth-ucy.json");
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/results/nav-track-eth-ucy.json");
         let json = serde_json::json!({
             "protocol": "ETH/UCY ground truth as world detections, 5 cm noise, 5 % missed, 2.5 fps; default TrackerConfig",
             "files": rows,

@@ -240,7 +240,7 @@ mod tests {
         assert!(far == BACKGROUND || far == GRID, "{far:?}");
 
         // PNG round trip.
-        let path = std::env::temp_dir().join(format!("sheepdog-nav-draw-{}.png", std::process::id()));
+        let path = std::env::temp_dir().join(format!("sheepdog-perception-draw-{}.png", std::process::id()));
         save_png(&img, &path).unwrap();
         let back = image::open(&path).unwrap().to_rgb8();
         assert_eq!(back, img);

@@ -5,10 +5,10 @@ mod common;
 
 use common::{gaussian, run_eth_ucy, score_update};
 use rand::{rngs::StdRng, SeedableRng};
-use sheepdog_nav::geometry::BoxXyxy;
-use sheepdog_nav::mot::IdSwitchCounter;
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::geometry::BoxXyxy;
+use sheepdog_perception::mot::IdSwitchCounter;
+use sheepdog_perception::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_perception::Vec2;
 
 /// Four walkers at 1.3 m/s: two pass head-on 0.6 m apart, the other two cross
 /// their path at right angles at the same moment, so that all four are within a

@@ -3,11 +3,11 @@
 #![allow(dead_code)]
 
 use rand::{rngs::StdRng, Rng, SeedableRng};
-use sheepdog_nav::eth_ucy;
-use sheepdog_nav::mot::IdSwitchCounter;
-use sheepdog_nav::shared::shared_path;
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::eth_ucy;
+use sheepdog_perception::mot::IdSwitchCounter;
+use sheepdog_perception::shared::shared_path;
+use sheepdog_perception::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_perception::Vec2;
 
 pub fn gaussian(rng: &mut StdRng, sigma: f64) -> f64 {
     // Box-Muller.

@@ -6,9 +6,9 @@
 
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_nav::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, RigCamera};
-use sheepdog_nav::person_position::{PinholeCamera, PositionConfig, PositionSource};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, RigCamera};
+use sheepdog_perception::person_position::{PinholeCamera, PositionConfig, PositionSource};
+use sheepdog_perception::Vec2;
 
 fn device(kind: BackendKind) -> Device {
     match kind {

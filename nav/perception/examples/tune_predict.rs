@@ -2,9 +2,9 @@
 //! choose the defaults of `PredictConfig` (objective: the five-scene average ADE
 //! of F-RVO). With `--loo` it also reports leave-one-scene-out figures: each
 //! scene scored with the settings tuned on the other four, the honest figure.
-//! `cargo run --release -p sheepdog-nav --example tune_predict [-- --loo]`
+//! `cargo run --release -p sheepdog-perception --example tune_predict [-- --loo]`
 
-use sheepdog_nav::eval_predict::{load_scenes, score, PredictConfig, Window};
+use sheepdog_perception::eval_predict::{load_scenes, score, PredictConfig, Window};
 
 type Setter = fn(&mut PredictConfig, f64);
 
@@ -66,7 +66,7 @@ fn tune(scenes: &[&(String, Vec<Window>)], start: PredictConfig, verbose: bool) 
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let loo = std::env::args().any(|a| a == "--loo");
-    let dir = sheepdog_nav::shared::shared_path("data/eth-ucy");
+    let dir = sheepdog_perception::shared::shared_path("data/eth-ucy");
     let scenes = load_scenes(&dir)?;
     let all: Vec<&(String, Vec<Window>)> = scenes.iter().collect();
     let (best, obj) = tune(&all, PredictConfig::default(), true);

@@ -6,16 +6,16 @@
 //! `Tracker::update` and, beside it, its two heaviest parts on their own (the
 //! F-RVO step of 50 people, a 50 x 50 Hungarian), and report the ratio to the
 //! 1 ms budget. Writes `benches/results/nav-tracker.json` at the repo root.
-//! `cargo bench -p sheepdog-nav --bench tracker`
+//! `cargo bench -p sheepdog-perception --bench tracker`
 
 use std::time::Instant;
 
 use rand::{rngs::StdRng, Rng, SeedableRng};
-use sheepdog_nav::frvo::{self, FrvoConfig, Pedestrian};
-use sheepdog_nav::geometry::BoxXyxy;
-use sheepdog_nav::hungarian::{max_weight_assignment, WeightMatrix};
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
-use sheepdog_nav::Vec2;
+use sheepdog_perception::frvo::{self, FrvoConfig, Pedestrian};
+use sheepdog_perception::geometry::BoxXyxy;
+use sheepdog_perception::hungarian::{max_weight_assignment, WeightMatrix};
+use sheepdog_perception::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_perception::Vec2;
 
 const PEOPLE: usize = 50;
 const DIM: usize = 512;
@@ -134,7 +134,7 @@ fn main() {
         "median_over_budget": med / BUDGET_MS,
         "confirmed_tracks_at_end": confirmed,
     });
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/results");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/results");
     let path = dir.join("nav-tracker.json");
     let written = std::fs::create_dir_all(&dir)
         .and_then(|_| std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default() + "\n"));

@@ -1,21 +1,21 @@
 //! Tracks an ETH/UCY recording (ground truth fed as detections), builds the
 //! social and crowd graphs every frame and draws the bird's-eye view of one
-//! frame. `cargo run -p sheepdog-nav --example birds_eye -- [FILE] [FRAME_INDEX] [OUT.png]`
+//! frame. `cargo run -p sheepdog-perception --example birds_eye -- [FILE] [FRAME_INDEX] [OUT.png]`
 //! (defaults: crowds_zara01.txt, frame 300, out/birds-eye.png).
 
 use std::path::PathBuf;
 
-use sheepdog_nav::draw::{draw_birds_eye, save_png, BirdsEyeView};
-use sheepdog_nav::eth_ucy;
-use sheepdog_nav::social_graph::{CrowdTracker, Person, SocialGraph, SocialGraphConfig};
-use sheepdog_nav::tracking::{Detection, Tracker, TrackerConfig};
+use sheepdog_perception::draw::{draw_birds_eye, save_png, BirdsEyeView};
+use sheepdog_perception::eth_ucy;
+use sheepdog_perception::social_graph::{CrowdTracker, Person, SocialGraph, SocialGraphConfig};
+use sheepdog_perception::tracking::{Detection, Tracker, TrackerConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let file = args.get(1).cloned().unwrap_or_else(|| "crowds_zara01.txt".into());
     let at: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let out = PathBuf::from(args.get(3).cloned().unwrap_or_else(|| "out/birds-eye.png".into()));
-    let rec = eth_ucy::load(&sheepdog_nav::shared::shared_path(&format!("data/eth-ucy/{file}")))?;
+    let rec = eth_ucy::load(&sheepdog_perception::shared::shared_path(&format!("data/eth-ucy/{file}")))?;
     let cfg = SocialGraphConfig::default();
     let mut tracker = Tracker::new(TrackerConfig::default());
     let mut crowds = CrowdTracker::new(cfg.clone());

@@ -4,8 +4,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use sheepdog_nav::eval_predict::{evaluate, load_scenes, score, PredictConfig, SCENES};
-use sheepdog_nav::shared::shared_path;
+use sheepdog_perception::eval_predict::{evaluate, load_scenes, score, PredictConfig, SCENES};
+use sheepdog_perception::shared::shared_path;
 
 /// Naive CV ADE/FDE and sample count of one file: for every run of 20
 /// consecutive frame ids (step 10) keep the people in all 20 frames, windows

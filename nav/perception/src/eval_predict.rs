@@ -503,7 +503,7 @@ mod tests {
 
     #[test]
     fn toml_config_overrides_defaults() {
-        let dir = std::env::temp_dir().join(format!("sheepdog-nav-cfg-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("sheepdog-perception-cfg-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("predict.toml");
         std::fs::write(&path, "substeps = 2\n[frvo]\ntime_horizon_s = 3.5\n").unwrap();

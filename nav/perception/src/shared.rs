@@ -11,7 +11,7 @@ pub fn shared_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("SHEEPDOG_SHARED").filter(|d| !d.is_empty()) {
         return PathBuf::from(dir);
     }
-    let beside_repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared");
+    let beside_repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
     if beside_repo.is_dir() {
         beside_repo
     } else {

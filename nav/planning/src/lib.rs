@@ -1,0 +1,1 @@
+//! Planning (DESIGN.md, "The mission"): where to go and how to get there.

@@ -1,0 +1,1 @@
+//! The safety layer: the last word on every command.
