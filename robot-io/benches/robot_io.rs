@@ -14,7 +14,8 @@ use sheepdog_robot_io::rs16::{Rs16Decoder, PACKET_LEN};
 use sheepdog_robot_io::sim::lidar::{SimLidar, SimLidarConfig};
 use sheepdog_robot_io::sim::peds::{Crowd, CrowdConfig};
 use sheepdog_robot_io::sim::world::{World, WorldSpec};
-use sheepdog_robot_io::sim::{run, RunOptions, Scenario};
+use sheepdog_robot_io::sim::{Scenario, Sim};
+use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
 use sheepdog_robot_io::types::Pose2;
 
 const REAL_POINTS_PER_S: f64 = 750.0 * 384.0;
@@ -69,7 +70,16 @@ fn main() {
 
     // Simulator: 100 pedestrians, LiDAR at 10 Hz, cameras at 10 Hz.
     let scn = Scenario { duration_s: 30.0, crowd: CrowdConfig { count: 100, ..Default::default() }, ..Default::default() };
-    let rep = run(&scn, RunOptions::default()).expect("sim run");
+    // The world stepped under a constant slow walk (the control loop's own
+    // cost is measured by `sheepdog sim`).
+    let mut sim = Sim::new(&scn).expect("sim");
+    let wall = std::time::Instant::now();
+    let cmd = VelocityCommand { forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
+    for _ in 0..(scn.duration_s / scn.step_s).round() as u64 {
+        let c = VelocityCommand { stamp: sim.truth().time_s, ..cmd };
+        sim.step(scn.step_s, &c).expect("sim step");
+    }
+    let rep = sim.report(wall.elapsed().as_secs_f64());
 
     let rows = vec![
         ("rs16 decode returns/s (1 core)", returns_per_s, REAL_POINTS_PER_S, "real RS-16 rate"),

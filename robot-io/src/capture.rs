@@ -14,8 +14,8 @@ use crate::mcap::Recorder;
 use crate::packets::DropCounter;
 use crate::pcap::{PcapReader, PcapWriter};
 use crate::rs16::{DifopPacket, Rs16Decoder, DIFOP_MAGIC, DIFOP_PORT, MSOP_MAGIC, MSOP_PORT};
-use crate::sim::{run, RunOptions, Scenario, SimEvent, SimReport};
-use crate::types::LidarSweep;
+use crate::robot::Observations;
+use crate::types::{LidarSweep, Pose2};
 
 /// Counts over a capture.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -154,85 +154,99 @@ pub fn record_udp(msop_port: u16, difop_port: u16, duration: Duration, mcap: &Pa
     Ok(pipe.stats)
 }
 
-/// Runs the simulator, optionally recording MCAP and/or a pcap of the
-/// LiDAR traffic. Recording errors stop nothing mid-run; the first one is
-/// returned at the end.
-pub fn run_sim_recorded(scn: &Scenario, speed: Option<f64>, png: Option<&Path>, mcap: Option<&Path>, pcap: Option<&Path>, progress: bool) -> Result<SimReport> {
-    run_sim_recorded_with(scn, speed, png, mcap, pcap, progress, 10, None)
+/// Records a run of the control loop (real or simulated) as it goes: raw
+/// LiDAR packets to MCAP and/or pcap, sweeps (every `cloud_every`-th as a
+/// point cloud), camera frames, the Laikago state and, from a simulator,
+/// the true pose and pedestrians. A recording error stops nothing mid-run;
+/// the first one is returned by [`RunRecorder::finish`].
+pub struct RunRecorder {
+    mcap: Option<Recorder>,
+    pcap: Option<PcapWriter<std::io::BufWriter<std::fs::File>>>,
+    first_err: Option<crate::RobotIoError>,
+    next_state_t: f64,
 }
 
-/// As [`run_sim_recorded`], recording every `cloud_every`-th sweep as a point
-/// cloud, and handing every event to `observer` too (the perception cycle
-/// of `sheepdog sim` listens there).
-#[allow(clippy::too_many_arguments)]
-pub fn run_sim_recorded_with(
-    scn: &Scenario,
-    speed: Option<f64>,
-    png: Option<&Path>,
-    mcap: Option<&Path>,
-    pcap: Option<&Path>,
-    progress: bool,
-    cloud_every: u64,
-    mut observer: Option<&mut dyn FnMut(SimEvent<'_>)>,
-) -> Result<SimReport> {
-    let mut rec = mcap.map(Recorder::create).transpose()?;
-    if let Some(r) = rec.as_mut() {
-        r.cloud_every = cloud_every;
+/// The state and true pose go into the recording at this rate, Hz.
+const STATE_RECORD_HZ: f64 = 2.0;
+
+impl RunRecorder {
+    pub fn create(mcap: Option<&Path>, pcap: Option<&Path>, cloud_every: u64) -> Result<Self> {
+        let mut mcap = mcap.map(Recorder::create).transpose()?;
+        if let Some(r) = mcap.as_mut() {
+            r.cloud_every = cloud_every;
+        }
+        Ok(Self { mcap, pcap: pcap.map(PcapWriter::create).transpose()?, first_err: None, next_state_t: 0.0 })
     }
-    let mut cap = pcap.map(PcapWriter::create).transpose()?;
-    let mut first_err: Option<crate::RobotIoError> = None;
-    let lidar_ip = ([192, 168, 1, 200], 0u16);
-    let host_ip = [192, 168, 1, 102];
-    let want_obs = mcap.is_some() || pcap.is_some() || observer.is_some();
-    let report = {
-        let mut obs = |e: SimEvent<'_>| {
-            if let Some(o) = observer.as_mut() {
-                o(e);
+
+    /// Whether the robot must keep its raw packets for this recorder.
+    pub fn wants_packets(&self) -> bool {
+        self.mcap.is_some() || self.pcap.is_some()
+    }
+
+    /// Records one step's observations; `truth`: the simulator's true pose
+    /// and pedestrian positions, when there is a simulator.
+    pub fn observe(&mut self, obs: &Observations, truth: Option<(Pose2, &[[f64; 2]])>) {
+        if !self.wants_packets() {
+            return;
+        }
+        if let Err(e) = self.try_observe(obs, truth) {
+            self.first_err.get_or_insert(e);
+        }
+    }
+
+    fn try_observe(&mut self, obs: &Observations, truth: Option<(Pose2, &[[f64; 2]])>) -> Result<()> {
+        // The simulated sensor's addresses as a real installation has them.
+        let (lidar_ip, host_ip) = ([192, 168, 1, 200], [192, 168, 1, 102]);
+        let t = obs.time_s;
+        for p in &obs.packets {
+            if let Some(c) = self.pcap.as_mut() {
+                c.write_udp(crate::sim::lidar::SIM_EPOCH_UNIX_S + p.stamp, (lidar_ip, p.port), (host_ip, p.port), &p.bytes)?;
             }
-            let r = (|| -> Result<()> {
-                match e {
-                    SimEvent::Packet { t, port, bytes } => {
-                        if let Some(c) = cap.as_mut() {
-                            c.write_udp(crate::sim::lidar::SIM_EPOCH_UNIX_S + t, (lidar_ip.0, port), (host_ip, port), bytes)?;
-                        }
-                        if let Some(r) = rec.as_mut() {
-                            r.packet(t, port, bytes)?;
-                        }
-                    }
-                    SimEvent::Sweep { t, sweep, .. } => {
-                        if let Some(r) = rec.as_mut() {
-                            r.sweep(t, sweep)?;
-                        }
-                    }
-                    SimEvent::Camera { t, frame } => {
-                        if let Some(r) = rec.as_mut() {
-                            r.camera(t, frame)?;
-                        }
-                    }
-                    SimEvent::State { t, state, pose_world, pedestrians } => {
-                        if let Some(r) = rec.as_mut() {
-                            r.pose(t, &pose_world)?;
-                            r.state(t, state, pedestrians)?;
-                        }
-                    }
+            if let Some(r) = self.mcap.as_mut() {
+                r.packet(p.stamp, p.port, &p.bytes)?;
+            }
+        }
+        let Some(r) = self.mcap.as_mut() else { return Ok(()) };
+        for s in &obs.sweeps {
+            r.sweep(t, s)?;
+        }
+        for f in &obs.frames {
+            r.camera(t, f)?;
+        }
+        if t + 1e-9 >= self.next_state_t {
+            if let Some(st) = &obs.state {
+                self.next_state_t = t + 1.0 / STATE_RECORD_HZ;
+                if let Some((pose, peds)) = truth {
+                    r.pose(t, &pose)?;
+                    r.state(t, st, peds)?;
+                } else {
+                    r.state(t, st, &[])?;
                 }
-                Ok(())
-            })();
-            if let Err(e) = r {
-                first_err.get_or_insert(e);
             }
-        };
-        run(scn, RunOptions { speed, png: png.map(|p| p.to_path_buf()), observer: if want_obs { Some(&mut obs) } else { None }, progress })?
-    };
-    if let Some(e) = first_err {
-        return Err(e);
+        }
+        Ok(())
     }
-    if let Some(mut r) = rec {
-        r.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions))?;
-        r.finish()?;
+
+    /// Adds a log line to the recording.
+    pub fn log(&mut self, t: f64, message: &str) {
+        if let Some(r) = self.mcap.as_mut() {
+            if let Err(e) = r.log(t, message) {
+                self.first_err.get_or_insert(e);
+            }
+        }
     }
-    if let Some(c) = cap {
-        c.finish()?;
+
+    /// Finishes the files; the first error of the run, if any.
+    pub fn finish(self) -> Result<()> {
+        if let Some(e) = self.first_err {
+            return Err(e);
+        }
+        if let Some(r) = self.mcap {
+            r.finish()?;
+        }
+        if let Some(c) = self.pcap {
+            c.finish()?;
+        }
+        Ok(())
     }
-    Ok(report)
 }

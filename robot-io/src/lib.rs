@@ -5,16 +5,20 @@
 //! - [`pcap`]: classic pcap capture files of Ethernet/IPv4/UDP;
 //! - [`laikago`]: Unitree legged SDK high-level UDP link (HighCmd/HighState);
 //! - [`packets`]: bad-packet accounting shared by every decoder;
-//! - [`sim`]: the campus simulator speaking the real protocols on loopback.
+//! - [`robot`]: the `Robot` interface the control loop talks to (real or simulated);
+//! - [`lidar_rx`]: the RS-16 on UDP, drained into the driver;
+//! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback.
 
 pub mod audio;
 pub mod camera;
 pub mod capture;
 pub mod error;
 pub mod laikago;
+pub mod lidar_rx;
 pub mod mcap;
 pub mod packets;
 pub mod pcap;
+pub mod robot;
 pub mod rs16;
 pub mod sim;
 pub mod types;

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use sheepdog_robot_io::mcap::*;
 use sheepdog_robot_io::sim::peds::CrowdConfig;
-use sheepdog_robot_io::sim::{run, RunOptions, Scenario, SimEvent};
+use sheepdog_robot_io::capture::RunRecorder;
+use sheepdog_robot_io::sim::{Scenario, Sim, SimReport};
+use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
 use sheepdog_robot_io::types::LidarSweep;
 
 #[test]
@@ -61,32 +63,31 @@ fn malformed_files_are_errors_or_counted() {
     assert_eq!(f.bad_records, 1);
 }
 
+/// Walks the simulated robot slowly forward for the scenario's duration,
+/// recording every step.
+fn drive(scn: &Scenario, rec: &mut RunRecorder, mut each: impl FnMut(&sheepdog_robot_io::robot::Observations)) -> SimReport {
+    let mut sim = Sim::new(scn).unwrap();
+    sim.keep_packets(rec.wants_packets());
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    for _ in 0..steps {
+        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
+        let obs = sim.step(scn.step_s, &cmd).unwrap();
+        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
+        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
+        each(&obs);
+    }
+    sim.report(1.0)
+}
+
 #[test]
 fn a_recorded_run_replays_to_the_same_sweeps() {
     let scn = Scenario { seed: 3, duration_s: 2.5, crowd: CrowdConfig { count: 10, ..Default::default() }, ..Default::default() };
     let dir = std::env::temp_dir().join(format!("sheepdog-mcap-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("run.mcap");
-    let mut rec = Recorder::create(&path).unwrap();
-    rec.cloud_every = 1;
+    let mut rec = RunRecorder::create(Some(&path), None, 1).unwrap();
     let mut live: Vec<LidarSweep> = Vec::new();
-    let mut err = None;
-    let mut obs = |e: SimEvent<'_>| {
-        let r = match e {
-            SimEvent::Packet { t, port, bytes } => rec.packet(t, port, bytes),
-            SimEvent::Sweep { t, sweep, .. } => {
-                live.push(sweep.clone());
-                rec.sweep(t, sweep)
-            }
-            SimEvent::Camera { t, frame } => rec.camera(t, frame),
-            SimEvent::State { t, state, pose_world, pedestrians } => rec.pose(t, &pose_world).and_then(|_| rec.state(t, state, pedestrians)),
-        };
-        if let Err(e) = r {
-            err.get_or_insert(e.to_string());
-        }
-    };
-    let report = run(&scn, RunOptions { observer: Some(&mut obs), ..Default::default() }).unwrap();
-    assert!(err.is_none(), "{err:?}");
+    let report = drive(&scn, &mut rec, |obs| live.extend(obs.sweeps.iter().cloned()));
     rec.finish().unwrap();
     let file = McapFile::read(&path).unwrap();
     let topics: Vec<&str> = file.channels.values().map(|c| c.topic.as_str()).collect();
@@ -107,12 +108,14 @@ fn a_recorded_run_replays_to_the_same_sweeps() {
 
 #[test]
 fn simulated_capture_decodes_from_pcap_and_converts_to_mcap() {
-    use sheepdog_robot_io::capture::{decode_pcap, pcap_to_mcap, run_sim_recorded};
+    use sheepdog_robot_io::capture::{decode_pcap, pcap_to_mcap};
     let dir = std::env::temp_dir().join(format!("sheepdog-cap-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let pcap = dir.join("run.pcap");
     let scn = Scenario { seed: 4, duration_s: 1.55, crowd: CrowdConfig { count: 5, ..Default::default() }, ..Default::default() };
-    let report = run_sim_recorded(&scn, None, None, None, Some(&pcap), false).unwrap();
+    let mut rec = RunRecorder::create(None, Some(&pcap), 10).unwrap();
+    let report = drive(&scn, &mut rec, |_| {});
+    rec.finish().unwrap();
     let mut sizes = Vec::new();
     let stats = decode_pcap(&pcap, |s| sizes.push(s.points.len())).unwrap();
     // 1.55 s: 15 complete sweeps live; the pcap also yields the partial last one

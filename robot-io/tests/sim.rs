@@ -13,7 +13,7 @@ use sheepdog_robot_io::sim::lidar::{SimLidar, SimLidarConfig};
 use sheepdog_robot_io::sim::peds::{Crowd, CrowdConfig, Pedestrian, Trajectories};
 use sheepdog_robot_io::sim::robot::{SimLaikago, SimRobotConfig};
 use sheepdog_robot_io::sim::world::{ObstacleKind, ObstacleSpec, World, WorldSpec};
-use sheepdog_robot_io::sim::{run, RunOptions, Scenario};
+use sheepdog_robot_io::sim::{Scenario, Sim, SimReport};
 use sheepdog_robot_io::types::{default_camera_rig, Pose2, RobotMode, VelocityCommand};
 
 fn bare_world(obstacles: Vec<ObstacleSpec>) -> World {
@@ -241,16 +241,40 @@ height = 4.0
     assert!(e.contains("x.toml"), "{e}");
 }
 
+/// Drives a simulator open loop for its scenario's duration: forward at
+/// 0.3 m/s while nothing stands within 1.5 m ahead (the world's truth is
+/// enough for a test driver), the way a test rig would.
+fn drive(scn: &Scenario, png: Option<&Path>) -> SimReport {
+    let mut sim = Sim::new(scn).unwrap();
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    let mut cmd = VelocityCommand { forward: 0.3, mode: RobotMode::Walk, ..Default::default() };
+    for _ in 0..steps {
+        let obs = sim.step(scn.step_s, &cmd).unwrap();
+        let truth = sim.truth();
+        let p = truth.pose_world;
+        let blocked = truth.pedestrians.iter().any(|q| {
+            let (dx, dy) = (q.pos[0] - p.x, q.pos[1] - p.y);
+            let ahead = p.yaw.cos() * dx + p.yaw.sin() * dy;
+            q.active && ahead > 0.0 && dx.hypot(dy) < 1.5
+        });
+        cmd = VelocityCommand { stamp: obs.time_s, forward: if blocked { 0.0 } else { 0.3 }, ..cmd };
+    }
+    if let Some(png) = png {
+        sim.draw(png, &[]).unwrap();
+    }
+    sim.report(1.0)
+}
+
 fn short(seed: u64) -> Scenario {
     Scenario { seed, duration_s: 4.0, crowd: CrowdConfig { count: 20, ..Default::default() }, ..Default::default() }
 }
 
 #[test]
 fn runs_are_deterministic_for_a_seed_and_exercise_the_drivers() {
-    let a = run(&short(7), RunOptions::default()).unwrap();
-    let b = run(&short(7), RunOptions::default()).unwrap();
-    let c = run(&short(8), RunOptions::default()).unwrap();
-    let strip = |mut r: sheepdog_robot_io::sim::SimReport| {
+    let a = drive(&short(7), None);
+    let b = drive(&short(7), None);
+    let c = drive(&short(8), None);
+    let strip = |mut r: SimReport| {
         r.wall_seconds = 0.0;
         r.realtime_factor = 0.0;
         r
@@ -396,7 +420,7 @@ fn the_shipped_example_scenario_loads_and_runs() {
     let mut s = Scenario::load(&path).unwrap();
     assert_eq!((s.seed, s.crowd.count, s.world.obstacles.len(), s.world.patrol.len()), (7, 25, 4, 4));
     s.duration_s = 3.0;
-    let r = run(&s, RunOptions::default()).unwrap();
+    let r = drive(&s, None);
     assert_eq!(r.pedestrians, 25);
     assert_eq!(r.camera_frames, 120);
     assert!(r.lidar_sweeps >= 29);
@@ -408,8 +432,7 @@ fn birds_eye_png_shows_obstacles_and_the_robot_path() {
     std::fs::create_dir_all(&dir).unwrap();
     let png = dir.join("run.png");
     let s = Scenario { duration_s: 3.0, crowd: CrowdConfig { count: 5, ..Default::default() }, ..Default::default() };
-    let r = run(&s, RunOptions { png: Some(png.clone()), ..Default::default() }).unwrap();
-    assert_eq!(r.png.as_deref(), Some(png.to_str().unwrap()));
+    drive(&s, Some(&png));
     let img = image::open(&png).unwrap().to_rgb8();
     // 100 m at 10 px/m
     assert_eq!(img.dimensions(), (1000, 1000));

@@ -1,13 +1,18 @@
 //! The simulator: a campus world, pedestrians, and a robot whose sensors and
 //! link speak the real wire protocols on loopback, so every simulated run
-//! exercises the drivers.
+//! exercises the drivers. A stepped world ([`Sim::step`]): the control loop
+//! outside it decides where the robot goes.
 
 pub mod camera;
+pub mod faults;
 pub mod lidar;
 pub mod peds;
 pub mod render;
 pub mod robot;
-pub mod run;
+pub mod scenario;
+pub mod stepper;
 pub mod world;
 
-pub use run::{run, Scenario, SimEvent, SimReport, RunOptions};
+pub use faults::{parse_faults, Fault, FaultKind};
+pub use scenario::Scenario;
+pub use stepper::{Sim, SimReport, Truth};

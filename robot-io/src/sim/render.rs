@@ -75,7 +75,8 @@ impl Canvas {
 }
 
 /// Writes the picture.
-pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 2]>], peds: &[Pedestrian], path: &Path) -> Result<()> {
+/// `marks` (safety stops) are drawn as magenta crosses over the robot's path.
+pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 2]>], peds: &[Pedestrian], marks: &[[f64; 2]], path: &Path) -> Result<()> {
     let half = world.spec.half_extent_m;
     let size = (2.0 * half * PX_PER_M) as u32;
     let mut cv = Canvas { img: RgbImage::from_pixel(size, size, Rgb([236, 240, 228])), half };
@@ -117,6 +118,11 @@ pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 
     }
     if let Some(last) = robot_path.last() {
         cv.dot(*last, 6, Rgb([220, 30, 30]));
+    }
+    for m in marks {
+        let d = 0.6;
+        cv.line([m[0] - d, m[1] - d], [m[0] + d, m[1] + d], 2, Rgb([200, 0, 200]));
+        cv.line([m[0] - d, m[1] + d], [m[0] + d, m[1] - d], 2, Rgb([200, 0, 200]));
     }
     cv.img.save(path).map_err(|source| RobotIoError::Image { path: path.to_path_buf(), source })
 }

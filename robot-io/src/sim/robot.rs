@@ -21,12 +21,15 @@ pub struct SimRobotConfig {
     pub max_yaw_accel_rps2: f64,
     /// Radius of the body for collisions.
     pub radius_m: f64,
+    /// The body stops on its own when no command has arrived for this long
+    /// (the controller's own timeout, beneath the client's watchdog).
+    pub command_timeout_s: f64,
     pub full_scale: FullScale,
 }
 
 impl Default for SimRobotConfig {
     fn default() -> Self {
-        Self { latency_s: 0.03, max_accel_mps2: 1.0, max_yaw_accel_rps2: 3.0, radius_m: 0.35, full_scale: FullScale::default() }
+        Self { latency_s: 0.03, max_accel_mps2: 1.0, max_yaw_accel_rps2: 3.0, radius_m: 0.35, command_timeout_s: 0.2, full_scale: FullScale::default() }
     }
 }
 
@@ -45,6 +48,11 @@ pub struct SimLaikago {
     /// Times the body was stopped by an obstacle.
     pub obstacle_contacts: u64,
     tick_us: u32,
+    /// False while the link is down (a fault): nothing arrives, nothing is answered.
+    pub link_up: bool,
+    last_command_t: f64,
+    /// Distance the body walked, metres.
+    pub distance_m: f64,
 }
 
 impl SimLaikago {
@@ -64,6 +72,9 @@ impl SimLaikago {
             commands_received: 0,
             obstacle_contacts: 0,
             tick_us: 0,
+            link_up: true,
+            last_command_t: 0.0,
+            distance_m: 0.0,
         })
     }
 
@@ -77,8 +88,10 @@ impl SimLaikago {
         let mut answers = 0;
         loop {
             match self.socket.recv_from(&mut buf) {
+                Ok(_) if !self.link_up => {}
                 Ok((n, from)) => match HighCmd::decode(&buf[..n]) {
                     Ok(cmd) => {
+                        self.last_command_t = t;
                         self.client = Some(from);
                         self.commands_received += 1;
                         answers += 1;
@@ -94,6 +107,9 @@ impl SimLaikago {
             if let Some((_, c)) = self.pending.pop_front() {
                 self.active = c;
             }
+        }
+        if t - self.last_command_t > self.config.command_timeout_s {
+            self.active = VelocityCommand { forward: 0.0, side: 0.0, yaw_rate: 0.0, ..self.active };
         }
         let target = if self.active.mode == RobotMode::Walk { [self.active.forward, self.active.side, self.active.yaw_rate] } else { [0.0; 3] };
         let lim = [self.config.max_accel_mps2 * dt, self.config.max_accel_mps2 * dt, self.config.max_yaw_accel_rps2 * dt];
@@ -114,16 +130,22 @@ impl SimLaikago {
             self.velocity[1] = 0.0;
             self.pose_world.yaw = next.yaw;
         } else {
+            self.distance_m += (next.x - p.x).hypot(next.y - p.y);
             self.pose_world = next;
         }
         self.tick_us = self.tick_us.wrapping_add((dt * 1e6) as u32);
-        if let Some(client) = self.client {
+        if let (Some(client), true) = (self.client, self.link_up) {
             let st = self.state();
             for _ in 0..answers.min(1) {
                 self.socket.send_to(&st.encode(), client)?;
             }
         }
         Ok(())
+    }
+
+    /// The command the body executes now.
+    pub fn executing(&self) -> VelocityCommand {
+        self.active
     }
 
     /// The state packet: odometry relative to the start pose.

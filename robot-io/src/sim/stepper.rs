@@ -1,0 +1,348 @@
+//! The simulator as a stepped world: `Sim::step(dt, &command)` advances the
+//! world, the pedestrians and the sensors and returns what the robot
+//! computer received. The command goes through the real Laikago link to a
+//! simulated Laikago on loopback; the simulated RS-16's MSOP/DIFOP packets
+//! go over loopback UDP into the real driver; the cameras give truth boxes.
+//! Nothing here decides where the robot goes: the caller's command does.
+//! Deterministic for a seed: one thread, sockets drained after every step,
+//! the world's randomness from one seeded ChaCha stream and the faults'
+//! from another (so a fault changes nothing but what it injects).
+
+use std::net::UdpSocket;
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::camera;
+use super::faults::{active_at, ActiveFaults, Fault};
+use super::lidar::SimLidar;
+use super::peds::{Crowd, Pedestrian, PED_RADIUS_M};
+use super::robot::SimLaikago;
+use super::scenario::Scenario;
+use super::world::World;
+use crate::error::{Result, RobotIoError};
+use crate::laikago::LaikagoLink;
+use crate::lidar_rx::LidarReceiver;
+use crate::robot::{LinkStats, Observations, Robot, VoiceCue, VoiceState};
+use crate::rs16::PACKET_LEN;
+use crate::types::{default_camera_rig, CameraInfo, Pose2, VelocityCommand};
+
+/// Pedestrians step at 25 Hz (the social-force model's rate).
+const PED_STEP_S: f64 = 0.04;
+/// The bird's-eye picture samples the paths this often, seconds.
+const PATH_SAMPLE_S: f64 = 0.5;
+
+/// The run's summary (the JSON report of `sheepdog sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimReport {
+    pub seed: u64,
+    pub sim_seconds: f64,
+    pub wall_seconds: f64,
+    pub realtime_factor: f64,
+    pub pedestrians: usize,
+    pub robot_distance_m: f64,
+    pub lidar_sweeps: u64,
+    pub lidar_points: u64,
+    pub lidar_packets: u64,
+    pub camera_frames: u64,
+    pub person_boxes: u64,
+    pub collisions: u64,
+    pub obstacle_contacts: u64,
+    pub dropped_packets: u64,
+    pub commands_sent: u64,
+    pub states_received: u64,
+    /// Closest the robot's body came to a pedestrian's, metres (surface to surface).
+    pub min_pedestrian_clearance_m: Option<f64>,
+    pub png: Option<String>,
+}
+
+/// What the simulator knows and the robot does not: for evaluation only.
+pub struct Truth<'a> {
+    pub time_s: f64,
+    pub pose_world: Pose2,
+    /// The body's velocity: forward, side (m/s), yaw rate (rad/s).
+    pub velocity: [f64; 3],
+    /// The command the body is executing now (after the link and latency).
+    pub executing: VelocityCommand,
+    pub pedestrians: &'a [Pedestrian],
+    pub faults: &'a ActiveFaults,
+}
+
+pub struct Sim {
+    pub scenario: Scenario,
+    rng: ChaCha8Rng,
+    fault_rng: ChaCha8Rng,
+    world: World,
+    crowd: Crowd,
+    rig: Vec<CameraInfo>,
+    faults: Vec<Fault>,
+    active_faults: ActiveFaults,
+    laikago: SimLaikago,
+    /// The robot computer's side: the real link and the real driver.
+    link: LaikagoLink,
+    lidar: LidarReceiver,
+    lidar_tx: UdpSocket,
+    sim_lidar: SimLidar,
+    base_range_noise_m: f64,
+    t: f64,
+    next_ped_t: f64,
+    next_cam_t: f64,
+    next_difop_t: f64,
+    next_path_t: f64,
+    packets: Vec<[u8; PACKET_LEN]>,
+    in_contact: Vec<bool>,
+    robot_path: Vec<[f64; 2]>,
+    ped_paths: Vec<Vec<[f64; 2]>>,
+    report: SimReport,
+}
+
+impl Sim {
+    pub fn new(scn: &Scenario) -> Result<Self> {
+        Self::with_faults(scn, Vec::new())
+    }
+
+    pub fn with_faults(scn: &Scenario, faults: Vec<Fault>) -> Result<Self> {
+        scn.validate().map_err(RobotIoError::Config)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(scn.seed);
+        let world = World::new(scn.world.clone());
+        let crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
+        let laikago = SimLaikago::bind(scn.robot, scn.start)?;
+        let loopback = "127.0.0.1:0".parse().map_err(|_| RobotIoError::Config("loopback address".into()))?;
+        let link = LaikagoLink::bind(loopback, laikago.local_addr()?, scn.link)?;
+        let lidar_tx = UdpSocket::bind(loopback)?;
+        let lidar = LidarReceiver::bind(loopback, Some(lidar_tx.local_addr()?.ip()))?;
+        let n = crowd.peds.len();
+        let report = SimReport {
+            seed: scn.seed,
+            sim_seconds: 0.0,
+            wall_seconds: 0.0,
+            realtime_factor: 0.0,
+            pedestrians: n,
+            robot_distance_m: 0.0,
+            lidar_sweeps: 0,
+            lidar_points: 0,
+            lidar_packets: 0,
+            camera_frames: 0,
+            person_boxes: 0,
+            collisions: 0,
+            obstacle_contacts: 0,
+            dropped_packets: 0,
+            commands_sent: 0,
+            states_received: 0,
+            min_pedestrian_clearance_m: None,
+            png: None,
+        };
+        Ok(Self {
+            scenario: scn.clone(),
+            rng,
+            fault_rng: ChaCha8Rng::seed_from_u64(scn.seed ^ 0x5eed_fa17),
+            world,
+            crowd,
+            rig: default_camera_rig(),
+            faults,
+            active_faults: ActiveFaults::default(),
+            laikago,
+            link,
+            lidar,
+            lidar_tx,
+            sim_lidar: SimLidar::new(scn.lidar),
+            base_range_noise_m: scn.lidar.range_noise_m,
+            t: 0.0,
+            next_ped_t: PED_STEP_S,
+            next_cam_t: 1.0 / scn.camera.rate_hz,
+            next_difop_t: 0.0,
+            next_path_t: PATH_SAMPLE_S,
+            packets: Vec::new(),
+            in_contact: vec![false; n],
+            robot_path: vec![[scn.start.x, scn.start.y]],
+            ped_paths: vec![Vec::new(); n],
+            report,
+        })
+    }
+
+    /// Keep the raw LiDAR payloads in the observations (for recording).
+    pub fn keep_packets(&mut self, keep: bool) {
+        self.lidar.keep_packets = keep;
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn faults(&self) -> &[Fault] {
+        &self.faults
+    }
+
+    pub fn truth(&self) -> Truth<'_> {
+        Truth {
+            time_s: self.t,
+            pose_world: self.laikago.pose_world,
+            velocity: self.laikago.velocity,
+            executing: self.laikago.executing(),
+            pedestrians: &self.crowd.peds,
+            faults: &self.active_faults,
+        }
+    }
+
+    /// Advances the world by `dt` seconds under `command` (issued now, at
+    /// the start of the step) and returns what reached the robot computer.
+    pub fn step(&mut self, dt: f64, command: &VelocityCommand) -> Result<Observations> {
+        if !(dt > 0.0 && dt <= 0.1) {
+            return Err(RobotIoError::Config(format!("sim step {dt} s must be in (0, 0.1]")));
+        }
+        let t0 = self.t;
+        self.link.command(*command, t0);
+        self.link.tick(t0)?;
+        self.t = t0 + dt;
+        let t = self.t;
+        self.active_faults = active_at(&self.faults, t);
+        self.step_pedestrians(t);
+        self.laikago.link_up = !self.active_faults.link_loss;
+        self.laikago.step(t, dt, &self.world)?;
+        self.link.receive(t)?;
+        let mut obs = Observations { time_s: t, state: self.link.last_state.take(), voice: VoiceState::Idle, ..Default::default() };
+        self.emit_lidar(t)?;
+        self.lidar.drain(t, &mut obs.sweeps, &mut obs.packets)?;
+        for s in &obs.sweeps {
+            self.report.lidar_sweeps += 1;
+            self.report.lidar_points += s.points.len() as u64;
+        }
+        self.render_cameras(t, &mut obs);
+        self.score_contacts(t);
+        Ok(obs)
+    }
+
+    fn step_pedestrians(&mut self, t: f64) {
+        while self.next_ped_t <= t + 1e-9 {
+            let robot = ([self.laikago.pose_world.x, self.laikago.pose_world.y], self.laikago.config.radius_m);
+            self.crowd.step(self.next_ped_t, PED_STEP_S, &self.world, robot, &mut self.rng);
+            self.next_ped_t += PED_STEP_S;
+        }
+    }
+
+    /// Fires the simulated RS-16 and sends its packets over loopback, less
+    /// what the faults take away.
+    fn emit_lidar(&mut self, t: f64) -> Result<()> {
+        let f = &self.active_faults;
+        self.sim_lidar.config.range_noise_m = self.base_range_noise_m.hypot(f.extra_range_noise_m);
+        self.packets.clear();
+        self.sim_lidar.emit(t, self.laikago.pose_world, &self.world, &self.crowd.peds, &mut self.rng, &mut self.packets);
+        let to = self.lidar.local_addr()?;
+        if t + 1e-9 >= self.next_difop_t {
+            self.next_difop_t += 1.0;
+            if !f.lidar_drop {
+                self.lidar_tx.send_to(&self.sim_lidar.difop(t), to)?;
+            }
+        }
+        self.report.lidar_packets += self.packets.len() as u64;
+        if f.lidar_drop {
+            return Ok(());
+        }
+        for p in &self.packets {
+            if f.packet_loss > 0.0 && self.fault_rng.gen::<f64>() < f.packet_loss {
+                continue;
+            }
+            self.lidar_tx.send_to(p, to)?;
+        }
+        Ok(())
+    }
+
+    fn render_cameras(&mut self, t: f64, obs: &mut Observations) {
+        if t + 1e-9 < self.next_cam_t {
+            return;
+        }
+        self.next_cam_t += 1.0 / self.scenario.camera.rate_hz;
+        let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.crowd.peds, &mut self.rng);
+        for f in frames {
+            if self.active_faults.cameras_down.contains(&f.camera.name) {
+                continue;
+            }
+            self.report.camera_frames += 1;
+            self.report.person_boxes += f.truth_boxes.len() as u64;
+            obs.frames.push(f);
+        }
+    }
+
+    /// Robot-pedestrian contacts (counted once per approach), clearance,
+    /// distance walked and the paths for the picture.
+    fn score_contacts(&mut self, t: f64) {
+        let rp = self.laikago.pose_world;
+        let radius = self.laikago.config.radius_m;
+        for (i, p) in self.crowd.peds.iter().enumerate() {
+            if !p.active {
+                self.in_contact[i] = false;
+                continue;
+            }
+            let gap = (p.pos[0] - rp.x).hypot(p.pos[1] - rp.y) - PED_RADIUS_M - radius;
+            let best = self.report.min_pedestrian_clearance_m.get_or_insert(gap);
+            *best = best.min(gap);
+            let touching = gap < 0.0;
+            if touching && !self.in_contact[i] {
+                self.report.collisions += 1;
+            }
+            self.in_contact[i] = touching;
+        }
+        if t + 1e-9 >= self.next_path_t {
+            self.next_path_t += PATH_SAMPLE_S;
+            self.robot_path.push([rp.x, rp.y]);
+            for (i, p) in self.crowd.peds.iter().enumerate() {
+                if p.active {
+                    self.ped_paths[i].push(p.pos);
+                }
+            }
+        }
+    }
+
+    /// The report so far; `wall_seconds` is the caller's.
+    pub fn report(&self, wall_seconds: f64) -> SimReport {
+        let mut r = self.report.clone();
+        r.sim_seconds = self.t;
+        r.wall_seconds = wall_seconds;
+        r.realtime_factor = self.t / wall_seconds.max(1e-9);
+        r.robot_distance_m = self.laikago.distance_m;
+        r.dropped_packets = self.lidar.dropped() + self.link.drops.total() + self.laikago.drops.total();
+        r.commands_sent = self.link.sent;
+        r.states_received = self.link.received;
+        r.obstacle_contacts = self.laikago.obstacle_contacts;
+        r
+    }
+
+    /// Writes the bird's-eye picture: world, paths, pedestrians, and the
+    /// given marks (safety stops) as crosses.
+    pub fn draw(&self, png: &Path, marks: &[[f64; 2]]) -> Result<()> {
+        let mut path = self.robot_path.clone();
+        path.push([self.laikago.pose_world.x, self.laikago.pose_world.y]);
+        super::render::birds_eye(&self.world, &path, &self.ped_paths, &self.crowd.peds, marks, png)
+    }
+}
+
+impl Robot for Sim {
+    fn cameras(&self) -> &[CameraInfo] {
+        &self.rig
+    }
+
+    fn step(&mut self, command: &VelocityCommand) -> Result<Observations> {
+        let dt = self.scenario.step_s;
+        Sim::step(self, dt, command)
+    }
+
+    fn say(&mut self, cue: &VoiceCue) -> Result<()> {
+        tracing::info!(crowd = cue.crowd_id, t = self.t, "voice cue: {}", cue.text);
+        Ok(())
+    }
+
+    fn time_s(&self) -> f64 {
+        self.t
+    }
+
+    fn link_stats(&self) -> LinkStats {
+        LinkStats {
+            commands_sent: self.link.sent,
+            states_received: self.link.received,
+            lidar_packets: self.lidar.packets(),
+            dropped_packets: self.lidar.dropped() + self.link.drops.total() + self.laikago.drops.total(),
+        }
+    }
+}
