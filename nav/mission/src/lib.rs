@@ -1,1 +1,35 @@
-//! The mission and the one control loop.
+//! The mission and the one control loop (DESIGN.md, "The control loop").
+//!
+//! Each step: observations -> perception -> localisation -> mission ->
+//! global planner -> local planner -> safety -> command. The mission, the
+//! planners and the localiser sit behind the small traits of [`stages`],
+//! so each can be replaced without touching [`ControlLoop`]. The real robot
+//! and the simulator both drive it through robot-io's `Robot` interface
+//! ([`drive`]); evaluations and benchmarks use the same loop.
+//!
+//! - [`stages`]: the traits and today's simplest honest implementations
+//!   (odometry localiser, waypoint patrol, straight-line planner,
+//!   turn-then-go follower);
+//! - [`perception_stage`]: the perception cycle fed from the observations;
+//! - [`control`]: the loop itself and its report;
+//! - [`config`]: the robot configuration (`robot.toml`).
+
+pub mod config;
+pub mod control;
+pub mod perception_stage;
+pub mod stages;
+
+pub use config::RobotConfig;
+pub use control::{drive, ControlLoop, LoopReport, StepOutput};
+pub use perception_stage::PerceptionStage;
+
+/// Errors of the loop: a stage failed (the robot has been told to stop).
+#[derive(Debug, thiserror::Error)]
+pub enum MissionError {
+    #[error(transparent)]
+    Robot(#[from] sheepdog_robot_io::RobotIoError),
+    #[error(transparent)]
+    Perception(#[from] sheepdog_perception::perception::PerceptionError),
+    #[error("{path}: {what}")]
+    Config { path: std::path::PathBuf, what: String },
+}

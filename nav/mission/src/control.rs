@@ -1,0 +1,238 @@
+//! The one control loop. Each step: observations -> perception (one cycle
+//! per new sweep) -> localisation -> mission -> global planner -> local
+//! planner -> safety -> command. `sheepdog sim`, `sheepdog run`, the
+//! evaluations and the benchmarks all run this loop.
+
+use serde::{Deserialize, Serialize};
+use sheepdog_perception::perception::{CycleOutput, StageTimings};
+use sheepdog_robot_io::robot::{Observations, Robot};
+use nalgebra::Isometry3;
+use sheepdog_robot_io::types::VelocityCommand;
+use sheepdog_safety::{Action, Safety, SafetyInputs, SafetyReport, Verdict};
+
+use crate::perception_stage::PerceptionStage;
+use crate::stages::{stand, Directive, GlobalPlanner, LocalPlanner, Localiser, Mission, PoseEstimate};
+use crate::MissionError;
+
+/// The stages the loop is assembled from.
+pub struct LoopParts {
+    /// None: no perception (the safety layer still sees the LiDAR).
+    pub perception: Option<PerceptionStage>,
+    pub localiser: Box<dyn Localiser>,
+    pub mission: Box<dyn Mission>,
+    pub global_planner: Box<dyn GlobalPlanner>,
+    pub local_planner: Box<dyn LocalPlanner>,
+    pub safety: Safety,
+    /// The rig's camera names, in camera-id order (for the watchdogs).
+    pub camera_names: Vec<String>,
+    /// Asked once a step: has the operator asked to stop (SIGINT, stop file)?
+    pub operator_stop: Option<Box<dyn FnMut() -> bool>>,
+    /// Where the LiDAR sits on the robot.
+    pub robot_from_lidar: Isometry3<f64>,
+}
+
+/// When each sensor last delivered (the safety layer's watchdogs).
+#[derive(Debug, Clone, Default)]
+struct SensorClocks {
+    last_sweep_s: Option<f64>,
+    last_state_s: Option<f64>,
+    last_camera_s: Vec<Option<f64>>,
+}
+
+/// What one step decided.
+#[derive(Debug, Clone)]
+pub struct StepOutput {
+    /// The command that goes to the robot (after safety).
+    pub command: VelocityCommand,
+    /// What the local planner asked for.
+    pub planned: VelocityCommand,
+    pub verdict: Verdict,
+    pub pose: PoseEstimate,
+    /// The perception cycle, when a sweep arrived this step.
+    pub cycle: Option<CycleOutput>,
+    pub operator_stop: bool,
+}
+
+/// The loop's own summary.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct LoopReport {
+    pub steps: u64,
+    pub perception_cycles: u64,
+    /// Sums over the cycles (divide by `perception_cycles` for means).
+    pub perception_timings_ms: StageTimings,
+    /// Mean wall time of one loop step without perception, milliseconds.
+    pub mean_step_ms: f64,
+    pub safety: SafetyReport,
+    /// Where the robot was (its own estimate) when each safety stop began.
+    pub stop_positions_world: Vec<[f64; 2]>,
+    pub mission_state: String,
+}
+
+pub struct ControlLoop {
+    parts: LoopParts,
+    clocks: SensorClocks,
+    /// The latest sweep in the robot frame, for the safety layer's own scan.
+    sweep_robot: Vec<[f32; 3]>,
+    /// The people of the latest perception cycle, world frame.
+    people_world: Vec<[f64; 2]>,
+    report: LoopReport,
+    step_wall_s: f64,
+    was_stopped: bool,
+}
+
+impl ControlLoop {
+    pub fn new(parts: LoopParts) -> Self {
+        let cameras = parts.camera_names.len();
+        Self {
+            parts,
+            clocks: SensorClocks { last_camera_s: vec![None; cameras], ..Default::default() },
+            sweep_robot: Vec::new(),
+            people_world: Vec::new(),
+            report: LoopReport::default(),
+            step_wall_s: 0.0,
+            was_stopped: false,
+        }
+    }
+
+    pub fn perception(&self) -> Option<&PerceptionStage> {
+        self.parts.perception.as_ref()
+    }
+
+    pub fn mission(&self) -> &dyn Mission {
+        self.parts.mission.as_ref()
+    }
+
+    /// One step of the loop on what the robot delivered.
+    pub fn step(&mut self, obs: &Observations) -> Result<StepOutput, MissionError> {
+        let wall = std::time::Instant::now();
+        let now = obs.time_s;
+        self.take_in(obs);
+        let pose = self.parts.localiser.update(obs);
+        let cycle = self.perceive(obs, pose)?;
+        let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
+        let planned = self.plan(&pose, now);
+        let operator_stop = self.parts.operator_stop.as_mut().is_some_and(|f| f());
+        let verdict = self.guard(&planned, &pose, now, operator_stop);
+        self.note_stop(&verdict, &pose);
+        self.report.steps += 1;
+        self.step_wall_s += (wall.elapsed().as_secs_f64() - perceive_s).max(0.0);
+        Ok(StepOutput { command: verdict.command, planned, verdict, pose, cycle, operator_stop })
+    }
+
+    /// Sensor clocks and the latest sweep in the robot frame.
+    fn take_in(&mut self, obs: &Observations) {
+        let now = obs.time_s;
+        if let Some(sweep) = obs.sweeps.last() {
+            self.clocks.last_sweep_s = Some(now);
+            let robot_from_lidar = self.parts.robot_from_lidar.cast::<f32>();
+            self.sweep_robot.clear();
+            self.sweep_robot.extend(sweep.points.iter().map(|p| {
+                let q = robot_from_lidar * nalgebra::Point3::new(p.x, p.y, p.z);
+                [q.x, q.y, q.z]
+            }));
+        }
+        if obs.state.is_some() {
+            self.clocks.last_state_s = Some(now);
+        }
+        for f in &obs.frames {
+            if let Some(slot) = self.clocks.last_camera_s.get_mut(f.camera.id as usize) {
+                *slot = Some(now);
+            }
+            if let Some(p) = self.parts.perception.as_mut() {
+                p.take_frame(f);
+            }
+        }
+    }
+
+    /// One perception cycle per new sweep.
+    fn perceive(&mut self, obs: &Observations, pose: PoseEstimate) -> Result<Option<CycleOutput>, MissionError> {
+        let (Some(stage), Some(sweep)) = (self.parts.perception.as_mut(), obs.sweeps.last()) else { return Ok(None) };
+        let out = stage.run(sweep, obs.time_s, pose.pose_world_from_robot)?;
+        self.report.perception_cycles += 1;
+        self.report.perception_timings_ms.accumulate(&out.timings);
+        self.people_world = out.graph.people.iter().map(|p| [p.position_world.x, p.position_world.y]).collect();
+        Ok(Some(out))
+    }
+
+    /// Mission -> global planner -> local planner.
+    fn plan(&mut self, pose: &PoseEstimate, now: f64) -> VelocityCommand {
+        match self.parts.mission.decide(pose, now) {
+            Directive::Hold => stand(now),
+            Directive::GoTo { target_world, speed_mps } => {
+                let path = self.parts.global_planner.plan(pose.pose_world_from_robot, target_world);
+                self.parts.local_planner.command(pose.pose_world_from_robot, &path, speed_mps, now)
+            }
+        }
+    }
+
+    /// The safety layer's last word.
+    fn guard(&mut self, planned: &VelocityCommand, pose: &PoseEstimate, now: f64, operator_stop: bool) -> Verdict {
+        let p = pose.pose_world_from_robot;
+        let (s, c) = p.yaw.sin_cos();
+        let people_robot: Vec<[f64; 2]> = self
+            .people_world
+            .iter()
+            .map(|q| {
+                let (dx, dy) = (q[0] - p.x, q[1] - p.y);
+                [c * dx + s * dy, -s * dx + c * dy]
+            })
+            .collect();
+        let inputs = SafetyInputs {
+            now_s: now,
+            last_sweep_s: self.clocks.last_sweep_s,
+            last_state_s: self.clocks.last_state_s,
+            last_camera_s: &self.clocks.last_camera_s,
+            camera_names: &self.parts.camera_names,
+            sweep_robot: &self.sweep_robot,
+            people_robot: &people_robot,
+            operator_stop,
+        };
+        self.parts.safety.filter(planned, &inputs)
+    }
+
+    fn note_stop(&mut self, verdict: &Verdict, pose: &PoseEstimate) {
+        let stopped = matches!(verdict.action, Action::Stop);
+        if stopped && !self.was_stopped {
+            let p = pose.pose_world_from_robot;
+            self.report.stop_positions_world.push([p.x, p.y]);
+        }
+        self.was_stopped = stopped;
+    }
+
+    pub fn report(&self) -> LoopReport {
+        let mut r = self.report.clone();
+        r.safety = self.parts.safety.report();
+        r.mean_step_ms = 1e3 * self.step_wall_s / r.steps.max(1) as f64;
+        r.mission_state = self.parts.mission.state();
+        r
+    }
+}
+
+/// Drives `robot` with `control` until `keep_going` says no (it sees the
+/// robot, this step's observations and the loop's output), or the operator
+/// asks to stop. The robot is left standing: the last command sent is zero
+/// velocity, also when a stage fails.
+pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut keep_going: impl FnMut(&R, &Observations, &StepOutput) -> bool) -> Result<(), MissionError> {
+    let mut command = stand(robot.time_s());
+    loop {
+        let obs = robot.step(&command)?;
+        let out = match control.step(&obs) {
+            Ok(out) => out,
+            Err(e) => {
+                tracing::error!("control loop: {e}; stopping the robot");
+                robot.step(&stand(obs.time_s))?;
+                return Err(e);
+            }
+        };
+        command = out.command;
+        let go_on = keep_going(robot, &obs, &out);
+        if out.operator_stop {
+            tracing::warn!("operator stop: zero velocity sent, leaving the loop");
+        }
+        if !go_on || out.operator_stop {
+            break;
+        }
+    }
+    robot.step(&stand(robot.time_s()))?;
+    Ok(())
+}
