@@ -16,6 +16,30 @@
 //! - [`operator`]: the operator's stop (signals, stop file).
 //!
 //! [`report`] counts interventions per episode for the run's summary.
+//!
+//! ```
+//! use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
+//! use sheepdog_safety::{Action, Reason, Safety, SafetyConfig, SafetyInputs};
+//!
+//! let mut safety = Safety::new(SafetyConfig { robot_radius_m: 0.25, ..Default::default() });
+//! let cams = [Some(9.9); 4];
+//! let inputs = SafetyInputs {
+//!     now_s: 10.0,
+//!     last_sweep_s: Some(9.95),
+//!     last_state_s: Some(9.99),
+//!     last_camera_s: &cams,
+//!     camera_names: &[],
+//!     sweep_robot: &[[1.25, 0.0, 0.6]], // a post 1.0 m ahead of the footprint's edge
+//!     people_robot: &[],
+//!     operator_stop: false,
+//! };
+//! let cmd = VelocityCommand { stamp: 9.95, forward: 0.6, yaw_rate: 0.2, mode: RobotMode::Walk, ..Default::default() };
+//! let verdict = safety.filter(&cmd, &inputs);
+//! // Halfway between the stop (0.5 m) and slow (1.5 m) distances: half the speed.
+//! assert_eq!((verdict.command.forward, verdict.command.yaw_rate), (0.3, 0.2));
+//! assert_eq!((verdict.action, verdict.reasons), (Action::Slow, vec![Reason::ObstacleSlow]));
+//! assert_eq!(safety.report().slowdowns, 1);
+//! ```
 
 pub mod config;
 pub mod error;
