@@ -1,5 +1,5 @@
-//! `sheepdog bench cycle`: the whole perception cycle (DESIGN.md) on real
-//! pictures: four campus video frames as the four cameras, one simulated
+//! `sheepdog bench cycle`: the whole perception cycle (DESIGN.md) inside the
+//! control loop, on real pictures: four campus video frames as the four cameras, one simulated
 //! RS-16 sweep of the campus decoded from its real packets, Yolo-FastestV2
 //! on all four cameras in one batch, OSNet on every person box, projection,
 //! positions, tracking and graphs; the median of every stage over the runs,
@@ -13,15 +13,19 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use sheepdog_engine::detect::resolve_model;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
-use sheepdog_perception::perception::{CameraInput, CycleInput, PerceptionCycle, StageTimings};
+use sheepdog_mission::control::LoopParts;
+use sheepdog_mission::stages::HoldPosition;
+use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
+use sheepdog_perception::perception::StageTimings;
+use sheepdog_robot_io::robot::{LinkStats, Observations, Robot, VoiceCue};
 use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::lidar::SimLidar;
 use sheepdog_robot_io::sim::peds::Crowd;
 use sheepdog_robot_io::sim::world::{default_campus, World};
 use sheepdog_robot_io::sim::Scenario;
-use sheepdog_robot_io::types::{robot_from_lidar, CameraInfo, CameraIntrinsics, Pose2};
+use sheepdog_robot_io::types::{CameraFrame, CameraInfo, CameraIntrinsics, LidarSweep, PixelFormat, Pose2, RobotState, VelocityCommand};
 
-use super::sim_perception::{rig_of, sim_config, world_from_robot};
+use super::sim_perception::sim_config;
 
 /// The target for the whole cycle with Yolo-FastestV2 on four cameras.
 const BUDGET_MS: f64 = 250.0;
@@ -48,7 +52,7 @@ pub struct CycleArgs {
 }
 
 /// One sweep of the simulated RS-16 at the campus crossing, through the driver.
-fn campus_sweep() -> anyhow::Result<Vec<[f32; 3]>> {
+fn campus_sweep() -> anyhow::Result<LidarSweep> {
     let scn = Scenario::default();
     let world = World::new(default_campus());
     let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -64,8 +68,36 @@ fn campus_sweep() -> anyhow::Result<Vec<[f32; 3]>> {
             decoder.push_packet(p, &mut sweeps)?;
         }
     }
-    let sweep = sweeps.pop().ok_or_else(|| anyhow::anyhow!("the simulated LiDAR gave no full sweep in 0.3 s"))?;
-    Ok(sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect())
+    sweeps.pop().ok_or_else(|| anyhow::anyhow!("the simulated LiDAR gave no full sweep in 0.3 s"))
+}
+
+/// A robot that sees the same scene every 0.1 s: the four pictures and the
+/// one sweep, so that the control loop's perception is timed on real frames.
+struct FixedScene {
+    t: f64,
+    cameras: Vec<CameraInfo>,
+    frames: Vec<CameraFrame>,
+    sweep: LidarSweep,
+}
+
+impl Robot for FixedScene {
+    fn cameras(&self) -> &[CameraInfo] {
+        &self.cameras
+    }
+    fn step(&mut self, _command: &VelocityCommand) -> sheepdog_robot_io::Result<Observations> {
+        self.t += 0.1;
+        let frames = self.frames.iter().map(|f| CameraFrame { stamp: self.t, ..f.clone() }).collect();
+        Ok(Observations { time_s: self.t, sweeps: vec![self.sweep.clone()], frames, state: Some(RobotState { stamp: self.t, ..Default::default() }), ..Default::default() })
+    }
+    fn say(&mut self, _cue: &VoiceCue) -> sheepdog_robot_io::Result<()> {
+        Ok(())
+    }
+    fn time_s(&self) -> f64 {
+        self.t
+    }
+    fn link_stats(&self) -> LinkStats {
+        LinkStats::default()
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -101,20 +133,31 @@ pub fn run(args: CycleArgs) -> anyhow::Result<ExitCode> {
     let reid_path = resolve_model(&args.reid, args.models.as_deref())?;
     let detector = Detector::load(device.clone(), &detector_path, DetectConfig::default())?;
     let embedder = Embedder::load(device.clone(), &reid_path)?;
-    let points = campus_sweep()?;
-    let mut cycle = PerceptionCycle::new(&device, rig_of(&cameras), robot_from_lidar(), Some(detector), Some(embedder), sim_config(10.0), 60_000)?;
-    let pose = world_from_robot(Pose2 { x: 3.0, y: 3.0, yaw: 0.3 });
+    let sweep = campus_sweep()?;
+    let points = sweep.points.len();
+    let frames: Vec<CameraFrame> = cameras
+        .iter()
+        .zip(&images)
+        .map(|(c, img)| CameraFrame { stamp: 0.0, camera: c.clone(), format: PixelFormat::Rgb8, pixels: image::DynamicImage::ImageRgba8(img.clone()).to_rgb8().into_raw(), truth_boxes: Vec::new() })
+        .collect();
+    let cfg = RobotConfig { start_pose: Pose2 { x: 3.0, y: 3.0, yaw: 0.3 }, ..RobotConfig::default() };
+    let stage = PerceptionStage::new(&device, &cameras, cfg.robot_from_lidar(), Some(detector), Some(embedder), sim_config(10.0))?;
+    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &cameras, Box::new(HoldPosition), Some(stage)));
+    let mut robot = FixedScene { t: 0.0, cameras: cameras.clone(), frames, sweep };
     let mut all: Vec<StageTimings> = Vec::new();
     let mut boxes = 0;
     // One warm-up cycle (pipelines compile, buffers are planned), then the runs.
-    for k in 0..=args.runs {
-        let input = CycleInput { time_s: 0.1 * k as f64, cameras: images.iter().map(CameraInput::Image).collect(), sweep_lidar: &points, pose_world_from_robot: pose };
-        let out = cycle.run(&input)?;
-        boxes = out.observations.len();
-        if k > 0 {
-            all.push(out.timings);
+    let mut k = 0;
+    drive(&mut robot, &mut control, |_, _, _, out| {
+        if let Some(c) = &out.cycle {
+            boxes = c.observations.len();
+            if k > 0 {
+                all.push(c.timings);
+            }
         }
-    }
+        k += 1;
+        k <= args.runs
+    })?;
     let stage = |f: fn(&StageTimings) -> f64| median(all.iter().map(f).collect());
     let med = StageTimings {
         detect_ms: stage(|t| t.detect_ms),
@@ -132,7 +175,7 @@ pub fn run(args: CycleArgs) -> anyhow::Result<ExitCode> {
         "reid": args.reid,
         "cameras": 4,
         "image": [w, h],
-        "sweep_points": points.len(),
+        "sweep_points": points,
         "person_boxes": boxes,
         "runs": args.runs,
         "median_ms": med,
@@ -145,7 +188,7 @@ pub fn run(args: CycleArgs) -> anyhow::Result<ExitCode> {
     if args.json {
         println!("{}", serde_json::to_string(&row)?);
     } else {
-        println!("{} ({}), {} + {}, 4 cameras {w}x{h}, {} points, {} person boxes, median of {} cycles:", device.adapter_name(), device.backend_name(), args.model, args.reid, points.len(), boxes, args.runs);
+        println!("{} ({}), {} + {}, 4 cameras {w}x{h}, {} points, {} person boxes, median of {} cycles:", device.adapter_name(), device.backend_name(), args.model, args.reid, points, boxes, args.runs);
         println!("{:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}", "detect", "embed", "project", "locate", "track", "graphs", "total", "budget");
         println!(
             "{:>10.2} {:>10.2} {:>10.2} {:>10.3} {:>10.3} {:>10.3} {:>10.2} {:>10.0}",

@@ -1,7 +1,8 @@
 //! `sheepdog eval perception`: the LiDAR + camera perception chain in the
-//! simulator against its ground truth. The robot stands at a crossing of
-//! the built-in campus; every 0.1 s the simulated RS-16's real MSOP packets
-//! are decoded, the simulated cameras give (noisy) person boxes, the engine
+//! simulator against its ground truth, run by the one control loop with a
+//! mission that holds the robot still at a crossing of the built-in campus;
+//! every sweep the simulated RS-16's real MSOP packets arrive over loopback
+//! and are decoded, the simulated cameras give (noisy) person boxes, the engine
 //! projects the sweep into all four cameras for the per-box depths, `nav`
 //! locates each person (robust LiDAR depth, visual fallback), tracks them
 //! in the world frame and builds the social and crowd graphs. Scored: the
@@ -19,22 +20,19 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::process::ExitCode;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_perception::perception::{CameraInput, CycleInput, PerceptionConfig, PerceptionCycle, StageTimings};
+use sheepdog_mission::control::LoopParts;
+use sheepdog_mission::stages::HoldPosition;
+use sheepdog_mission::{drive, ControlLoop, PerceptionStage};
+use sheepdog_perception::perception::{PerceptionConfig, StageTimings};
 use sheepdog_perception::social_graph::{CrowdTracker, EdgeLabel, Person, SocialGraph, SocialGraphConfig};
 use sheepdog_perception::tracking::TrackerConfig;
 use sheepdog_perception::mot::IdSwitchCounter;
 use sheepdog_perception::Vec2;
-use sheepdog_robot_io::rs16::Rs16Decoder;
-use sheepdog_robot_io::sim::lidar::SimLidar;
-use sheepdog_robot_io::sim::peds::Crowd;
-use sheepdog_robot_io::sim::world::{default_campus, World};
-use sheepdog_robot_io::sim::{camera, Scenario};
-use sheepdog_robot_io::types::{default_camera_rig, robot_from_lidar, Pose2};
+use sheepdog_robot_io::robot::Robot;
+use sheepdog_robot_io::sim::{Scenario, Sim};
+use sheepdog_robot_io::types::Pose2;
 
 #[derive(clap::Args)]
 pub struct PerceptionArgs {
@@ -106,18 +104,11 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
-    let defaults = Scenario::default();
-    let scn = Scenario { seed: args.seed, crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() }, ..defaults };
-    let world = World::new(default_campus());
-    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let mut crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
-    let mut lidar = SimLidar::new(scn.lidar);
-    let mut decoder = Rs16Decoder::default();
-    // The robot stands just off the central crossing.
+    // The robot stands just off the central crossing of the built-in campus.
     let robot = Pose2 { x: 3.0, y: 3.0, yaw: 0.3 };
-    let world_from_robot = Isometry3::from_parts(Translation3::new(robot.x, robot.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, robot.yaw));
-    let cameras = default_camera_rig();
-    let rig = super::sim_perception::rig_of(&cameras);
+    let defaults = Scenario::default();
+    let scn = Scenario { seed: args.seed, duration_s: args.duration, start: robot, crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() }, ..defaults };
+    let cfg = super::sim::robot_config_for(&scn, None)?;
     let tracker_cfg: TrackerConfig = match &args.tracker {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -126,13 +117,15 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         None => TrackerConfig::default(),
     };
     let cycle_cfg = PerceptionConfig { tracker: tracker_cfg, ..super::sim_perception::sim_config(WORKING_RANGE_M) };
+    let mut sim = Sim::new(&scn)?;
+    let rig = sim.cameras().to_vec();
     // The simulated cameras give boxes, not pictures: no detector, no embedder.
-    let mut cycle = PerceptionCycle::new(&device, rig, robot_from_lidar(), None, None, cycle_cfg, 60_000)?;
+    let stage = PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), None, None, cycle_cfg)?;
+    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &rig, Box::new(HoldPosition), Some(stage)));
     let graph_cfg = SocialGraphConfig::default();
     let mut crowds = CrowdTracker::new(graph_cfg.clone());
 
-    let dt = 0.1;
-    let steps = (args.duration / dt).round() as usize;
+    let steps = (args.duration / scn.step_s).round() as u64;
     let mut errors: Vec<(f64, f64)> = Vec::new(); // (range, error)
     let mut id_switches: IdSwitchCounter<u32> = IdSwitchCounter::default();
     let (mut near_switches, mut near_frames) = (0usize, 0usize);
@@ -140,47 +133,29 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let (mut pair_tp, mut pair_fp, mut pair_fn) = (0usize, 0usize, 0usize);
     let (mut crowd_tp, mut crowd_fp, mut crowd_fn) = (0usize, 0usize, 0usize);
     let (mut timings, mut cycles) = (StageTimings::default(), 0usize);
-    let mut packets = Vec::new();
-    let mut sweeps = Vec::new();
     let mut trails: BTreeMap<u64, Vec<Vec2>> = BTreeMap::new();
     let mut last_scene: Option<(SocialGraph, Vec<sheepdog_perception::social_graph::Crowd>, Vec<[f64; 2]>)> = None;
-    for step in 1..=steps {
-        let t = step as f64 * dt;
-        crowd.step(t, dt, &world, ([robot.x, robot.y], 0.4), &mut rng);
-        packets.clear();
-        lidar.emit(t, robot, &world, &crowd.peds, &mut rng, &mut packets);
-        for p in &packets {
-            if let Err(e) = decoder.push_packet(p, &mut sweeps) {
-                tracing::warn!("packet dropped: {e}");
-            }
-        }
-        let Some(sweep) = sweeps.pop() else { continue };
-        sweeps.clear();
-        let frames = camera::render(&scn.camera, t, robot, &cameras, &world, &crowd.peds, &mut rng);
-        let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let mut k = 0u64;
+    drive(&mut sim, &mut control, |sim, control, obs, step| {
+        k += 1;
+        let (Some(out), Some(stage)) = (&step.cycle, control.perception()) else { return k < steps };
+        let t = obs.time_s;
+        let truth_now = sim.truth();
+        let peds = truth_now.pedestrians;
         // The cycle keeps the boxes in input order, camera by camera, and so
-        // do the boxes' owners here.
-        let mut boxes: Vec<Option<Vec<[f64; 4]>>> = vec![None; cameras.len()];
-        let mut owners = Vec::new();
-        for (cam, slot) in boxes.iter_mut().enumerate() {
-            if let Some(f) = frames.iter().find(|f| f.camera.id as usize == cam) {
-                *slot = Some(f.truth_boxes.iter().map(|b| b.bbox_px).collect());
-                owners.extend(f.truth_boxes.iter().map(|b| b.person_id));
-            }
-        }
-        let inputs: Vec<CameraInput> = boxes.iter().map(|b| b.as_deref().map_or(CameraInput::Missing, CameraInput::Boxes)).collect();
-        let out = cycle.run(&CycleInput { time_s: t, cameras: inputs, sweep_lidar: &points, pose_world_from_robot: world_from_robot })?;
+        // do the boxes' owners.
+        let owners = &stage.last_owners;
         timings.accumulate(&out.timings);
-        let tracker = cycle.tracker();
+        let tracker = stage.cycle().tracker();
         let mut matched: BTreeMap<u64, u32> = BTreeMap::new(); // confirmed track -> GT person
-        for (o, pid) in out.observations.iter().zip(&owners) {
+        for (o, pid) in out.observations.iter().zip(owners) {
             if let Some(id) = o.track_id {
                 if tracker.tracks().iter().any(|tr| tr.id == id && tr.is_confirmed()) {
                     matched.insert(id, *pid);
                 }
             }
         }
-        let truth: HashMap<u32, [f64; 2]> = crowd.peds.iter().map(|p| (p.id, p.pos)).collect();
+        let truth: HashMap<u32, [f64; 2]> = peds.iter().map(|p| (p.id, p.pos)).collect();
         let mut people = Vec::new();
         for (tid, pid) in &matched {
             let Some(track) = tracker.tracks().iter().find(|tr| tr.id == *tid) else { continue };
@@ -243,10 +218,11 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         crowd_fp += ours_crowds.iter().filter(|o| !gt_crowds.iter().any(|g| jaccard(g, o) >= 0.5)).count();
         cycles += 1;
         if args.png.is_some() {
-            let gt: Vec<[f64; 2]> = crowd.peds.iter().map(|p| p.pos).filter(|p| near(p)).collect();
+            let gt: Vec<[f64; 2]> = peds.iter().map(|p| p.pos).filter(|p| near(p)).collect();
             last_scene = Some((graph, current, gt));
         }
-    }
+        k < steps
+    })?;
     if let (Some(path), Some((graph, current, gt))) = (&args.png, &last_scene) {
         draw_scene(path, graph, current, gt, &trails, Vec2::new(robot.x, robot.y))?;
     }

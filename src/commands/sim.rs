@@ -1,24 +1,35 @@
-//! `sheepdog sim`: run the campus simulator with a waypoint patrol; prints a
-//! summary, writes a bird's-eye PNG and optionally a JSON report, an MCAP
-//! recording and a pcap of the LiDAR traffic. The perception cycle rides
-//! along (every decoded sweep with the simulated cameras' boxes) and its last
-//! cycle's tracks, social graph and crowds are drawn over the picture.
+//! `sheepdog sim`: the control loop driving the simulated robot on the
+//! campus (or a TOML scene): the waypoint patrol, the perception cycle on
+//! every sweep, the safety layer with the last word, optional faults.
+//! Prints a summary, writes a bird's-eye PNG (the loop's last perception
+//! cycle and the safety stops drawn over it) and optionally a JSON report,
+//! an MCAP recording and a pcap of the LiDAR traffic.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
+use serde_json::json;
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_robot_io::capture::run_sim_recorded_with;
-use sheepdog_robot_io::sim::{Scenario, SimEvent};
-use sheepdog_robot_io::types::default_camera_rig;
+use sheepdog_mission::control::LoopParts;
+use sheepdog_mission::fault_score::FaultScorer;
+use sheepdog_mission::stages::WaypointPatrol;
+use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
+use sheepdog_perception::Vec2;
+use sheepdog_robot_io::capture::RunRecorder;
+use sheepdog_robot_io::robot::Robot;
+use sheepdog_robot_io::sim::{parse_faults, Scenario, Sim};
 
-use super::sim_perception::SimPerception;
+use super::sim_perception::{sim_config, SimPerception};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario TOML (every field optional; without it the built-in campus runs).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Robot configuration (safety distances, social distances, ...; see `sheepdog config`).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
     #[arg(long)]
     pub seed: Option<u64>,
     /// Simulated seconds.
@@ -33,6 +44,10 @@ pub struct Args {
     /// Replay real ETH/UCY trajectories instead (e.g. biwi_eth, students001).
     #[arg(long)]
     pub replay_peds: Option<String>,
+    /// Faults to inject: kind@start+duration[:param], comma separated, e.g.
+    /// `lidar-drop@120+5,camera-drop@200+10:front,link-loss@300+2,packet-loss@0+600:0.2,lidar-noise@400+60:0.05`.
+    #[arg(long)]
+    pub faults: Option<String>,
     /// Record the run to MCAP.
     #[arg(long)]
     pub record: Option<PathBuf>,
@@ -57,7 +72,8 @@ pub struct Args {
     pub backend: Option<String>,
 }
 
-pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+/// The scenario with the command line's overrides.
+fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
     let mut scn = match &args.scenario {
         Some(p) => Scenario::load(p)?,
         None => Scenario::default(),
@@ -76,63 +92,172 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         scn.crowd.replay = Some(r.clone());
     }
     if let Some(x) = args.speed {
-        anyhow::ensure!(x > 0.0, "--speed must be positive");
+        anyhow::ensure!(x.is_finite() && x > 0.0, "--speed must be positive");
     }
+    anyhow::ensure!(args.perception_range.is_finite() && args.perception_range >= 0.0, "--perception-range must be a non-negative number of metres");
+    scn.validate().map_err(|e| anyhow::anyhow!("scenario: {e}"))?;
+    Ok(scn)
+}
+
+/// The robot configuration for a simulated run: the file's (or the
+/// defaults'), with the scenario's start pose and patrol.
+pub fn robot_config_for(scn: &Scenario, path: Option<&std::path::Path>) -> anyhow::Result<RobotConfig> {
+    let mut cfg = match path {
+        Some(p) => RobotConfig::load(p)?,
+        None => RobotConfig::default(),
+    };
+    cfg.start_pose = scn.start;
+    cfg.patrol = scn.world.patrol.clone();
+    cfg.patrol_speed_mps = scn.patrol_speed_mps;
+    Ok(cfg)
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let scn = scenario_of(&args)?;
+    let cfg = robot_config_for(&scn, args.robot.as_deref())?;
     let png = args.png.clone().unwrap_or_else(|| match &args.json {
         Some(j) => j.with_extension("png"),
         None => PathBuf::from("sim.png"),
     });
-    anyhow::ensure!(args.perception_range.is_finite() && args.perception_range >= 0.0, "--perception-range must be a non-negative number of metres");
-    let mut perception = if args.perception_range > 0.0 {
+    let cameras: Vec<String> = cfg.cameras.iter().map(|c| c.name.clone()).collect();
+    let faults = match &args.faults {
+        Some(spec) => parse_faults(spec, &cameras)?,
+        None => Vec::new(),
+    };
+    let mut sim = Sim::with_faults(&scn, faults)?;
+    let mut recorder = RunRecorder::create(args.record.as_deref(), args.pcap.as_deref(), args.cloud_every)?;
+    sim.keep_packets(recorder.wants_packets());
+    let rig = sim.cameras().to_vec();
+    let perception = if args.perception_range > 0.0 {
         let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
-        Some(SimPerception::new(&device, &default_camera_rig(), args.perception_range)?)
+        let mut pcfg = sim_config(args.perception_range);
+        pcfg.graph = cfg.social.clone();
+        Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), None, None, pcfg)?)
     } else {
         None
     };
-    let perceiving = perception.is_some();
-    let report = {
-        let mut feed = |e: SimEvent<'_>| {
-            if let Some(p) = perception.as_mut() {
-                p.on_event(e);
-            }
-        };
-        let observer: Option<&mut dyn FnMut(SimEvent<'_>)> = if perceiving { Some(&mut feed) } else { None };
-        run_sim_recorded_with(&scn, args.speed, Some(&png), args.record.as_deref(), args.pcap.as_deref(), true, args.cloud_every, observer)?
-    };
-    let perception_summary = match &perception {
-        Some(p) => {
-            p.draw_over(&png)?;
-            Some(p.summary()?)
+    let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
+    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &rig, Box::new(patrol), perception));
+
+    let mut seen = SimPerception::new(args.perception_range);
+    let mut scorer = FaultScorer::new(sim.faults());
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    let bar = progress_bar(steps);
+    let wall0 = Instant::now();
+    let mut k = 0u64;
+    drive(&mut sim, &mut control, |sim, _, obs, out| {
+        k += 1;
+        let truth = sim.truth();
+        scorer.observe(&truth, &out.verdict);
+        let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
+        recorder.observe(obs, Some((truth.pose_world, &peds)));
+        if let Some(cycle) = &out.cycle {
+            let live = cycle.graph.people.iter().map(|p| p.id).collect();
+            seen.absorb(cycle, Vec2::new(truth.pose_world.x, truth.pose_world.y), &live);
         }
-        None => None,
+        if k % 100 == 0 {
+            bar.set_position(k);
+        }
+        pace(args.speed, obs.time_s, wall0);
+        k < steps
+    })?;
+    bar.finish_and_clear();
+    let loop_report = control.report();
+    let mut report = sim.report(wall0.elapsed().as_secs_f64());
+    sim.draw(&png, &loop_report.stop_positions_world)?;
+    report.png = Some(png.display().to_string());
+    recorder.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions));
+    recorder.finish()?;
+    let perception_summary = if args.perception_range > 0.0 {
+        seen.draw_over(&png)?;
+        Some(seen.summary()?)
+    } else {
+        None
     };
-    eprintln!("sheepdog sim: seed {}, {:.0} s simulated in {:.1} s ({:.1}x real time)", report.seed, report.sim_seconds, report.wall_seconds, report.realtime_factor);
-    eprintln!("  pedestrians       {:>10}", report.pedestrians);
-    eprintln!("  robot distance    {:>10.1} m ({} waypoints reached)", report.robot_distance_m, report.waypoints_reached);
-    eprintln!("  lidar             {:>10} sweeps, {} points, {} packets", report.lidar_sweeps, report.lidar_points, report.lidar_packets);
-    eprintln!("  cameras           {:>10} frames, {} person boxes", report.camera_frames, report.person_boxes);
-    eprintln!("  link              {:>10} commands sent, {} states received", report.commands_sent, report.states_received);
-    eprintln!("  collisions        {:>10} robot-pedestrian contacts", report.collisions);
-    eprintln!("  dropped packets   {:>10}", report.dropped_packets);
-    if let Some(p) = &perception_summary {
-        let t = &p["timings_ms_per_cycle"];
-        eprintln!(
-            "  perception        {:>10} cycles, {:.2} ms each (projection {:.2} ms), up to {} people and {} crowds at once, {} crowds seen",
-            p["cycles"], t["total_ms"].as_f64().unwrap_or(f64::NAN), t["project_ms"].as_f64().unwrap_or(f64::NAN), p["most_people_in_graph"], p["most_crowds"], p["crowds_seen"]
-        );
-    }
+    print_summary(&report, &loop_report, perception_summary.as_ref(), scorer.outcomes());
     eprintln!("  picture           {}", png.display());
     if let Some(r) = &args.record {
         eprintln!("  recording         {}", r.display());
     }
     if let Some(j) = &args.json {
         let mut value = serde_json::to_value(&report)?;
-        if let (Some(p), Some(obj)) = (perception_summary, value.as_object_mut()) {
-            obj.insert("perception".into(), p);
+        if let Some(obj) = value.as_object_mut() {
+            let s = &loop_report.safety;
+            obj.insert(
+                "safety".into(),
+                json!({
+                    "stops": s.stops,
+                    "slowdowns": s.slowdowns,
+                    "interventions_by_reason": s.interventions_by_reason,
+                    "max_stop_latency_ms": scorer.outcomes().iter().filter_map(|f| f.stopped_after_ms).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
+                    "min_clearance_m": s.min_clearance_m,
+                    "min_pedestrian_clearance_m": report.min_pedestrian_clearance_m,
+                    "ticks_by_reason": s.ticks_by_reason,
+                }),
+            );
+            obj.insert("faults".into(), serde_json::to_value(scorer.outcomes())?);
+            obj.insert("loop".into(), json!({"steps": loop_report.steps, "mean_step_ms": loop_report.mean_step_ms, "mission": loop_report.mission_state}));
+            if let Some(p) = perception_summary {
+                obj.insert("perception".into(), p);
+            }
         }
         std::fs::write(j, serde_json::to_string_pretty(&value)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
         eprintln!("  report            {}", j.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Sleeps so that simulated time runs at `speed` times the wall clock.
+pub fn pace(speed: Option<f64>, sim_t: f64, wall0: Instant) {
+    if let Some(x) = speed {
+        let ahead = sim_t / x - wall0.elapsed().as_secs_f64();
+        if ahead > 0.0 {
+            std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+        }
+    }
+}
+
+fn print_summary(report: &sheepdog_robot_io::sim::SimReport, lr: &sheepdog_mission::LoopReport, perception: Option<&serde_json::Value>, faults: &[sheepdog_mission::fault_score::FaultOutcome]) {
+    eprintln!("sheepdog sim: seed {}, {:.0} s simulated in {:.1} s ({:.1}x real time)", report.seed, report.sim_seconds, report.wall_seconds, report.realtime_factor);
+    eprintln!("  pedestrians       {:>10}", report.pedestrians);
+    eprintln!("  robot distance    {:>10.1} m ({})", report.robot_distance_m, lr.mission_state);
+    eprintln!("  lidar             {:>10} sweeps, {} points, {} packets", report.lidar_sweeps, report.lidar_points, report.lidar_packets);
+    eprintln!("  cameras           {:>10} frames, {} person boxes", report.camera_frames, report.person_boxes);
+    eprintln!("  link              {:>10} commands sent, {} states received", report.commands_sent, report.states_received);
+    eprintln!("  collisions        {:>10} robot-pedestrian contacts", report.collisions);
+    eprintln!("  dropped packets   {:>10}", report.dropped_packets);
+    let by_reason: Vec<String> = lr.safety.interventions_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    eprintln!("  safety            {:>10} stops, {} slowdowns ({})", lr.safety.stops, lr.safety.slowdowns, by_reason.join(", "));
+    for f in faults {
+        let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
+        eprintln!(
+            "  fault {:<11} @{:.0}+{:.0} s: detected after {}, stopped {} later (standing {}), resumed {} after it cleared",
+            f.kind,
+            f.start_s,
+            f.duration_s,
+            ms(f.detected_after_ms),
+            ms(f.stopped_after_ms),
+            ms(f.halted_after_ms),
+            ms(f.resumed_after_ms)
+        );
+    }
+    if let Some(p) = perception {
+        let t = &p["timings_ms_per_cycle"];
+        eprintln!(
+            "  perception        {:>10} cycles, {:.2} ms each (projection {:.2} ms), up to {} people and {} crowds at once, {} crowds seen",
+            p["cycles"],
+            t["total_ms"].as_f64().unwrap_or(f64::NAN),
+            t["project_ms"].as_f64().unwrap_or(f64::NAN),
+            p["most_people_in_graph"],
+            p["most_crowds"],
+            p["crowds_seen"]
+        );
+    }
+}
+
+fn progress_bar(steps: u64) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(steps);
+    b.set_style(indicatif::ProgressStyle::with_template("sim {bar:40} {percent}% {elapsed_precise} eta {eta}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    b
 }

@@ -1,51 +1,19 @@
-//! The perception cycle riding along a simulator run (`sheepdog sim`): every
-//! decoded sweep, with the latest boxes of each simulated camera, goes
-//! through `nav::perception`; at the end the tracks (with their trails and
-//! IDs), the social graph's edges and the crowds are drawn over the run's
-//! bird's-eye PNG. Also the rig conversion that `eval perception` shares.
+//! The control loop's perception in a simulator run (`sheepdog sim`): at the
+//! end the tracks (with their trails and IDs), the social graph's edges and
+//! the crowds of the last cycle are drawn over the run's bird's-eye PNG.
+//! Also the simulator's perception settings that `eval perception` shares.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde_json::json;
-use sheepdog_engine::Device;
 use sheepdog_perception::draw::{disc, draw_birds_eye, draw_graph, line, BirdsEyeView};
+use sheepdog_perception::perception::{CycleOutput, PerceptionConfig, StageTimings};
+use sheepdog_perception::person_position::PositionConfig;
 use sheepdog_perception::social_graph::SocialGraph;
-use sheepdog_perception::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera, StageTimings};
-use sheepdog_perception::person_position::{PinholeCamera, PositionConfig};
 use sheepdog_perception::Vec2;
-use sheepdog_robot_io::sim::run::SimEvent;
-use sheepdog_robot_io::types::{robot_from_lidar, CameraInfo, Pose2};
-
-/// A camera whose latest frame is older than this counts as missing, seconds.
-const STALE_FRAME_S: f64 = 0.25;
 /// Trail length drawn behind each track, cycles.
 const TRAIL_CYCLES: usize = 30;
-
-/// The robot-io rig as the perception cycle sees it.
-pub fn rig_of(cameras: &[CameraInfo]) -> Vec<RigCamera> {
-    cameras
-        .iter()
-        .map(|c| RigCamera {
-            camera: PinholeCamera {
-                width_px: c.intrinsics.width,
-                height_px: c.intrinsics.height,
-                fx: c.intrinsics.fx,
-                fy: c.intrinsics.fy,
-                cx: c.intrinsics.cx,
-                cy: c.intrinsics.cy,
-                distortion: [0.0; 5],
-                pose_robot_from_camera: c.camera_from_robot.inverse(),
-            },
-        })
-        .collect()
-}
-
-/// Where the simulator's robot stands, as an isometry.
-pub fn world_from_robot(p: Pose2) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(p.x, p.y, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw))
-}
 
 /// The cycle's settings for the simulator: its people are capsules of
 /// `PED_RADIUS_M`, so that is the depth behind the seen surface.
@@ -57,10 +25,10 @@ pub fn sim_config(working_range_m: f64) -> PerceptionConfig {
     }
 }
 
+/// What `sheepdog sim` keeps of the loop's perception cycles: trails, the
+/// last cycle (for the picture), and counts for the report.
 pub struct SimPerception {
-    cycle: PerceptionCycle,
-    /// Latest person boxes per camera, with their time.
-    boxes: Vec<Option<(f64, Vec<[f64; 4]>)>>,
+    working_range_m: f64,
     trails: BTreeMap<u64, Vec<Vec2>>,
     last: Option<(CycleOutput, Vec2)>,
     timings: StageTimings,
@@ -68,15 +36,12 @@ pub struct SimPerception {
     most_people: usize,
     most_crowds: usize,
     crowd_ids: std::collections::BTreeSet<u64>,
-    error: Option<String>,
 }
 
 impl SimPerception {
-    pub fn new(device: &Device, cameras: &[CameraInfo], working_range_m: f64) -> anyhow::Result<Self> {
-        let cycle = PerceptionCycle::new(device, rig_of(cameras), robot_from_lidar(), None, None, sim_config(working_range_m), 60_000)?;
-        Ok(Self {
-            cycle,
-            boxes: vec![None; cameras.len()],
+    pub fn new(working_range_m: f64) -> Self {
+        Self {
+            working_range_m,
             trails: BTreeMap::new(),
             last: None,
             timings: StageTimings::default(),
@@ -84,43 +49,11 @@ impl SimPerception {
             most_people: 0,
             most_crowds: 0,
             crowd_ids: Default::default(),
-            error: None,
-        })
-    }
-
-    /// Feeds one simulator event. An engine failure is kept (reported at the
-    /// end) and stops the cycle, never the run.
-    pub fn on_event(&mut self, e: SimEvent<'_>) {
-        if self.error.is_some() {
-            return;
-        }
-        match e {
-            SimEvent::Camera { t, frame } => {
-                if let Some(slot) = self.boxes.get_mut(frame.camera.id as usize) {
-                    *slot = Some((t, frame.truth_boxes.iter().map(|b| b.bbox_px).collect()));
-                }
-            }
-            SimEvent::Sweep { t, sweep, pose_world } => {
-                let cameras = self
-                    .boxes
-                    .iter()
-                    .map(|b| match b {
-                        Some((tb, boxes)) if t - tb <= STALE_FRAME_S => CameraInput::Boxes(boxes),
-                        _ => CameraInput::Missing,
-                    })
-                    .collect();
-                let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
-                let input = CycleInput { time_s: t, cameras, sweep_lidar: &points, pose_world_from_robot: world_from_robot(pose_world) };
-                match self.cycle.run(&input) {
-                    Ok(out) => self.absorb(out, Vec2::new(pose_world.x, pose_world.y)),
-                    Err(e) => self.error = Some(e.to_string()),
-                }
-            }
-            _ => {}
         }
     }
 
-    fn absorb(&mut self, out: CycleOutput, robot: Vec2) {
+    /// Takes in one cycle of the loop; `live_tracks`: the tracker's track IDs now.
+    pub fn absorb(&mut self, out: &CycleOutput, robot: Vec2, live_tracks: &std::collections::BTreeSet<u64>) {
         self.cycles += 1;
         self.timings.accumulate(&out.timings);
         self.most_people = self.most_people.max(out.graph.people.len());
@@ -134,16 +67,12 @@ impl SimPerception {
             }
         }
         // Forget the trails of people who left the graph long ago.
-        let live: std::collections::BTreeSet<u64> = self.cycle.tracker().tracks().iter().map(|t| t.id).collect();
-        self.trails.retain(|id, _| live.contains(id));
-        self.last = Some((out, robot));
+        self.trails.retain(|id, _| live_tracks.contains(id));
+        self.last = Some((out.clone(), robot));
     }
 
     /// Summary for the report (means per cycle).
     pub fn summary(&self) -> anyhow::Result<serde_json::Value> {
-        if let Some(e) = &self.error {
-            anyhow::bail!("{e}");
-        }
         let last = self.last.as_ref().map(|(o, _)| o);
         Ok(json!({
             "cycles": self.cycles,
@@ -176,7 +105,7 @@ impl SimPerception {
         };
         self.draw_view(&mut img, out, *robot, &map);
         let side = (img.width().min(img.height()) * 3 / 10).max(120);
-        let range = self.cycle.config().working_range_m;
+        let range = self.working_range_m;
         let across_m = if range > 0.0 { 2.4 * range } else { 24.0 };
         let zoom = BirdsEyeView { width_px: side, height_px: side, center_world: *robot, px_per_m: side as f64 / across_m, draw_safe_edges: false };
         let mut inset = draw_birds_eye(&SocialGraph::default(), &[], &zoom);
@@ -208,7 +137,7 @@ impl SimPerception {
 
     /// The last cycle in one view: working-range circle, trails, graph, robot.
     fn draw_view(&self, img: &mut image::RgbImage, out: &CycleOutput, robot: Vec2, view: &BirdsEyeView) {
-        let range = self.cycle.config().working_range_m;
+        let range = self.working_range_m;
         if range > 0.0 {
             let n = 180;
             for k in 0..n {

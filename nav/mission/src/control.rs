@@ -209,10 +209,10 @@ impl ControlLoop {
 }
 
 /// Drives `robot` with `control` until `keep_going` says no (it sees the
-/// robot, this step's observations and the loop's output), or the operator
-/// asks to stop. The robot is left standing: the last command sent is zero
-/// velocity, also when a stage fails.
-pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut keep_going: impl FnMut(&R, &Observations, &StepOutput) -> bool) -> Result<(), MissionError> {
+/// robot, the loop, this step's observations and the loop's output), or the
+/// operator asks to stop. The robot is left standing: the last command sent
+/// is zero velocity, also when a stage fails.
+pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut keep_going: impl FnMut(&R, &ControlLoop, &Observations, &StepOutput) -> bool) -> Result<(), MissionError> {
     let mut command = stand(robot.time_s());
     loop {
         let obs = robot.step(&command)?;
@@ -225,7 +225,7 @@ pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut ke
             }
         };
         command = out.command;
-        let go_on = keep_going(robot, &obs, &out);
+        let go_on = keep_going(robot, control, &obs, &out);
         if out.operator_stop {
             tracing::warn!("operator stop: zero velocity sent, leaving the loop");
         }
@@ -235,4 +235,22 @@ pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut ke
     }
     robot.step(&stand(robot.time_s()))?;
     Ok(())
+}
+
+impl LoopParts {
+    /// Today's stages: odometry from `config.start_pose`, the given mission,
+    /// a straight line, turn-then-go, and the safety layer of `config`.
+    pub fn standard(config: &crate::RobotConfig, cameras: &[sheepdog_robot_io::types::CameraInfo], mission: Box<dyn Mission>, perception: Option<PerceptionStage>) -> Self {
+        Self {
+            perception,
+            localiser: Box::new(crate::stages::OdometryLocaliser::new(config.start_pose)),
+            mission,
+            global_planner: Box::new(crate::stages::StraightLine),
+            local_planner: Box::new(crate::stages::TurnThenGo::default()),
+            safety: Safety::new(config.safety.clone()),
+            camera_names: cameras.iter().map(|c| c.name.clone()).collect(),
+            operator_stop: None,
+            robot_from_lidar: config.robot_from_lidar(),
+        }
+    }
 }

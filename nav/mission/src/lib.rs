@@ -12,10 +12,12 @@
 //!   turn-then-go follower);
 //! - [`perception_stage`]: the perception cycle fed from the observations;
 //! - [`control`]: the loop itself and its report;
-//! - [`config`]: the robot configuration (`robot.toml`).
+//! - [`config`]: the robot configuration (`robot.toml`);
+//! - [`fault_score`]: how the robot answered the simulator's faults.
 
 pub mod config;
 pub mod control;
+pub mod fault_score;
 pub mod perception_stage;
 pub mod stages;
 
