@@ -69,6 +69,9 @@ pub trait Robot {
     /// its fixed step; the real robot: until the next tick of the wall
     /// clock) and returns what arrived meanwhile.
     fn step(&mut self, command: &VelocityCommand) -> Result<Observations>;
+    /// Sends zero velocity at once, without waiting for the next step (the
+    /// loop ends, or a stage failed).
+    fn halt(&mut self) -> Result<()>;
     /// Plays a voice cue (non-blocking).
     fn say(&mut self, cue: &VoiceCue) -> Result<()>;
     /// The robot's clock, seconds.

@@ -89,6 +89,9 @@ impl Robot for FixedScene {
         let frames = self.frames.iter().map(|f| CameraFrame { stamp: self.t, ..f.clone() }).collect();
         Ok(Observations { time_s: self.t, sweeps: vec![self.sweep.clone()], frames, state: Some(RobotState { stamp: self.t, ..Default::default() }), ..Default::default() })
     }
+    fn halt(&mut self) -> sheepdog_robot_io::Result<()> {
+        Ok(())
+    }
     fn say(&mut self, _cue: &VoiceCue) -> sheepdog_robot_io::Result<()> {
         Ok(())
     }

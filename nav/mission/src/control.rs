@@ -220,7 +220,7 @@ pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut ke
             Ok(out) => out,
             Err(e) => {
                 tracing::error!("control loop: {e}; stopping the robot");
-                robot.step(&stand(obs.time_s))?;
+                robot.halt()?;
                 return Err(e);
             }
         };
@@ -233,7 +233,7 @@ pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut ke
             break;
         }
     }
-    robot.step(&stand(robot.time_s()))?;
+    robot.halt()?;
     Ok(())
 }
 

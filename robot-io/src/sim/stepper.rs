@@ -328,6 +328,14 @@ impl Robot for Sim {
         Sim::step(self, dt, command)
     }
 
+    /// The world stops with the run: the zero command goes out and the
+    /// body would stop on its next step.
+    fn halt(&mut self) -> Result<()> {
+        let stop = VelocityCommand { stamp: self.t, mode: crate::types::RobotMode::Walk, ..Default::default() };
+        self.link.command(stop, self.t);
+        Ok(())
+    }
+
     fn say(&mut self, cue: &VoiceCue) -> Result<()> {
         tracing::info!(crowd = cue.crowd_id, t = self.t, "voice cue: {}", cue.text);
         Ok(())
