@@ -32,8 +32,12 @@ enum Command {
     // -- robot-io commands (lidar, sim, record, replay) are added below this line --
     /// Decode an RS-16 pcap capture and print each sweep's points.
     Lidar(commands::lidar::Args),
-    /// Run the campus simulator (waypoint patrol) and report.
+    /// Run the control loop on the simulated robot (campus or a scene) and report.
     Sim(commands::sim::Args),
+    /// Run the control loop on the real robot's interfaces (addresses from robot.toml).
+    Run(commands::run::Args),
+    /// The robot configuration (robot.toml): print the defaults or check a file.
+    Config(commands::config::Args),
     /// Record the RS-16's traffic (UDP or a pcap) to MCAP.
     Record(commands::record::Args),
     /// Replay an MCAP recording through the drivers.
@@ -61,6 +65,8 @@ fn main() -> ExitCode {
         Command::Bench(cmd) => commands::bench::run(cmd),
         Command::Lidar(args) => commands::lidar::run(args),
         Command::Sim(args) => commands::sim::run(args),
+        Command::Run(args) => commands::run::run(args),
+        Command::Config(args) => commands::config::run(args),
         Command::Record(args) => commands::record::run(args),
         Command::Replay(args) => commands::replay::run(args),
         Command::Eval(cmd) => commands::eval::run(cmd),

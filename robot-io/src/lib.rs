@@ -10,6 +10,7 @@
 //! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback.
 
 pub mod audio;
+pub mod box_camera;
 pub mod camera;
 pub mod capture;
 pub mod error;
@@ -19,6 +20,7 @@ pub mod mcap;
 pub mod packets;
 pub mod pcap;
 pub mod robot;
+pub mod real;
 pub mod rs16;
 pub mod sim;
 pub mod types;

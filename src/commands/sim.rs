@@ -18,7 +18,7 @@ use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
 use sheepdog_perception::Vec2;
 use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::robot::Robot;
-use sheepdog_robot_io::sim::{parse_faults, Scenario, Sim};
+use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
 
 use super::sim_perception::{sim_config, SimPerception};
 
@@ -70,6 +70,46 @@ pub struct Args {
     /// auto | gpu | cpu (the perception's LiDAR projection).
     #[arg(long)]
     pub backend: Option<String>,
+    /// Write the loop's pose estimate and the true pose (t, x, y, yaw,
+    /// true x, true y, true yaw every 0.1 s) as CSV.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
+    /// Serve instead: expose the simulated Laikago (UDP 127.0.0.1:8007), the
+    /// RS-16 (sending to 127.0.0.1:6699/7788) and the box cameras (sending to
+    /// 127.0.0.1:7600-7603) for an outside robot computer (`sheepdog run`),
+    /// at real-time pace, and write the matching robot.toml here.
+    #[arg(long, value_name = "ROBOT.toml")]
+    pub serve: Option<PathBuf>,
+}
+
+/// Poses sampled every 0.1 s, written as CSV.
+#[derive(Default)]
+pub struct Trajectory {
+    rows: Vec<String>,
+    next_t: f64,
+}
+
+impl Trajectory {
+    pub fn sample(&mut self, t: f64, estimate: sheepdog_robot_io::types::Pose2) {
+        self.sample_with_truth(t, estimate, None);
+    }
+
+    pub fn sample_with_truth(&mut self, t: f64, estimate: sheepdog_robot_io::types::Pose2, truth: Option<sheepdog_robot_io::types::Pose2>) {
+        if t + 1e-9 < self.next_t {
+            return;
+        }
+        self.next_t += 0.1;
+        let mut row = format!("{t:.3},{:.4},{:.4},{:.5}", estimate.x, estimate.y, estimate.yaw);
+        if let Some(p) = truth {
+            row.push_str(&format!(",{:.4},{:.4},{:.5}", p.x, p.y, p.yaw));
+        }
+        self.rows.push(row);
+    }
+
+    pub fn write(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        let header = if self.rows.first().is_some_and(|r| r.matches(',').count() > 3) { "t_s,x_m,y_m,yaw_rad,true_x_m,true_y_m,true_yaw_rad" } else { "t_s,x_m,y_m,yaw_rad" };
+        std::fs::write(path, format!("{header}\n{}\n", self.rows.join("\n"))).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    }
 }
 
 /// The scenario with the command line's overrides.
@@ -114,6 +154,9 @@ pub fn robot_config_for(scn: &Scenario, path: Option<&std::path::Path>) -> anyho
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let scn = scenario_of(&args)?;
+    if let Some(robot_toml) = &args.serve {
+        return serve(&args, &scn, robot_toml);
+    }
     let cfg = robot_config_for(&scn, args.robot.as_deref())?;
     let png = args.png.clone().unwrap_or_else(|| match &args.json {
         Some(j) => j.with_extension("png"),
@@ -146,9 +189,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let bar = progress_bar(steps);
     let wall0 = Instant::now();
     let mut k = 0u64;
+    let mut trajectory = Trajectory::default();
     drive(&mut sim, &mut control, |sim, _, obs, out| {
         k += 1;
         let truth = sim.truth();
+        trajectory.sample_with_truth(obs.time_s, out.pose.pose_world_from_robot, Some(truth.pose_world));
         scorer.observe(&truth, &out.verdict);
         let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
         recorder.observe(obs, Some((truth.pose_world, &peds)));
@@ -163,6 +208,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         k < steps
     })?;
     bar.finish_and_clear();
+    if let Some(path) = &args.trajectory {
+        trajectory.write(path)?;
+    }
     let loop_report = control.report();
     let mut report = sim.report(wall0.elapsed().as_secs_f64());
     sim.draw(&png, &loop_report.stop_positions_world)?;
@@ -204,6 +252,41 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         std::fs::write(j, serde_json::to_string_pretty(&value)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
         eprintln!("  report            {}", j.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `sim --serve`: the world at real-time pace for an outside robot computer.
+fn serve(args: &Args, scn: &Scenario, robot_toml: &std::path::Path) -> anyhow::Result<ExitCode> {
+    let endpoints = ServeEndpoints::default();
+    let cameras: Vec<String> = RobotConfig::default().cameras.iter().map(|c| c.name.clone()).collect();
+    let faults = match &args.faults {
+        Some(spec) => parse_faults(spec, &cameras)?,
+        None => Vec::new(),
+    };
+    let mut sim = Sim::serve(scn, faults, &endpoints)?;
+    let mut cfg = robot_config_for(scn, args.robot.as_deref())?;
+    let served = RobotConfig::for_served_sim(&endpoints);
+    (cfg.cameras, cfg.lidar, cfg.laikago.local, cfg.laikago.robot) = (served.cameras, served.lidar, served.laikago.local, served.laikago.robot);
+    std::fs::write(robot_toml, toml::to_string_pretty(&cfg)?).map_err(|e| anyhow::anyhow!("{}: {e}", robot_toml.display()))?;
+    eprintln!("sheepdog sim --serve: Laikago on {}, RS-16 to {} / {}, cameras to {}; robot config in {}", endpoints.laikago, endpoints.msop_to, endpoints.difop_to, endpoints.cameras_to.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" "), robot_toml.display());
+    let speed = args.speed.unwrap_or(1.0);
+    let wall0 = Instant::now();
+    let idle = sheepdog_robot_io::types::VelocityCommand::default();
+    let mut trajectory = Trajectory::default();
+    while sim.truth().time_s + 1e-9 < scn.duration_s {
+        sim.step(scn.step_s, &idle)?;
+        let truth = sim.truth();
+        trajectory.sample(truth.time_s, truth.pose_world);
+        pace(Some(speed), truth.time_s, wall0);
+    }
+    if let Some(path) = &args.trajectory {
+        trajectory.write(path)?;
+    }
+    let report = sim.report(wall0.elapsed().as_secs_f64());
+    eprintln!("sheepdog sim --serve: {:.0} s, {} commands received, {} collisions, robot walked {:.1} m", report.sim_seconds, report.commands_sent, report.collisions, report.robot_distance_m);
+    if let Some(j) = &args.json {
+        std::fs::write(j, serde_json::to_string_pretty(&report)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

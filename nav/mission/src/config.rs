@@ -36,9 +36,9 @@ pub struct CameraConfig {
     pub mount_xyz_m: [f64; 3],
     /// Viewing direction, degrees counter-clockwise from forward.
     pub yaw_deg: f64,
-    /// Where frames come from on the real robot: `dir:PATH` (an image
-    /// directory), `v4l2:/dev/videoN`, or `udp:PORT` (box frames from the
-    /// simulator's server).
+    /// Where frames come from on the real robot: `v4l2:/dev/videoN`,
+    /// `dir:PATH` (an image directory), or `udp:HOST:PORT` (box frames, as
+    /// the simulator's server sends them).
     pub source: String,
 }
 
@@ -56,7 +56,7 @@ impl Default for CameraConfig {
             distortion: [0.0; 5],
             mount_xyz_m: [0.0, 0.0, 0.5],
             yaw_deg: 0.0,
-            source: "udp:7600".into(),
+            source: "v4l2:/dev/video0".into(),
         }
     }
 }
@@ -132,7 +132,7 @@ impl Default for RobotConfig {
         let cameras = ["front", "left", "back", "right"]
             .iter()
             .enumerate()
-            .map(|(i, name)| CameraConfig { name: (*name).into(), yaw_deg: 90.0 * i as f64, source: format!("udp:{}", 7600 + i), ..CameraConfig::default() })
+            .map(|(i, name)| CameraConfig { name: (*name).into(), yaw_deg: 90.0 * i as f64, source: format!("v4l2:/dev/video{i}"), ..CameraConfig::default() })
             .collect();
         let world = sheepdog_robot_io::sim::Scenario::default();
         Self {
@@ -227,6 +227,41 @@ impl RobotConfig {
     pub fn robot_from_lidar(&self) -> Isometry3<f64> {
         let [x, y, z] = self.lidar.mount_xyz_m;
         Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::identity())
+    }
+
+    /// The configuration that talks to `sheepdog sim --serve` on loopback
+    /// (its endpoints' defaults).
+    pub fn for_served_sim(endpoints: &sheepdog_robot_io::sim::ServeEndpoints) -> Self {
+        let mut cfg = RobotConfig::default();
+        let lo: IpAddr = [127, 0, 0, 1].into();
+        for (c, to) in cfg.cameras.iter_mut().zip(&endpoints.cameras_to) {
+            c.source = format!("udp:{to}");
+        }
+        cfg.lidar = LidarConfig { bind_ip: lo, msop_port: endpoints.msop_to.port(), difop_port: endpoints.difop_to.port(), sensor_ip: lo, ..cfg.lidar };
+        cfg.laikago.local = SocketAddr::new(lo, 18008);
+        cfg.laikago.robot = endpoints.laikago;
+        cfg
+    }
+
+    /// What the real robot's drivers need, from this configuration.
+    pub fn real_robot_setup(&self, step_s: f64) -> Result<sheepdog_robot_io::real::RealRobotSetup, String> {
+        use sheepdog_robot_io::real::CameraSource;
+        let cameras = self
+            .camera_rig()
+            .into_iter()
+            .zip(&self.cameras)
+            .map(|(info, c)| CameraSource::parse(&c.source).map(|s| (info, s)).map_err(|e| format!("cameras ({}): {e}", c.name)))
+            .collect::<Result<_, _>>()?;
+        Ok(sheepdog_robot_io::real::RealRobotSetup {
+            link_local: self.laikago.local,
+            link_robot: self.laikago.robot,
+            link: self.laikago.link,
+            lidar_msop: SocketAddr::new(self.lidar.bind_ip, self.lidar.msop_port),
+            lidar_difop: SocketAddr::new(self.lidar.bind_ip, self.lidar.difop_port),
+            lidar_sensor: Some(self.lidar.sensor_ip),
+            cameras,
+            step_s,
+        })
     }
 
     /// The whole file with every default, as `config --print-defaults` prints it.

@@ -464,6 +464,20 @@ impl LaikagoLink {
         self.scheduler.set_command(cmd, now);
     }
 
+    /// The robot's address.
+    pub fn target(&self) -> SocketAddr {
+        self.target
+    }
+
+    /// Sends `cmd` at once, outside the fixed cadence (a stop).
+    pub fn send_now(&mut self, cmd: &VelocityCommand, now: f64) -> std::io::Result<()> {
+        self.scheduler.set_command(*cmd, now);
+        let wire = self.scheduler.to_wire(&self.scheduler.config.limits.clamp(cmd));
+        self.socket.send_to(&wire.encode(), self.target)?;
+        self.sent += 1;
+        Ok(())
+    }
+
     /// Sends if a command is due, then takes in every state packet waiting.
     pub fn tick(&mut self, now: f64) -> std::io::Result<()> {
         if let Some(cmd) = self.scheduler.poll(now) {

@@ -15,4 +15,4 @@ pub mod world;
 
 pub use faults::{parse_faults, Fault, FaultKind};
 pub use scenario::Scenario;
-pub use stepper::{Sim, SimReport, Truth};
+pub use stepper::{ServeEndpoints, Sim, SimReport, Truth};

@@ -57,7 +57,12 @@ pub struct SimLaikago {
 
 impl SimLaikago {
     pub fn bind(config: SimRobotConfig, start: Pose2) -> std::io::Result<Self> {
-        let socket = UdpSocket::bind("127.0.0.1:0")?;
+        Self::bind_at(config, start, SocketAddr::from(([127, 0, 0, 1], 0)))
+    }
+
+    /// Listens for HighCmd packets at `addr`.
+    pub fn bind_at(config: SimRobotConfig, start: Pose2, addr: SocketAddr) -> std::io::Result<Self> {
+        let socket = UdpSocket::bind(addr)?;
         socket.set_nonblocking(true)?;
         Ok(Self {
             config,

@@ -8,7 +8,7 @@
 //! the world's randomness from one seeded ChaCha stream and the faults'
 //! from another (so a fault changes nothing but what it injects).
 
-use std::net::UdpSocket;
+use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
 
 use rand::{Rng, SeedableRng};
@@ -55,7 +55,20 @@ pub struct SimReport {
     pub states_received: u64,
     /// Closest the robot's body came to a pedestrian's, metres (surface to surface).
     pub min_pedestrian_clearance_m: Option<f64>,
+    /// Every contact: when, who, and how fast each was moving.
+    pub contacts: Vec<Contact>,
     pub png: Option<String>,
+}
+
+/// A robot-pedestrian contact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Contact {
+    pub t_s: f64,
+    pub pedestrian: u32,
+    pub robot_speed_mps: f64,
+    pub pedestrian_speed_mps: f64,
+    /// The robot's velocity toward the pedestrian (positive: closing in).
+    pub robot_closing_mps: f64,
 }
 
 /// What the simulator knows and the robot does not: for evaluation only.
@@ -70,6 +83,33 @@ pub struct Truth<'a> {
     pub faults: &'a ActiveFaults,
 }
 
+/// The robot computer's end of the wires inside an ordinary run: the real
+/// link and the real driver. Absent when the simulator serves an outside
+/// robot computer.
+struct RobotComputer {
+    link: LaikagoLink,
+    lidar: LidarReceiver,
+}
+
+/// Where a served simulator listens and sends (`sheepdog sim --serve`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeEndpoints {
+    /// The simulated Laikago's controller listens here for HighCmd.
+    pub laikago: SocketAddr,
+    /// The simulated RS-16 sends MSOP and DIFOP here.
+    pub msop_to: SocketAddr,
+    pub difop_to: SocketAddr,
+    /// Each camera's box frames go here (camera id order).
+    pub cameras_to: Vec<SocketAddr>,
+}
+
+impl Default for ServeEndpoints {
+    fn default() -> Self {
+        let lo = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+        Self { laikago: lo(8007), msop_to: lo(6699), difop_to: lo(7788), cameras_to: (0..4).map(|i| lo(7600 + i)).collect() }
+    }
+}
+
 pub struct Sim {
     pub scenario: Scenario,
     rng: ChaCha8Rng,
@@ -80,9 +120,13 @@ pub struct Sim {
     faults: Vec<Fault>,
     active_faults: ActiveFaults,
     laikago: SimLaikago,
-    /// The robot computer's side: the real link and the real driver.
-    link: LaikagoLink,
-    lidar: LidarReceiver,
+    computer: Option<RobotComputer>,
+    /// Where the simulated RS-16's MSOP and DIFOP packets go.
+    msop_to: SocketAddr,
+    difop_to: SocketAddr,
+    /// Served cameras send box frames here; otherwise frames go straight
+    /// into the observations.
+    cameras_to: Option<Vec<SocketAddr>>,
     lidar_tx: UdpSocket,
     sim_lidar: SimLidar,
     base_range_noise_m: f64,
@@ -104,15 +148,37 @@ impl Sim {
     }
 
     pub fn with_faults(scn: &Scenario, faults: Vec<Fault>) -> Result<Self> {
-        scn.validate().map_err(RobotIoError::Config)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(scn.seed);
-        let world = World::new(scn.world.clone());
-        let crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
+        let loopback = SocketAddr::from(([127, 0, 0, 1], 0));
         let laikago = SimLaikago::bind(scn.robot, scn.start)?;
-        let loopback = "127.0.0.1:0".parse().map_err(|_| RobotIoError::Config("loopback address".into()))?;
         let link = LaikagoLink::bind(loopback, laikago.local_addr()?, scn.link)?;
         let lidar_tx = UdpSocket::bind(loopback)?;
         let lidar = LidarReceiver::bind(loopback, Some(lidar_tx.local_addr()?.ip()))?;
+        let to = lidar.local_addr()?;
+        Self::assemble(scn, faults, laikago, Some(RobotComputer { link, lidar }), lidar_tx, (to, to), None)
+    }
+
+    /// A simulator whose robot computer is another process: the Laikago
+    /// listens, the RS-16 and the cameras send, at `endpoints`.
+    pub fn serve(scn: &Scenario, faults: Vec<Fault>, endpoints: &ServeEndpoints) -> Result<Self> {
+        let laikago = SimLaikago::bind_at(scn.robot, scn.start, endpoints.laikago)?;
+        let lidar_tx = UdpSocket::bind(SocketAddr::from(([127, 0, 0, 1], 0)))?;
+        Self::assemble(scn, faults, laikago, None, lidar_tx, (endpoints.msop_to, endpoints.difop_to), Some(endpoints.cameras_to.clone()))
+    }
+
+    fn assemble(
+        scn: &Scenario,
+        faults: Vec<Fault>,
+        laikago: SimLaikago,
+        computer: Option<RobotComputer>,
+        lidar_tx: UdpSocket,
+        (msop_to, difop_to): (SocketAddr, SocketAddr),
+        cameras_to: Option<Vec<SocketAddr>>,
+    ) -> Result<Self> {
+        scn.validate().map_err(RobotIoError::Config)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(scn.seed);
+        let world = World::new(scn.world.clone());
+        let mut crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
+        clear_start(&mut crowd, scn.start, scn.robot.radius_m);
         let n = crowd.peds.len();
         let report = SimReport {
             seed: scn.seed,
@@ -132,6 +198,7 @@ impl Sim {
             commands_sent: 0,
             states_received: 0,
             min_pedestrian_clearance_m: None,
+            contacts: Vec::new(),
             png: None,
         };
         Ok(Self {
@@ -144,8 +211,10 @@ impl Sim {
             faults,
             active_faults: ActiveFaults::default(),
             laikago,
-            link,
-            lidar,
+            computer,
+            msop_to,
+            difop_to,
+            cameras_to,
             lidar_tx,
             sim_lidar: SimLidar::new(scn.lidar),
             base_range_noise_m: scn.lidar.range_noise_m,
@@ -164,7 +233,9 @@ impl Sim {
 
     /// Keep the raw LiDAR payloads in the observations (for recording).
     pub fn keep_packets(&mut self, keep: bool) {
-        self.lidar.keep_packets = keep;
+        if let Some(c) = self.computer.as_mut() {
+            c.lidar.keep_packets = keep;
+        }
     }
 
     pub fn world(&self) -> &World {
@@ -193,23 +264,30 @@ impl Sim {
             return Err(RobotIoError::Config(format!("sim step {dt} s must be in (0, 0.1]")));
         }
         let t0 = self.t;
-        self.link.command(*command, t0);
-        self.link.tick(t0)?;
+        if let Some(c) = self.computer.as_mut() {
+            c.link.command(*command, t0);
+            c.link.tick(t0)?;
+        }
         self.t = t0 + dt;
         let t = self.t;
         self.active_faults = active_at(&self.faults, t);
         self.step_pedestrians(t);
         self.laikago.link_up = !self.active_faults.link_loss;
         self.laikago.step(t, dt, &self.world)?;
-        self.link.receive(t)?;
-        let mut obs = Observations { time_s: t, state: self.link.last_state.take(), voice: VoiceState::Idle, ..Default::default() };
+        let mut obs = Observations { time_s: t, voice: VoiceState::Idle, ..Default::default() };
+        if let Some(c) = self.computer.as_mut() {
+            c.link.receive(t)?;
+            obs.state = c.link.last_state.take();
+        }
         self.emit_lidar(t)?;
-        self.lidar.drain(t, &mut obs.sweeps, &mut obs.packets)?;
+        if let Some(c) = self.computer.as_mut() {
+            c.lidar.drain(t, &mut obs.sweeps, &mut obs.packets)?;
+        }
         for s in &obs.sweeps {
             self.report.lidar_sweeps += 1;
             self.report.lidar_points += s.points.len() as u64;
         }
-        self.render_cameras(t, &mut obs);
+        self.render_cameras(t, &mut obs)?;
         self.score_contacts(t);
         Ok(obs)
     }
@@ -229,11 +307,11 @@ impl Sim {
         self.sim_lidar.config.range_noise_m = self.base_range_noise_m.hypot(f.extra_range_noise_m);
         self.packets.clear();
         self.sim_lidar.emit(t, self.laikago.pose_world, &self.world, &self.crowd.peds, &mut self.rng, &mut self.packets);
-        let to = self.lidar.local_addr()?;
+        let to = self.msop_to;
         if t + 1e-9 >= self.next_difop_t {
             self.next_difop_t += 1.0;
             if !f.lidar_drop {
-                self.lidar_tx.send_to(&self.sim_lidar.difop(t), to)?;
+                self.lidar_tx.send_to(&self.sim_lidar.difop(t), self.difop_to)?;
             }
         }
         self.report.lidar_packets += self.packets.len() as u64;
@@ -249,9 +327,9 @@ impl Sim {
         Ok(())
     }
 
-    fn render_cameras(&mut self, t: f64, obs: &mut Observations) {
+    fn render_cameras(&mut self, t: f64, obs: &mut Observations) -> Result<()> {
         if t + 1e-9 < self.next_cam_t {
-            return;
+            return Ok(());
         }
         self.next_cam_t += 1.0 / self.scenario.camera.rate_hz;
         let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.crowd.peds, &mut self.rng);
@@ -261,8 +339,14 @@ impl Sim {
             }
             self.report.camera_frames += 1;
             self.report.person_boxes += f.truth_boxes.len() as u64;
-            obs.frames.push(f);
+            match self.cameras_to.as_ref().and_then(|to| to.get(f.camera.id as usize)) {
+                Some(to) => {
+                    self.lidar_tx.send_to(&crate::box_camera::encode(&f), to)?;
+                }
+                None => obs.frames.push(f),
+            }
         }
+        Ok(())
     }
 
     /// Robot-pedestrian contacts (counted once per approach), clearance,
@@ -281,6 +365,18 @@ impl Sim {
             let touching = gap < 0.0;
             if touching && !self.in_contact[i] {
                 self.report.collisions += 1;
+                let v = self.laikago.velocity;
+                let (s, c) = rp.yaw.sin_cos();
+                let world_v = [c * v[0] - s * v[1], s * v[0] + c * v[1]];
+                let (dx, dy) = (p.pos[0] - rp.x, p.pos[1] - rp.y);
+                let d = dx.hypot(dy).max(1e-9);
+                self.report.contacts.push(Contact {
+                    t_s: t,
+                    pedestrian: p.id,
+                    robot_speed_mps: v[0].hypot(v[1]),
+                    pedestrian_speed_mps: p.vel[0].hypot(p.vel[1]),
+                    robot_closing_mps: (world_v[0] * dx + world_v[1] * dy) / d,
+                });
             }
             self.in_contact[i] = touching;
         }
@@ -302,9 +398,10 @@ impl Sim {
         r.wall_seconds = wall_seconds;
         r.realtime_factor = self.t / wall_seconds.max(1e-9);
         r.robot_distance_m = self.laikago.distance_m;
-        r.dropped_packets = self.lidar.dropped() + self.link.drops.total() + self.laikago.drops.total();
-        r.commands_sent = self.link.sent;
-        r.states_received = self.link.received;
+        let stats = self.link_stats();
+        r.dropped_packets = stats.dropped_packets;
+        r.commands_sent = stats.commands_sent;
+        r.states_received = stats.states_received;
         r.obstacle_contacts = self.laikago.obstacle_contacts;
         r
     }
@@ -315,6 +412,20 @@ impl Sim {
         let mut path = self.robot_path.clone();
         path.push([self.laikago.pose_world.x, self.laikago.pose_world.y]);
         super::render::birds_eye(&self.world, &path, &self.ped_paths, &self.crowd.peds, marks, png)
+    }
+}
+
+/// Nobody starts inside or against the robot: pedestrians spawned within a
+/// metre of its body are moved out along the line from the robot.
+fn clear_start(crowd: &mut Crowd, start: Pose2, robot_radius_m: f64) {
+    let keep = robot_radius_m + PED_RADIUS_M + 1.0;
+    for p in &mut crowd.peds {
+        let (dx, dy) = (p.pos[0] - start.x, p.pos[1] - start.y);
+        let d = dx.hypot(dy);
+        if d < keep {
+            let (ux, uy) = if d > 1e-6 { (dx / d, dy / d) } else { (1.0, 0.0) };
+            p.pos = [start.x + ux * keep, start.y + uy * keep];
+        }
     }
 }
 
@@ -332,7 +443,9 @@ impl Robot for Sim {
     /// body would stop on its next step.
     fn halt(&mut self) -> Result<()> {
         let stop = VelocityCommand { stamp: self.t, mode: crate::types::RobotMode::Walk, ..Default::default() };
-        self.link.command(stop, self.t);
+        if let Some(c) = self.computer.as_mut() {
+            c.link.command(stop, self.t);
+        }
         Ok(())
     }
 
@@ -345,12 +458,16 @@ impl Robot for Sim {
         self.t
     }
 
+    /// A served simulator counts at the robot's end: commands received.
     fn link_stats(&self) -> LinkStats {
-        LinkStats {
-            commands_sent: self.link.sent,
-            states_received: self.link.received,
-            lidar_packets: self.lidar.packets(),
-            dropped_packets: self.lidar.dropped() + self.link.drops.total() + self.laikago.drops.total(),
+        match &self.computer {
+            Some(c) => LinkStats {
+                commands_sent: c.link.sent,
+                states_received: c.link.received,
+                lidar_packets: c.lidar.packets(),
+                dropped_packets: c.lidar.dropped() + c.link.drops.total() + self.laikago.drops.total(),
+            },
+            None => LinkStats { commands_sent: self.laikago.commands_received, states_received: 0, lidar_packets: self.report.lidar_packets, dropped_packets: self.laikago.drops.total() },
         }
     }
 }
