@@ -2,6 +2,7 @@
 //!
 //! - [`types`]: sensor and command values (SI units, named frames);
 //! - [`rs16`]: RoboSense RS-LiDAR-16 MSOP/DIFOP decode and encode, sweep assembly;
+//! - [`lidar_udp`]: the RS-16's UDP sockets (bound interface, sensor address filter) and live recording;
 //! - [`pcap`]: classic pcap capture files of Ethernet/IPv4/UDP;
 //! - [`laikago`]: Unitree legged SDK high-level UDP link (HighCmd/HighState);
 //! - [`packets`]: bad-packet accounting shared by every decoder;
@@ -12,6 +13,7 @@ pub mod camera;
 pub mod capture;
 pub mod error;
 pub mod laikago;
+pub mod lidar_udp;
 pub mod mcap;
 pub mod packets;
 pub mod pcap;

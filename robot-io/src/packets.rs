@@ -3,6 +3,7 @@
 //! must not flood the log, and must never stop the driver).
 
 use std::collections::BTreeMap;
+use std::net::{IpAddr, SocketAddr};
 
 /// Why a packet (or frame, or record) was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, thiserror::Error)]
@@ -27,6 +28,17 @@ pub enum PacketError {
     NotUdp,
     #[error("unknown UDP port {port}")]
     UnknownPort { port: u16 },
+    /// A datagram from an address other than the configured peer: on a
+    /// shared network anyone can send to the robot's ports.
+    #[error("packet from {from}, not from the configured peer")]
+    ForeignSender { from: SocketAddr },
+    /// A packet whose sequence index was already taken in.
+    #[error("duplicate of packet {index}")]
+    Duplicate { index: u32 },
+    /// A packet older (by index or header time) than one already taken in:
+    /// reordered on the wire, or replayed.
+    #[error("stale packet {index}")]
+    Stale { index: u32 },
 }
 
 impl PacketError {
@@ -43,6 +55,9 @@ impl PacketError {
             Self::OutOfRange { .. } => "out_of_range",
             Self::NotUdp => "not_udp",
             Self::UnknownPort { .. } => "unknown_port",
+            Self::ForeignSender { .. } => "foreign_sender",
+            Self::Duplicate { .. } => "duplicate",
+            Self::Stale { .. } => "stale",
         }
     }
 }
@@ -79,4 +94,50 @@ impl DropCounter {
     pub fn by_kind(&self) -> &BTreeMap<&'static str, u64> {
         &self.counts
     }
+}
+
+/// Which senders a socket takes datagrams from. UDP has no connection: a
+/// socket bound to a port hears everyone who can reach it, so every
+/// receiver names its peer and counts the rest as
+/// [`PacketError::ForeignSender`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PeerFilter {
+    /// Every sender (only for tools reading a capture).
+    #[default]
+    Any,
+    /// Any port of this host (a sensor whose source port varies).
+    Ip(IpAddr),
+    /// Exactly this address and port.
+    Addr(SocketAddr),
+}
+
+impl PeerFilter {
+    /// A filter on `ip` when given, else [`PeerFilter::Any`].
+    pub fn ip(ip: Option<IpAddr>) -> Self {
+        ip.map_or(Self::Any, Self::Ip)
+    }
+
+    /// Whether a datagram from `from` is taken; an error naming the sender otherwise.
+    pub fn check(&self, from: SocketAddr) -> Result<(), PacketError> {
+        let ok = match self {
+            Self::Any => true,
+            Self::Ip(ip) => same_ip(from.ip(), *ip),
+            Self::Addr(a) => from.port() == a.port() && same_ip(from.ip(), a.ip()),
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(PacketError::ForeignSender { from })
+        }
+    }
+}
+
+/// IP equality that treats an IPv4-mapped IPv6 address as its IPv4 address
+/// (a dual-stack socket reports IPv4 senders that way).
+fn same_ip(a: IpAddr, b: IpAddr) -> bool {
+    let canon = |ip: IpAddr| match ip {
+        IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(IpAddr::V6(v6), IpAddr::V4),
+        v4 => v4,
+    };
+    canon(a) == canon(b)
 }

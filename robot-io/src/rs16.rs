@@ -477,7 +477,142 @@ pub fn beam_geometry(azimuth_rad: f64, vertical_rad: f64) -> ([f64; 3], [f64; 3]
     (origin, dir)
 }
 
+/// What [`SequenceCheck`] makes of a packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The next packet in order: take it.
+    Accept,
+    /// Take it; `n` packets before it were lost on the wire.
+    Gap(u32),
+    /// Take it: the index jumped too far to be loss (a sensor restart, or
+    /// the first packet after a long silence); counting restarts here.
+    Resync,
+    /// The same index as the last packet taken: drop it.
+    Duplicate,
+    /// Older than the last packet taken (by index or by header time):
+    /// reordered on the wire or replayed; drop it.
+    Stale,
+}
+
+/// Orders MSOP packets by their index (a u32 that wraps, so compared by
+/// signed wrap-around distance) and header time. Lost packets are counted
+/// only for gaps up to `window`; a larger jump is a resync, so neither a
+/// duplicate nor a flood of crafted indices can inflate the loss count.
+#[derive(Debug, Clone)]
+pub struct SequenceCheck {
+    /// Largest gap (in packets) counted as loss; about 5 s of traffic by default.
+    pub window: u32,
+    /// A header time this much older than the last packet's marks a packet
+    /// that jumped ahead by more than `window` as stale (replayed traffic).
+    pub time_tolerance_s: f64,
+    last_index: Option<u32>,
+    last_time: Option<f64>,
+    pub accepted: u64,
+    pub duplicates: u64,
+    pub stale: u64,
+    /// Packets lost on the wire (the sum of the gaps, less the late ones).
+    pub lost: u64,
+    /// Stale packets that filled a recent gap: reordered, not lost, but
+    /// too late for their sweep (also counted in `stale`).
+    pub late: u64,
+    pub resyncs: u64,
+    /// Indices of recent gaps, so that a late arrival is not counted as lost.
+    missing: std::collections::VecDeque<u32>,
+}
+
+impl Default for SequenceCheck {
+    fn default() -> Self {
+        Self { window: 4096, time_tolerance_s: 0.01, last_index: None, last_time: None, accepted: 0, duplicates: 0, stale: 0, lost: 0, late: 0, resyncs: 0, missing: Default::default() }
+    }
+}
+
+impl SequenceCheck {
+    /// Validates the packet (length, magic, blocks) and then judges its
+    /// index and time. Only an invalid packet is an error; the verdict
+    /// says whether to take it, and the counters are updated.
+    pub fn check(&mut self, packet: &[u8]) -> Result<Verdict, PacketError> {
+        check_msop(packet)?;
+        let index = u32::from_be_bytes([packet[1242], packet[1243], packet[1244], packet[1245]]);
+        let time = WireTime::decode(&packet[20..30]).ok().map(|t| t.secs());
+        let v = self.judge(index, time);
+        match v {
+            Verdict::Accept | Verdict::Gap(_) | Verdict::Resync => {
+                self.accepted += 1;
+                self.last_index = Some(index);
+                if time.is_some() {
+                    self.last_time = time;
+                }
+                match v {
+                    Verdict::Gap(n) => {
+                        self.lost += n as u64;
+                        if n <= MISSING_TRACKED as u32 {
+                            let first = index.wrapping_sub(n);
+                            self.missing.extend((0..n).map(|k| first.wrapping_add(k)));
+                            while self.missing.len() > MISSING_TRACKED {
+                                self.missing.pop_front();
+                            }
+                        }
+                    }
+                    Verdict::Resync => {
+                        self.resyncs += 1;
+                        self.missing.clear();
+                    }
+                    _ => {}
+                }
+            }
+            Verdict::Duplicate => self.duplicates += 1,
+            Verdict::Stale => {
+                self.stale += 1;
+                if let Some(k) = self.missing.iter().position(|&m| m == index) {
+                    self.missing.remove(k);
+                    self.lost = self.lost.saturating_sub(1);
+                    self.late += 1;
+                }
+            }
+        }
+        Ok(v)
+    }
+
+    fn judge(&self, index: u32, time: Option<f64>) -> Verdict {
+        let Some(last) = self.last_index else { return Verdict::Accept };
+        let d = index.wrapping_sub(last) as i32;
+        // Time only decides the jumps the index cannot: a packet within the
+        // window ahead is taken even if the sensor's clock stepped back.
+        let (older, newer) = match (time, self.last_time) {
+            (Some(t), Some(lt)) => (t < lt - self.time_tolerance_s, t > lt),
+            _ => (false, false),
+        };
+        if d == 0 {
+            Verdict::Duplicate
+        } else if d < 0 {
+            // Far behind but with a newer clock: the sensor restarted its count.
+            if d.unsigned_abs() > self.window && newer { Verdict::Resync } else { Verdict::Stale }
+        } else if d as u32 > self.window {
+            if older { Verdict::Stale } else { Verdict::Resync }
+        } else if d == 1 {
+            Verdict::Accept
+        } else {
+            Verdict::Gap(d as u32 - 1)
+        }
+    }
+}
+
+/// How many recently missing indices [`SequenceCheck`] remembers.
+const MISSING_TRACKED: usize = 256;
+
+/// Most points one sweep may hold: a full revolution at 300 rpm in dual
+/// return mode is about 115,000. A sensor that stops spinning (constant
+/// azimuth, so no wrap ever comes) gets its sweeps cut here instead of
+/// growing one without bound.
+pub const MAX_SWEEP_POINTS: usize = 1 << 17;
+
+/// A backward azimuth step larger than this (0.01 degree) is a new
+/// revolution; smaller ones are reordered or repeated blocks.
+pub const WRAP_MIN_DROP_CDEG: u16 = 9000;
+
 /// Decodes MSOP packets into points and cuts sweeps at the 0/360 crossing.
+/// Duplicated and stale packets are dropped by [`SequenceCheck`] before
+/// decoding (returned as errors, for the caller's drop counter).
 #[derive(Debug, Clone)]
 pub struct Rs16Decoder {
     pub calibration: Rs16Calibration,
@@ -496,6 +631,10 @@ pub struct Rs16Decoder {
     /// clock); their time is extrapolated from the previous packet.
     pub bad_time_packets: u64,
     last_packet_time: Option<f64>,
+    /// Packet order and loss (`sequence.lost` is the wire loss count).
+    pub sequence: SequenceCheck,
+    /// Sweeps cut at [`MAX_SWEEP_POINTS`] rather than at an azimuth wrap.
+    pub capped_sweeps: u64,
 }
 
 impl Default for Rs16Decoder {
@@ -517,6 +656,8 @@ impl Rs16Decoder {
             points_decoded: 0,
             bad_time_packets: 0,
             last_packet_time: None,
+            sequence: SequenceCheck::default(),
+            capped_sweeps: 0,
         }
     }
 
@@ -537,7 +678,12 @@ impl Rs16Decoder {
     /// every sweep completed by a 0/360 crossing inside this packet is pushed
     /// to `done`. A bad packet is returned as an error and changes nothing.
     pub fn push_packet(&mut self, bytes: &[u8], done: &mut Vec<LidarSweep>) -> Result<(), PacketError> {
-        check_msop(bytes)?;
+        let index = || u32::from_be_bytes([bytes[1242], bytes[1243], bytes[1244], bytes[1245]]);
+        match self.sequence.check(bytes)? {
+            Verdict::Duplicate => return Err(PacketError::Duplicate { index: index() }),
+            Verdict::Stale => return Err(PacketError::Stale { index: index() }),
+            Verdict::Accept | Verdict::Gap(_) | Verdict::Resync => {}
+        }
         // A blank or unsynchronised clock must not lose the points: keep
         // the packet and carry the time on from the previous one.
         let t0 = match WireTime::decode(&bytes[20..30]) {
@@ -570,9 +716,16 @@ impl Rs16Decoder {
             };
             let step = if raw_step == 0 || raw_step as f64 > 2.0 * self.nominal_block_step { self.nominal_block_step } else { raw_step as f64 };
             if let Some(prev) = self.last_block_azimuth {
-                if az < prev && !self.current.points.is_empty() {
+                if az < prev && prev - az > WRAP_MIN_DROP_CDEG && !self.current.points.is_empty() {
                     done.push(std::mem::take(&mut self.current));
                 }
+            }
+            if self.current.points.len() + 2 * CHANNELS > MAX_SWEEP_POINTS {
+                if self.capped_sweeps == 0 {
+                    tracing::warn!("RS-16 sweep reached {MAX_SWEEP_POINTS} points without an azimuth wrap (is the sensor spinning?): cutting it (counted in capped_sweeps)");
+                }
+                self.capped_sweeps += 1;
+                done.push(std::mem::take(&mut self.current));
             }
             self.last_block_azimuth = Some(az);
             let block_t = t0 + b as f64 * block_dur;

@@ -1,5 +1,12 @@
 //! `sheepdog detect`: objects (people) in images with YOLOv8 on the engine.
+//!
+//! Images are checked before they are decoded (a regular file, its header's
+//! size within [`MAX_IMAGE_PIXELS`]) and decoded one batch at a time, so
+//! memory stays bounded whatever the command line holds. A truncated JPEG
+//! or PNG (one the decoder would fill in silently) is reported by name: a
+//! warning, or an error under `--strict`.
 
+use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -39,8 +46,27 @@ pub struct Args {
     /// Write the image with labelled boxes (with several images: OUT-<image name>.png).
     #[arg(long, value_name = "OUT.png")]
     draw: Option<PathBuf>,
+    /// A truncated image is an error (by default a warning, and what
+    /// could be decoded is processed).
+    #[arg(long)]
+    strict: bool,
     #[arg(required = true, value_name = "IMAGE")]
     images: Vec<PathBuf>,
+}
+
+/// Largest image decoded: 50 megapixels (200 MB as RGBA).
+pub const MAX_IMAGE_PIXELS: u64 = 50_000_000;
+/// Largest image file read.
+const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;
+/// Pixels decoded and waiting for one submission: a batch is sent early
+/// rather than exceed this (with one more image being decoded, peak
+/// memory stays near (budget + one image) x 4 bytes).
+const BATCH_PIXEL_BUDGET: u64 = 100_000_000;
+
+/// A decoded image and the file it came from.
+struct Loaded {
+    path: PathBuf,
+    image: image::RgbaImage,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -58,67 +84,128 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
 
     let mut failures = 0usize;
-    let mut loaded: Vec<(PathBuf, image::RgbaImage)> = Vec::new();
+    let mut batch: Vec<Loaded> = Vec::new();
+    let mut batch_pixels = 0u64;
+    let several = args.images.len() > 1;
     for path in &args.images {
-        match load_image(path) {
-            Ok(img) => loaded.push((path.clone(), img)),
+        let img = match load_image(path, args.strict) {
+            Ok(img) => img,
             Err(err) => {
                 failures += 1;
                 report_failure(path, &err, args.json);
-            }
-        }
-    }
-    for chunk in loaded.chunks(args.batch.max(1)) {
-        let refs: Vec<&image::RgbaImage> = chunk.iter().map(|(_, i)| i).collect();
-        let results = match detector.detect(&refs) {
-            Ok(r) => r,
-            Err(err) => {
-                for (path, _) in chunk {
-                    failures += 1;
-                    report_failure(path, &anyhow::anyhow!("{}: {err}", path.display()), args.json);
-                }
                 continue;
             }
         };
-        for ((path, img), dets) in chunk.iter().zip(results) {
-            if args.json {
-                let obj = json!({
-                    "image": path.display().to_string(),
-                    "width": img.width(),
-                    "height": img.height(),
-                    "adapter": adapter,
-                    "detections": dets,
-                });
-                println!("{obj}");
-            } else {
-                println!("{} ({}x{}): {} detections", path.display(), img.width(), img.height(), dets.len());
-                for d in &dets {
-                    let [x1, y1, x2, y2] = d.box_xyxy;
-                    println!("  {:<14} {:.3}  [{x1:7.1} {y1:7.1} {x2:7.1} {y2:7.1}]", d.class, d.score);
-                }
-            }
-            if let Some(out) = &args.draw {
-                let target = draw_path(out, path, args.images.len() > 1);
-                let mut canvas = img.clone();
-                draw_detections(&mut canvas, &dets);
-                if let Err(err) = canvas.save(&target) {
-                    failures += 1;
-                    eprintln!("error: {}: {err}", target.display());
-                }
-            }
+        let pixels = img.image.width() as u64 * img.image.height() as u64;
+        if !batch.is_empty() && (batch.len() >= args.batch.max(1) || batch_pixels + pixels > BATCH_PIXEL_BUDGET) {
+            failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
+            batch.clear();
+            batch_pixels = 0;
         }
+        batch.push(img);
+        batch_pixels += pixels;
+    }
+    if !batch.is_empty() {
+        failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
     }
     Ok(if failures == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-fn load_image(path: &Path) -> anyhow::Result<image::RgbaImage> {
-    let reader = image::ImageReader::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let reader = reader.with_guessed_format().with_context(|| format!("{}: cannot read", path.display()))?;
-    let img = reader.decode().with_context(|| format!("{}: not a readable image", path.display()))?;
-    if img.width() == 0 || img.height() == 0 {
+/// Detects on one batch and prints it; returns how many images failed.
+fn detect_batch(detector: &mut Detector, batch: &[Loaded], args: &Args, adapter: &str, several: bool) -> usize {
+    let refs: Vec<&image::RgbaImage> = batch.iter().map(|l| &l.image).collect();
+    let results = match detector.detect(&refs) {
+        Ok(r) => r,
+        Err(err) => {
+            for l in batch {
+                report_failure(&l.path, &anyhow::anyhow!("{}: {err}", l.path.display()), args.json);
+            }
+            return batch.len();
+        }
+    };
+    let mut failures = 0;
+    for (l, dets) in batch.iter().zip(results) {
+        let (path, img) = (&l.path, &l.image);
+        if args.json {
+            let obj = json!({
+                "image": path.display().to_string(),
+                "width": img.width(),
+                "height": img.height(),
+                "adapter": adapter,
+                "detections": dets,
+            });
+            println!("{obj}");
+        } else {
+            println!("{} ({}x{}): {} detections", path.display(), img.width(), img.height(), dets.len());
+            for d in &dets {
+                let [x1, y1, x2, y2] = d.box_xyxy;
+                println!("  {:<14} {:.3}  [{x1:7.1} {y1:7.1} {x2:7.1} {y2:7.1}]", d.class, d.score);
+            }
+        }
+        if let Some(out) = &args.draw {
+            let target = draw_path(out, path, several);
+            let mut canvas = img.clone();
+            draw_detections(&mut canvas, &dets);
+            if let Err(err) = canvas.save(&target) {
+                failures += 1;
+                eprintln!("error: {}: {err}", target.display());
+            }
+        }
+    }
+    failures
+}
+
+/// Reads and decodes one image: refuses non-files, oversized files and
+/// images whose header announces more than [`MAX_IMAGE_PIXELS`] before
+/// decoding; reports truncation (a warning, an error when `strict`).
+fn load_image(path: &Path, strict: bool) -> anyhow::Result<Loaded> {
+    let meta = std::fs::metadata(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    if !meta.is_file() {
+        anyhow::bail!("{}: not a regular file", path.display());
+    }
+    if meta.len() > MAX_IMAGE_FILE_BYTES {
+        anyhow::bail!("{}: {} bytes, more than the limit of {MAX_IMAGE_FILE_BYTES}", path.display(), meta.len());
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let reader = || image::ImageReader::new(Cursor::new(bytes.as_slice())).with_guessed_format().with_context(|| format!("{}: cannot read", path.display()));
+    let format = reader()?.format();
+    let (w, h) = reader()?.into_dimensions().with_context(|| format!("{}: not a readable image", path.display()))?;
+    let pixels = w as u64 * h as u64;
+    if pixels > MAX_IMAGE_PIXELS {
+        anyhow::bail!("{}: {w}x{h} = {pixels} pixels, more than the limit of {MAX_IMAGE_PIXELS}", path.display());
+    }
+    if pixels == 0 {
         anyhow::bail!("{}: empty image", path.display());
     }
-    Ok(img.to_rgba8())
+    if let Some(what) = format.and_then(|f| truncation(f, &bytes)) {
+        if strict {
+            anyhow::bail!("{}: truncated {what}", path.display());
+        }
+        eprintln!("warning: {}: truncated {what}; decoding what is there", path.display());
+    }
+    let mut r = reader()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(w);
+    limits.max_image_height = Some(h);
+    // Room for the decoded image in its own format (up to 16 bytes a pixel) and the decoder's buffers.
+    limits.max_alloc = Some(pixels * 16 + (64 << 20));
+    r.limits(limits);
+    let img = r.decode().with_context(|| format!("{}: not a readable image", path.display()))?;
+    Ok(Loaded { path: path.to_path_buf(), image: img.to_rgba8() })
+}
+
+/// What is missing from a truncated JPEG or PNG (`None` when whole, or
+/// for other formats): a JPEG's end-of-image marker after its last scan
+/// (entropy-coded data cannot contain one), a PNG's IEND chunk.
+fn truncation(format: image::ImageFormat, bytes: &[u8]) -> Option<&'static str> {
+    match format {
+        image::ImageFormat::Jpeg => {
+            let last_scan = bytes.windows(2).rposition(|m| m == [0xFF, 0xDA])?;
+            (!bytes[last_scan..].windows(2).any(|m| m == [0xFF, 0xD9])).then_some("JPEG (no end-of-image marker after the last scan)")
+        }
+        image::ImageFormat::Png => (!bytes.windows(4).rev().take(1 << 16).any(|m| m == b"IEND")).then_some("PNG (no IEND chunk at the end)"),
+        _ => None,
+    }
 }
 
 fn report_failure(path: &Path, err: &anyhow::Error, json: bool) {

@@ -12,10 +12,19 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::model::{ConstTensor, HostData, OnnxModel};
+use super::model::{checked_numel, ConstTensor, HostData, OnnxModel};
 use super::proto::{AttrValue, NodeProto};
 use crate::error::{EngineError, Result};
 use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, Shape, ValueId};
+
+/// Largest kernel size, stride, dilation, pad or upsampling factor a node
+/// may ask for: far above any real network, and small enough that shape
+/// arithmetic on it cannot overflow.
+pub const MAX_SPATIAL: i64 = 1 << 16;
+
+/// Elements all constants folded while importing may hold together (the
+/// shape arithmetic of real networks folds a few hundred).
+pub const MAX_FOLDED_ELEMENTS: usize = 1 << 29;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImportOptions {
@@ -60,6 +69,8 @@ struct Importer<'a> {
     producer: HashMap<ValueId, usize>,
     opts: ImportOptions,
     exported_batch: Option<usize>,
+    /// Elements folded so far, against [`MAX_FOLDED_ELEMENTS`].
+    folded_elements: usize,
 }
 
 /// Imports `model` as a graph of its own (inputs become graph inputs).
@@ -79,7 +90,7 @@ pub fn import_into(model: &OnnxModel, opts: ImportOptions, graph: Graph, feed: O
     for o in &model.structure.outputs {
         *uses.entry(o.name.clone()).or_default() += 1;
     }
-    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None };
+    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None, folded_elements: 0 };
     for (name, t) in &model.initializers {
         imp.vals.insert(name.clone(), Val::Const(t.clone()));
     }
@@ -89,15 +100,16 @@ pub fn import_into(model: &OnnxModel, opts: ImportOptions, graph: Graph, feed: O
         for (k, d) in info.dims.iter().enumerate() {
             let d = match (k, d, opts.batch) {
                 (0, _, Some(b)) => b,
-                (_, Some(d), _) if *d > 0 => *d as usize,
+                (_, Some(d), _) if *d > 0 => usize::try_from(*d).map_err(|_| imp.err_at(&info.name, "input", &format!("dimension {d} does not fit in memory")))?,
                 _ => return Err(imp.err_at(&info.name, "input", "has a dynamic dimension; give it a size (batch option) or export with static shapes")),
             };
             dims.push(d);
         }
-        imp.exported_batch = info.dims.first().copied().flatten().map(|d| d as usize);
+        let numel = checked_numel(&dims).map_err(|r| imp.err_at(&info.name, "input", &r))?;
+        imp.exported_batch = info.dims.first().copied().flatten().filter(|d| *d > 0).and_then(|d| usize::try_from(d).ok());
         let id = match feed.and_then(|f| f.get(input_names.len())) {
             Some(&v) => {
-                if imp.g.shape(v).numel() != dims.iter().product::<usize>() {
+                if imp.g.shape(v).numel() != numel {
                     return Err(imp.err_at(&info.name, "input", &format!("fed a tensor of shape {}, the model wants {dims:?}", imp.g.shape(v))));
                 }
                 imp.view(v, to_shape(&dims), &info.name)?
@@ -161,10 +173,53 @@ fn attr_s(n: &NodeProto, name: &str) -> Option<String> {
 fn axis(a: i64, rank: usize) -> std::result::Result<usize, String> {
     let r = rank as i64;
     let a2 = if a < 0 { a + r } else { a };
-    if a2 < 0 || a2 >= r.max(1) {
+    if a2 < 0 || a2 >= r {
         return Err(format!("axis {a} out of range for rank {rank}"));
     }
     Ok(a2 as usize)
+}
+
+/// The name of a node's `i`-th input, or an error saying it is missing.
+fn input_name(n: &NodeProto, i: usize) -> std::result::Result<&str, String> {
+    match n.inputs.get(i) {
+        Some(s) if !s.is_empty() => Ok(s),
+        Some(_) => Err(format!("input {i} is empty (an omitted optional input where one is needed)")),
+        None => Err(format!("input {i} is missing (the node has {} inputs)", n.inputs.len())),
+    }
+}
+
+/// A size-like attribute value (kernel, stride, dilation, pad, group) in `min..=MAX_SPATIAL`.
+fn spatial(v: i64, what: &str, min: i64) -> std::result::Result<usize, String> {
+    if v < min || v > MAX_SPATIAL {
+        return Err(format!("{what} {v} is outside {min}..={MAX_SPATIAL}"));
+    }
+    Ok(v as usize)
+}
+
+/// An integer attribute list of exactly `len` entries, each checked by [`spatial`].
+fn spatial_list(v: &[i64], len: usize, what: &str, min: i64) -> std::result::Result<Vec<usize>, String> {
+    if v.len() != len {
+        return Err(format!("{what} {v:?} must have {len} entries (2-D only)"));
+    }
+    v.iter().map(|&x| spatial(x, what, min)).collect()
+}
+
+/// The axis and output dims of a concatenation, checking that every part
+/// has the first's rank and dims outside the axis.
+fn concat_dims(parts: &[&[usize]], axis_attr: i64) -> std::result::Result<(usize, Vec<usize>), String> {
+    let first = parts.first().ok_or("Concat needs at least one input")?;
+    let ax = axis(axis_attr, first.len())?;
+    let mut dims = first.to_vec();
+    let mut total = 0usize;
+    for (k, d) in parts.iter().enumerate() {
+        if d.len() != first.len() || d[..ax] != first[..ax] || d[ax + 1..] != first[ax + 1..] {
+            return Err(format!("input {k} has dims {d:?}, input 0 {first:?}: they differ outside axis {ax}"));
+        }
+        total = total.checked_add(d[ax]).ok_or("concatenated axis overflows")?;
+    }
+    dims[ax] = total;
+    checked_numel(&dims)?;
+    Ok((ax, dims))
 }
 
 fn strides_of(dims: &[usize]) -> Vec<usize> {
@@ -208,6 +263,11 @@ fn coords(mut i: usize, dims: &[usize]) -> Vec<usize> {
 }
 
 impl Importer<'_> {
+    /// Where external data of `Constant` tensors is looked up: beside the model.
+    fn model_dir(&self) -> &std::path::Path {
+        self.model.path.parent().unwrap_or(std::path::Path::new("."))
+    }
+
     fn err(&self, n: &NodeProto, index: usize, reason: impl Into<String>) -> EngineError {
         let node = if n.name.is_empty() { format!("#{index}") } else { n.name.clone() };
         EngineError::Onnx { path: self.model.path.clone(), node, op_type: n.op_type.clone(), reason: reason.into() }
@@ -215,6 +275,17 @@ impl Importer<'_> {
 
     fn err_at(&self, name: &str, what: &str, reason: &str) -> EngineError {
         EngineError::Onnx { path: self.model.path.clone(), node: name.into(), op_type: what.into(), reason: reason.into() }
+    }
+
+    /// The element count of a tensor of `dims` about to be folded, checked
+    /// against the per-tensor cap and what is left of the folding budget,
+    /// before anything is allocated.
+    fn fold_room(&self, dims: &[usize]) -> std::result::Result<usize, String> {
+        let n = checked_numel(dims)?;
+        if self.folded_elements.saturating_add(n) > MAX_FOLDED_ELEMENTS {
+            return Err(format!("folding a constant of {n} elements (dims {dims:?}) would take the constants folded so far past {MAX_FOLDED_ELEMENTS} elements"));
+        }
+        Ok(n)
     }
 
     fn get(&self, name: &str) -> std::result::Result<&Val, String> {
@@ -249,8 +320,12 @@ impl Importer<'_> {
         Ok(v)
     }
 
-    fn set_rt(&mut self, name: &str, id: ValueId, dims: Vec<usize>) {
+    /// Records a runtime tensor; its size is checked here, before any
+    /// backend allocates a buffer for it.
+    fn set_rt(&mut self, name: &str, id: ValueId, dims: Vec<usize>) -> Result<()> {
+        checked_numel(&dims).map_err(|r| EngineError::Input(format!("output `{name}`: {r}")))?;
         self.vals.insert(name.to_string(), Val::Rt { id, dims });
+        Ok(())
     }
 
     fn set_const(&mut self, name: &str, t: ConstTensor) {
@@ -265,7 +340,9 @@ impl Importer<'_> {
         let all_const = present.iter().all(|i| matches!(self.vals.get(*i), Some(Val::Const(_))));
         if all_const && n.op_type != "Shape" {
             if let Some(folded) = self.fold(n).map_err(EngineError::Input)? {
-                let out = n.outputs.first().ok_or_else(|| EngineError::Input("node has no output".into()))?;
+                let out = n.outputs.first().filter(|o| !o.is_empty()).ok_or_else(|| EngineError::Input("node has no output".into()))?;
+                let numel = self.fold_room(&folded.dims).map_err(EngineError::Input)?;
+                self.folded_elements += numel;
                 self.set_const(out, folded);
                 return Ok(());
             }
@@ -276,16 +353,17 @@ impl Importer<'_> {
     /// Host evaluation of a node on constants; `None` when the op has no
     /// constant form here (it then runs as a runtime op, or errors).
     fn fold(&self, n: &NodeProto) -> std::result::Result<Option<ConstTensor>, String> {
-        let c = |i: usize| -> std::result::Result<&ConstTensor, String> {
-            let name = n.inputs.get(i).filter(|s| !s.is_empty()).ok_or_else(|| format!("missing input {i}"))?;
-            self.constant(name)
+        let c = |i: usize| -> std::result::Result<&ConstTensor, String> { self.constant(input_name(n, i)?) };
+        // The first value of a constant that must hold at least one.
+        let first = |i: usize| -> std::result::Result<i64, String> {
+            c(i)?.as_i64().first().copied().ok_or_else(|| format!("input {i} (`{}`) is empty; a value is needed", n.inputs[i]))
         };
         let opt = |i: usize| n.inputs.get(i).filter(|s| !s.is_empty()).and_then(|name| self.constant(name).ok());
         let i64s = |dims: Vec<usize>, v: Vec<i64>| ConstTensor { dims, data: HostData::I64(v) };
         Ok(Some(match n.op_type.as_str() {
             "Constant" => {
                 if let Some(AttrValue::Tensor(t)) = n.attr("value") {
-                    super::model::decode_tensor(t, std::path::Path::new("."))?
+                    super::model::decode_tensor(t, self.model_dir())?
                 } else if let Some(AttrValue::Float(f)) = n.attr("value_float") {
                     ConstTensor { dims: vec![], data: HostData::F32(vec![*f]) }
                 } else if let Some(AttrValue::Int(i)) = n.attr("value_int") {
@@ -312,6 +390,10 @@ impl Importer<'_> {
                 let outer: usize = data.dims[..ax].iter().product();
                 let inner: usize = data.dims[ax + 1..].iter().product();
                 let len = data.dims[ax] as i64;
+                let mut out_dims = data.dims[..ax].to_vec();
+                out_dims.extend(&idx.dims);
+                out_dims.extend(&data.dims[ax + 1..]);
+                self.fold_room(&out_dims)?;
                 let indices: Vec<usize> = idx
                     .as_i64()
                     .iter()
@@ -320,23 +402,18 @@ impl Importer<'_> {
                         if j < 0 || j >= len { Err(format!("gather index {i} out of range {len}")) } else { Ok(j as usize) }
                     })
                     .collect::<std::result::Result<_, _>>()?;
-                let mut dims = data.dims[..ax].to_vec();
-                dims.extend(&idx.dims);
-                dims.extend(&data.dims[ax + 1..]);
-                let pick = |src: &dyn Fn(usize) -> f64| -> Vec<f64> {
-                    let mut out = Vec::new();
-                    for o in 0..outer {
-                        for &j in &indices {
-                            for k in 0..inner {
-                                out.push(src((o * data.dims[ax] + j) * inner + k));
-                            }
-                        }
+                let dims = out_dims;
+                let at = |o: usize, j: usize, k: usize| (o * data.dims[ax] + j) * inner + k;
+                let mut picks = Vec::with_capacity(outer * indices.len() * inner);
+                for o in 0..outer {
+                    for &j in &indices {
+                        picks.extend((0..inner).map(|k| at(o, j, k)));
                     }
-                    out
-                };
+                }
+                let short = || format!("input `{}` holds fewer values than its dims {:?}", n.inputs[0], data.dims);
                 match &data.data {
-                    HostData::I64(v) => i64s(dims, pick(&|i| v[i] as f64).into_iter().map(|x| x as i64).collect()),
-                    HostData::F32(v) => ConstTensor { dims, data: HostData::F32(pick(&|i| v[i] as f64).into_iter().map(|x| x as f32).collect()) },
+                    HostData::I64(v) => i64s(dims, picks.iter().map(|&i| v.get(i).copied()).collect::<Option<_>>().ok_or_else(short)?),
+                    HostData::F32(v) => ConstTensor { dims, data: HostData::F32(picks.iter().map(|&i| v.get(i).copied()).collect::<Option<_>>().ok_or_else(short)?) },
                 }
             }
             "Unsqueeze" | "Squeeze" => {
@@ -346,20 +423,22 @@ impl Importer<'_> {
             }
             "Concat" => {
                 let parts: Vec<&ConstTensor> = (0..n.inputs.len()).filter(|&i| !n.inputs[i].is_empty()).map(c).collect::<std::result::Result<_, _>>()?;
-                let rank = parts[0].dims.len();
-                let ax = axis(attr_i(n, "axis", 0), rank)?;
-                let outer: usize = parts[0].dims[..ax].iter().product();
-                let mut dims = parts[0].dims.clone();
-                dims[ax] = parts.iter().map(|p| p.dims.get(ax).copied().unwrap_or(0)).sum();
+                let dims_of: Vec<&[usize]> = parts.iter().map(|p| p.dims.as_slice()).collect();
+                let (ax, dims) = concat_dims(&dims_of, attr_i(n, "axis", 0))?;
+                self.fold_room(&dims)?;
+                let outer: usize = dims[..ax].iter().product();
                 let is_int = parts.iter().all(|p| matches!(p.data, HostData::I64(_)));
                 let (mut fi, mut ff) = (Vec::new(), Vec::new());
+                let (ints, floats): (Vec<Vec<i64>>, Vec<Vec<f32>>) = if is_int { (parts.iter().map(|p| p.as_i64()).collect(), Vec::new()) } else { (Vec::new(), parts.iter().map(|p| p.as_f32()).collect()) };
                 for o in 0..outer {
-                    for p in &parts {
+                    for (k, p) in parts.iter().enumerate() {
                         let chunk = p.numel() / outer.max(1);
+                        let range = o * chunk..(o + 1) * chunk;
+                        let short = || format!("input {k} holds fewer values than its dims {:?}", p.dims);
                         if is_int {
-                            fi.extend_from_slice(&p.as_i64()[o * chunk..(o + 1) * chunk]);
+                            fi.extend_from_slice(ints[k].get(range).ok_or_else(short)?);
                         } else {
-                            ff.extend_from_slice(&p.as_f32()[o * chunk..(o + 1) * chunk]);
+                            ff.extend_from_slice(floats[k].get(range).ok_or_else(short)?);
                         }
                     }
                 }
@@ -375,31 +454,38 @@ impl Importer<'_> {
                 let (starts, ends) = (c(1)?.as_i64(), c(2)?.as_i64());
                 let axes = opt(3).map(|a| a.as_i64()).unwrap_or_else(|| (0..starts.len() as i64).collect());
                 let steps = opt(4).map(|a| a.as_i64()).unwrap_or_else(|| vec![1; starts.len()]);
-                if t.dims.len() != 1 || axes.len() != 1 || steps[0] != 1 {
+                if t.dims.len() != 1 || axes.len() != 1 || starts.len() != 1 || ends.len() != 1 || steps != [1] {
                     return Ok(None);
                 }
                 let len = t.dims[0] as i64;
-                let clampi = |v: i64| if v < 0 { (v + len).max(0) } else { v.min(len) };
+                let clampi = |v: i64| if v < 0 { v.saturating_add(len).max(0) } else { v.min(len) };
                 let (s, e) = (clampi(starts[0]) as usize, clampi(ends[0]).max(clampi(starts[0])) as usize);
+                let short = || format!("input `{}` holds fewer values than its dims {:?}", n.inputs[0], t.dims);
                 match &t.data {
-                    HostData::I64(v) => i64s(vec![e - s], v[s..e].to_vec()),
-                    HostData::F32(v) => ConstTensor { dims: vec![e - s], data: HostData::F32(v[s..e].to_vec()) },
+                    HostData::I64(v) => i64s(vec![e - s], v.get(s..e).ok_or_else(short)?.to_vec()),
+                    HostData::F32(v) => ConstTensor { dims: vec![e - s], data: HostData::F32(v.get(s..e).ok_or_else(short)?.to_vec()) },
                 }
             }
             "Range" => {
-                let (s, l, d) = (c(0)?.as_i64()[0], c(1)?.as_i64()[0], c(2)?.as_i64()[0]);
+                let (s, l, d) = (first(0)?, first(1)?, first(2)?);
                 if d == 0 {
                     return Err("Range with delta 0".into());
                 }
-                let v: Vec<i64> = std::iter::successors(Some(s), |x| Some(x + d)).take_while(|x| if d > 0 { *x < l } else { *x > l }).take(1 << 24).collect();
+                // ONNX: max(ceil((limit - start) / delta), 0) elements, in i128 so no
+                // start/limit pair can overflow.
+                let (s2, l2, d2) = (s as i128, l as i128, d as i128);
+                let count = ((l2 - s2 + d2 - d2.signum()) / d2).max(0);
+                let count = usize::try_from(count).map_err(|_| format!("Range({s}, {l}, {d}) has {count} elements"))?;
+                self.fold_room(&[count])?;
+                let v: Vec<i64> = (0..count as i128).map(|k| (s2 + k * d2) as i64).collect();
                 i64s(vec![v.len()], v)
             }
             "ConstantOfShape" => {
-                let dims: Vec<usize> = c(0)?.as_i64().iter().map(|&d| d.max(0) as usize).collect();
-                let numel = dims.iter().product();
+                let dims: Vec<usize> = c(0)?.as_i64().iter().map(|&d| usize::try_from(d).map_err(|_| format!("shape {:?} has a negative dimension", c(0).map(|t| t.as_i64()).unwrap_or_default()))).collect::<std::result::Result<_, _>>()?;
+                let numel = self.fold_room(&dims)?;
                 match n.attr("value") {
                     Some(AttrValue::Tensor(t)) => {
-                        let v = super::model::decode_tensor(t, std::path::Path::new("."))?;
+                        let v = super::model::decode_tensor(t, self.model_dir())?;
                         match v.data {
                             HostData::I64(x) => i64s(dims, vec![x.first().copied().unwrap_or(0); numel]),
                             HostData::F32(x) => ConstTensor { dims, data: HostData::F32(vec![x.first().copied().unwrap_or(0.0); numel]) },
@@ -411,7 +497,10 @@ impl Importer<'_> {
             "Add" | "Sub" | "Mul" | "Div" => {
                 let (a, b) = (c(0)?, c(1)?);
                 let dims = broadcast_dims(&a.dims, &b.dims)?;
-                let numel: usize = dims.iter().product();
+                let numel = self.fold_room(&dims)?;
+                if a.numel() != a.values() || b.numel() != b.values() {
+                    return Err("an operand holds a different number of values than its dims".into());
+                }
                 let both_int = matches!((&a.data, &b.data), (HostData::I64(_), HostData::I64(_)));
                 if both_int {
                     let (x, y) = (a.as_i64(), b.as_i64());
@@ -419,12 +508,13 @@ impl Importer<'_> {
                         .map(|i| {
                             let cd = coords(i, &dims);
                             let (p, q) = (x[bcast_index(&cd, &a.dims)], y[bcast_index(&cd, &b.dims)]);
-                            match n.op_type.as_str() {
-                                "Add" => Ok(p + q),
-                                "Sub" => Ok(p - q),
-                                "Mul" => Ok(p * q),
-                                _ => p.checked_div(q).ok_or_else(|| "integer division by zero".to_string()),
-                            }
+                            let r = match n.op_type.as_str() {
+                                "Add" => p.checked_add(q),
+                                "Sub" => p.checked_sub(q),
+                                "Mul" => p.checked_mul(q),
+                                _ => p.checked_div(q),
+                            };
+                            r.ok_or_else(|| format!("integer {} of {p} and {q} overflows or divides by zero", n.op_type))
                         })
                         .collect::<std::result::Result<_, _>>()?;
                     i64s(dims, v)
@@ -447,15 +537,13 @@ impl Importer<'_> {
     fn runtime_node(&mut self, n: &NodeProto) -> Result<()> {
         let label = if n.name.is_empty() { n.outputs.first().cloned().unwrap_or_default() } else { n.name.clone() };
         let label = label.as_str();
-        let out = n.outputs.first().cloned().ok_or_else(|| EngineError::Input("node has no output".into()))?;
+        let out = n.outputs.first().filter(|o| !o.is_empty()).cloned().ok_or_else(|| EngineError::Input("node has no output".into()))?;
         let e = EngineError::Input;
-        let rt = |s: &Self, i: usize| -> Result<(ValueId, Vec<usize>)> {
-            let name = n.inputs.get(i).ok_or_else(|| EngineError::Input(format!("missing input {i}")))?;
-            s.runtime(name).map_err(EngineError::Input)
-        };
+        let rt = |s: &Self, i: usize| -> Result<(ValueId, Vec<usize>)> { s.runtime(input_name(n, i).map_err(EngineError::Input)?).map_err(EngineError::Input) };
+        let inp = |i: usize| input_name(n, i).map_err(EngineError::Input);
         match n.op_type.as_str() {
             "Shape" => {
-                let dims: Vec<i64> = match self.get(&n.inputs[0]).map_err(e)? {
+                let dims: Vec<i64> = match self.get(inp(0)?).map_err(e)? {
                     Val::Rt { dims, .. } => dims.iter().map(|&d| d as i64).collect(),
                     Val::Const(c) => c.dims.iter().map(|&d| d as i64).collect(),
                 };
@@ -467,7 +555,7 @@ impl Importer<'_> {
                 self.set_const(&out, ConstTensor { dims: vec![v.len()], data: HostData::I64(v) });
             }
             "Identity" | "Dropout" => {
-                let v = self.get(&n.inputs[0]).map_err(e)?.clone();
+                let v = self.get(inp(0)?).map_err(e)?.clone();
                 self.vals.insert(out, v);
             }
             "Cast" => {
@@ -475,7 +563,7 @@ impl Importer<'_> {
                 if !matches!(attr_i(n, "to", 1), 1) {
                     return Err(EngineError::Input("only casts to float are supported on computed tensors".into()));
                 }
-                self.set_rt(&out, id, dims);
+                self.set_rt(&out, id, dims)?;
             }
             "Conv" => self.conv(n, label, &out)?,
             "Gemm" | "MatMul" => self.gemm(n, label, &out)?,
@@ -488,10 +576,10 @@ impl Importer<'_> {
                 };
                 let (id, dims) = rt(self, 0)?;
                 if let Some(fused) = self.fuse_activation(&n.inputs[0], id, act) {
-                    self.set_rt(&out, fused, dims);
+                    self.set_rt(&out, fused, dims)?;
                 } else {
                     let y = self.push(Op::Activation(act), &[id], label)?;
-                    self.set_rt(&out, y, dims);
+                    self.set_rt(&out, y, dims)?;
                 }
             }
             "Add" | "Sub" | "Mul" | "Div" => {
@@ -499,15 +587,16 @@ impl Importer<'_> {
                 let (b, db) = rt(self, 1)?;
                 if n.op_type == "Add" && da == db {
                     if let Some(y) = self.fuse_residual(&n.inputs[0], a, &n.inputs[1], b) {
-                        self.set_rt(&out, y, da);
+                        self.set_rt(&out, y, da)?;
                         return Ok(());
                     }
                     if let Some(y) = self.fuse_scale_add(&n.inputs[0], a, &n.inputs[1], b) {
-                        self.set_rt(&out, y, da);
+                        self.set_rt(&out, y, da)?;
                         return Ok(());
                     }
                 }
                 let dims = broadcast_dims(&da, &db).map_err(e)?;
+                checked_numel(&dims).map_err(e)?;
                 if dims.len() > 4 {
                     return Err(EngineError::Input(format!("broadcast of rank {} (at most 4)", dims.len())));
                 }
@@ -521,21 +610,22 @@ impl Importer<'_> {
                 let bv = self.view(b, pad(&db), label)?;
                 let y = self.push(Op::Binary(binary_op(&n.op_type)), &[av, bv], label)?;
                 let y = self.view(y, to_shape(&dims), label)?;
-                self.set_rt(&out, y, dims);
+                self.set_rt(&out, y, dims)?;
             }
             "MaxPool" | "AveragePool" => {
                 let (x, dims) = rt(self, 0)?;
                 let k = attr_ints(n, "kernel_shape").ok_or_else(|| e("no kernel_shape".into()))?;
-                let s = attr_ints(n, "strides").unwrap_or(vec![1, 1]);
-                let p = attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]);
-                if dims.len() != 4 || k.len() != 2 || p.len() != 4 || p[0] != p[2] || p[1] != p[3] {
-                    return Err(e(format!("only 2-D pooling with symmetric pads is supported (pads {p:?})")));
+                let k = spatial_list(&k, 2, "kernel_shape", 1).map_err(e)?;
+                let s = spatial_list(&attr_ints(n, "strides").unwrap_or(vec![1, 1]), 2, "strides", 1).map_err(e)?;
+                let p = spatial_list(&attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]), 4, "pads", 0).map_err(e)?;
+                if dims.len() != 4 || p[0] != p[2] || p[1] != p[3] {
+                    return Err(e(format!("only 2-D pooling of NCHW with symmetric pads is supported (input {dims:?}, pads {p:?})")));
                 }
                 if attr_i(n, "ceil_mode", 0) != 0 || attr_ints(n, "dilations").is_some_and(|d| d.iter().any(|&v| v != 1)) {
                     return Err(e("ceil_mode and dilations are not supported".into()));
                 }
                 check_auto_pad(n)?;
-                let (kernel, stride, padding) = ((k[0] as usize, k[1] as usize), (s[0] as usize, s[1] as usize), (p[0] as usize, p[1] as usize));
+                let (kernel, stride, padding) = ((k[0], k[1]), (s[0], s[1]), (p[0], p[1]));
                 let op = if n.op_type == "MaxPool" {
                     Op::MaxPool { kernel, stride, padding }
                 } else {
@@ -543,11 +633,14 @@ impl Importer<'_> {
                 };
                 let y = self.push(op, &[x], label)?;
                 let s = self.g.shape(y);
-                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w]);
+                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w])?;
             }
             "GlobalAveragePool" | "ReduceMean" => {
                 let (x, dims) = rt(self, 0)?;
                 let mut keep = true;
+                if dims.len() != 4 {
+                    return Err(e(format!("{} of a rank-{} input: only NCHW is supported", n.op_type, dims.len())));
+                }
                 if n.op_type == "ReduceMean" {
                     let axes = attr_ints(n, "axes").or_else(|| n.inputs.get(1).and_then(|a| self.constant(a).ok()).map(|c| c.as_i64())).unwrap_or_default();
                     let mut axes: Vec<usize> = axes.iter().map(|&a| axis(a, dims.len())).collect::<std::result::Result<_, _>>().map_err(e)?;
@@ -560,25 +653,29 @@ impl Importer<'_> {
                 let y = self.push(Op::GlobalAvgPool, &[x], label)?;
                 let d = if keep { vec![dims[0], dims[1], 1, 1] } else { vec![dims[0], dims[1]] };
                 let y = self.view(y, to_shape(&d), label)?;
-                self.set_rt(&out, y, d);
+                self.set_rt(&out, y, d)?;
             }
             "Reshape" | "Flatten" | "Squeeze" | "Unsqueeze" => {
                 let (x, dims) = rt(self, 0)?;
                 let new_dims = match n.op_type.as_str() {
                     "Reshape" => {
-                        let mut target = self.constant(&n.inputs[1]).map_err(e)?.as_i64();
+                        let mut target = self.constant(inp(1)?).map_err(e)?.as_i64();
                         // A reshape that hard-codes the exported batch follows the
                         // chosen one: either its first dim is that batch, or (as in
                         // ShuffleNet's `reshape(b*c/2, 2, h*w)`) the batch is folded
                         // into the first dim and only the element count is off by
                         // exactly b / exported_b.
                         if let (Some(b), Some(eb)) = (self.opts.batch, self.exported_batch) {
-                            let numel: usize = dims.iter().product();
-                            let target_numel: i64 = target.iter().product();
-                            if b != eb && target.first() == Some(&(eb as i64)) && dims.first() == Some(&b) {
+                            // In i128: a crafted target must not overflow the arithmetic.
+                            let numel: i128 = dims.iter().map(|&d| d as i128).product();
+                            let target_numel = target.iter().try_fold(1i128, |a, &t| a.checked_mul(t as i128)).unwrap_or(0);
+                            let (b, eb) = (b as i128, eb as i128);
+                            if b != eb && target.first().map(|&t| t as i128) == Some(eb) && dims.first().map(|&d| d as i128) == Some(b) {
                                 target[0] = b as i64;
-                            } else if b != eb && target_numel > 0 && numel as i64 * eb as i64 == target_numel * b as i64 && !target.is_empty() && (target[0] * b as i64) % eb as i64 == 0 {
-                                target[0] = target[0] * b as i64 / eb as i64;
+                            } else if let Some(t0) = target.first().map(|&t| t as i128).filter(|_| b != eb && target_numel > 0 && eb > 0 && numel * eb == target_numel * b) {
+                                if (t0 * b) % eb == 0 {
+                                    target[0] = i64::try_from(t0 * b / eb).map_err(|_| e(format!("reshape target {target:?} overflows at batch {b}")))?;
+                                }
                             }
                         }
                         reshape_dims(&dims, &target, attr_i(n, "allowzero", 0) != 0).map_err(e)?
@@ -593,7 +690,7 @@ impl Importer<'_> {
                     }
                 };
                 let y = self.view(x, to_shape(&new_dims), label)?;
-                self.set_rt(&out, y, new_dims);
+                self.set_rt(&out, y, new_dims)?;
             }
             "Transpose" => {
                 let (x, dims) = rt(self, 0)?;
@@ -605,41 +702,37 @@ impl Importer<'_> {
                     let flat = self.view(x, to_shape(&dims), label)?;
                     self.push(Op::Permute { dims: dims.clone(), perm, shape: to_shape(&out_dims) }, &[flat], label)?
                 };
-                self.set_rt(&out, y, out_dims);
+                self.set_rt(&out, y, out_dims)?;
             }
             "Concat" => {
                 let parts: Vec<(ValueId, Vec<usize>)> = n.inputs.iter().filter(|i| !i.is_empty()).map(|i| self.runtime(i).map_err(EngineError::Input)).collect::<Result<_>>()?;
-                let rank = parts[0].1.len();
-                let ax = axis(attr_i(n, "axis", 0), rank).map_err(e)?;
-                let outer: usize = parts[0].1[..ax].iter().product();
-                let inner: usize = parts[0].1[ax + 1..].iter().product();
+                let dims_of: Vec<&[usize]> = parts.iter().map(|p| p.1.as_slice()).collect();
+                let (ax, dims) = concat_dims(&dims_of, attr_i(n, "axis", 0)).map_err(e)?;
+                let outer: usize = dims[..ax].iter().product();
+                let inner: usize = dims[ax + 1..].iter().product();
                 let mut ids = Vec::new();
                 for (id, d) in &parts {
-                    if d.len() != rank || d[..ax] != parts[0].1[..ax] || d[ax + 1..] != parts[0].1[ax + 1..] {
-                        return Err(e(format!("inputs {:?} and {d:?} differ outside axis {ax}", parts[0].1)));
-                    }
                     ids.push(self.view(*id, Shape::new(outer, d[ax], 1, inner), label)?);
                 }
                 let y = self.push(Op::Concat, &ids, label)?;
-                let mut dims = parts[0].1.clone();
-                dims[ax] = parts.iter().map(|p| p.1[ax]).sum();
                 let y = self.view(y, to_shape(&dims), label)?;
-                self.set_rt(&out, y, dims);
+                self.set_rt(&out, y, dims)?;
             }
             "Split" => {
                 let (x, dims) = rt(self, 0)?;
                 let ax = axis(attr_i(n, "axis", 0), dims.len()).map_err(e)?;
                 let sizes: Vec<usize> = match attr_ints(n, "split").or_else(|| n.inputs.get(1).filter(|s| !s.is_empty()).and_then(|s| self.constant(s).ok()).map(|c| c.as_i64())) {
-                    Some(v) => v.iter().map(|&s| s as usize).collect(),
+                    Some(v) => v.iter().map(|&s| usize::try_from(s).map_err(|_| e(format!("negative split size {s} in {v:?}")))).collect::<Result<_>>()?,
                     None => vec![dims[ax] / n.outputs.len(); n.outputs.len()],
                 };
-                if sizes.iter().sum::<usize>() != dims[ax] || sizes.len() != n.outputs.len() {
+                let total = sizes.iter().try_fold(0usize, |a, &s| a.checked_add(s));
+                if total != Some(dims[ax]) || sizes.len() != n.outputs.len() {
                     return Err(e(format!("split sizes {sizes:?} do not cover axis of {}", dims[ax])));
                 }
                 let mut start = 0;
                 for (name, len) in n.outputs.iter().zip(sizes) {
                     let (y, d) = self.narrow(x, &dims, ax, start, len, label)?;
-                    self.set_rt(name, y, d);
+                    self.set_rt(name, y, d)?;
                     start += len;
                 }
             }
@@ -649,6 +742,9 @@ impl Importer<'_> {
                 let (starts, ends) = (cst(self, 1)?.unwrap_or_default(), cst(self, 2)?.unwrap_or_default());
                 let axes = cst(self, 3)?.unwrap_or_else(|| (0..starts.len() as i64).collect());
                 let steps = cst(self, 4)?.unwrap_or_else(|| vec![1; starts.len()]);
+                if ends.len() != starts.len() || axes.len() != starts.len() || steps.len() != starts.len() {
+                    return Err(e(format!("starts {starts:?}, ends {ends:?}, axes {axes:?} and steps {steps:?} must have the same length")));
+                }
                 let (mut cur, mut cur_dims) = (x, dims);
                 for k in 0..starts.len() {
                     if steps[k] != 1 {
@@ -656,7 +752,7 @@ impl Importer<'_> {
                     }
                     let ax = axis(axes[k], cur_dims.len()).map_err(e)?;
                     let len = cur_dims[ax] as i64;
-                    let clampi = |v: i64| if v < 0 { (v + len).max(0) } else { v.min(len) };
+                    let clampi = |v: i64| if v < 0 { v.saturating_add(len).max(0) } else { v.min(len) };
                     let (s, t) = (clampi(starts[k]), clampi(ends[k]));
                     if t <= s {
                         return Err(e("empty slice".into()));
@@ -664,11 +760,11 @@ impl Importer<'_> {
                     let (y, d) = self.narrow(cur, &cur_dims, ax, s as usize, (t - s) as usize, label)?;
                     (cur, cur_dims) = (y, d);
                 }
-                self.set_rt(&out, cur, cur_dims);
+                self.set_rt(&out, cur, cur_dims)?;
             }
             "Gather" => {
                 let (x, dims) = rt(self, 0)?;
-                let idx = self.constant(&n.inputs[1]).map_err(e)?.clone();
+                let idx = self.constant(inp(1)?).map_err(e)?.clone();
                 let ax = axis(attr_i(n, "axis", 0), dims.len()).map_err(e)?;
                 let vals = idx.as_i64();
                 if !idx.dims.is_empty() || vals.len() != 1 {
@@ -682,7 +778,7 @@ impl Importer<'_> {
                 let (y, mut d) = self.narrow(x, &dims, ax, i as usize, 1, label)?;
                 d.remove(ax);
                 let y = self.view(y, to_shape(&d), label)?;
-                self.set_rt(&out, y, d);
+                self.set_rt(&out, y, d)?;
             }
             "Softmax" => {
                 let (x, dims) = rt(self, 0)?;
@@ -696,7 +792,7 @@ impl Importer<'_> {
                 let v = self.view(x, Shape::new(outer, len, 1, inner), label)?;
                 let y = self.push(Op::SoftmaxChannels, &[v], label)?;
                 let y = self.view(y, to_shape(&dims), label)?;
-                self.set_rt(&out, y, dims);
+                self.set_rt(&out, y, dims)?;
             }
             "Resize" | "Upsample" => {
                 let (x, dims) = rt(self, 0)?;
@@ -713,16 +809,19 @@ impl Importer<'_> {
                     (None, Some(sz)) => sz.iter().zip(&dims).map(|(&o, &i)| o as f32 / i as f32).collect(),
                     _ => return Err(e("needs constant scales or sizes".into())),
                 };
-                if dims.len() != 4 || factors.len() != 4 || factors[0] != 1.0 || factors[1] != 1.0 || factors[2].fract() != 0.0 || factors[3].fract() != 0.0 || factors[2] < 1.0 {
-                    return Err(e(format!("scales {factors:?}: only integer spatial upsampling is supported")));
+                let spatial_ok = |f: f32| f.is_finite() && f.fract() == 0.0 && f >= 1.0 && f <= MAX_SPATIAL as f32;
+                if dims.len() != 4 || factors.len() != 4 || factors[0] != 1.0 || factors[1] != 1.0 || !spatial_ok(factors[2]) || !spatial_ok(factors[3]) {
+                    return Err(e(format!("scales {factors:?} on input {dims:?}: only integer spatial upsampling (1..={MAX_SPATIAL}) of NCHW is supported")));
                 }
+                let up = [dims[0], dims[1], dims[2].saturating_mul(factors[2] as usize), dims[3].saturating_mul(factors[3] as usize)];
+                checked_numel(&up).map_err(e)?;
                 // For integer factors, floor(asymmetric) and half-pixel rounding pick the same source pixel.
                 if !matches!(ctm.as_str(), "asymmetric" | "half_pixel" | "pytorch_half_pixel") {
                     return Err(e(format!("coordinate_transformation_mode `{ctm}` is not supported")));
                 }
                 let y = self.push(Op::Upsample { scale_h: factors[2] as usize, scale_w: factors[3] as usize }, &[x], label)?;
                 let s = self.g.shape(y);
-                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w]);
+                self.set_rt(&out, y, vec![s.n, s.c, s.h, s.w])?;
             }
             other => {
                 if self.fold_only(other) {
@@ -752,46 +851,50 @@ impl Importer<'_> {
 
     fn conv(&mut self, n: &NodeProto, label: &str, out: &str) -> Result<()> {
         let e = EngineError::Input;
-        let (x, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
-        let w = self.constant(&n.inputs[1]).map_err(e)?.clone();
+        let inp = |i: usize| input_name(n, i).map_err(EngineError::Input);
+        let (x, dims) = self.runtime(inp(0)?).map_err(e)?;
+        let w = self.constant(inp(1)?).map_err(e)?.clone();
         let b = match n.inputs.get(2).filter(|s| !s.is_empty()) {
             Some(name) => Some(Arc::new(self.constant(name).map_err(e)?.as_f32())),
             None => None,
         };
         if w.dims.len() != 4 || dims.len() != 4 {
-            return Err(e(format!("only 2-D convolution is supported (weight dims {:?})", w.dims)));
+            return Err(e(format!("only 2-D convolution is supported (input {dims:?}, weight `{}` dims {:?})", n.inputs[1], w.dims)));
+        }
+        if w.dims.iter().any(|&d| d == 0) || w.dims[2] as i64 > MAX_SPATIAL || w.dims[3] as i64 > MAX_SPATIAL {
+            return Err(e(format!("weight `{}` dims {:?}: every dim must be >= 1 and the kernel at most {MAX_SPATIAL}", n.inputs[1], w.dims)));
         }
         check_auto_pad(n)?;
-        let groups = attr_i(n, "group", 1) as usize;
-        let s = attr_ints(n, "strides").unwrap_or(vec![1, 1]);
-        let d = attr_ints(n, "dilations").unwrap_or(vec![1, 1]);
-        let p = attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]);
-        if s.len() != 2 || d.len() != 2 || p.len() != 4 {
-            return Err(e("strides, dilations and pads must be 2-D".into()));
-        }
-        let u = |v: i64| v.max(0) as usize;
+        let groups = spatial(attr_i(n, "group", 1), "group", 1).map_err(e)?;
+        let s = spatial_list(&attr_ints(n, "strides").unwrap_or(vec![1, 1]), 2, "strides", 1).map_err(e)?;
+        let d = spatial_list(&attr_ints(n, "dilations").unwrap_or(vec![1, 1]), 2, "dilations", 1).map_err(e)?;
+        let p = spatial_list(&attr_ints(n, "pads").unwrap_or(vec![0, 0, 0, 0]), 4, "pads", 0).map_err(e)?;
         let conv = Conv2d {
             weight: Arc::new(w.as_f32()),
             bias: b,
             out_channels: w.dims[0],
             kernel: (w.dims[2], w.dims[3]),
-            stride: (u(s[0]), u(s[1])),
-            padding: (u(p[0]), u(p[1]), u(p[2]), u(p[3])),
-            dilation: (u(d[0]), u(d[1])),
+            stride: (s[0], s[1]),
+            padding: (p[0], p[1], p[2], p[3]),
+            dilation: (d[0], d[1]),
             groups,
             activation: Activation::None,
         };
         let y = self.push(Op::Conv2d(conv), &[x], label)?;
         let sh = self.g.shape(y);
-        self.set_rt(out, y, vec![sh.n, sh.c, sh.h, sh.w]);
+        self.set_rt(out, y, vec![sh.n, sh.c, sh.h, sh.w])?;
         Ok(())
     }
 
     /// Gemm / MatMul with a constant right-hand side as a 1x1 convolution.
     fn gemm(&mut self, n: &NodeProto, label: &str, out: &str) -> Result<()> {
         let e = EngineError::Input;
-        let (a, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
-        let bmat = self.constant(&n.inputs[1]).map_err(e)?.clone();
+        let inp = |i: usize| input_name(n, i).map_err(EngineError::Input);
+        let (a, dims) = self.runtime(inp(0)?).map_err(e)?;
+        let bmat = self.constant(inp(1)?).map_err(e)?.clone();
+        if bmat.numel() != bmat.values() {
+            return Err(e(format!("B `{}` holds {} values, its dims {:?} need {}", n.inputs[1], bmat.values(), bmat.dims, bmat.numel())));
+        }
         if dims.len() != 2 || bmat.dims.len() != 2 || attr_i(n, "transA", 0) != 0 {
             return Err(e(format!("only 2-D A x constant B is supported (A {dims:?}, B {:?}, transA {})", bmat.dims, attr_i(n, "transA", 0))));
         }
@@ -822,7 +925,7 @@ impl Importer<'_> {
         let conv = Conv2d { weight: Arc::new(w), bias, out_channels: m, kernel: (1, 1), stride: (1, 1), padding: (0, 0, 0, 0), dilation: (1, 1), groups: 1, activation: Activation::None };
         let y = self.push(Op::Conv2d(conv), &[v], label)?;
         let y = self.view(y, to_shape(&[dims[0], m]), label)?;
-        self.set_rt(out, y, vec![dims[0], m]);
+        self.set_rt(out, y, vec![dims[0], m])?;
         Ok(())
     }
 
@@ -904,9 +1007,9 @@ impl Importer<'_> {
 
     fn batch_norm(&mut self, n: &NodeProto, _label: &str, out: &str) -> Result<()> {
         let e = EngineError::Input;
-        let (x, dims) = self.runtime(&n.inputs[0]).map_err(e)?;
+        let (x, dims) = self.runtime(input_name(n, 0).map_err(e)?).map_err(e)?;
         let eps = attr_f(n, "epsilon", 1e-5);
-        let p: Vec<Vec<f32>> = (1..5).map(|i| self.constant(&n.inputs[i]).map(|c| c.as_f32())).collect::<std::result::Result<_, _>>().map_err(e)?;
+        let p: Vec<Vec<f32>> = (1..5).map(|i| self.constant(input_name(n, i)?).map(|c| c.as_f32())).collect::<std::result::Result<_, _>>().map_err(e)?;
         let idx = self.sole_conv_producer(&n.inputs[0], x).ok_or_else(|| e("BatchNormalization is supported only right after a Conv that feeds nothing else".into()))?;
         if self.g.nodes[idx].inputs.len() != 1 {
             return Err(e("BatchNormalization after a conv with a fused residual".into()));
@@ -916,7 +1019,7 @@ impl Importer<'_> {
             return Err(e("BatchNormalization after an activation".into()));
         }
         let oc = c.out_channels;
-        if p.iter().any(|v| v.len() != oc) {
+        if oc == 0 || p.iter().any(|v| v.len() != oc) {
             return Err(e(format!("parameters do not have {oc} channels")));
         }
         let per = c.weight.len() / oc;
@@ -931,7 +1034,7 @@ impl Importer<'_> {
         }
         c.weight = Arc::new(w);
         c.bias = Some(Arc::new(b));
-        self.set_rt(out, x, dims);
+        self.set_rt(out, x, dims)?;
         Ok(())
     }
 }
@@ -957,6 +1060,9 @@ fn squeeze_dims(op: &str, dims: &[usize], axes: &[i64]) -> std::result::Result<V
         let r = dims.len() + axes.len();
         let mut ax: Vec<usize> = axes.iter().map(|&a| axis(a, r)).collect::<std::result::Result<_, _>>()?;
         ax.sort_unstable();
+        if ax.windows(2).any(|w| w[0] == w[1]) {
+            return Err(format!("Unsqueeze axes {axes:?} repeat an axis"));
+        }
         let mut out = dims.to_vec();
         for a in ax {
             out.insert(a, 1);
@@ -969,7 +1075,7 @@ fn squeeze_dims(op: &str, dims: &[usize], axes: &[i64]) -> std::result::Result<V
 }
 
 fn reshape_dims(dims: &[usize], target: &[i64], allowzero: bool) -> std::result::Result<Vec<usize>, String> {
-    let numel: usize = dims.iter().product();
+    let numel = checked_numel(dims)?;
     let mut out = Vec::with_capacity(target.len());
     let mut infer = None;
     for (i, &t) in target.iter().enumerate() {
@@ -979,18 +1085,18 @@ fn reshape_dims(dims: &[usize], target: &[i64], allowzero: bool) -> std::result:
                 out.push(1);
             }
             0 if !allowzero => out.push(*dims.get(i).ok_or_else(|| format!("0 at axis {i} beyond input rank {}", dims.len()))?),
-            t if t >= 0 => out.push(t as usize),
+            t if t >= 0 => out.push(usize::try_from(t).map_err(|_| format!("reshape target {t} does not fit in memory"))?),
             t => return Err(format!("bad reshape target {t} in {target:?}")),
         }
     }
-    let known: usize = out.iter().product();
+    let known = out.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or_else(|| format!("reshape target {target:?} overflows"))?;
     if let Some(i) = infer {
         if known == 0 || !numel.is_multiple_of(known) {
             return Err(format!("cannot reshape {dims:?} to {target:?}"));
         }
         out[i] = numel / known;
     }
-    if out.iter().product::<usize>() != numel {
+    if out.iter().try_fold(1usize, |a, &d| a.checked_mul(d)) != Some(numel) {
         return Err(format!("cannot reshape {dims:?} ({numel} values) to {target:?}"));
     }
     Ok(out)

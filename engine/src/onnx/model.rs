@@ -28,8 +28,16 @@ pub struct ConstTensor {
 }
 
 impl ConstTensor {
+    /// Element count (saturating: a tensor's dims were checked when it was made).
     pub fn numel(&self) -> usize {
-        self.dims.iter().product()
+        self.dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).unwrap_or(usize::MAX)
+    }
+    /// How many values the data holds (equal to `numel` for a well-formed tensor).
+    pub fn values(&self) -> usize {
+        match &self.data {
+            HostData::F32(v) => v.len(),
+            HostData::I64(v) => v.len(),
+        }
     }
     pub fn as_i64(&self) -> Vec<i64> {
         match &self.data {
@@ -68,10 +76,23 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> EngineError + '_ {
     move |source| EngineError::Io { path: path.to_path_buf(), source }
 }
 
+/// Reads a model file whole, refusing what is not a regular file (a
+/// device such as `/dev/zero` never ends) or larger than protobuf allows.
+fn read_model_file(path: &Path) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).map_err(io_err(path))?;
+    if !meta.is_file() {
+        return Err(EngineError::Weights { path: path.to_path_buf(), reason: "not a regular file".into() });
+    }
+    if meta.len() > MAX_MODEL_FILE_BYTES {
+        return Err(EngineError::Weights { path: path.to_path_buf(), reason: format!("{} bytes, more than an ONNX protobuf can hold ({MAX_MODEL_FILE_BYTES})", meta.len()) });
+    }
+    std::fs::read(path).map_err(io_err(path))
+}
+
 impl OnnxModel {
     /// Reads an `.onnx` file and the external data files it references.
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(io_err(path))?;
+        let bytes = read_model_file(path)?;
         let proto = ModelProto::decode(&bytes).map_err(|e| EngineError::Weights { path: path.to_path_buf(), reason: format!("malformed ONNX: {e}") })?;
         if proto.graph.nodes.is_empty() {
             return Err(EngineError::Weights { path: path.to_path_buf(), reason: "ONNX graph has no nodes (not an ONNX model?)".into() });
@@ -130,7 +151,7 @@ impl OnnxModel {
 
     /// Reads a file written by [`save_safetensors`](Self::save_safetensors).
     pub fn load_safetensors(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(io_err(path))?;
+        let bytes = read_model_file(path)?;
         let werr = |reason: String| EngineError::Weights { path: path.to_path_buf(), reason };
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| werr(format!("not a valid safetensors file: {e}")))?;
         let json = header
@@ -154,28 +175,105 @@ impl OnnxModel {
     }
 }
 
-/// Decodes a TensorProto (raw, typed fields, or external data next to the model).
-pub fn decode_tensor(t: &TensorProto, dir: &Path) -> std::result::Result<ConstTensor, String> {
-    let dims: Vec<usize> = t.dims.iter().map(|&d| usize::try_from(d).map_err(|_| format!("negative dimension {d}"))).collect::<std::result::Result<_, _>>()?;
-    let numel: usize = dims.iter().product();
-    let raw: Vec<u8> = if t.data_location == 1 {
-        let get = |k: &str| t.external_data.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone());
-        let location = get("location").ok_or("external data without a location")?;
-        let file = dir.join(&location);
-        let offset: u64 = get("offset").map_or(Ok(0), |s| s.parse()).map_err(|_| "bad external data offset")?;
-        let bytes = std::fs::read(&file).map_err(|e| format!("external data file {}: {e}", file.display()))?;
-        let elem = match t.data_type {
-            dtype::FLOAT | dtype::INT32 => 4,
-            dtype::INT64 | dtype::DOUBLE => 8,
-            dtype::FLOAT16 => 2,
-            _ => 1,
-        };
-        let length: u64 = get("length").map_or(Ok((numel * elem) as u64), |s| s.parse()).map_err(|_| "bad external data length")?;
-        let (start, end) = (offset as usize, (offset + length) as usize);
-        if end > bytes.len() {
-            return Err(format!("external data {}..{} beyond the end of {} ({} bytes)", start, end, file.display(), bytes.len()));
+/// Most elements one tensor read from a file (or folded from one) may hold:
+/// 2^28 (1 GiB of f32). Far above any tensor of the robot's networks, far
+/// below what a crafted dims list would make the host allocate.
+pub const MAX_TENSOR_ELEMENTS: usize = 1 << 28;
+
+/// Largest `.onnx` file read (protobuf itself cannot encode more than 2 GiB).
+pub const MAX_MODEL_FILE_BYTES: u64 = 2 << 30;
+
+/// Element count of `dims`, with overflow and the [`MAX_TENSOR_ELEMENTS`] cap as errors.
+pub fn checked_numel(dims: &[usize]) -> std::result::Result<usize, String> {
+    let n = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).ok_or_else(|| format!("dims {dims:?}: the element count overflows"))?;
+    if n > MAX_TENSOR_ELEMENTS {
+        return Err(format!("dims {dims:?}: {n} elements, more than the limit of {MAX_TENSOR_ELEMENTS}"));
+    }
+    Ok(n)
+}
+
+/// Bytes per element on the wire of an ONNX data type.
+fn element_bytes(data_type: i32) -> u64 {
+    match data_type {
+        dtype::FLOAT | dtype::INT32 => 4,
+        dtype::INT64 | dtype::DOUBLE => 8,
+        dtype::FLOAT16 => 2,
+        _ => 1,
+    }
+}
+
+/// Resolves an external-data `location` against the model's directory: a
+/// relative path with no `..`, which, with every symlink resolved, names a
+/// regular file inside that directory. Anything else could make a model
+/// file read (and embed in its import) any file the user can read, or a
+/// device that never ends.
+pub fn resolve_external_location(dir: &Path, location: &str) -> std::result::Result<PathBuf, String> {
+    use std::path::Component;
+    let rel = Path::new(location);
+    if location.is_empty() {
+        return Err("external data location is empty".into());
+    }
+    if rel.is_absolute() || rel.components().any(|c| matches!(c, Component::RootDir | Component::Prefix(_))) {
+        return Err(format!("external data location `{location}` is an absolute path; it must be relative to the model's directory"));
+    }
+    if rel.components().any(|c| matches!(c, Component::ParentDir)) {
+        return Err(format!("external data location `{location}` contains `..`; it must stay inside the model's directory"));
+    }
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let base = dir.canonicalize().map_err(|e| format!("model directory {}: {e}", dir.display()))?;
+    let joined = base.join(rel);
+    let file = joined.canonicalize().map_err(|e| format!("external data file {}: {e}", joined.display()))?;
+    if !file.starts_with(&base) {
+        return Err(format!("external data location `{location}` resolves to {}, outside the model's directory {}", file.display(), base.display()));
+    }
+    let meta = std::fs::metadata(&file).map_err(|e| format!("external data file {}: {e}", file.display()))?;
+    if !meta.is_file() {
+        return Err(format!("external data location `{location}` ({}) is not a regular file", file.display()));
+    }
+    Ok(file)
+}
+
+/// Reads exactly the bytes of an external-data tensor: `offset` and
+/// `length` checked against each other, against what the dims need and
+/// against the file's length before anything is allocated.
+fn read_external(t: &TensorProto, dir: &Path, needed: u64) -> std::result::Result<Vec<u8>, String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let get = |k: &str| t.external_data.iter().find(|(key, _)| key == k).map(|(_, v)| v.as_str());
+    let location = get("location").ok_or("external data without a location")?;
+    let parse = |key: &str, default: u64| -> std::result::Result<u64, String> {
+        match get(key) {
+            None => Ok(default),
+            Some(s) => s.trim().parse::<u64>().map_err(|_| format!("external data `{location}`: {key} `{s}` is not a non-negative integer")),
         }
-        bytes[start..end].to_vec()
+    };
+    let offset = parse("offset", 0)?;
+    let length = parse("length", needed)?;
+    if length != needed {
+        return Err(format!("external data `{location}`: length {length} bytes, its dims need {needed}"));
+    }
+    let end = offset.checked_add(length).ok_or_else(|| format!("external data `{location}`: offset {offset} + length {length} overflows"))?;
+    let file = resolve_external_location(dir, location)?;
+    let mut f = std::fs::File::open(&file).map_err(|e| format!("external data file {}: {e}", file.display()))?;
+    let file_len = f.metadata().map_err(|e| format!("external data file {}: {e}", file.display()))?.len();
+    if end > file_len {
+        return Err(format!("external data `{location}`: bytes {offset}..{end} beyond the end of {} ({file_len} bytes)", file.display()));
+    }
+    let len = usize::try_from(length).map_err(|_| format!("external data `{location}`: length {length} does not fit in memory"))?;
+    f.seek(SeekFrom::Start(offset)).map_err(|e| format!("external data file {}: {e}", file.display()))?;
+    let mut raw = vec![0u8; len];
+    f.read_exact(&mut raw).map_err(|e| format!("external data file {}: reading {len} bytes at {offset}: {e}", file.display()))?;
+    Ok(raw)
+}
+
+/// Decodes a TensorProto (raw, typed fields, or external data next to the
+/// model in `dir`). Element counts are checked (overflow, the
+/// [`MAX_TENSOR_ELEMENTS`] cap) before anything is allocated.
+pub fn decode_tensor(t: &TensorProto, dir: &Path) -> std::result::Result<ConstTensor, String> {
+    let dims: Vec<usize> = t.dims.iter().map(|&d| usize::try_from(d).map_err(|_| format!("negative dimension {d} in {:?}", t.dims))).collect::<std::result::Result<_, _>>()?;
+    let numel = checked_numel(&dims)?;
+    let raw: Vec<u8> = if t.data_location == 1 {
+        // numel <= 2^28 and elements <= 8 bytes: no overflow.
+        read_external(t, dir, numel as u64 * element_bytes(t.data_type))?
     } else {
         t.raw_data.clone()
     };

@@ -27,7 +27,7 @@ use std::net::{SocketAddr, UdpSocket};
 
 use serde::{Deserialize, Serialize};
 
-use crate::packets::{DropCounter, PacketError};
+use crate::packets::{DropCounter, PacketError, PeerFilter};
 use crate::types::{Pose2, RobotMode, RobotState, Stamp, VelocityCommand};
 
 pub mod sdk3;
@@ -316,18 +316,66 @@ impl Default for VelocityLimits {
 }
 
 impl VelocityLimits {
-    /// Clamps a command (NaN becomes 0: a broken planner must stop the robot).
+    /// Clamps a command (NaN becomes 0: a broken planner must stop the
+    /// robot). A limit that is negative or not finite counts as 0, so a bad
+    /// limit stops that motion instead of lifting it (or panicking in
+    /// `f64::clamp`).
     pub fn clamp(&self, c: &VelocityCommand) -> VelocityCommand {
         let fin = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let lim = |v: f64| if v.is_finite() && v > 0.0 { v } else { 0.0 };
         VelocityCommand {
-            forward: fin(c.forward).clamp(-self.backward_max_mps, self.forward_max_mps),
-            side: fin(c.side).clamp(-self.side_max_mps, self.side_max_mps),
-            yaw_rate: fin(c.yaw_rate).clamp(-self.yaw_rate_max_rps, self.yaw_rate_max_rps),
-            body_height: fin(c.body_height).clamp(-self.body_height_max_m, self.body_height_max_m),
+            forward: fin(c.forward).clamp(-lim(self.backward_max_mps), lim(self.forward_max_mps)),
+            side: fin(c.side).clamp(-lim(self.side_max_mps), lim(self.side_max_mps)),
+            yaw_rate: fin(c.yaw_rate).clamp(-lim(self.yaw_rate_max_rps), lim(self.yaw_rate_max_rps)),
+            body_height: fin(c.body_height).clamp(-lim(self.body_height_max_m), lim(self.body_height_max_m)),
             ..*c
         }
     }
+
+    /// Every limit finite and within `0..=max` (`prefix` names the table in errors).
+    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+        let fields = [
+            ("forward_max_mps", self.forward_max_mps, 5.0),
+            ("backward_max_mps", self.backward_max_mps, 5.0),
+            ("side_max_mps", self.side_max_mps, 5.0),
+            ("yaw_rate_max_rps", self.yaw_rate_max_rps, 10.0),
+            ("body_height_max_m", self.body_height_max_m, 1.0),
+        ];
+        for (name, v, max) in fields {
+            in_range(&format!("{prefix}.{name}"), v, 0.0, max)?;
+        }
+        Ok(())
+    }
 }
+
+impl FullScale {
+    /// Every full-scale speed finite and positive: wire 1.0 must stand for
+    /// a real speed (0 would turn any command into full speed).
+    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+        let fields = [("forward_mps", self.forward_mps, 10.0), ("side_mps", self.side_mps, 10.0), ("yaw_rate_rps", self.yaw_rate_rps, 20.0), ("body_height_m", self.body_height_m, 1.0)];
+        for (name, v, max) in fields {
+            in_range(&format!("{prefix}.{name}"), v, f64::MIN_POSITIVE, max)?;
+        }
+        Ok(())
+    }
+}
+
+/// `value` finite and in `lo..=hi`, or an error naming `field`.
+pub fn in_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if !value.is_finite() {
+        return Err(format!("{field}: {value} must be finite"));
+    }
+    if value < lo || value > hi {
+        return Err(format!("{field}: {value} is outside {lo}..={hi}"));
+    }
+    Ok(())
+}
+
+/// The watchdog period bounds: long enough for one command period at the
+/// slowest rate, short enough that a silent planner stops the robot
+/// within a step or two.
+pub const WATCHDOG_MIN_S: f64 = 0.01;
+pub const WATCHDOG_MAX_S: f64 = 2.0;
 
 /// Link configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -344,6 +392,31 @@ pub struct LinkConfig {
 impl Default for LinkConfig {
     fn default() -> Self {
         Self { rate_hz: 100.0, watchdog_s: 0.2, limits: VelocityLimits::default(), full_scale: FullScale::default() }
+    }
+}
+
+impl LinkConfig {
+    /// The whole link configuration checked; the error names the field
+    /// (`link.watchdog_s: inf must be finite`).
+    pub fn validate(&self) -> Result<(), String> {
+        in_range("link.rate_hz", self.rate_hz, 1.0, 1000.0)?;
+        in_range("link.watchdog_s", self.watchdog_s, WATCHDOG_MIN_S, WATCHDOG_MAX_S)?;
+        if self.watchdog_s < 1.0 / self.rate_hz {
+            return Err(format!("link.watchdog_s: {} is shorter than one command period at link.rate_hz {} ({} s)", self.watchdog_s, self.rate_hz, 1.0 / self.rate_hz));
+        }
+        self.limits.validate("link.limits")?;
+        self.full_scale.validate("link.full_scale")
+    }
+
+    /// The watchdog period as used: a value that is not finite (which
+    /// would disable the watchdog, or with NaN stop the robot for ever)
+    /// falls back to the default, anything else is kept within bounds.
+    pub fn watchdog_period_s(&self) -> f64 {
+        if self.watchdog_s.is_finite() {
+            self.watchdog_s.clamp(WATCHDOG_MIN_S, WATCHDOG_MAX_S)
+        } else {
+            Self::default().watchdog_s
+        }
     }
 }
 
@@ -375,7 +448,7 @@ impl CommandScheduler {
     /// after the watchdog period).
     pub fn effective(&mut self, now: f64) -> VelocityCommand {
         match self.last {
-            Some(c) if now - self.last_time <= self.config.watchdog_s => {
+            Some(c) if now - self.last_time <= self.config.watchdog_period_s() => {
                 self.watchdog_tripped = false;
                 c
             }
@@ -392,7 +465,8 @@ impl CommandScheduler {
 
     /// If a send is due at `now`, the wire command to send.
     pub fn poll(&mut self, now: f64) -> Option<HighCmd> {
-        let period = 1.0 / self.config.rate_hz.max(1e-3);
+        let rate = if self.config.rate_hz.is_finite() { self.config.rate_hz.clamp(1.0, 1000.0) } else { LinkConfig::default().rate_hz };
+        let period = 1.0 / rate;
         let due = match self.next_send {
             None => true,
             Some(t) => now + 1e-9 >= t,
@@ -437,10 +511,13 @@ pub fn wire_to_si(cmd: &HighCmd, fs: &FullScale, stamp: f64) -> VelocityCommand 
     }
 }
 
-/// The client side of the link over UDP.
+/// The client side of the link over UDP. States are taken only from the
+/// robot's address (`target`); datagrams from anyone else are counted as
+/// `foreign_sender` drops.
 pub struct LaikagoLink {
     socket: UdpSocket,
     target: SocketAddr,
+    peer: PeerFilter,
     pub scheduler: CommandScheduler,
     pub drops: DropCounter,
     pub last_state: Option<RobotState>,
@@ -453,7 +530,7 @@ impl LaikagoLink {
     pub fn bind(local: SocketAddr, target: SocketAddr, config: LinkConfig) -> std::io::Result<Self> {
         let socket = UdpSocket::bind(local)?;
         socket.set_nonblocking(true)?;
-        Ok(Self { socket, target, scheduler: CommandScheduler::new(config), drops: DropCounter::new("laikago"), last_state: None, sent: 0, received: 0 })
+        Ok(Self { socket, target, peer: PeerFilter::Addr(target), scheduler: CommandScheduler::new(config), drops: DropCounter::new("laikago"), last_state: None, sent: 0, received: 0 })
     }
 
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
@@ -478,7 +555,7 @@ impl LaikagoLink {
         let mut buf = [0u8; 2048];
         loop {
             match self.socket.recv_from(&mut buf) {
-                Ok((n, _)) => match HighState::decode(&buf[..n]) {
+                Ok((n, from)) => match self.peer.check(from).and_then(|()| HighState::decode(&buf[..n])) {
                     Ok(s) => {
                         self.received += 1;
                         self.last_state = Some(s.to_robot_state(now));
@@ -491,37 +568,53 @@ impl LaikagoLink {
         }
     }
 
+    /// Sends one zero-velocity command now.
+    pub fn send_stop(&mut self) -> std::io::Result<()> {
+        let stop = self.scheduler.to_wire(&VelocityCommand::default());
+        self.socket.send_to(&stop.encode(), self.target)?;
+        self.sent += 1;
+        Ok(())
+    }
+
     /// Runs the link on the wall clock in a thread: commands arrive on
     /// `commands`, states are published to `states`; stops when the command
-    /// channel closes (after sending zero velocity once more).
+    /// channel closes. On every way out (the channel closed, or a socket
+    /// error) zero velocity is sent once more, so the robot never keeps
+    /// walking on the last command.
     pub fn spawn_realtime(
         mut self,
         commands: std::sync::mpsc::Receiver<VelocityCommand>,
         states: std::sync::mpsc::Sender<RobotState>,
     ) -> std::thread::JoinHandle<std::io::Result<()>> {
         std::thread::spawn(move || {
-            let start = std::time::Instant::now();
-            let period = std::time::Duration::from_secs_f64(1.0 / self.scheduler.config.rate_hz.max(1.0));
-            loop {
-                let now = start.elapsed().as_secs_f64();
-                loop {
-                    match commands.try_recv() {
-                        Ok(c) => self.command(c, now),
-                        Err(std::sync::mpsc::TryRecvError::Empty) => break,
-                        Err(std::sync::mpsc::TryRecvError::Disconnected) => {
-                            let stop = self.scheduler.to_wire(&VelocityCommand::default());
-                            self.socket.send_to(&stop.encode(), self.target)?;
-                            return Ok(());
-                        }
-                    }
-                }
-                self.tick(now)?;
-                if let Some(s) = self.last_state.take() {
-                    // A closed state channel only means nobody listens.
-                    let _ = states.send(s);
-                }
-                std::thread::sleep(period.saturating_sub(start.elapsed().saturating_sub(std::time::Duration::from_secs_f64(now))));
+            let result = self.run_realtime(&commands, &states);
+            let stop = self.send_stop();
+            if let Err(e) = &result {
+                tracing::error!("Laikago link stopped on an error, zero velocity sent ({}): {e}", if stop.is_ok() { "ok" } else { "failed too" });
             }
+            result.and(stop)
         })
+    }
+
+    fn run_realtime(&mut self, commands: &std::sync::mpsc::Receiver<VelocityCommand>, states: &std::sync::mpsc::Sender<RobotState>) -> std::io::Result<()> {
+        let start = std::time::Instant::now();
+        let rate = if self.scheduler.config.rate_hz.is_finite() { self.scheduler.config.rate_hz.clamp(1.0, 1000.0) } else { 100.0 };
+        let period = std::time::Duration::from_secs_f64(1.0 / rate);
+        loop {
+            let now = start.elapsed().as_secs_f64();
+            loop {
+                match commands.try_recv() {
+                    Ok(c) => self.command(c, now),
+                    Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => return Ok(()),
+                }
+            }
+            self.tick(now)?;
+            if let Some(s) = self.last_state.take() {
+                // A closed state channel only means nobody listens.
+                let _ = states.send(s);
+            }
+            std::thread::sleep(period.saturating_sub(start.elapsed().saturating_sub(std::time::Duration::from_secs_f64(now))));
+        }
     }
 }

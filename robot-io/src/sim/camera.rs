@@ -25,6 +25,18 @@ pub struct SimCameraConfig {
     pub max_range_m: f64,
 }
 
+impl SimCameraConfig {
+    /// Every field finite and in range; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::laikago::in_range;
+        in_range("camera.rate_hz", self.rate_hz, 0.1, 100.0)?;
+        in_range("camera.noise_px", self.noise_px, 0.0, 100.0)?;
+        in_range("camera.miss_probability", self.miss_probability, 0.0, 1.0)?;
+        in_range("camera.min_visible_fraction", self.min_visible_fraction, 0.0, 1.0)?;
+        in_range("camera.max_range_m", self.max_range_m, 0.3, 1000.0)
+    }
+}
+
 impl Default for SimCameraConfig {
     fn default() -> Self {
         Self { rate_hz: 10.0, noise_px: 2.0, miss_probability: 0.05, min_visible_fraction: 0.4, max_range_m: 30.0 }

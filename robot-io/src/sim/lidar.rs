@@ -28,6 +28,18 @@ pub struct SimLidarConfig {
     pub dropout: f64,
 }
 
+impl SimLidarConfig {
+    /// Every field finite and in the sensor's range; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::laikago::in_range;
+        // The RS-16 spins at 300, 600 or 1200 rpm; DIFOP carries up to 1300.
+        in_range("lidar.rpm", self.rpm, 60.0, 1200.0)?;
+        in_range("lidar.height_m", self.height_m, 0.05, 10.0)?;
+        in_range("lidar.range_noise_m", self.range_noise_m, 0.0, 1.0)?;
+        in_range("lidar.dropout", self.dropout, 0.0, 1.0)
+    }
+}
+
 impl Default for SimLidarConfig {
     fn default() -> Self {
         Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.01, dropout: 0.0 }

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::world::World;
 use crate::error::{Result, RobotIoError};
+use crate::laikago::in_range;
 
 /// Body radius used for collisions, forces and the LiDAR capsule.
 pub const PED_RADIUS_M: f64 = 0.25;
@@ -28,6 +29,19 @@ pub struct SocialForceParams {
     pub wall_strength: f64,
     pub wall_range_m: f64,
     pub max_speed_factor: f64,
+}
+
+impl SocialForceParams {
+    /// Every parameter finite and in a range the force model stays stable in.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        in_range("crowd.params.relaxation_s", self.relaxation_s, 0.01, 100.0)?;
+        in_range("crowd.params.ped_strength", self.ped_strength, 0.0, 1000.0)?;
+        in_range("crowd.params.ped_range_m", self.ped_range_m, 0.01, 100.0)?;
+        in_range("crowd.params.lambda", self.lambda, 0.0, 1.0)?;
+        in_range("crowd.params.wall_strength", self.wall_strength, 0.0, 1000.0)?;
+        in_range("crowd.params.wall_range_m", self.wall_range_m, 0.01, 100.0)?;
+        in_range("crowd.params.max_speed_factor", self.max_speed_factor, 0.1, 10.0)
+    }
 }
 
 impl Default for SocialForceParams {
@@ -97,6 +111,46 @@ impl Default for CrowdConfig {
             replay: None,
             replay_offset: [-8.0, -6.0],
         }
+    }
+}
+
+/// Most pedestrians a scenario may ask for (the force model is O(n^2) per step).
+pub const MAX_PEDESTRIANS: usize = 10_000;
+
+/// A `[lo, hi]` range of seconds: finite, `0 <= lo <= hi`.
+fn check_range(field: &str, r: [f64; 2], max: f64) -> std::result::Result<(), String> {
+    for (which, v) in [("lower", r[0]), ("upper", r[1])] {
+        if !v.is_finite() {
+            return Err(format!("{field}: {which} bound {v} must be finite"));
+        }
+        if v < 0.0 || v > max {
+            return Err(format!("{field}: {which} bound {v} is outside 0..={max}"));
+        }
+    }
+    if r[0] > r[1] {
+        return Err(format!("{field}: range [{}, {}] is empty (lower bound above upper)", r[0], r[1]));
+    }
+    Ok(())
+}
+
+impl CrowdConfig {
+    /// The whole crowd configuration checked; the error names the field
+    /// (`crowd.walk_s: upper bound inf must be finite`).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.count > MAX_PEDESTRIANS {
+            return Err(format!("crowd.count: {} is more than {MAX_PEDESTRIANS}", self.count));
+        }
+        in_range("crowd.group_fraction", self.group_fraction, 0.0, 1.0)?;
+        let [lo, hi] = self.group_size;
+        if lo > hi || hi > 1000 {
+            return Err(format!("crowd.group_size: [{lo}, {hi}] must satisfy lower <= upper <= 1000"));
+        }
+        check_range("crowd.walk_s", self.walk_s, 1e6)?;
+        check_range("crowd.stand_s", self.stand_s, 1e6)?;
+        if self.replay_offset.iter().any(|v| !v.is_finite()) {
+            return Err(format!("crowd.replay_offset: {:?} must be finite", self.replay_offset));
+        }
+        self.params.validate()
     }
 }
 
@@ -187,8 +241,12 @@ pub struct Crowd {
     path_points: Vec<[f64; 2]>,
 }
 
+/// A uniform sample of `[lo, hi)`; a range that is empty or not finite
+/// (rejected by `validate`) gives its lower bound, or 0, never a panic.
 fn rand_range(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
-    if r[1] > r[0] { rng.gen_range(r[0]..r[1]) } else { r[0] }
+    let fin = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let (lo, hi) = (fin(r[0]), fin(r[1]));
+    if hi > lo && (hi - lo).is_finite() { rng.gen_range(lo..hi) } else { lo }
 }
 
 fn jitter_pick(rng: &mut ChaCha8Rng, points: &[[f64; 2]], s: f64) -> [f64; 2] {
@@ -205,6 +263,7 @@ fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2], s: f64) -> [f64; 2] {
 
 impl Crowd {
     pub fn new(config: CrowdConfig, world: &World, rng: &mut ChaCha8Rng) -> Result<Self> {
+        config.validate().map_err(RobotIoError::Config)?;
         let path_points = world.spec.path_points.clone();
         if path_points.is_empty() && config.replay.is_none() && config.count > 0 {
             return Err(RobotIoError::Config("pedestrians need at least one path point in the world".into()));
@@ -237,7 +296,8 @@ impl Crowd {
         let grouped = (config.count as f64 * config.group_fraction.clamp(0.0, 1.0)) as usize;
         let mut i = 0;
         while i + 1 < grouped {
-            let n = rng.gen_range(config.group_size[0].max(2)..=config.group_size[1].max(config.group_size[0].max(2))).min(grouped - i);
+            let lo = config.group_size[0].max(2);
+            let n = rng.gen_range(lo..=config.group_size[1].max(lo)).min(grouped - i);
             if n < 2 {
                 break;
             }
@@ -340,7 +400,9 @@ impl Crowd {
             }
             acc[i] = a;
         }
-        let h = world.spec.half_extent_m - 0.5;
+        // A world too small (or not finite, rejected by `validate`) pins
+        // everyone at the centre rather than panicking in clamp.
+        let h = if world.spec.half_extent_m.is_finite() { (world.spec.half_extent_m - 0.5).max(0.0) } else { 0.0 };
         for (p, a) in self.peds.iter_mut().zip(&acc) {
             p.vel[0] += a[0] * dt;
             p.vel[1] += a[1] * dt;

@@ -1,6 +1,12 @@
 //! The simulated Laikago: a UDP endpoint on loopback that decodes HighCmd
 //! packets, applies them after a latency, integrates the body's motion under
 //! acceleration limits and answers each command with a HighState packet.
+//!
+//! Like a robot that protects itself, it obeys one client only (the
+//! configured address, or else the first valid sender, to which it then
+//! stays locked), clamps every command again to its own speed limits, and
+//! stops on its own when the client has been silent for
+//! `command_timeout_s`, whatever the client's watchdog does.
 
 use std::collections::VecDeque;
 use std::net::{SocketAddr, UdpSocket};
@@ -8,8 +14,8 @@ use std::net::{SocketAddr, UdpSocket};
 use serde::{Deserialize, Serialize};
 
 use super::world::World;
-use crate::laikago::{wire_to_si, FullScale, HighCmd, HighState};
-use crate::packets::DropCounter;
+use crate::laikago::{in_range, wire_to_si, FullScale, HighCmd, HighState, VelocityLimits};
+use crate::packets::{DropCounter, PacketError, PeerFilter};
 use crate::types::{Pose2, RobotMode, VelocityCommand};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -22,19 +28,54 @@ pub struct SimRobotConfig {
     /// Radius of the body for collisions.
     pub radius_m: f64,
     pub full_scale: FullScale,
+    /// The robot's own speed limits, applied to every command it executes
+    /// (a client with looser limits, or a forged packet, cannot exceed them).
+    pub limits: VelocityLimits,
+    /// The robot stops by itself when no valid command arrived for this long.
+    pub command_timeout_s: f64,
 }
 
 impl Default for SimRobotConfig {
     fn default() -> Self {
-        Self { latency_s: 0.03, max_accel_mps2: 1.0, max_yaw_accel_rps2: 3.0, radius_m: 0.35, full_scale: FullScale::default() }
+        Self {
+            latency_s: 0.03,
+            max_accel_mps2: 1.0,
+            max_yaw_accel_rps2: 3.0,
+            radius_m: 0.35,
+            full_scale: FullScale::default(),
+            limits: VelocityLimits::default(),
+            command_timeout_s: 0.2,
+        }
+    }
+}
+
+/// Most commands waiting out their latency at once (at 100 Hz and a
+/// latency of at most 1 s, a client needs 100).
+const MAX_PENDING: usize = 1024;
+
+impl SimRobotConfig {
+    /// Every field finite and in range; the error names the field
+    /// (`robot.max_accel_mps2: -1 is outside ...`).
+    pub fn validate(&self) -> Result<(), String> {
+        in_range("robot.latency_s", self.latency_s, 0.0, 1.0)?;
+        in_range("robot.max_accel_mps2", self.max_accel_mps2, 1e-3, 50.0)?;
+        in_range("robot.max_yaw_accel_rps2", self.max_yaw_accel_rps2, 1e-3, 100.0)?;
+        in_range("robot.radius_m", self.radius_m, 0.01, 5.0)?;
+        in_range("robot.command_timeout_s", self.command_timeout_s, 0.01, 5.0)?;
+        self.full_scale.validate("robot.full_scale")?;
+        self.limits.validate("robot.limits")
     }
 }
 
 pub struct SimLaikago {
     pub config: SimRobotConfig,
     socket: UdpSocket,
+    /// The one client obeyed; `None` until the first valid command when
+    /// none was configured.
     client: Option<SocketAddr>,
     pending: VecDeque<(f64, VelocityCommand)>,
+    /// Arrival time of the last command obeyed.
+    last_command_t: Option<f64>,
     active: VelocityCommand,
     /// Body velocity: forward, side, yaw rate.
     pub velocity: [f64; 3],
@@ -44,18 +85,28 @@ pub struct SimLaikago {
     pub commands_received: u64,
     /// Times the body was stopped by an obstacle.
     pub obstacle_contacts: u64,
+    /// Times the robot stopped itself because the client went silent.
+    pub timeout_stops: u64,
+    timed_out: bool,
     tick_us: u32,
 }
 
 impl SimLaikago {
+    /// Binds on loopback; the first valid sender becomes the client.
     pub fn bind(config: SimRobotConfig, start: Pose2) -> std::io::Result<Self> {
+        Self::bind_with_client(config, start, None)
+    }
+
+    /// Binds on loopback obeying only `client` (when given).
+    pub fn bind_with_client(config: SimRobotConfig, start: Pose2, client: Option<SocketAddr>) -> std::io::Result<Self> {
         let socket = UdpSocket::bind("127.0.0.1:0")?;
         socket.set_nonblocking(true)?;
         Ok(Self {
             config,
             socket,
-            client: None,
+            client,
             pending: VecDeque::new(),
+            last_command_t: None,
             active: VelocityCommand::default(),
             velocity: [0.0; 3],
             pose_world: start,
@@ -63,8 +114,20 @@ impl SimLaikago {
             drops: DropCounter::new("sim-laikago"),
             commands_received: 0,
             obstacle_contacts: 0,
+            timeout_stops: 0,
+            timed_out: false,
             tick_us: 0,
         })
+    }
+
+    /// Obeys only `client` from now on (the link's address, once it is bound).
+    pub fn set_client(&mut self, client: SocketAddr) {
+        self.client = Some(client);
+    }
+
+    /// The client obeyed, if one is known yet.
+    pub fn client(&self) -> Option<SocketAddr> {
+        self.client
     }
 
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
@@ -73,30 +136,27 @@ impl SimLaikago {
 
     /// Receives commands, integrates `dt`, answers with state packets.
     pub fn step(&mut self, t: f64, dt: f64, world: &World) -> std::io::Result<()> {
-        let mut buf = [0u8; 2048];
-        let mut answers = 0;
-        loop {
-            match self.socket.recv_from(&mut buf) {
-                Ok((n, from)) => match HighCmd::decode(&buf[..n]) {
-                    Ok(cmd) => {
-                        self.client = Some(from);
-                        self.commands_received += 1;
-                        answers += 1;
-                        self.pending.push_back((t + self.config.latency_s, wire_to_si(&cmd, &self.config.full_scale, t)));
-                    }
-                    Err(e) => self.drops.record(&e),
-                },
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
-                Err(e) => return Err(e),
-            }
-        }
+        let answers = self.receive(t)?;
         while self.pending.front().is_some_and(|(ta, _)| *ta <= t + 1e-9) {
             if let Some((_, c)) = self.pending.pop_front() {
                 self.active = c;
             }
         }
-        let target = if self.active.mode == RobotMode::Walk { [self.active.forward, self.active.side, self.active.yaw_rate] } else { [0.0; 3] };
-        let lim = [self.config.max_accel_mps2 * dt, self.config.max_accel_mps2 * dt, self.config.max_yaw_accel_rps2 * dt];
+        let silent = self.last_command_t.is_none_or(|tc| t - tc > self.command_timeout_s());
+        if silent && self.active.mode == RobotMode::Walk {
+            if !self.timed_out {
+                self.timeout_stops += 1;
+                tracing::warn!("simulated Laikago: no command for {:.3} s, stopping on its own", self.command_timeout_s());
+            }
+            self.timed_out = true;
+        } else if !silent {
+            self.timed_out = false;
+        }
+        let walking = self.active.mode == RobotMode::Walk && !self.timed_out;
+        let target = if walking { [self.active.forward, self.active.side, self.active.yaw_rate] } else { [0.0; 3] };
+        // A non-finite or negative limit (rejected by `validate`) holds the body still instead of panicking in clamp.
+        let acc = |a: f64| if a.is_finite() && a > 0.0 { a * dt.max(0.0) } else { 0.0 };
+        let lim = [acc(self.config.max_accel_mps2), acc(self.config.max_accel_mps2), acc(self.config.max_yaw_accel_rps2)];
         for k in 0..3 {
             self.velocity[k] += (target[k] - self.velocity[k]).clamp(-lim[k], lim[k]);
         }
@@ -117,6 +177,7 @@ impl SimLaikago {
             self.pose_world = next;
         }
         self.tick_us = self.tick_us.wrapping_add((dt * 1e6) as u32);
+        // Only a client that sent valid commands this step is answered.
         if let Some(client) = self.client {
             let st = self.state();
             for _ in 0..answers.min(1) {
@@ -124,6 +185,49 @@ impl SimLaikago {
             }
         }
         Ok(())
+    }
+
+    fn command_timeout_s(&self) -> f64 {
+        let c = self.config.command_timeout_s;
+        if c.is_finite() && c > 0.0 { c } else { SimRobotConfig::default().command_timeout_s }
+    }
+
+    /// Drains the socket: valid commands from the client are clamped to
+    /// the robot's limits and queued behind the latency; anything else is
+    /// counted and dropped. Returns how many commands were taken.
+    fn receive(&mut self, t: f64) -> std::io::Result<usize> {
+        let mut buf = [0u8; 2048];
+        let mut taken = 0;
+        loop {
+            match self.socket.recv_from(&mut buf) {
+                Ok((n, from)) => match self.accept(from, &buf[..n]) {
+                    Ok(cmd) => {
+                        self.client.get_or_insert(from);
+                        self.commands_received += 1;
+                        self.last_command_t = Some(t);
+                        taken += 1;
+                        if self.pending.len() >= MAX_PENDING {
+                            self.pending.pop_front();
+                        }
+                        let latency = if self.config.latency_s.is_finite() { self.config.latency_s.clamp(0.0, 1.0) } else { 0.0 };
+                        let si = wire_to_si(&cmd, &self.config.full_scale, t);
+                        self.pending.push_back((t + latency, self.config.limits.clamp(&si)));
+                    }
+                    Err(e) => self.drops.record(&e),
+                },
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(taken),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// A command decoded, if it comes from the client (or, with none known
+    /// yet, from anyone: the first valid sender becomes the client).
+    fn accept(&self, from: SocketAddr, bytes: &[u8]) -> Result<HighCmd, PacketError> {
+        if let Some(c) = self.client {
+            PeerFilter::Addr(c).check(from)?;
+        }
+        HighCmd::decode(bytes)
     }
 
     /// The state packet: odometry relative to the start pose.

@@ -44,6 +44,12 @@ pub enum ObstacleSpec {
     Cylinder { kind: ObstacleKind, center: [f64; 2], radius: f64, height: f64 },
 }
 
+/// Smallest world: the bird's-eye pictures and the pedestrians' bounds
+/// need a few metres around the robot.
+pub const MIN_HALF_EXTENT_M: f64 = 5.0;
+/// Largest world: its bird's-eye PNG (10 px/m) stays at 10,000 px square.
+pub const MAX_HALF_EXTENT_M: f64 = 500.0;
+
 /// A scene file: extent, obstacles, patrol route, pedestrian spawn zone.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -118,28 +124,44 @@ impl WorldSpec {
         Ok(spec)
     }
 
-    fn validate(&self) -> std::result::Result<(), String> {
-        if !(self.half_extent_m.is_finite() && self.half_extent_m > 1.0 && self.half_extent_m < 10_000.0) {
-            return Err(format!("half_extent_m {} must be in 1..10000", self.half_extent_m));
+    /// The whole scene checked: extent, every obstacle, every point; the
+    /// error names the field (`world.patrol[2]: [NaN, 1] must be finite`).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let h = self.half_extent_m;
+        if !h.is_finite() {
+            return Err(format!("world.half_extent_m: {h} must be finite"));
+        }
+        if !(MIN_HALF_EXTENT_M..=MAX_HALF_EXTENT_M).contains(&h) {
+            return Err(format!("world.half_extent_m: {h} is outside {MIN_HALF_EXTENT_M}..={MAX_HALF_EXTENT_M}"));
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             let ok = match o {
                 ObstacleSpec::Box { center, size, yaw_deg, .. } => {
-                    center.iter().all(|v| v.is_finite()) && size.iter().all(|v| v.is_finite() && *v > 0.0) && yaw_deg.is_finite()
+                    center.iter().all(|v| v.is_finite()) && size.iter().all(|v| v.is_finite() && *v > 0.0 && *v <= 4.0 * h) && yaw_deg.is_finite()
                 }
                 ObstacleSpec::Cylinder { center, radius, height, .. } => {
-                    center.iter().all(|v| v.is_finite()) && *radius > 0.0 && *height > 0.0 && radius.is_finite() && height.is_finite()
+                    center.iter().all(|v| v.is_finite()) && *radius > 0.0 && *height > 0.0 && *radius <= 4.0 * h && *height <= 4.0 * h && radius.is_finite() && height.is_finite()
                 }
             };
             if !ok {
-                return Err(format!("obstacle {i}: sizes must be positive and finite"));
+                return Err(format!("world.obstacles[{i}]: centre must be finite, sizes positive, finite and at most 4 x half_extent_m"));
             }
         }
         if self.patrol.is_empty() {
-            return Err("patrol needs at least one waypoint".into());
+            return Err("world.patrol needs at least one waypoint".into());
         }
         if self.path_points.is_empty() {
-            return Err("path_points needs at least one point".into());
+            return Err("world.path_points needs at least one point".into());
+        }
+        for (name, pts) in [("patrol", &self.patrol), ("path_points", &self.path_points)] {
+            for (i, p) in pts.iter().enumerate() {
+                if !p.iter().all(|v| v.is_finite()) {
+                    return Err(format!("world.{name}[{i}]: {p:?} must be finite"));
+                }
+                if p.iter().any(|v| v.abs() > h) {
+                    return Err(format!("world.{name}[{i}]: {p:?} lies outside the world (half_extent_m {h})"));
+                }
+            }
         }
         Ok(())
     }
