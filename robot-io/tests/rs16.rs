@@ -271,6 +271,7 @@ fn invalid_header_time_keeps_points_with_extrapolated_time() {
     // the next packet in azimuth order, with a broken clock
     let mut ts = single_point_packet(480, 520, 0, 0, 100);
     ts[21] = 13; // month 13
+    ts[1242..1246].copy_from_slice(&1u32.to_be_bytes()); // the next packet index (the same one would be a duplicate)
     assert_eq!(MsopPacket::decode(&ts).unwrap_err().kind(), "out_of_range", "the strict decoder rejects it");
     dec.push_packet(&ts, &mut Vec::new()).unwrap();
     assert_eq!(dec.bad_time_packets, 1);

@@ -22,9 +22,12 @@ use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, Shape, ValueId};
 /// arithmetic on it cannot overflow.
 pub const MAX_SPATIAL: i64 = 1 << 16;
 
-/// Elements all constants folded while importing may hold together (the
-/// shape arithmetic of real networks folds a few hundred).
-pub const MAX_FOLDED_ELEMENTS: usize = 1 << 29;
+/// Most elements one constant folded while importing may hold (2^24): the
+/// shape arithmetic of real networks folds a few hundred.
+pub const MAX_FOLD_ELEMENTS: usize = 1 << 24;
+
+/// Elements all constants folded while importing may hold together.
+pub const MAX_FOLDED_ELEMENTS: usize = 1 << 27;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImportOptions {
@@ -282,6 +285,9 @@ impl Importer<'_> {
     /// before anything is allocated.
     fn fold_room(&self, dims: &[usize]) -> std::result::Result<usize, String> {
         let n = checked_numel(dims)?;
+        if n > MAX_FOLD_ELEMENTS {
+            return Err(format!("folding a constant of {n} elements (dims {dims:?}): more than the limit of {MAX_FOLD_ELEMENTS} for a constant computed while importing"));
+        }
         if self.folded_elements.saturating_add(n) > MAX_FOLDED_ELEMENTS {
             return Err(format!("folding a constant of {n} elements (dims {dims:?}) would take the constants folded so far past {MAX_FOLDED_ELEMENTS} elements"));
         }

@@ -144,7 +144,7 @@ impl WorldSpec {
                 }
             };
             if !ok {
-                return Err(format!("world.obstacles[{i}]: centre must be finite, sizes positive, finite and at most 4 x half_extent_m"));
+                return Err(format!("world.obstacles[{i}]: obstacle {i} needs a finite centre and sizes positive, finite and at most 4 x half_extent_m"));
             }
         }
         if self.patrol.is_empty() {
