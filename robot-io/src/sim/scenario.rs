@@ -68,9 +68,11 @@ impl Scenario {
         Ok(s)
     }
 
+    /// The whole scenario checked after parsing; the error names the field.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if !(self.step_s > 0.0 && self.step_s <= 0.1) {
-            return Err(format!("step_s {} must be in (0, 0.1]", self.step_s));
+        // Below a millisecond a 600 s run would take hours of steps.
+        if !(self.step_s >= 1e-3 && self.step_s <= 0.1) {
+            return Err(format!("step_s {} must be in [0.001, 0.1]", self.step_s));
         }
         if !(self.duration_s >= 0.0 && self.duration_s.is_finite()) {
             return Err("duration_s must be finite and non-negative".into());
@@ -84,6 +86,18 @@ impl Scenario {
         if !(self.camera.rate_hz > 0.0 && self.camera.rate_hz.is_finite()) {
             return Err(format!("camera.rate_hz {} must be positive", self.camera.rate_hz));
         }
+        if !(self.patrol_speed_mps.is_finite() && self.patrol_speed_mps > 0.0 && self.patrol_speed_mps <= 2.0) {
+            return Err(format!("patrol_speed_mps {} must be in (0, 2]", self.patrol_speed_mps));
+        }
+        if ![self.start.x, self.start.y, self.start.yaw].iter().all(|v| v.is_finite()) {
+            return Err("start: x, y and yaw must be finite".into());
+        }
+        self.world.validate()?;
+        self.crowd.validate()?;
+        self.lidar.validate()?;
+        self.camera.validate()?;
+        self.robot.validate()?;
+        self.link.validate()?;
         Ok(())
     }
 }

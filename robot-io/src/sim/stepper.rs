@@ -149,8 +149,9 @@ impl Sim {
 
     pub fn with_faults(scn: &Scenario, faults: Vec<Fault>) -> Result<Self> {
         let loopback = SocketAddr::from(([127, 0, 0, 1], 0));
-        let laikago = SimLaikago::bind(scn.robot, scn.start)?;
+        let mut laikago = SimLaikago::bind(scn.robot, scn.start)?;
         let link = LaikagoLink::bind(loopback, laikago.local_addr()?, scn.link)?;
+        laikago.set_client(link.local_addr()?);
         let lidar_tx = UdpSocket::bind(loopback)?;
         let lidar = LidarReceiver::bind(loopback, Some(lidar_tx.local_addr()?.ip()))?;
         let to = lidar.local_addr()?;
@@ -160,7 +161,9 @@ impl Sim {
     /// A simulator whose robot computer is another process: the Laikago
     /// listens, the RS-16 and the cameras send, at `endpoints`.
     pub fn serve(scn: &Scenario, faults: Vec<Fault>, endpoints: &ServeEndpoints) -> Result<Self> {
-        let laikago = SimLaikago::bind_at(scn.robot, scn.start, endpoints.laikago)?;
+        // The outside robot computer's address is not known yet: the first
+        // valid sender becomes the only client obeyed.
+        let laikago = SimLaikago::bind_at(scn.robot, scn.start, endpoints.laikago, None)?;
         let lidar_tx = UdpSocket::bind(SocketAddr::from(([127, 0, 0, 1], 0)))?;
         Self::assemble(scn, faults, laikago, None, lidar_tx, (endpoints.msop_to, endpoints.difop_to), Some(endpoints.cameras_to.clone()))
     }
