@@ -73,7 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let t0 = robot.time_s();
     let mut trajectory = super::sim::Trajectory::default();
     drive(&mut robot, &mut control, |robot, _, obs, out| {
-        trajectory.sample(obs.time_s - t0, out.pose.pose_world_from_robot);
+        // The robot clock starts with the first command, as a served world does.
+        trajectory.sample(obs.time_s, out.pose.pose_world_from_robot);
         args.duration.is_none_or(|d| robot.time_s() - t0 < d)
     })?;
     let report = control.report();

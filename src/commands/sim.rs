@@ -271,6 +271,13 @@ fn serve(args: &Args, scn: &Scenario, robot_toml: &std::path::Path) -> anyhow::R
     std::fs::write(robot_toml, toml::to_string_pretty(&cfg)?).map_err(|e| anyhow::anyhow!("{}: {e}", robot_toml.display()))?;
     eprintln!("sheepdog sim --serve: Laikago on {}, RS-16 to {} / {}, cameras to {}; robot config in {}", endpoints.laikago, endpoints.msop_to, endpoints.difop_to, endpoints.cameras_to.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" "), robot_toml.display());
     let speed = args.speed.unwrap_or(1.0);
+    // The world starts with the robot computer's first command, as
+    // `sheepdog sim` starts its world with its loop.
+    let waiting = Instant::now();
+    while !sim.client_heard()? {
+        anyhow::ensure!(waiting.elapsed().as_secs() < 120, "sim --serve: no robot computer sent a command to {} within 120 s", endpoints.laikago);
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
     let wall0 = Instant::now();
     let idle = sheepdog_robot_io::types::VelocityCommand::default();
     let mut trajectory = Trajectory::default();

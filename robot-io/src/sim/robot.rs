@@ -199,6 +199,13 @@ impl SimLaikago {
         Ok(())
     }
 
+    /// Takes in waiting commands without moving (a served world waits for
+    /// its robot computer); true once any valid command has arrived.
+    pub fn poll_client(&mut self, t: f64) -> std::io::Result<bool> {
+        self.receive(t)?;
+        Ok(self.commands_received > 0)
+    }
+
     /// The command the body executes now (zero velocity once it timed out).
     pub fn executing(&self) -> VelocityCommand {
         if self.timed_out {

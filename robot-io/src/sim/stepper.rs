@@ -234,6 +234,12 @@ impl Sim {
         })
     }
 
+    /// A served world waits for its robot computer: true once the simulated
+    /// Laikago has heard a valid command (the world's clock does not move).
+    pub fn client_heard(&mut self) -> Result<bool> {
+        Ok(self.laikago.poll_client(self.t)?)
+    }
+
     /// Keep the raw LiDAR payloads in the observations (for recording).
     pub fn keep_packets(&mut self, keep: bool) {
         if let Some(c) = self.computer.as_mut() {
