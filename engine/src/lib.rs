@@ -19,6 +19,7 @@ pub mod gpu;
 pub mod graph;
 pub mod metrics;
 pub mod models;
+pub mod ndt;
 pub mod onnx;
 pub mod paths;
 pub mod pipeline;

@@ -43,6 +43,8 @@ pub const LETTERBOX: Kernel = Kernel { name: "letterbox", file: "letterbox.wgsl"
 pub const CROP_RESIZE: Kernel = Kernel { name: "crop_resize", file: "crop_resize.wgsl", entry: "main", prelude: &["resample.wgsl"] };
 pub const LIDAR_GATHER: Kernel = Kernel { name: "lidar_gather", file: "lidar_project.wgsl", entry: "gather", prelude: &[] };
 pub const LIDAR_PROJECT: Kernel = Kernel { name: "lidar_project", file: "lidar_project.wgsl", entry: "project", prelude: &[] };
+pub const NDT_ACCUMULATE: Kernel = Kernel { name: "ndt_accumulate", file: "ndt_score.wgsl", entry: "accumulate", prelude: &[] };
+pub const NDT_REDUCE: Kernel = Kernel { name: "ndt_reduce", file: "ndt_score.wgsl", entry: "reduce", prelude: &[] };
 pub const YOLOV8_DECODE: Kernel = Kernel { name: "yolov8_decode", file: "yolov8_decode.wgsl", entry: "main", prelude: &[] };
 
 /// All kernels (the naga validation test walks this list and checks that it
@@ -51,6 +53,7 @@ pub const ALL: &[Kernel] =
     &[
     CONV2D, CONV2D_WIDE, CONV2D_DEPTHWISE, CONV2D_POINTWISE, CONV2D_FC, GEMM, PAD, MAXPOOL, AVGPOOL, GLOBAL_AVGPOOL, PERMUTE, UPSAMPLE, COPY_CHANNELS, CHANNEL_SHUFFLE, BINARY, SCALE_ADD,
     ACTIVATION_OP, SOFTMAX, LETTERBOX, CROP_RESIZE, YOLOV8_DECODE, LIDAR_GATHER, LIDAR_PROJECT,
+    NDT_ACCUMULATE, NDT_REDUCE,
 ];
 
 /// Files that are snippets prepended to kernels rather than kernels themselves.
@@ -78,6 +81,7 @@ fn file_source(file: &str) -> &'static str {
         "crop_resize.wgsl" => shader!("crop_resize.wgsl"),
         "lidar_project.wgsl" => shader!("lidar_project.wgsl"),
         "yolov8_decode.wgsl" => shader!("yolov8_decode.wgsl"),
+        "ndt_score.wgsl" => shader!("ndt_score.wgsl"),
         "activation.wgsl" => shader!("activation.wgsl"),
         "resample.wgsl" => shader!("resample.wgsl"),
         "conv_common.wgsl" => shader!("conv_common.wgsl"),

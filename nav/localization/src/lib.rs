@@ -4,14 +4,26 @@
 //!
 //! - [`cloud`]: the point cloud, voxel-grid downsampling and cropping.
 //! - [`pcd`]: PCD read (ASCII, binary, binary_compressed) and write.
+//! - [`scan2d`]: the 3D-to-2D scan (closest return per bearing in a height band).
+//! - [`ndt_map`]: the NDT map (voxels at several resolutions), cached beside its PCD.
+//! - [`ndt_score`]: pose parametrisation, the scorer trait, NVTL; sums on the engine.
+//! - [`ndt_optimize`]: Newton with backtracking, coarse to fine; the result and its health.
 //! - [`grid`]: the occupancy grid, the map every planner reads.
 
 pub mod cloud;
 pub mod error;
 pub mod grid;
+pub mod ndt_map;
+pub mod ndt_optimize;
+pub mod ndt_score;
 pub mod pcd;
+pub mod scan2d;
 
 pub use cloud::{crop, voxel_grid, PointCloud};
 pub use error::{LocalizationError, PcdPlace, Result};
 pub use grid::{Cell, OccupancyGrid};
 pub use pcd::{encode_pcd, parse_pcd, read_pcd, read_pcd_with, write_pcd, NanPolicy, PcdEncoding, PcdReadOptions};
+pub use ndt_map::{NdtLayer, NdtMap, NdtMapConfig, NdtVoxel};
+pub use ndt_score::{EngineScorer, NdtScorer, Pose6};
+pub use scan2d::{scan2d, Scan2d, Scan2dConfig};
+pub use ndt_optimize::{NdtAlignConfig, NdtAligner, NdtResult};

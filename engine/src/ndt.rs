@@ -1,0 +1,479 @@
+//! NDT voxel scoring: for a rigid transform of a scan, the NDT score, its
+//! 6-gradient and 6x6 Hessian (Magnusson 2009, eqs. 6.12-6.13, as PCL's
+//! `NormalDistributionsTransform::computeDerivatives`), summed over every
+//! transformed point and the voxels around it. WGSL
+//! (`shaders/ndt_score.wgsl`) with this file's CPU reference in f64.
+//!
+//! The engine knows nothing of maps or pose parametrisations: it takes the
+//! voxels as plain arrays ([`NdtGrid`]) and the pose as its rotation, its
+//! translation and the first and second derivatives of the rotation by the
+//! three angle parameters ([`NdtPoseDerivatives`]); the caller builds both.
+//! The point Jacobian is then `[I | dR_a x]` and the point Hessian
+//! `d2R_ab x`, which is exactly what Magnusson's closed forms expand.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::device::Device;
+use crate::error::{EngineError, Result};
+use crate::gpu::context::GpuContext;
+use crate::gpu::readback::Readback;
+use crate::shaders;
+
+/// Which voxels a point is scored against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum NdtNeighbours {
+    /// The point's voxel only.
+    Direct1,
+    /// The point's voxel and its six face neighbours (ndt_omp's DIRECT7).
+    #[default]
+    Direct7,
+}
+
+impl NdtNeighbours {
+    pub fn offsets(self) -> &'static [[i32; 3]] {
+        const OFFSETS: [[i32; 3]; 7] = [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
+        match self {
+            NdtNeighbours::Direct1 => &OFFSETS[..1],
+            NdtNeighbours::Direct7 => &OFFSETS,
+        }
+    }
+}
+
+/// One resolution of an NDT map as plain arrays: voxel `i` has integer
+/// coordinates `keys[i]` (`floor(p / resolution)`), mean `means[i]` and
+/// inverse covariance `inv_covs[i]` as (xx, xy, xz, yy, yz, zz).
+#[derive(Clone, Debug)]
+pub struct NdtGrid {
+    pub resolution_m: f64,
+    pub keys: Vec<[i32; 3]>,
+    pub means: Vec<[f64; 3]>,
+    pub inv_covs: Vec<[f64; 6]>,
+    index: HashMap<[i32; 3], u32>,
+}
+
+impl NdtGrid {
+    pub fn new(resolution_m: f64, keys: Vec<[i32; 3]>, means: Vec<[f64; 3]>, inv_covs: Vec<[f64; 6]>) -> Result<Self> {
+        if !(resolution_m.is_finite() && resolution_m > 0.0) {
+            return Err(EngineError::Input(format!("NDT grid resolution {resolution_m} must be finite and > 0")));
+        }
+        if keys.len() != means.len() || keys.len() != inv_covs.len() || keys.len() >= (1 << 30) {
+            return Err(EngineError::Input(format!("NDT grid: {} keys, {} means, {} inverse covariances", keys.len(), means.len(), inv_covs.len())));
+        }
+        let mut index = HashMap::with_capacity(keys.len());
+        for (i, k) in keys.iter().enumerate() {
+            if index.insert(*k, i as u32).is_some() {
+                return Err(EngineError::Input(format!("NDT grid: voxel {k:?} appears twice")));
+            }
+        }
+        Ok(Self { resolution_m, keys, means, inv_covs, index })
+    }
+
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+
+    pub fn lookup(&self, key: [i32; 3]) -> Option<usize> {
+        self.index.get(&key).map(|&i| i as usize)
+    }
+
+    pub fn key_of(&self, p: [f64; 3]) -> [i32; 3] {
+        p.map(|v| (v / self.resolution_m).floor().clamp(i32::MIN as f64, i32::MAX as f64) as i32)
+    }
+}
+
+/// A pose as the scorer needs it: `y = R x + t` and the derivatives of `R`
+/// by the three angle parameters (`d_rotation[a]`) and their second
+/// derivatives (`d2_rotation` in the order aa, ab, ac, bb, bc, cc).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NdtPoseDerivatives {
+    pub rotation: [[f64; 3]; 3],
+    pub translation: [f64; 3],
+    pub d_rotation: [[[f64; 3]; 3]; 3],
+    pub d2_rotation: [[[f64; 3]; 3]; 6],
+}
+
+/// The Gaussian fit of the score (Magnusson's d1, d2) and the neighbourhood.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NdtScoreConfig {
+    pub d1: f64,
+    pub d2: f64,
+    pub neighbours: NdtNeighbours,
+}
+
+/// Score, gradient and Hessian by the six pose parameters (x, y, z, then
+/// the three angles), summed over the scan.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct NdtSums {
+    pub score: f64,
+    pub gradient: [f64; 6],
+    pub hessian: [[f64; 6]; 6],
+}
+
+impl NdtSums {
+    /// From the 28 floats the device reduces to: score, gradient, then the
+    /// upper triangle of the Hessian row by row.
+    pub fn from_packed(v: &[f64; 28]) -> Self {
+        let mut s = NdtSums { score: v[0], ..Default::default() };
+        s.gradient.copy_from_slice(&v[1..7]);
+        let mut k = 7;
+        for i in 0..6 {
+            for j in i..6 {
+                s.hessian[i][j] = v[k];
+                s.hessian[j][i] = v[k];
+                k += 1;
+            }
+        }
+        s
+    }
+}
+
+/// Index of the pair (a, b), a <= b, of the three angles in `d2_rotation`.
+fn pair(a: usize, b: usize) -> usize {
+    const P: [[usize; 3]; 3] = [[0, 1, 2], [1, 3, 4], [2, 4, 5]];
+    P[a][b]
+}
+
+fn mat_vec(m: &[[f64; 3]; 3], x: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|r| m[r][0] * x[0] + m[r][1] * x[1] + m[r][2] * x[2])
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn sym_vec(c: &[f64; 6], x: [f64; 3]) -> [f64; 3] {
+    [c[0] * x[0] + c[1] * x[1] + c[2] * x[2], c[1] * x[0] + c[3] * x[1] + c[4] * x[2], c[2] * x[0] + c[4] * x[1] + c[5] * x[2]]
+}
+
+/// The CPU reference: sums over `points` (scan frame) of every neighbour
+/// voxel's term, in f64.
+pub fn ndt_score_cpu(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+    use rayon::prelude::*;
+    // Chunks summed in a fixed order, so the result does not depend on the
+    // thread count.
+    let parts: Vec<NdtSums> = points.par_chunks(512).map(|c| score_chunk(grid, c, pose, config, with_hessian)).collect();
+    let mut s = NdtSums::default();
+    for p in &parts {
+        s.score += p.score;
+        for k in 0..6 {
+            s.gradient[k] += p.gradient[k];
+            for l in k..6 {
+                s.hessian[k][l] += p.hessian[k][l];
+            }
+        }
+    }
+    for k in 0..6 {
+        for l in 0..k {
+            s.hessian[k][l] = s.hessian[l][k];
+        }
+    }
+    s
+}
+
+/// The upper triangle of the Hessian only.
+fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+    let mut s = NdtSums::default();
+    for p in points.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+        let x = p.map(|v| v as f64);
+        let r = mat_vec(&pose.rotation, x);
+        let y = [r[0] + pose.translation[0], r[1] + pose.translation[1], r[2] + pose.translation[2]];
+        // Point Jacobian columns 3..6 and the point Hessian blocks.
+        let ja: [[f64; 3]; 3] = [0, 1, 2].map(|a| mat_vec(&pose.d_rotation[a], x));
+        let hab: [[f64; 3]; 6] = [0, 1, 2, 3, 4, 5].map(|k| mat_vec(&pose.d2_rotation[k], x));
+        let key = grid.key_of(y);
+        for off in config.neighbours.offsets() {
+            let Some(v) = grid.lookup([key[0] + off[0], key[1] + off[1], key[2] + off[2]]) else { continue };
+            let m = grid.means[v];
+            let ic = &grid.inv_covs[v];
+            let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
+            let cd = sym_vec(ic, d);
+            let e = (-config.d2 * dot(d, cd) / 2.0).exp();
+            let e2 = config.d2 * e;
+            // PCL's guard against a numerically broken term.
+            if !(0.0..=1.0).contains(&e2) {
+                continue;
+            }
+            s.score += -config.d1 * e;
+            let f = config.d1 * e2;
+            let j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], ja[0], ja[1], ja[2]];
+            let cj: [[f64; 3]; 6] = j.map(|col| sym_vec(ic, col));
+            let a: [f64; 6] = cj.map(|c| dot(d, c));
+            for k in 0..6 {
+                s.gradient[k] += f * a[k];
+            }
+            if !with_hessian {
+                continue;
+            }
+            for k in 0..6 {
+                for l in k..6 {
+                    let point_h = if k >= 3 && l >= 3 { dot(cd, hab[pair(k - 3, l - 3)]) } else { 0.0 };
+                    s.hessian[k][l] += f * (-config.d2 * a[k] * a[l] + point_h + dot(j[l], cj[k]));
+                }
+            }
+        }
+    }
+    s
+}
+
+/// The kernel's parameters, mirrored field for field by `Params` in
+/// `shaders/ndt_score.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct NdtParams {
+    /// Rows of [R | t] (t relative to the grid's origin voxel).
+    pub pose: [[f32; 4]; 3],
+    /// dR/da rows, three matrices.
+    pub d_rot: [[f32; 4]; 9],
+    /// d2R/dadb rows, six matrices (aa, ab, ac, bb, bc, cc).
+    pub d2_rot: [[f32; 4]; 18],
+    /// d1, d2, 1 / resolution, unused.
+    pub gauss: [f32; 4],
+    /// points, neighbours (1 or 7), hash mask, longest probe.
+    pub counts: [u32; 4],
+    /// threads of the accumulate pass, with_hessian, unused, unused.
+    pub run: [u32; 4],
+}
+
+/// A voxel on the device, mirrored by `Voxel` in the shader.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct NdtGpuVoxel {
+    /// Mean relative to the origin voxel's corner; w unused.
+    pub mean: [f32; 4],
+    /// Inverse covariance xx, xy, xz, yy.
+    pub icov_a: [f32; 4],
+    /// Inverse covariance yz, zz; unused.
+    pub icov_b: [f32; 4],
+}
+
+/// Threads of the accumulate pass's grid-stride loop; each writes its 28
+/// partial sums, the reduce pass adds them (no workgroup barriers, which
+/// are very expensive on software adapters).
+pub const NDT_THREADS: u32 = 64 * 32;
+
+/// The hash of a voxel key, as the shader computes it.
+pub fn ndt_hash(k: [i32; 3]) -> u32 {
+    (k[0] as u32).wrapping_mul(73_856_093) ^ (k[1] as u32).wrapping_mul(19_349_663) ^ (k[2] as u32).wrapping_mul(83_492_791)
+}
+
+/// Open-addressing table: entries (kx, ky, kz, voxel) with voxel -1 empty,
+/// linear probing; returns the table and the longest probe run.
+fn hash_table(keys: &[[i32; 3]]) -> (Vec<[i32; 4]>, u32, u32) {
+    let size = (keys.len() * 2).next_power_of_two().max(16);
+    let mask = (size - 1) as u32;
+    let mut table = vec![[0, 0, 0, -1]; size];
+    let mut longest = 0u32;
+    for (i, k) in keys.iter().enumerate() {
+        let mut h = ndt_hash(*k) & mask;
+        let mut probe = 0u32;
+        while table[h as usize][3] >= 0 {
+            h = (h + 1) & mask;
+            probe += 1;
+        }
+        table[h as usize] = [k[0], k[1], k[2], i as i32];
+        longest = longest.max(probe);
+    }
+    (table, mask, longest)
+}
+
+/// NDT scoring on the GPU: the grid lives on the device as a hash table
+/// and voxel array (uploaded once); [`GpuNdtScorer::set_points`] uploads a
+/// scan; each [`GpuNdtScorer::score`] is one submission of two dispatches
+/// (accumulate per point, reduce the partial sums) and a 28-float readback.
+pub struct GpuNdtScorer {
+    ctx: Arc<GpuContext>,
+    resolution_m: f64,
+    /// The grid's origin voxel: keys and means are stored relative to it so
+    /// f32 keeps millimetres far from the world origin.
+    origin_key: [i32; 3],
+    mask: u32,
+    longest_probe: u32,
+    max_points: usize,
+    n_points: usize,
+    points: wgpu::Buffer,
+    params: wgpu::Buffer,
+    out: wgpu::Buffer,
+    accumulate: Arc<wgpu::ComputePipeline>,
+    reduce: Arc<wgpu::ComputePipeline>,
+    accumulate_bg: wgpu::BindGroup,
+    reduce_bg: wgpu::BindGroup,
+    readback: Readback,
+    _buffers: [wgpu::Buffer; 3],
+}
+
+impl GpuNdtScorer {
+    pub fn new(ctx: Arc<GpuContext>, grid: &NdtGrid, max_points: usize) -> Result<Self> {
+        let origin_key = grid.keys.first().copied().unwrap_or([0; 3]);
+        let rel: Vec<[i32; 3]> = grid.keys.iter().map(|k| [k[0] - origin_key[0], k[1] - origin_key[1], k[2] - origin_key[2]]).collect();
+        let (table, mask, longest_probe) = hash_table(&rel);
+        let corner = origin_key.map(|k| k as f64 * grid.resolution_m);
+        let mut voxels: Vec<NdtGpuVoxel> = grid
+            .means
+            .iter()
+            .zip(&grid.inv_covs)
+            .map(|(m, c)| NdtGpuVoxel {
+                mean: [(m[0] - corner[0]) as f32, (m[1] - corner[1]) as f32, (m[2] - corner[2]) as f32, 0.0],
+                icov_a: [c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32],
+                icov_b: [c[4] as f32, c[5] as f32, 0.0, 0.0],
+            })
+            .collect();
+        if voxels.is_empty() {
+            voxels.push(NdtGpuVoxel::zeroed());
+        }
+        let max_points = max_points.max(1);
+        let table_buf = ctx.storage_buffer_init("ndt.table", bytemuck::cast_slice(&table));
+        let voxel_buf = ctx.storage_buffer_init("ndt.voxels", bytemuck::cast_slice(&voxels));
+        let points = ctx.storage_buffer("ndt.points", (max_points * 16) as u64);
+        let partial = ctx.storage_buffer("ndt.partial", (NDT_THREADS as usize * 28 * 4) as u64);
+        let out = ctx.storage_buffer("ndt.out", 28 * 4);
+        let params = ctx.uniform_buffer("ndt.params", bytemuck::cast_slice(&[NdtParams::zeroed()]));
+        let accumulate = ctx.pipeline(shaders::NDT_ACCUMULATE)?;
+        let reduce = ctx.pipeline(shaders::NDT_REDUCE)?;
+        let buffers = [&table_buf, &voxel_buf, &points, &partial, &out, &params];
+        let accumulate_bg = ctx.bind_group_partial(&accumulate, "ndt.accumulate", &buffers, &[0, 1, 2, 3, 5]);
+        let reduce_bg = ctx.bind_group_partial(&reduce, "ndt.reduce", &buffers, &[3, 4, 5]);
+        let readback = Readback::new(&ctx, "ndt.readback", 28 * 4);
+        Ok(Self {
+            ctx, resolution_m: grid.resolution_m, origin_key, mask, longest_probe, max_points, n_points: 0, points, params, out, accumulate, reduce,
+            accumulate_bg, reduce_bg, readback, _buffers: [table_buf, voxel_buf, partial],
+        })
+    }
+
+    /// Uploads the scan (scan frame); non-finite points are dropped, as the
+    /// CPU reference skips them.
+    pub fn set_points(&mut self, points: &[[f32; 3]]) -> Result<()> {
+        if points.len() > self.max_points {
+            return Err(EngineError::Input(format!("{} points exceed the NDT scorer's {}", points.len(), self.max_points)));
+        }
+        let staged: Vec<[f32; 4]> = points.iter().filter(|p| p.iter().all(|v| v.is_finite())).map(|p| [p[0], p[1], p[2], 1.0]).collect();
+        self.n_points = staged.len();
+        if !staged.is_empty() {
+            self.ctx.queue.write_buffer(&self.points, 0, bytemuck::cast_slice(&staged));
+        }
+        Ok(())
+    }
+
+    fn params(&self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtParams {
+        let corner = self.origin_key.map(|k| k as f64 * self.resolution_m);
+        let row = |m: &[[f64; 3]; 3], r: usize, w: f64| [m[r][0] as f32, m[r][1] as f32, m[r][2] as f32, w as f32];
+        let mut p = NdtParams::zeroed();
+        for r in 0..3 {
+            p.pose[r] = row(&pose.rotation, r, pose.translation[r] - corner[r]);
+        }
+        for a in 0..3 {
+            for r in 0..3 {
+                p.d_rot[a * 3 + r] = row(&pose.d_rotation[a], r, 0.0);
+            }
+        }
+        for k in 0..6 {
+            for r in 0..3 {
+                p.d2_rot[k * 3 + r] = row(&pose.d2_rotation[k], r, 0.0);
+            }
+        }
+        p.gauss = [config.d1 as f32, config.d2 as f32, (1.0 / self.resolution_m) as f32, 0.0];
+        p.counts = [self.n_points as u32, config.neighbours.offsets().len() as u32, self.mask, self.longest_probe];
+        p.run = [NDT_THREADS, u32::from(with_hessian), 0, 0];
+        p
+    }
+
+    /// Score, gradient and Hessian of the uploaded scan at `pose`.
+    pub fn score(&mut self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> Result<NdtSums> {
+        let params = self.params(pose, config, with_hessian);
+        self.ctx.queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.accumulate);
+            pass.set_bind_group(0, &self.accumulate_bg, &[]);
+            pass.dispatch_workgroups(NDT_THREADS / 64, 1, 1);
+            pass.set_pipeline(&self.reduce);
+            pass.set_bind_group(0, &self.reduce_bg, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        self.readback.submit_and_read(&self.ctx, encoder, &[(&self.out, 28 * 4)], |regions| {
+            let v: &[f32] = bytemuck::cast_slice(regions[0]);
+            let mut packed = [0f64; 28];
+            for (d, s) in packed.iter_mut().zip(v) {
+                *d = *s as f64;
+            }
+            NdtSums::from_packed(&packed)
+        })
+    }
+}
+
+/// NDT scoring on whatever backend a [`Device`] is.
+pub enum NdtScorerEngine {
+    Gpu(Box<GpuNdtScorer>),
+    Cpu { grid: Arc<NdtGrid>, points: Vec<[f32; 3]> },
+}
+
+impl NdtScorerEngine {
+    pub fn new(device: &Device, grid: Arc<NdtGrid>, max_points: usize) -> Result<Self> {
+        Ok(match device {
+            Device::Gpu(ctx) => NdtScorerEngine::Gpu(Box::new(GpuNdtScorer::new(ctx.clone(), &grid, max_points)?)),
+            Device::Cpu => NdtScorerEngine::Cpu { grid, points: Vec::new() },
+        })
+    }
+
+    pub fn set_points(&mut self, points: &[[f32; 3]]) -> Result<()> {
+        match self {
+            NdtScorerEngine::Gpu(g) => g.set_points(points),
+            NdtScorerEngine::Cpu { points: p, .. } => {
+                p.clear();
+                p.extend_from_slice(points);
+                Ok(())
+            }
+        }
+    }
+
+    pub fn score(&mut self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> Result<NdtSums> {
+        match self {
+            NdtScorerEngine::Gpu(g) => g.score(pose, config, with_hessian),
+            NdtScorerEngine::Cpu { grid, points } => Ok(ndt_score_cpu(grid, points, pose, config, with_hessian)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hash_table_finds_every_key_within_the_longest_probe() {
+        let keys: Vec<[i32; 3]> = (-5..5).flat_map(|x| (-5..5).flat_map(move |y| (0..3).map(move |z| [x, y, z]))).collect();
+        let (table, mask, longest) = hash_table(&keys);
+        assert_eq!(table.len(), 1024);
+        for (i, k) in keys.iter().enumerate() {
+            let mut h = ndt_hash(*k) & mask;
+            let mut found = None;
+            for _ in 0..=longest {
+                if table[h as usize][..3] == k[..] {
+                    found = Some(table[h as usize][3]);
+                    break;
+                }
+                h = (h + 1) & mask;
+            }
+            assert_eq!(found, Some(i as i32), "{k:?}");
+        }
+        assert_eq!(table.iter().filter(|e| e[3] >= 0).count(), keys.len());
+    }
+
+    #[test]
+    fn packed_sums_unpack_to_a_symmetric_hessian() {
+        let v: [f64; 28] = std::array::from_fn(|i| i as f64);
+        let s = NdtSums::from_packed(&v);
+        assert_eq!(s.score, 0.0);
+        assert_eq!(s.gradient, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(s.hessian[0], [7.0, 8.0, 9.0, 10.0, 11.0, 12.0]);
+        assert_eq!(s.hessian[1][1], 13.0);
+        assert_eq!(s.hessian[5][5], 27.0);
+        assert_eq!(s.hessian[4][2], s.hessian[2][4]);
+    }
+}

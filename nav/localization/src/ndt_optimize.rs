@@ -1,0 +1,353 @@
+//! The NDT optimiser, plain CPU code over any [`NdtScorer`]: Newton steps
+//! (saddle-free: the Hessian's eigenvalues taken by magnitude and floored,
+//! so a step is always uphill), clamped to a trust region and backtracked
+//! until the score rises (Armijo), coarse to fine over the map's
+//! resolutions. The result carries its health: convergence, NVTL, the
+//! Hessian, the Laplace covariance and the directions the scan does not
+//! constrain (a corridor's axis, an open field's plane).
+
+use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector6};
+use serde::Serialize;
+use sheepdog_engine::ndt::{NdtNeighbours, NdtSums};
+use sheepdog_engine::Device;
+
+use crate::error::{LocalizationError, Result};
+use crate::ndt_map::NdtMap;
+use crate::ndt_score::{EngineScorer, NdtScorer, Pose6};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NdtAlignConfig {
+    /// Share of the scan taken as outliers in the Gaussian fit (PCL: 0.55).
+    pub outlier_ratio: f64,
+    pub neighbours: NdtNeighbours,
+    /// Newton iterations per resolution.
+    pub max_iterations: u32,
+    /// Converged when a step moves the pose by less than this (norm of
+    /// the six parameters, metres and radians, as PCL's epsilon).
+    pub epsilon: f64,
+    /// Trust region: a step moves at most this fraction of the resolution
+    /// in translation, and at most `max_step_rad` in rotation.
+    pub max_step_resolution_fraction: f64,
+    pub max_step_rad: f64,
+    /// A scan with fewer (finite) points is not aligned at all.
+    pub min_points: usize,
+    /// A direction is degenerate when its marginal information is below
+    /// this fraction of the best direction's (translation and rotation apart).
+    pub degenerate_ratio: f64,
+}
+
+impl Default for NdtAlignConfig {
+    fn default() -> Self {
+        Self {
+            outlier_ratio: 0.55,
+            neighbours: NdtNeighbours::Direct7,
+            max_iterations: 30,
+            epsilon: 1e-4,
+            max_step_resolution_fraction: 0.5,
+            max_step_rad: 0.15,
+            min_points: 10,
+            degenerate_ratio: 0.02,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NdtResult {
+    /// `world_from_scan` (x, y, z, roll, pitch, yaw).
+    pub pose: Pose6,
+    pub converged: bool,
+    /// Newton iterations over all resolutions.
+    pub iterations: u32,
+    /// The NDT score at the finest resolution (sum over points, PCL's sign: larger is better).
+    pub score: f64,
+    /// Autoware's nearest-voxel transformation likelihood at the finest resolution.
+    pub nvtl: f64,
+    /// Score Hessian at the pose (negative definite at a well-constrained optimum).
+    pub hessian: [[f64; 6]; 6],
+    /// Laplace approximation: the inverse of the negated Hessian (a
+    /// pseudo-inverse along directions without information).
+    pub covariance: [[f64; 6]; 6],
+    /// Unit 6-vectors (x, y, z, roll, pitch, yaw) along which the scan
+    /// barely constrains the pose.
+    pub degenerate_directions: Vec<[f64; 6]>,
+}
+
+impl NdtResult {
+    fn failed(init: &Pose6) -> Self {
+        let mut covariance = [[0.0; 6]; 6];
+        for (k, row) in covariance.iter_mut().enumerate() {
+            row[k] = f64::INFINITY;
+        }
+        let degenerate_directions = (0..6).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
+        Self { pose: *init, converged: false, iterations: 0, score: 0.0, nvtl: 0.0, hessian: [[0.0; 6]; 6], covariance, degenerate_directions }
+    }
+}
+
+/// Scorers for every resolution of a map, coarse to fine, and the optimiser over them.
+pub struct NdtAligner {
+    scorers: Vec<Box<dyn NdtScorer>>,
+    pub config: NdtAlignConfig,
+}
+
+impl NdtAligner {
+    /// Scorers on `device` (GPU adapter or CPU reference) for every layer of
+    /// `map`, for scans of up to `max_points`.
+    pub fn new(map: &NdtMap, device: &Device, max_points: usize, config: NdtAlignConfig) -> Result<Self> {
+        let scorers = map
+            .layers
+            .iter()
+            .map(|l| EngineScorer::new(device, l, config.outlier_ratio, config.neighbours, max_points).map(|s| Box::new(s) as Box<dyn NdtScorer>))
+            .collect::<Result<Vec<_>>>()?;
+        Self::with_scorers(scorers, config)
+    }
+
+    /// Any scorers, coarse to fine.
+    pub fn with_scorers(scorers: Vec<Box<dyn NdtScorer>>, config: NdtAlignConfig) -> Result<Self> {
+        if scorers.is_empty() {
+            return Err(LocalizationError::Input("an NDT aligner needs at least one resolution".into()));
+        }
+        Ok(Self { scorers, config })
+    }
+
+    pub fn backend(&self) -> &'static str {
+        self.scorers[0].backend()
+    }
+
+    /// Aligns a scan (scan frame) to the map from `init` (`world_from_scan`).
+    /// Too few points give `converged: false` at `init`.
+    pub fn align(&mut self, scan: &[[f32; 3]], init: &Pose6) -> Result<NdtResult> {
+        let finite = scan.iter().filter(|p| p.iter().all(|v| v.is_finite())).count();
+        if finite < self.config.min_points || init.iter().any(|v| !v.is_finite()) {
+            tracing::debug!(points = finite, "NDT: scan too small to align");
+            return Ok(NdtResult::failed(init));
+        }
+        let mut pose = *init;
+        let mut iterations = 0;
+        let mut last = None;
+        for scorer in self.scorers.iter_mut() {
+            scorer.set_scan(scan)?;
+            let run = newton(scorer.as_mut(), pose, &self.config)?;
+            iterations += run.iterations;
+            pose = run.pose;
+            last = Some(run);
+        }
+        let Some(run) = last else { return Ok(NdtResult::failed(init)) };
+        pose[5] = wrap_angle(pose[5]);
+        pose[3] = wrap_angle(pose[3]);
+        let finest = self.scorers.last_mut().map(|s| s.nvtl(&pose)).unwrap_or(0.0);
+        let health = Health::of(&run.sums, self.config.degenerate_ratio);
+        Ok(NdtResult {
+            pose,
+            converged: run.converged && run.sums.score > 0.0,
+            iterations,
+            score: run.sums.score,
+            nvtl: finest,
+            hessian: run.sums.hessian,
+            covariance: health.covariance,
+            degenerate_directions: health.degenerate,
+        })
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+struct Run {
+    pose: Pose6,
+    sums: NdtSums,
+    iterations: u32,
+    converged: bool,
+}
+
+fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, config: &NdtAlignConfig) -> Result<Run> {
+    let mut sums = scorer.derivatives(&pose, true)?;
+    let max_t = config.max_step_resolution_fraction * scorer.resolution_m();
+    for it in 0..config.max_iterations {
+        let step = newton_step(&sums, max_t, config.max_step_rad);
+        let slope: f64 = (0..6).map(|k| sums.gradient[k] * step[k]).sum();
+        let mut alpha = 1.0;
+        let mut accepted = None;
+        for _ in 0..6 {
+            let cand: Pose6 = std::array::from_fn(|k| pose[k] + alpha * step[k]);
+            let cs = scorer.derivatives(&cand, true)?;
+            if cs.score >= sums.score + 1e-4 * alpha * slope {
+                accepted = Some((cand, cs));
+                break;
+            }
+            alpha *= 0.5;
+        }
+        let Some((cand, cs)) = accepted else {
+            // No step raises the score: at the optimum within the score's noise.
+            return Ok(Run { pose, sums, iterations: it + 1, converged: true });
+        };
+        let moved = alpha * step.iter().map(|v| v * v).sum::<f64>().sqrt();
+        pose = cand;
+        sums = cs;
+        if moved < config.epsilon {
+            return Ok(Run { pose, sums, iterations: it + 1, converged: true });
+        }
+    }
+    Ok(Run { pose, sums, iterations: config.max_iterations, converged: false })
+}
+
+fn matrix6(m: &[[f64; 6]; 6]) -> Matrix6<f64> {
+    Matrix6::from_fn(|r, c| m[r][c])
+}
+
+/// The uphill Newton step `(-H)^-1 g`, with `-H`'s eigenvalues taken by
+/// magnitude and floored at 1e-6 of the largest, clamped to the trust region.
+fn newton_step(sums: &NdtSums, max_t: f64, max_r: f64) -> [f64; 6] {
+    let a = -matrix6(&sums.hessian);
+    let g = Vector6::from_column_slice(&sums.gradient);
+    let eig = SymmetricEigen::new(a);
+    let top = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(top.is_finite() && top > 0.0) {
+        return [0.0; 6];
+    }
+    let inv = eig.eigenvalues.map(|l| 1.0 / l.abs().max(1e-6 * top));
+    let step = eig.eigenvectors * Matrix6::from_diagonal(&inv) * eig.eigenvectors.transpose() * g;
+    let mut step: [f64; 6] = std::array::from_fn(|k| step[k]);
+    let nt = (step[0] * step[0] + step[1] * step[1] + step[2] * step[2]).sqrt();
+    let nr = (step[3] * step[3] + step[4] * step[4] + step[5] * step[5]).sqrt();
+    let scale = (max_t / nt.max(1e-300)).min(max_r / nr.max(1e-300)).min(1.0);
+    step.iter_mut().for_each(|v| *v *= scale);
+    step
+}
+
+struct Health {
+    covariance: [[f64; 6]; 6],
+    degenerate: Vec<[f64; 6]>,
+}
+
+impl Health {
+    /// Covariance from the negated Hessian (pseudo-inverse over its positive
+    /// eigenvalues), and the weak directions of the translation and the
+    /// rotation, each judged on its marginal information (the Schur
+    /// complement), so that metres and radians are never compared.
+    fn of(sums: &NdtSums, ratio: f64) -> Self {
+        let info = -matrix6(&sums.hessian);
+        let eig = SymmetricEigen::new(info);
+        let top = eig.eigenvalues.max();
+        let inv = eig.eigenvalues.map(|l| if top > 0.0 && l > 1e-12 * top { 1.0 / l } else { 0.0 });
+        let cov = eig.eigenvectors * Matrix6::from_diagonal(&inv) * eig.eigenvectors.transpose();
+        let covariance = std::array::from_fn(|r| std::array::from_fn(|c| cov[(r, c)]));
+        let mut degenerate = Vec::new();
+        for (block, other) in [(0usize, 3usize), (3, 0)] {
+            let a: Matrix3<f64> = info.fixed_view::<3, 3>(block, block).into();
+            let b: Matrix3<f64> = info.fixed_view::<3, 3>(block, other).into();
+            let d: Matrix3<f64> = info.fixed_view::<3, 3>(other, other).into();
+            let marginal = match d.try_inverse() {
+                Some(di) => a - b * di * b.transpose(),
+                None => a,
+            };
+            let e = SymmetricEigen::new(0.5 * (marginal + marginal.transpose()));
+            let best = e.eigenvalues.max();
+            for k in 0..3 {
+                if !(best > 0.0) || e.eigenvalues[k] < ratio * best {
+                    let v = e.eigenvectors.column(k);
+                    let mut dir = [0.0; 6];
+                    for i in 0..3 {
+                        dir[block + i] = v[i];
+                    }
+                    degenerate.push(dir);
+                }
+            }
+        }
+        Self { covariance, degenerate }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ndt_map::NdtMapConfig;
+    use crate::ndt_score::tests::{scan_of, scene};
+
+    fn map() -> NdtMap {
+        NdtMap::build(&scene(1, 120_000), &NdtMapConfig::default()).unwrap()
+    }
+
+    fn error(a: &Pose6, b: &Pose6) -> (f64, f64) {
+        let t = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        let r = (0..3).map(|k| wrap_angle(a[3 + k] - b[3 + k]).abs()).fold(0.0, f64::max);
+        (t, r)
+    }
+
+    #[test]
+    fn recovers_a_known_offset_of_a_metre_and_ten_degrees() {
+        let map = map();
+        let truth: Pose6 = [0.8, -0.6, 0.05, 0.01, -0.015, 10f64.to_radians()];
+        let scan = scan_of(7, 5000, &truth);
+        let mut aligner = NdtAligner::new(&map, &Device::Cpu, scan.len(), NdtAlignConfig::default()).unwrap();
+        let r = aligner.align(&scan, &[0.0; 6]).unwrap();
+        let (et, er) = error(&r.pose, &truth);
+        assert!(r.converged, "{r:?}");
+        assert!(et < 0.02 && er < 0.2f64.to_radians(), "error {et} m, {} deg: {:?}", er.to_degrees(), r.pose);
+        assert!(r.iterations >= 3 && r.iterations <= 90, "{}", r.iterations);
+        // NVTL at 0.5 m: at most -d1 = 0.70 per point; a good fit is near half of that.
+        assert!(r.nvtl > 0.3 && r.nvtl < 0.71, "{}", r.nvtl);
+        assert!(r.degenerate_directions.is_empty(), "{:?}", r.degenerate_directions);
+        // The covariance is the inverse of the negated Hessian.
+        let prod = matrix6(&r.covariance) * (-matrix6(&r.hessian));
+        assert!((prod - Matrix6::identity()).abs().max() < 1e-6);
+        assert!((0..6).all(|k| r.covariance[k][k] > 0.0));
+    }
+
+    #[test]
+    fn an_empty_or_tiny_scan_does_not_converge_and_does_not_panic() {
+        let map = map();
+        let mut aligner = NdtAligner::new(&map, &Device::Cpu, 100, NdtAlignConfig::default()).unwrap();
+        let init = [1.0, 2.0, 0.0, 0.0, 0.0, 0.5];
+        for scan in [vec![], vec![[1.0f32, 2.0, 0.5]; 3], vec![[f32::NAN, 0.0, 0.0]; 50]] {
+            let r = aligner.align(&scan, &init).unwrap();
+            assert!(!r.converged);
+            assert_eq!(r.pose, init);
+            assert_eq!(r.degenerate_directions.len(), 6);
+        }
+        // Points far from the map: nothing matches, not converged.
+        let far: Vec<[f32; 3]> = (0..100).map(|i| [500.0 + i as f32, 500.0, 0.0]).collect();
+        let r = aligner.align(&far, &init).unwrap();
+        assert!(!r.converged && r.nvtl == 0.0, "{r:?}");
+    }
+
+    /// Two long parallel walls along x and the ground: x is unconstrained.
+    #[test]
+    fn a_corridor_reports_a_degenerate_direction_along_its_axis() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let corridor: Vec<[f32; 3]> = (0..80_000)
+            .map(|_| {
+                let x = rng.gen_range(-40.0f32..40.0);
+                match rng.gen_range(0..3) {
+                    0 => [x, rng.gen_range(-1.5..1.5), 0.0],
+                    1 => [x, 1.5, rng.gen_range(0.0..2.5)],
+                    _ => [x, -1.5, rng.gen_range(0.0..2.5)],
+                }
+            })
+            .collect();
+        let map = NdtMap::build(&corridor, &NdtMapConfig::default()).unwrap();
+        let scan: Vec<[f32; 3]> = corridor.iter().step_by(20).filter(|p| p[0].abs() < 15.0).copied().collect();
+        let mut aligner = NdtAligner::new(&map, &Device::Cpu, scan.len(), NdtAlignConfig::default()).unwrap();
+        let r = aligner.align(&scan, &[0.0, 0.1, 0.0, 0.0, 0.0, 0.02]).unwrap();
+        // y and yaw are recovered (the walls fix them).
+        assert!(r.pose[1].abs() < 0.02 && r.pose[5].abs() < 0.2f64.to_radians(), "{:?}", r.pose);
+        let along_x: Vec<&[f64; 6]> = r.degenerate_directions.iter().filter(|d| d[0].abs() > 0.95).collect();
+        assert_eq!(along_x.len(), 1, "{:?}", r.degenerate_directions);
+        assert!(r.degenerate_directions.iter().all(|d| d[1].abs() < 0.3 && d[5].abs() < 0.3), "{:?}", r.degenerate_directions);
+        // Its variance dwarfs the across-corridor one.
+        assert!(r.covariance[0][0] > 20.0 * r.covariance[1][1], "{:?}", r.covariance);
+    }
+
+    #[test]
+    fn angles_wrap_to_minus_pi_pi() {
+        assert!((wrap_angle(3.5) - (3.5 - std::f64::consts::TAU)).abs() < 1e-12);
+        assert!((wrap_angle(-3.5) - (-3.5 + std::f64::consts::TAU)).abs() < 1e-12);
+        assert_eq!(wrap_angle(0.25), 0.25);
+    }
+}
