@@ -18,6 +18,8 @@ pub mod ndt_optimize;
 pub mod ndt_score;
 pub mod pcd;
 pub mod scan2d;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use cloud::{crop, voxel_grid, PointCloud};
 pub use error::{LocalizationError, PcdPlace, Result};

@@ -1,0 +1,53 @@
+//! One NDT alignment timed on both backends on a realistic synthetic case:
+//! a map of about a million points accumulated from 16-beam sweeps along
+//! the simulator campus's patrol, a sweep voxel-filtered to 0.2 m (about
+//! 7,000 points), an initial guess 0.94 m / 4 degrees off (the case PCL's
+//! peer README quotes). Prints one JSON line per backend.
+//!
+//! cargo run --release -p sheepdog-localization --example ndt_timing --features testing
+
+use std::time::Instant;
+
+use sheepdog_engine::{BackendKind, Device};
+use sheepdog_localization::ndt_score::{isometry_to_pose, pose_to_isometry};
+use sheepdog_localization::testing::{accumulate, poses_along, sweep, SweepPattern};
+use sheepdog_localization::{voxel_grid, NdtAlignConfig, NdtAligner, NdtMap, NdtMapConfig, PointCloud, Pose6};
+use sheepdog_robot_io::sim::world::{default_campus, World};
+
+fn main() {
+    let world = World::new(default_campus());
+    let t0 = Instant::now();
+    let patrol = [[0.0, 0.0], [0.0, 35.0], [0.0, 0.0], [35.0, 0.0], [0.0, 0.0], [0.0, -35.0], [0.0, 0.0], [-35.0, 0.0], [0.0, 0.0]];
+    let raw_map = accumulate(&world, &poses_along(&patrol, 4.0), &SweepPattern::default());
+    let leaf: f32 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(0.04);
+    let map_cloud = voxel_grid(&PointCloud::from_points(raw_map), leaf).unwrap();
+    let t1 = Instant::now();
+    let map = NdtMap::build(&map_cloud.points, &NdtMapConfig::default()).unwrap();
+    let build_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let truth: Pose6 = [3.0, 12.0, 0.75, 0.0, 0.0, 0.4];
+    let raw = sweep(&world, &pose_to_isometry(&truth), &SweepPattern::default());
+    let scan = voxel_grid(&PointCloud::from_points(raw.clone()), 0.2).unwrap().points;
+    let off = [0.94 * 0.6, 0.94 * 0.8, 0.0, 0.0, 0.0, 4f64.to_radians()];
+    let init = isometry_to_pose(&(pose_to_isometry(&truth) * pose_to_isometry(&off)));
+    eprintln!("map {} points (leaf {leaf} m), {} voxels at {:?} m, built in {build_ms:.0} ms (scene {:.1} s); scan {} raw, {} filtered",
+        map_cloud.len(), map.layers.iter().map(|l| l.voxels.len()).sum::<usize>(), map.config.resolutions_m, t1.duration_since(t0).as_secs_f64(), raw.len(), scan.len());
+    for kind in [BackendKind::Cpu, BackendKind::Gpu] {
+        let device = Device::new(kind).expect("device");
+        let mut aligner = NdtAligner::new(&map, &device, scan.len(), NdtAlignConfig::default()).expect("aligner");
+        let mut times = Vec::new();
+        let mut result = None;
+        for _ in 0..5 {
+            let t = Instant::now();
+            let r = aligner.align(&scan, &init).expect("align");
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            result = Some(r);
+        }
+        times.sort_by(f64::total_cmp);
+        let r = result.expect("ran");
+        let d = pose_to_isometry(&r.pose).inverse() * pose_to_isometry(&truth);
+        println!(
+            "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}}}",
+            device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl
+        );
+    }
+}
