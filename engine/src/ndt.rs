@@ -11,7 +11,6 @@
 //! The point Jacobian is then `[I | dR_a x]` and the point Hessian
 //! `d2R_ab x`, which is exactly what Magnusson's closed forms expand.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
@@ -51,7 +50,11 @@ pub struct NdtGrid {
     pub keys: Vec<[i32; 3]>,
     pub means: Vec<[f64; 3]>,
     pub inv_covs: Vec<[f64; 6]>,
-    index: HashMap<[i32; 3], u32>,
+    /// The same open-addressing table the GPU scorer holds (there relative
+    /// to an origin voxel): entries (kx, ky, kz, voxel), voxel -1 empty.
+    table: Vec<[i32; 4]>,
+    mask: u32,
+    longest_probe: u32,
 }
 
 impl NdtGrid {
@@ -62,13 +65,8 @@ impl NdtGrid {
         if keys.len() != means.len() || keys.len() != inv_covs.len() || keys.len() >= (1 << 30) {
             return Err(EngineError::Input(format!("NDT grid: {} keys, {} means, {} inverse covariances", keys.len(), means.len(), inv_covs.len())));
         }
-        let mut index = HashMap::with_capacity(keys.len());
-        for (i, k) in keys.iter().enumerate() {
-            if index.insert(*k, i as u32).is_some() {
-                return Err(EngineError::Input(format!("NDT grid: voxel {k:?} appears twice")));
-            }
-        }
-        Ok(Self { resolution_m, keys, means, inv_covs, index })
+        let (table, mask, longest_probe) = hash_table(&keys)?;
+        Ok(Self { resolution_m, keys, means, inv_covs, table, mask, longest_probe })
     }
 
     pub fn len(&self) -> usize {
@@ -80,7 +78,18 @@ impl NdtGrid {
     }
 
     pub fn lookup(&self, key: [i32; 3]) -> Option<usize> {
-        self.index.get(&key).map(|&i| i as usize)
+        let mut h = ndt_hash(key) & self.mask;
+        for _ in 0..=self.longest_probe {
+            let e = self.table[h as usize];
+            if e[3] < 0 {
+                return None;
+            }
+            if e[0] == key[0] && e[1] == key[1] && e[2] == key[2] {
+                return Some(e[3] as usize);
+            }
+            h = (h + 1) & self.mask;
+        }
+        None
     }
 
     pub fn key_of(&self, p: [f64; 3]) -> [i32; 3] {
@@ -264,8 +273,8 @@ pub fn ndt_hash(k: [i32; 3]) -> u32 {
 }
 
 /// Open-addressing table: entries (kx, ky, kz, voxel) with voxel -1 empty,
-/// linear probing; returns the table and the longest probe run.
-fn hash_table(keys: &[[i32; 3]]) -> (Vec<[i32; 4]>, u32, u32) {
+/// linear probing; returns the table, its mask and the longest probe run.
+fn hash_table(keys: &[[i32; 3]]) -> Result<(Vec<[i32; 4]>, u32, u32)> {
     let size = (keys.len() * 2).next_power_of_two().max(16);
     let mask = (size - 1) as u32;
     let mut table = vec![[0, 0, 0, -1]; size];
@@ -274,13 +283,16 @@ fn hash_table(keys: &[[i32; 3]]) -> (Vec<[i32; 4]>, u32, u32) {
         let mut h = ndt_hash(*k) & mask;
         let mut probe = 0u32;
         while table[h as usize][3] >= 0 {
+            if table[h as usize][..3] == k[..] {
+                return Err(EngineError::Input(format!("NDT grid: voxel {k:?} appears twice")));
+            }
             h = (h + 1) & mask;
             probe += 1;
         }
         table[h as usize] = [k[0], k[1], k[2], i as i32];
         longest = longest.max(probe);
     }
-    (table, mask, longest)
+    Ok((table, mask, longest))
 }
 
 /// NDT scoring on the GPU: the grid lives on the device as a hash table
@@ -312,7 +324,7 @@ impl GpuNdtScorer {
     pub fn new(ctx: Arc<GpuContext>, grid: &NdtGrid, max_points: usize) -> Result<Self> {
         let origin_key = grid.keys.first().copied().unwrap_or([0; 3]);
         let rel: Vec<[i32; 3]> = grid.keys.iter().map(|k| [k[0] - origin_key[0], k[1] - origin_key[1], k[2] - origin_key[2]]).collect();
-        let (table, mask, longest_probe) = hash_table(&rel);
+        let (table, mask, longest_probe) = hash_table(&rel)?;
         let corner = origin_key.map(|k| k as f64 * grid.resolution_m);
         let mut voxels: Vec<NdtGpuVoxel> = grid
             .means
@@ -448,7 +460,7 @@ mod tests {
     #[test]
     fn the_hash_table_finds_every_key_within_the_longest_probe() {
         let keys: Vec<[i32; 3]> = (-5..5).flat_map(|x| (-5..5).flat_map(move |y| (0..3).map(move |z| [x, y, z]))).collect();
-        let (table, mask, longest) = hash_table(&keys);
+        let (table, mask, longest) = hash_table(&keys).unwrap();
         assert_eq!(table.len(), 1024);
         for (i, k) in keys.iter().enumerate() {
             let mut h = ndt_hash(*k) & mask;
@@ -463,6 +475,12 @@ mod tests {
             assert_eq!(found, Some(i as i32), "{k:?}");
         }
         assert_eq!(table.iter().filter(|e| e[3] >= 0).count(), keys.len());
+        assert!(hash_table(&[[1, 2, 3], [4, 5, 6], [1, 2, 3]]).is_err());
+        let grid = NdtGrid::new(1.0, keys.clone(), vec![[0.0; 3]; keys.len()], vec![[1.0, 0.0, 0.0, 1.0, 0.0, 1.0]; keys.len()]).unwrap();
+        for (i, k) in keys.iter().enumerate() {
+            assert_eq!(grid.lookup(*k), Some(i));
+        }
+        assert_eq!(grid.lookup([100, 0, 0]), None);
     }
 
     #[test]

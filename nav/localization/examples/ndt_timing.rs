@@ -31,6 +31,23 @@ fn main() {
     let init = isometry_to_pose(&(pose_to_isometry(&truth) * pose_to_isometry(&off)));
     eprintln!("map {} points (leaf {leaf} m), {} voxels at {:?} m, built in {build_ms:.0} ms (scene {:.1} s); scan {} raw, {} filtered",
         map_cloud.len(), map.layers.iter().map(|l| l.voxels.len()).sum::<usize>(), map.config.resolutions_m, t1.duration_since(t0).as_secs_f64(), raw.len(), scan.len());
+    if std::env::var("NDT_EVAL_TIMES").is_ok() {
+        use sheepdog_localization::NdtScorer;
+        for layer in &map.layers {
+            let mut s = sheepdog_localization::EngineScorer::new(&Device::Cpu, layer, 0.55, Default::default(), scan.len()).expect("scorer");
+            s.set_scan(&scan).expect("scan");
+            for hess in [false, true] {
+                let t = Instant::now();
+                for _ in 0..20 {
+                    s.derivatives(&truth, hess).expect("score");
+                }
+                eprintln!("res {} hessian {hess}: {:.2} ms per evaluation", layer.resolution_m, t.elapsed().as_secs_f64() * 1e3 / 20.0);
+            }
+            let t = Instant::now();
+            s.nvtl(&truth);
+            eprintln!("nvtl {:.2} ms", t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
     for kind in [BackendKind::Cpu, BackendKind::Gpu] {
         let device = Device::new(kind).expect("device");
         let mut aligner = NdtAligner::new(&map, &device, scan.len(), NdtAlignConfig::default()).expect("aligner");
@@ -46,8 +63,8 @@ fn main() {
         let r = result.expect("ran");
         let d = pose_to_isometry(&r.pose).inverse() * pose_to_isometry(&truth);
         println!(
-            "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}}}",
-            device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl
+            "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"layer_iterations\": {:?}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}}}",
+            device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.layer_iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl
         );
     }
 }

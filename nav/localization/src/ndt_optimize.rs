@@ -11,6 +11,7 @@ use serde::Serialize;
 use sheepdog_engine::ndt::{NdtNeighbours, NdtSums};
 use sheepdog_engine::Device;
 
+use crate::cloud::{voxel_grid, PointCloud};
 use crate::error::{LocalizationError, Result};
 use crate::ndt_map::NdtMap;
 use crate::ndt_score::{EngineScorer, NdtScorer, Pose6};
@@ -25,12 +26,19 @@ pub struct NdtAlignConfig {
     /// Converged when a step moves the pose by less than this (norm of
     /// the six parameters, metres and radians, as PCL's epsilon).
     pub epsilon: f64,
+    /// The same at the coarser resolutions.
+    pub coarse_epsilon: f64,
     /// Trust region: a step moves at most this fraction of the resolution
     /// in translation, and at most `max_step_rad` in rotation.
     pub max_step_resolution_fraction: f64,
     pub max_step_rad: f64,
     /// A scan with fewer (finite) points is not aligned at all.
     pub min_points: usize,
+    /// Coarser resolutions match the scan voxel-filtered to this fraction
+    /// of their resolution (0: the whole scan everywhere); the finest always
+    /// takes the whole scan. Half the resolution was too coarse: centroids
+    /// of leaves that straddle a wall and the ground float in the air.
+    pub coarse_leaf_fraction: f64,
     /// A direction is degenerate when its marginal information is below
     /// this fraction of the best direction's (translation and rotation apart).
     pub degenerate_ratio: f64,
@@ -43,9 +51,11 @@ impl Default for NdtAlignConfig {
             neighbours: NdtNeighbours::Direct7,
             max_iterations: 30,
             epsilon: 1e-4,
+            coarse_epsilon: 1e-2,
             max_step_resolution_fraction: 0.5,
             max_step_rad: 0.15,
             min_points: 10,
+            coarse_leaf_fraction: 0.25,
             degenerate_ratio: 0.02,
         }
     }
@@ -58,6 +68,8 @@ pub struct NdtResult {
     pub converged: bool,
     /// Newton iterations over all resolutions.
     pub iterations: u32,
+    /// Of which at each resolution, coarse to fine.
+    pub layer_iterations: Vec<u32>,
     /// The NDT score at the finest resolution (sum over points, PCL's sign: larger is better).
     pub score: f64,
     /// Autoware's nearest-voxel transformation likelihood at the finest resolution.
@@ -79,7 +91,7 @@ impl NdtResult {
             row[k] = f64::INFINITY;
         }
         let degenerate_directions = (0..6).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
-        Self { pose: *init, converged: false, iterations: 0, score: 0.0, nvtl: 0.0, hessian: [[0.0; 6]; 6], covariance, degenerate_directions }
+        Self { pose: *init, converged: false, iterations: 0, layer_iterations: Vec::new(), score: 0.0, nvtl: 0.0, hessian: [[0.0; 6]; 6], covariance, degenerate_directions }
     }
 }
 
@@ -122,12 +134,21 @@ impl NdtAligner {
             return Ok(NdtResult::failed(init));
         }
         let mut pose = *init;
-        let mut iterations = 0;
+        let mut layer_iterations = Vec::with_capacity(self.scorers.len());
         let mut last = None;
-        for scorer in self.scorers.iter_mut() {
-            scorer.set_scan(scan)?;
-            let run = newton(scorer.as_mut(), pose, &self.config)?;
-            iterations += run.iterations;
+        let layers = self.scorers.len();
+        for (i, scorer) in self.scorers.iter_mut().enumerate() {
+            let leaf = self.config.coarse_leaf_fraction * scorer.resolution_m();
+            let coarse = if i + 1 < layers && leaf > 0.0 { Some(voxel_grid(&PointCloud::from_points(scan.to_vec()), leaf as f32)?.points) } else { None };
+            match coarse {
+                Some(sub) if sub.len() >= self.config.min_points => scorer.set_scan(&sub)?,
+                _ => scorer.set_scan(scan)?,
+            }
+            // Coarse resolutions only have to bring the pose into the fine
+            // one's basin: a centimetre / ten milliradians is enough there.
+            let epsilon = if i + 1 < layers { self.config.epsilon.max(self.config.coarse_epsilon) } else { self.config.epsilon };
+            let run = newton(scorer.as_mut(), pose, epsilon, &self.config)?;
+            layer_iterations.push(run.iterations);
             pose = run.pose;
             last = Some(run);
         }
@@ -139,7 +160,8 @@ impl NdtAligner {
         Ok(NdtResult {
             pose,
             converged: run.converged && run.sums.score > 0.0,
-            iterations,
+            iterations: layer_iterations.iter().sum(),
+            layer_iterations,
             score: run.sums.score,
             nvtl: finest,
             hessian: run.sums.hessian,
@@ -165,11 +187,11 @@ struct Run {
     converged: bool,
 }
 
-fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, config: &NdtAlignConfig) -> Result<Run> {
+fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, epsilon: f64, config: &NdtAlignConfig) -> Result<Run> {
     let mut sums = scorer.derivatives(&pose, true)?;
     let max_t = config.max_step_resolution_fraction * scorer.resolution_m();
     for it in 0..config.max_iterations {
-        let step = newton_step(&sums, max_t, config.max_step_rad);
+        let (step, definite) = newton_step(&sums, max_t, config.max_step_rad);
         let slope: f64 = (0..6).map(|k| sums.gradient[k] * step[k]).sum();
         let mut alpha = 1.0;
         let mut accepted = None;
@@ -189,7 +211,9 @@ fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, config: &NdtAlignConfig) 
         let moved = alpha * step.iter().map(|v| v * v).sum::<f64>().sqrt();
         pose = cand;
         sums = cs;
-        if moved < config.epsilon {
+        // A short step is convergence only at a maximum: where the score is
+        // not concave the saddle-free step is short but the pose is not done.
+        if moved < epsilon && definite {
             return Ok(Run { pose, sums, iterations: it + 1, converged: true });
         }
     }
@@ -201,15 +225,17 @@ fn matrix6(m: &[[f64; 6]; 6]) -> Matrix6<f64> {
 }
 
 /// The uphill Newton step `(-H)^-1 g`, with `-H`'s eigenvalues taken by
-/// magnitude and floored at 1e-6 of the largest, clamped to the trust region.
-fn newton_step(sums: &NdtSums, max_t: f64, max_r: f64) -> [f64; 6] {
+/// magnitude and floored at 1e-6 of the largest, clamped to the trust
+/// region; and whether `-H` is positive definite (a maximum nearby).
+fn newton_step(sums: &NdtSums, max_t: f64, max_r: f64) -> ([f64; 6], bool) {
     let a = -matrix6(&sums.hessian);
     let g = Vector6::from_column_slice(&sums.gradient);
     let eig = SymmetricEigen::new(a);
     let top = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if !(top.is_finite() && top > 0.0) {
-        return [0.0; 6];
+        return ([0.0; 6], true);
     }
+    let definite = eig.eigenvalues.iter().all(|&l| l > 0.0);
     let inv = eig.eigenvalues.map(|l| 1.0 / l.abs().max(1e-6 * top));
     let step = eig.eigenvectors * Matrix6::from_diagonal(&inv) * eig.eigenvectors.transpose() * g;
     let mut step: [f64; 6] = std::array::from_fn(|k| step[k]);
@@ -217,7 +243,7 @@ fn newton_step(sums: &NdtSums, max_t: f64, max_r: f64) -> [f64; 6] {
     let nr = (step[3] * step[3] + step[4] * step[4] + step[5] * step[5]).sqrt();
     let scale = (max_t / nt.max(1e-300)).min(max_r / nr.max(1e-300)).min(1.0);
     step.iter_mut().for_each(|v| *v *= scale);
-    step
+    (step, definite)
 }
 
 struct Health {
