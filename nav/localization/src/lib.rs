@@ -8,6 +8,7 @@
 //! - [`ndt_map`]: the NDT map (voxels at several resolutions), cached beside its PCD.
 //! - [`ndt_score`]: pose parametrisation, the scorer trait, NVTL; sums on the engine.
 //! - [`ndt_optimize`]: Newton with backtracking, coarse to fine; the result and its health.
+//! - [`occupancy`]: the grid from the map and live log-odds; PNG and map_server PGM/YAML.
 //! - [`grid`]: the occupancy grid, the map every planner reads.
 
 pub mod cloud;
@@ -16,6 +17,7 @@ pub mod grid;
 pub mod ndt_map;
 pub mod ndt_optimize;
 pub mod ndt_score;
+pub mod occupancy;
 pub mod pcd;
 pub mod scan2d;
 #[cfg(feature = "testing")]
@@ -29,3 +31,4 @@ pub use ndt_map::{NdtLayer, NdtMap, NdtMapConfig, NdtVoxel};
 pub use ndt_score::{EngineScorer, NdtScorer, Pose6};
 pub use scan2d::{scan2d, Scan2d, Scan2dConfig};
 pub use ndt_optimize::{NdtAlignConfig, NdtAligner, NdtResult};
+pub use occupancy::{occupancy_from_map, read_map_server, read_png, write_map_server, write_png, LogOddsConfig, LogOddsGrid, OccupancyConfig};
