@@ -214,8 +214,8 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, c
             let j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], ja[0], ja[1], ja[2]];
             let cj: [[f64; 3]; 6] = j.map(|col| sym_vec(ic, col));
             let a: [f64; 6] = cj.map(|c| dot(d, c));
-            for k in 0..6 {
-                s.gradient[k] += f * a[k];
+            for (g, ak) in s.gradient.iter_mut().zip(a) {
+                *g += f * ak;
             }
             if !with_hessian {
                 continue;
@@ -376,8 +376,8 @@ impl GpuNdtScorer {
         let corner = self.origin_key.map(|k| k as f64 * self.resolution_m);
         let row = |m: &[[f64; 3]; 3], r: usize, w: f64| [m[r][0] as f32, m[r][1] as f32, m[r][2] as f32, w as f32];
         let mut p = NdtParams::zeroed();
-        for r in 0..3 {
-            p.pose[r] = row(&pose.rotation, r, pose.translation[r] - corner[r]);
+        for (r, (t, c)) in pose.translation.iter().zip(corner).enumerate() {
+            p.pose[r] = row(&pose.rotation, r, t - c);
         }
         for a in 0..3 {
             for r in 0..3 {

@@ -69,8 +69,8 @@ pub fn voxel_grid(cloud: &PointCloud, leaf_m: f32) -> Result<PointCloud> {
     for (i, p) in cloud.points.iter().enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())) {
         let key = p.map(|v| (v as f64 * inv).floor() as i64);
         let acc = voxels.entry(key).or_insert(Acc { sum: [0.0; 3], intensity: 0.0, n: 0, first: i });
-        for a in 0..3 {
-            acc.sum[a] += p[a] as f64;
+        for (s, v) in acc.sum.iter_mut().zip(p) {
+            *s += *v as f64;
         }
         acc.intensity += cloud.intensity.as_ref().map_or(0.0, |v| v[i] as f64);
         acc.n += 1;

@@ -275,7 +275,7 @@ impl Health {
             let e = SymmetricEigen::new(0.5 * (marginal + marginal.transpose()));
             let best = e.eigenvalues.max();
             for k in 0..3 {
-                if !(best > 0.0) || e.eigenvalues[k] < ratio * best {
+                if best.is_nan() || best <= 0.0 || e.eigenvalues[k] < ratio * best {
                     let v = e.eigenvectors.column(k);
                     let mut dir = [0.0; 6];
                     for i in 0..3 {

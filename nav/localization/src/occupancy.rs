@@ -308,7 +308,7 @@ impl LogOddsGrid {
         for (i, &range) in scan.ranges_m.iter().enumerate() {
             let hit = range.is_finite();
             let r = if hit { range } else { self.config.no_return_free_m.min(scan.range_max_m) } as f64;
-            if !(r > 0.0) {
+            if r.is_nan() || r <= 0.0 {
                 continue;
             }
             let a = yaw + scan.angle_of(i) as f64;
