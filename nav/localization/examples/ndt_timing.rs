@@ -33,15 +33,16 @@ fn main() {
         map_cloud.len(), map.layers.iter().map(|l| l.voxels.len()).sum::<usize>(), map.config.resolutions_m, t1.duration_since(t0).as_secs_f64(), raw.len(), scan.len());
     if std::env::var("NDT_EVAL_TIMES").is_ok() {
         use sheepdog_localization::NdtScorer;
-        for layer in &map.layers {
-            let mut s = sheepdog_localization::EngineScorer::new(&Device::Cpu, layer, 0.55, Default::default(), scan.len()).expect("scorer");
+        for (layer, kind) in map.layers.iter().flat_map(|l| [(l, BackendKind::Cpu), (l, BackendKind::Gpu)]) {
+            let device = Device::new(kind).expect("device");
+            let mut s = sheepdog_localization::EngineScorer::new(&device, layer, 0.55, Default::default(), scan.len()).expect("scorer");
             s.set_scan(&scan).expect("scan");
             for hess in [false, true] {
                 let t = Instant::now();
                 for _ in 0..20 {
                     s.derivatives(&truth, hess).expect("score");
                 }
-                eprintln!("res {} hessian {hess}: {:.2} ms per evaluation", layer.resolution_m, t.elapsed().as_secs_f64() * 1e3 / 20.0);
+                eprintln!("{kind:?} res {} hessian {hess}: {:.2} ms per evaluation", layer.resolution_m, t.elapsed().as_secs_f64() * 1e3 / 20.0);
             }
             let t = Instant::now();
             s.nvtl(&truth);
