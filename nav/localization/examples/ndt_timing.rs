@@ -49,6 +49,9 @@ fn main() {
             eprintln!("nvtl {:.2} ms", t.elapsed().as_secs_f64() * 1e3);
         }
     }
+    if std::env::var("NDT_BASIN").is_ok() {
+        basin(&map, &scan, &truth);
+    }
     for kind in [BackendKind::Cpu, BackendKind::Gpu] {
         let device = Device::new(kind).expect("device");
         let mut aligner = NdtAligner::new(&map, &device, scan.len(), NdtAlignConfig::default()).expect("aligner");
@@ -67,5 +70,28 @@ fn main() {
             "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"layer_iterations\": {:?}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}}}",
             device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.layer_iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl
         );
+    }
+}
+
+/// Success rate (error < 5 cm and 0.5 degrees) from initial guesses offset
+/// by a distance in a random horizontal direction and a yaw of random sign.
+fn basin(map: &NdtMap, scan: &[[f32; 3]], truth: &Pose6) {
+    let mut aligner = NdtAligner::new(map, &Device::Cpu, scan.len(), NdtAlignConfig::default()).expect("aligner");
+    let cases = [(0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (3.0, 0.0), (0.0, 5.0), (0.0, 10.0), (0.0, 20.0), (0.0, 30.0), (2.0, 20.0)];
+    let trials = 12;
+    for (m, deg) in cases {
+        let mut ok = 0;
+        for t in 0..trials {
+            let dir = t as f64 / trials as f64 * std::f64::consts::TAU + 0.3;
+            let sign = if t % 2 == 0 { 1.0 } else { -1.0 };
+            let off = [m * dir.cos(), m * dir.sin(), 0.0, 0.0, 0.0, sign * f64::to_radians(deg)];
+            let init = isometry_to_pose(&(pose_to_isometry(truth) * pose_to_isometry(&off)));
+            let r = aligner.align(scan, &init).expect("align");
+            let d = pose_to_isometry(&r.pose).inverse() * pose_to_isometry(truth);
+            if d.translation.vector.norm() < 0.05 && d.rotation.angle().to_degrees() < 0.5 {
+                ok += 1;
+            }
+        }
+        println!("{{\"offset_m\": {m}, \"offset_deg\": {deg}, \"trials\": {trials}, \"success\": {:.2}}}", ok as f64 / trials as f64);
     }
 }

@@ -39,6 +39,12 @@ pub struct NdtAlignConfig {
     /// takes the whole scan. Half the resolution was too coarse: centroids
     /// of leaves that straddle a wall and the ground float in the air.
     pub coarse_leaf_fraction: f64,
+    /// Before the coarsest resolution's Newton run, the score is tried at
+    /// yaw offsets of up to +/- this (radians, in `yaw_search_step_rad`
+    /// steps) and Newton starts from the best: NDT's own yaw basin is only
+    /// a few degrees wide. 0 turns the search off.
+    pub yaw_search_rad: f64,
+    pub yaw_search_step_rad: f64,
     /// A direction is degenerate when its marginal information is below
     /// this fraction of the best direction's (translation and rotation apart).
     pub degenerate_ratio: f64,
@@ -56,6 +62,8 @@ impl Default for NdtAlignConfig {
             max_step_rad: 0.15,
             min_points: 10,
             coarse_leaf_fraction: 0.25,
+            yaw_search_rad: 30f64.to_radians(),
+            yaw_search_step_rad: 5f64.to_radians(),
             degenerate_ratio: 0.02,
         }
     }
@@ -147,6 +155,9 @@ impl NdtAligner {
             // Coarse resolutions only have to bring the pose into the fine
             // one's basin: a centimetre / ten milliradians is enough there.
             let epsilon = if i + 1 < layers { self.config.epsilon.max(self.config.coarse_epsilon) } else { self.config.epsilon };
+            if i == 0 {
+                pose = yaw_search(scorer.as_mut(), pose, &self.config)?;
+            }
             let run = newton(scorer.as_mut(), pose, epsilon, &self.config)?;
             layer_iterations.push(run.iterations);
             pose = run.pose;
@@ -178,6 +189,24 @@ fn wrap_angle(a: f64) -> f64 {
     } else {
         w
     }
+}
+
+/// The pose among yaw offsets of the initial guess that scores best.
+fn yaw_search(scorer: &mut dyn NdtScorer, pose: Pose6, config: &NdtAlignConfig) -> Result<Pose6> {
+    if config.yaw_search_rad.is_nan() || config.yaw_search_rad <= 0.0 || config.yaw_search_step_rad.is_nan() || config.yaw_search_step_rad <= 0.0 {
+        return Ok(pose);
+    }
+    let steps = (config.yaw_search_rad / config.yaw_search_step_rad).round().min(180.0) as i32;
+    let mut best = (scorer.derivatives(&pose, false)?.score, pose);
+    for k in (-steps..=steps).filter(|&k| k != 0) {
+        let mut cand = pose;
+        cand[5] += k as f64 * config.yaw_search_step_rad;
+        let score = scorer.derivatives(&cand, false)?.score;
+        if score > best.0 {
+            best = (score, cand);
+        }
+    }
+    Ok(best.1)
 }
 
 struct Run {
