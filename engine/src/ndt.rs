@@ -193,9 +193,10 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, c
         let x = p.map(|v| v as f64);
         let r = mat_vec(&pose.rotation, x);
         let y = [r[0] + pose.translation[0], r[1] + pose.translation[1], r[2] + pose.translation[2]];
-        // Point Jacobian columns 3..6 and the point Hessian blocks.
+        // Point Jacobian columns 3..6 ([I | ja]); the point Hessian blocks
+        // are made when a Hessian term first needs them.
         let ja: [[f64; 3]; 3] = [0, 1, 2].map(|a| mat_vec(&pose.d_rotation[a], x));
-        let hab: [[f64; 3]; 6] = [0, 1, 2, 3, 4, 5].map(|k| mat_vec(&pose.d2_rotation[k], x));
+        let mut hab: Option<[[f64; 3]; 6]> = None;
         let key = grid.key_of(y);
         for off in config.neighbours.offsets() {
             let Some(v) = grid.lookup([key[0] + off[0], key[1] + off[1], key[2] + off[2]]) else { continue };
@@ -211,19 +212,29 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, c
             }
             s.score += -config.d1 * e;
             let f = config.d1 * e2;
-            let j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], ja[0], ja[1], ja[2]];
-            let cj: [[f64; 3]; 6] = j.map(|col| sym_vec(ic, col));
-            let a: [f64; 6] = cj.map(|c| dot(d, c));
+            // a_k = (C d) . j_k; for the translation columns j_k = e_k.
+            let a = [cd[0], cd[1], cd[2], dot(cd, ja[0]), dot(cd, ja[1]), dot(cd, ja[2])];
             for (g, ak) in s.gradient.iter_mut().zip(a) {
                 *g += f * ak;
             }
             if !with_hessian {
                 continue;
             }
+            let h = hab.get_or_insert_with(|| [0, 1, 2, 3, 4, 5].map(|k| mat_vec(&pose.d2_rotation[k], x)));
+            let cj = [sym_vec(ic, ja[0]), sym_vec(ic, ja[1]), sym_vec(ic, ja[2])];
+            let c = [[ic[0], ic[1], ic[2]], [ic[1], ic[3], ic[4]], [ic[2], ic[4], ic[5]]];
             for k in 0..6 {
                 for l in k..6 {
-                    let point_h = if k >= 3 && l >= 3 { dot(cd, hab[pair(k - 3, l - 3)]) } else { 0.0 };
-                    s.hessian[k][l] += f * (-config.d2 * a[k] * a[l] + point_h + dot(j[l], cj[k]));
+                    // j_l . C j_k
+                    let jcj = if l < 3 {
+                        c[k][l]
+                    } else if k < 3 {
+                        cj[l - 3][k]
+                    } else {
+                        dot(ja[l - 3], cj[k - 3])
+                    };
+                    let point_h = if k >= 3 { dot(cd, h[pair(k - 3, l - 3)]) } else { 0.0 };
+                    s.hessian[k][l] += f * (-config.d2 * a[k] * a[l] + point_h + jcj);
                 }
             }
         }
