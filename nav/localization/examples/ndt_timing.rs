@@ -67,8 +67,8 @@ fn main() {
         let r = result.expect("ran");
         let d = pose_to_isometry(&r.pose).inverse() * pose_to_isometry(&truth);
         println!(
-            "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"layer_iterations\": {:?}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}}}",
-            device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.layer_iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl
+            "{{\"backend\": \"{}\", \"adapter\": \"{}\", \"map_points\": {}, \"scan_points\": {}, \"align_ms\": {:.2}, \"iterations\": {}, \"layer_iterations\": {:?}, \"converged\": {}, \"error_m\": {:.4}, \"error_deg\": {:.4}, \"nvtl\": {:.3}, \"degenerate_directions\": {:?}, \"sigma_xy_yaw\": [{:.4}, {:.4}, {:.5}]}}",
+            device.backend_name(), device.adapter_name(), map_cloud.len(), scan.len(), times[2], r.iterations, r.layer_iterations, r.converged, d.translation.vector.norm(), d.rotation.angle().to_degrees(), r.nvtl, r.degenerate_directions, r.covariance[0][0].sqrt(), r.covariance[1][1].sqrt(), r.covariance[5][5].sqrt()
         );
     }
 }
