@@ -49,6 +49,14 @@ fn main() {
             eprintln!("nvtl {:.2} ms", t.elapsed().as_secs_f64() * 1e3);
         }
     }
+    // For the PCL peer: the map and the raw sweep as PCD, and the poses.
+    if let Ok(dir) = std::env::var("NDT_WRITE_PCD") {
+        let dir = std::path::Path::new(&dir);
+        sheepdog_localization::write_pcd(&dir.join("map.pcd"), &map_cloud, sheepdog_localization::PcdEncoding::Binary).expect("map.pcd");
+        sheepdog_localization::write_pcd(&dir.join("scan.pcd"), &PointCloud::from_points(raw.clone()), sheepdog_localization::PcdEncoding::Binary).expect("scan.pcd");
+        let csv = |p: &Pose6| p.iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(",");
+        eprintln!("wrote {}: truth {} init {}", dir.display(), csv(&truth), csv(&init));
+    }
     if std::env::var("NDT_BASIN").is_ok() {
         basin(&map, &scan, &truth);
     }
