@@ -29,6 +29,6 @@ pub use grid::{Cell, OccupancyGrid};
 pub use pcd::{encode_pcd, parse_pcd, read_pcd, read_pcd_with, write_pcd, NanPolicy, PcdEncoding, PcdReadOptions};
 pub use ndt_map::{NdtLayer, NdtMap, NdtMapConfig, NdtVoxel};
 pub use ndt_score::{EngineScorer, NdtScorer, Pose6};
-pub use scan2d::{scan2d, Scan2d, Scan2dConfig};
+pub use scan2d::{scan2d, scan2d_from_lidar, Scan2d, Scan2dConfig};
 pub use ndt_optimize::{NdtAlignConfig, NdtAligner, NdtResult};
 pub use occupancy::{occupancy_from_map, read_map_server, read_png, write_map_server, write_png, LogOddsConfig, LogOddsGrid, OccupancyConfig};

@@ -97,6 +97,19 @@ pub fn scan2d(points_robot: &[[f32; 3]], config: &Scan2dConfig) -> Scan2d {
     scan
 }
 
+/// The 2D scan of a LiDAR sweep (lidar frame), moved into the robot frame
+/// by `robot_from_lidar` (`sheepdog_robot_io::types::robot_from_lidar()`).
+pub fn scan2d_from_lidar(points_lidar: &[[f32; 3]], robot_from_lidar: &nalgebra::Isometry3<f64>, config: &Scan2dConfig) -> Scan2d {
+    let robot: Vec<[f32; 3]> = points_lidar
+        .iter()
+        .map(|p| {
+            let q = robot_from_lidar * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            [q.x as f32, q.y as f32, q.z as f32]
+        })
+        .collect();
+    scan2d(&robot, config)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,6 +149,21 @@ mod tests {
         // ((-26.57 + 180) / 0.5 = 306.9) to 413 (413.1).
         let hits: Vec<usize> = (0..720).filter(|&i| scan.ranges_m[i].is_finite()).collect();
         assert_eq!(hits, (306..=413).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_lidar_frame_sweep_is_lifted_by_the_mount_height() {
+        let robot = wall(4.0, -2.0..2.0, 0.0..0.28);
+        // Below the band in the robot frame; in the lidar frame 0.75 m lower.
+        let lidar: Vec<[f32; 3]> = robot.iter().map(|p| [p[0], p[1], p[2] - 0.75]).collect();
+        let mount = sheepdog_robot_io::types::robot_from_lidar();
+        assert!(scan2d_from_lidar(&lidar, &mount, &Scan2dConfig::default()).ranges_m.iter().all(|r| r.is_infinite()));
+        // Taken as robot-frame points they would be at -0.75..-0.47: also out of band.
+        assert!(scan2d(&lidar, &Scan2dConfig::default()).ranges_m.iter().all(|r| r.is_infinite()));
+        // A wall reaching 0.5 m is seen through the mount, at 4 m.
+        let lidar: Vec<[f32; 3]> = wall(4.0, -2.0..2.0, 0.0..0.5).iter().map(|p| [p[0], p[1], p[2] - 0.75]).collect();
+        let scan = scan2d_from_lidar(&lidar, &mount, &Scan2dConfig::default());
+        assert!((scan.ranges_m[scan.beam_of(0.0)] - 4.0).abs() < 1e-3);
     }
 
     #[test]
