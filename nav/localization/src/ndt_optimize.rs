@@ -400,6 +400,13 @@ mod tests {
     }
 
     #[test]
+    fn the_aligner_can_move_to_another_thread() {
+        fn is_send<T: Send>() {}
+        is_send::<NdtAligner>();
+        is_send::<NdtResult>();
+    }
+
+    #[test]
     fn angles_wrap_to_minus_pi_pi() {
         assert!((wrap_angle(3.5) - (3.5 - std::f64::consts::TAU)).abs() < 1e-12);
         assert!((wrap_angle(-3.5) - (-3.5 + std::f64::consts::TAU)).abs() < 1e-12);

@@ -90,7 +90,7 @@ pub fn gauss_constants(outlier_ratio: f64, resolution_m: f64) -> (f64, f64) {
 }
 
 /// What the optimiser needs from a scorer of one map resolution.
-pub trait NdtScorer {
+pub trait NdtScorer: Send {
     fn resolution_m(&self) -> f64;
     /// The scan (scan frame) the following calls score.
     fn set_scan(&mut self, points: &[[f32; 3]]) -> Result<()>;
