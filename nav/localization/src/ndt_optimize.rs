@@ -399,6 +399,26 @@ mod tests {
         assert!(r.covariance[0][0] > 20.0 * r.covariance[1][1], "{:?}", r.covariance);
     }
 
+    /// Ground only: z, roll and pitch are fixed, x, y and yaw are not.
+    #[test]
+    fn an_open_field_leaves_the_horizontal_pose_degenerate() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        let field: Vec<[f32; 3]> = (0..60_000).map(|_| [rng.gen_range(-20.0..20.0), rng.gen_range(-20.0..20.0), rng.gen_range(-0.01..0.01)]).collect();
+        let map = NdtMap::build(&field, &NdtMapConfig::default()).unwrap();
+        let scan: Vec<[f32; 3]> = field.iter().step_by(15).filter(|p| p[0].hypot(p[1]) < 12.0).map(|p| [p[0], p[1], p[2] - 0.05]).collect();
+        let config = NdtAlignConfig { yaw_search_rad: 0.0, ..Default::default() };
+        let mut aligner = NdtAligner::new(&map, &Device::Cpu, scan.len(), config).unwrap();
+        let r = aligner.align(&scan, &[0.0; 6]).unwrap();
+        // The height is recovered (the scan was 5 cm low).
+        assert!((r.pose[2] - 0.05).abs() < 0.01, "{:?}", r.pose);
+        let weight = |axes: std::ops::Range<usize>| r.degenerate_directions.iter().map(|d| axes.clone().map(|k| d[k] * d[k]).sum::<f64>()).sum::<f64>();
+        // Two translation directions spanning x-y, one rotation direction along yaw.
+        assert_eq!(r.degenerate_directions.len(), 3, "{:?}", r.degenerate_directions);
+        assert!((weight(0..2) - 2.0).abs() < 0.05 && weight(2..3) < 0.05, "{:?}", r.degenerate_directions);
+        assert!(r.degenerate_directions.iter().any(|d| d[5].abs() > 0.95), "{:?}", r.degenerate_directions);
+    }
+
     #[test]
     fn the_aligner_can_move_to_another_thread() {
         fn is_send<T: Send>() {}
