@@ -107,7 +107,7 @@ impl ControlLoop {
         let wall = std::time::Instant::now();
         let now = obs.time_s;
         self.take_in(obs);
-        let pose = self.parts.localiser.update(obs);
+        let pose = self.parts.localiser.update(obs, &self.people_world);
         let cycle = self.perceive(obs, pose)?;
         let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
         let planned = self.plan(&pose, now);

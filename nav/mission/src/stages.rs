@@ -16,9 +16,10 @@ pub struct PoseEstimate {
     pub healthy: bool,
 }
 
-/// Where the robot is.
+/// Where the robot is. `people_world`: where the perception saw people at
+/// its last cycle (their returns are not the map's, a scan matcher drops them).
 pub trait Localiser {
-    fn update(&mut self, obs: &Observations) -> PoseEstimate;
+    fn update(&mut self, obs: &Observations, people_world: &[[f64; 2]]) -> PoseEstimate;
 }
 
 /// Dead reckoning from the Laikago's own odometry and a known start pose.
@@ -40,7 +41,7 @@ pub fn compose(a: Pose2, b: Pose2) -> Pose2 {
 }
 
 impl Localiser for OdometryLocaliser {
-    fn update(&mut self, obs: &Observations) -> PoseEstimate {
+    fn update(&mut self, obs: &Observations, _people_world: &[[f64; 2]]) -> PoseEstimate {
         if let Some(s) = &obs.state {
             self.latest = PoseEstimate { pose_world_from_robot: compose(self.start_world, s.pose_odom_from_robot), stamp: obs.time_s, healthy: true };
         }
@@ -170,9 +171,9 @@ mod tests {
     #[test]
     fn odometry_is_composed_onto_the_start_pose() {
         let mut loc = OdometryLocaliser::new(Pose2 { x: 1.0, y: 2.0, yaw: std::f64::consts::FRAC_PI_2 });
-        assert!(!loc.update(&Observations::default()).healthy);
+        assert!(!loc.update(&Observations::default(), &[]).healthy);
         let obs = Observations { time_s: 0.5, state: Some(RobotState { pose_odom_from_robot: Pose2 { x: 1.0, y: 0.0, yaw: 0.1 }, ..Default::default() }), ..Default::default() };
-        let e = loc.update(&obs);
+        let e = loc.update(&obs, &[]);
         assert!(e.healthy);
         let p = e.pose_world_from_robot;
         assert!((p.x - 1.0).abs() < 1e-12 && (p.y - 3.0).abs() < 1e-12 && (p.yaw - (std::f64::consts::FRAC_PI_2 + 0.1)).abs() < 1e-12, "{p:?}");
