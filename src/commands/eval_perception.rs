@@ -55,6 +55,9 @@ pub struct PerceptionArgs {
     /// crowds, and the true positions (grey) beside them.
     #[arg(long)]
     png: Option<std::path::PathBuf>,
+    /// Robot configuration (safety and social distances; see `sheepdog config`).
+    #[arg(long)]
+    robot: Option<std::path::PathBuf>,
     /// Tracker settings (TOML, every key optional; see `TrackerConfig`).
     #[arg(long, value_name = "FILE.toml")]
     tracker: Option<std::path::PathBuf>,
@@ -108,7 +111,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     let robot = Pose2 { x: 3.0, y: 3.0, yaw: 0.3 };
     let defaults = Scenario::default();
     let scn = Scenario { seed: args.seed, duration_s: args.duration, start: robot, crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() }, ..defaults };
-    let cfg = super::sim::robot_config_for(&scn, None)?;
+    let cfg = super::sim::robot_config_for(&scn, args.robot.as_deref())?;
     let tracker_cfg: TrackerConfig = match &args.tracker {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

@@ -19,6 +19,7 @@ use sheepdog_perception::Vec2;
 use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
+use sheepdog_safety::OperatorStop;
 
 use super::sim_perception::{sim_config, SimPerception};
 
@@ -181,7 +182,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None
     };
     let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
-    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &rig, Box::new(patrol), perception));
+    let mut parts = LoopParts::standard(&cfg, &rig, Box::new(patrol), perception);
+    // SIGINT / SIGTERM end the run early, with the recording, the picture
+    // and the report finished.
+    let operator = OperatorStop::install(None)?;
+    parts.operator_stop = Some(Box::new(move || operator.requested()));
+    let mut control = ControlLoop::new(parts);
 
     let mut seen = SimPerception::new(args.perception_range);
     let mut scorer = FaultScorer::new(sim.faults());
