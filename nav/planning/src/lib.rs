@@ -1,1 +1,13 @@
 //! Planning (DESIGN.md, "The mission"): where to go and how to get there.
+//!
+//! - [`costmap`]: the inflated cost map from the occupancy grid, grid
+//!   distances (Dijkstra / A*) between world points.
+//! - [`routing`]: crowd-aware routing, the paper's depth-first branch and
+//!   bound over crowds with time windows.
+
+pub mod costmap;
+pub mod error;
+pub mod routing;
+
+pub use costmap::{CostMap, CostMapConfig, DistanceField, UnknownCells};
+pub use error::PlanningError;
