@@ -9,5 +9,6 @@ pub mod costmap;
 pub mod error;
 pub mod routing;
 
-pub use costmap::{CostMap, CostMapConfig, DistanceField, UnknownCells};
+pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, DistanceField, UnknownCells};
+pub use routing::{evaluate_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
 pub use error::PlanningError;

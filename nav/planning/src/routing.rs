@@ -1,1 +1,415 @@
-//! Crowd-aware routing.
+//! Crowd-aware routing as the paper states it: the crowds are nodes with a
+//! weight by their size and a time window (by when the crowd is expected to
+//! still be there); a route from the robot through some of them costs the
+//! sum of its edge energies minus the weights of the crowds it reaches minus
+//! their number, and a crowd reached after its window counts for nothing
+//! (so a route never goes there). A depth-first branch and bound finds the
+//! route of least cost: exact while it finishes within its time budget
+//! (every instance of up to 10 crowds does in milliseconds), the best found
+//! so far otherwise.
+
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::costmap::{path_lengths_from, CostMap};
+use crate::PlanningError;
+
+/// One crowd as routing sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Crowd {
+    pub id: u64,
+    /// Where the robot should go to reach it (predicted forward), metres.
+    pub position_world: [f64; 2],
+    /// Gain for reaching it (grows with its size).
+    pub weight: f64,
+    /// Mission time by which it is expected to still be there, seconds.
+    pub window_end_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RoutingConfig {
+    /// Edge energy per metre of grid path (the paper's e_j = this x length).
+    pub energy_per_m: f64,
+    /// Robot speed along the path, m/s (arrival times for the windows).
+    pub speed_m_s: f64,
+    /// Time spent at each crowd before leaving for the next (the cue), seconds.
+    pub dwell_s: f64,
+    /// Wall-clock budget of the search; past it the best route so far is returned.
+    pub time_budget_s: f64,
+}
+
+impl Default for RoutingConfig {
+    fn default() -> Self {
+        Self { energy_per_m: 0.05, speed_m_s: 0.6, dwell_s: 10.0, time_budget_s: 0.05 }
+    }
+}
+
+/// Path lengths between the robot's start (index 0) and the crowds
+/// (index i + 1 for crowd i), metres; `f64::INFINITY` where there is no path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LengthMatrix {
+    n: usize,
+    lengths_m: Vec<f64>,
+}
+
+impl LengthMatrix {
+    /// From a function of (from, to) node indices (0 = start); called once per pair.
+    pub fn from_fn(n_nodes: usize, f: impl Fn(usize, usize) -> f64) -> Self {
+        let lengths_m = (0..n_nodes * n_nodes).map(|k| if k / n_nodes == k % n_nodes { 0.0 } else { f(k / n_nodes, k % n_nodes) }).collect();
+        Self { n: n_nodes, lengths_m }
+    }
+
+    /// Grid path lengths on the cost map (one early-stopping Dijkstra per
+    /// node); points in the inflation snap to free cells within `snap_m`.
+    pub fn on_grid(costmap: &CostMap, start_world: [f64; 2], crowds: &[Crowd], snap_m: f64) -> Result<Self, PlanningError> {
+        let points: Vec<[f64; 2]> = std::iter::once(start_world).chain(crowds.iter().map(|c| c.position_world)).collect();
+        let mut rows = Vec::with_capacity(points.len());
+        for (i, &p) in points.iter().enumerate() {
+            match path_lengths_from(costmap, p, &points, snap_m) {
+                Ok(row) => rows.push(row),
+                // The robot must be on the map; a crowd that is not simply cannot be reached.
+                Err(e) if i == 0 => return Err(e),
+                Err(_) => rows.push(vec![f64::INFINITY; points.len()]),
+            }
+        }
+        Ok(Self::from_fn(points.len(), |a, b| rows[a][b]))
+    }
+
+    pub fn n_nodes(&self) -> usize {
+        self.n
+    }
+
+    pub fn get(&self, from: usize, to: usize) -> f64 {
+        self.lengths_m[from * self.n + to]
+    }
+}
+
+/// Where the robot starts from and when.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RouteStart {
+    pub position_world: [f64; 2],
+    pub time_s: f64,
+}
+
+/// The route chosen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Route {
+    /// Indices into the crowds, in visiting order (empty: no crowd is worth it).
+    pub order: Vec<usize>,
+    pub crowd_ids: Vec<u64>,
+    /// Arrival time at each crowd of `order`, mission seconds.
+    pub arrival_s: Vec<f64>,
+    /// Sum of edge energies minus weights minus the number of crowds reached.
+    pub cost: f64,
+    /// The search finished: no route costs less.
+    pub proven_optimal: bool,
+    /// Search nodes visited.
+    pub nodes_expanded: u64,
+}
+
+/// The cost of visiting `order` from the start and the arrival times, or
+/// `None` if a crowd would be reached after its window or cannot be reached.
+pub fn evaluate_route(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig, order: &[usize]) -> Option<(f64, Vec<f64>)> {
+    let (mut at, mut t, mut cost) = (0usize, start.time_s, 0.0);
+    let mut arrivals = Vec::with_capacity(order.len());
+    for &i in order {
+        let len = lengths.get(at, i + 1);
+        let arrive = t + len / config.speed_m_s;
+        if !len.is_finite() || arrive > crowds.get(i)?.window_end_s {
+            return None;
+        }
+        cost += config.energy_per_m * len - crowds[i].weight - 1.0;
+        arrivals.push(arrive);
+        t = arrive + config.dwell_s;
+        at = i + 1;
+    }
+    Some((cost, arrivals))
+}
+
+/// The route of least cost over the crowds (depth-first branch and bound).
+pub fn plan_route(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> Result<Route, PlanningError> {
+    check_inputs(crowds, lengths, config)?;
+    let mut search = Search::new(start, crowds, lengths, config);
+    search.seed_greedy();
+    let mut path = Vec::with_capacity(crowds.len());
+    let complete = search.dfs(0, start.time_s, 0.0, 0, &mut path);
+    let (cost, order) = (search.best_cost, search.best.clone());
+    let arrival_s = evaluate_route(start, crowds, lengths, config, &order).map(|(_, a)| a).unwrap_or_default();
+    tracing::debug!(crowds = crowds.len(), nodes = search.nodes, complete, cost, "route planned");
+    Ok(Route { crowd_ids: order.iter().map(|&i| crowds[i].id).collect(), order, arrival_s, cost, proven_optimal: complete, nodes_expanded: search.nodes })
+}
+
+fn check_inputs(crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> Result<(), PlanningError> {
+    if lengths.n_nodes() != crowds.len() + 1 {
+        return Err(PlanningError::Invalid(format!("routing: {} crowds need a {}x{} length matrix, got {}x{}", crowds.len(), crowds.len() + 1, crowds.len() + 1, lengths.n_nodes(), lengths.n_nodes())));
+    }
+    if crowds.len() > 63 {
+        return Err(PlanningError::Invalid(format!("routing: {} crowds, at most 63", crowds.len())));
+    }
+    let positive = |v: f64, zero_ok: bool| v > 0.0 || (zero_ok && v == 0.0);
+    if !positive(config.speed_m_s, false) || !positive(config.energy_per_m, true) || !positive(config.dwell_s, true) {
+        return Err(PlanningError::Invalid(format!("routing: speed {} m/s must be > 0, energy per metre {} and dwell {} s >= 0", config.speed_m_s, config.energy_per_m, config.dwell_s)));
+    }
+    if lengths.lengths_m.iter().any(|&l| l < 0.0 || l.is_nan()) {
+        return Err(PlanningError::Invalid("routing: path lengths must be >= 0".into()));
+    }
+    Ok(())
+}
+
+/// Past this many crowds the dominance table (2^n x n) is not kept.
+const MAX_MEMO_CROWDS: usize = 16;
+
+struct Search<'a> {
+    crowds: &'a [Crowd],
+    lengths: &'a LengthMatrix,
+    config: &'a RoutingConfig,
+    start: &'a RouteStart,
+    /// Upper bound on what crowd i can still add: min(0, energy of its cheapest incoming edge - w_i - 1).
+    best_gain: Vec<f64>,
+    best_cost: f64,
+    best: Vec<usize>,
+    /// Per (visited set, last crowd): the (cost, time) of a partial route seen there.
+    memo: Vec<(f64, f64)>,
+    nodes: u64,
+    deadline: Instant,
+    out_of_time: bool,
+}
+
+impl<'a> Search<'a> {
+    fn new(start: &'a RouteStart, crowds: &'a [Crowd], lengths: &'a LengthMatrix, config: &'a RoutingConfig) -> Self {
+        let n = crowds.len();
+        let best_gain = (0..n)
+            .map(|i| {
+                let min_in = (0..=n).filter(|&a| a != i + 1).map(|a| lengths.get(a, i + 1)).fold(f64::INFINITY, f64::min);
+                (config.energy_per_m * min_in - crowds[i].weight - 1.0).min(0.0)
+            })
+            .collect();
+        let memo = if n <= MAX_MEMO_CROWDS { vec![(f64::INFINITY, f64::INFINITY); (1usize << n) * n] } else { Vec::new() };
+        let budget = Duration::from_secs_f64(config.time_budget_s.clamp(0.0, 3600.0));
+        Self { crowds, lengths, config, start, best_gain, best_cost: 0.0, best: Vec::new(), memo, nodes: 0, deadline: Instant::now() + budget, out_of_time: false }
+    }
+
+    /// A first incumbent: repeatedly go to the crowd that lowers the cost most.
+    fn seed_greedy(&mut self) {
+        let (mut order, mut at, mut t, mut cost, mut used) = (Vec::new(), 0usize, self.start.time_s, 0.0, 0u64);
+        while let Some((i, delta, arrive)) = (0..self.crowds.len()).filter(|&i| used & (1 << i) == 0).filter_map(|i| self.step(at, t, i).map(|(d, a)| (i, d, a))).min_by(|a, b| a.1.total_cmp(&b.1)) {
+            if delta >= 0.0 {
+                break;
+            }
+            order.push(i);
+            used |= 1 << i;
+            cost += delta;
+            (at, t) = (i + 1, arrive + self.config.dwell_s);
+            if cost < self.best_cost {
+                (self.best_cost, self.best) = (cost, order.clone());
+            }
+        }
+    }
+
+    /// The cost change and arrival time of going from node `at` (left at time `t`) to crowd `i`.
+    fn step(&self, at: usize, t: f64, i: usize) -> Option<(f64, f64)> {
+        let len = self.lengths.get(at, i + 1);
+        let arrive = t + len / self.config.speed_m_s;
+        (len.is_finite() && arrive <= self.crowds[i].window_end_s).then(|| (self.config.energy_per_m * len - self.crowds[i].weight - 1.0, arrive))
+    }
+
+    /// Depth-first from node `at` (left at time `t`, route cost `cost` so
+    /// far, crowds `used`); false if the time budget ran out.
+    fn dfs(&mut self, at: usize, t: f64, cost: f64, used: u64, path: &mut Vec<usize>) -> bool {
+        self.nodes += 1;
+        if self.nodes.is_multiple_of(1024) && Instant::now() > self.deadline {
+            self.out_of_time = true;
+        }
+        if self.out_of_time {
+            return false;
+        }
+        if cost < self.best_cost - 1e-12 {
+            (self.best_cost, self.best) = (cost, path.clone());
+        }
+        let n = self.crowds.len();
+        // Energies are >= 0: nothing ahead can gain more than the open crowds still in their windows.
+        let bound: f64 = (0..n).filter(|&i| used & (1 << i) == 0 && self.crowds[i].window_end_s >= t).map(|i| self.best_gain[i]).sum();
+        if cost + bound >= self.best_cost - 1e-12 {
+            return true;
+        }
+        let mut children: Vec<(usize, f64, f64)> = (0..n).filter(|&i| used & (1 << i) == 0).filter_map(|i| self.step(at, t, i).map(|(d, a)| (i, d, a))).collect();
+        children.sort_by(|a, b| a.1.total_cmp(&b.1));
+        for (i, delta, arrive) in children {
+            let (c, leave, u) = (cost + delta, arrive + self.config.dwell_s, used | (1 << i));
+            if self.dominated(u, i, c, leave) {
+                continue;
+            }
+            path.push(i);
+            let finished = self.dfs(i + 1, leave, c, u, path);
+            path.pop();
+            if !finished {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// A partial route over the same crowds ending at the same one, no
+    /// dearer and no later, was already searched: this one cannot do better.
+    fn dominated(&mut self, used: u64, last: usize, cost: f64, t: f64) -> bool {
+        if self.memo.is_empty() {
+            return false;
+        }
+        let slot = &mut self.memo[used as usize * self.crowds.len() + last];
+        if slot.0 <= cost && slot.1 <= t {
+            return true;
+        }
+        if cost <= slot.0 {
+            *slot = (cost, t);
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random_instance(seed: u64, n: usize) -> (RouteStart, Vec<Crowd>, LengthMatrix, RoutingConfig) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let crowds: Vec<Crowd> = (0..n).map(|i| Crowd { id: 100 + i as u64, position_world: [0.0, 0.0], weight: rng.gen_range(1.0..6.0), window_end_s: rng.gen_range(20.0..200.0) }).collect();
+        // Random, asymmetric, not metric: the search must not rely on the triangle inequality.
+        let raw: Vec<f64> = (0..(n + 1) * (n + 1)).map(|_| if rng.gen_bool(0.05) { f64::INFINITY } else { rng.gen_range(2.0..60.0) }).collect();
+        let lengths = LengthMatrix::from_fn(n + 1, |a, b| raw[a * (n + 1) + b]);
+        let config = RoutingConfig { energy_per_m: rng.gen_range(0.02..0.3), speed_m_s: 0.7, dwell_s: rng.gen_range(0.0..15.0), time_budget_s: 10.0 };
+        (RouteStart { position_world: [0.0, 0.0], time_s: 5.0 }, crowds, lengths, config)
+    }
+
+    /// Every ordered subset of the crowds.
+    fn exhaustive(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> f64 {
+        fn go(order: &mut Vec<usize>, n: usize, best: &mut f64, eval: &dyn Fn(&[usize]) -> Option<f64>) {
+            match eval(order) {
+                Some(c) => *best = best.min(c),
+                None => return, // infeasible prefix: every extension is too
+            }
+            for i in 0..n {
+                if !order.contains(&i) {
+                    order.push(i);
+                    go(order, n, best, eval);
+                    order.pop();
+                }
+            }
+        }
+        let mut best = f64::INFINITY;
+        go(&mut Vec::new(), crowds.len(), &mut best, &|o| evaluate_route(start, crowds, lengths, config, o).map(|(c, _)| c));
+        best
+    }
+
+    #[test]
+    fn branch_and_bound_matches_exhaustive_search() {
+        for n in 1..=8 {
+            for seed in 0..40 {
+                let (start, crowds, lengths, config) = random_instance(seed * 31 + n as u64, n);
+                let route = plan_route(&start, &crowds, &lengths, &config).unwrap();
+                let want = exhaustive(&start, &crowds, &lengths, &config);
+                assert!(route.proven_optimal);
+                assert!((route.cost - want).abs() < 1e-9, "n {n} seed {seed}: {} vs exhaustive {want}", route.cost);
+                // The reported route is feasible, costs what it says and its windows hold.
+                let (cost, arrivals) = evaluate_route(&start, &crowds, &lengths, &config, &route.order).unwrap();
+                assert!((cost - route.cost).abs() < 1e-9);
+                assert_eq!(arrivals, route.arrival_s);
+                for (&i, &a) in route.order.iter().zip(&route.arrival_s) {
+                    assert!(a <= crowds[i].window_end_s);
+                }
+                assert_eq!(route.crowd_ids, route.order.iter().map(|&i| crowds[i].id).collect::<Vec<_>>());
+            }
+        }
+    }
+
+    #[test]
+    fn a_crowd_past_its_window_is_skipped_and_an_open_one_is_taken() {
+        // Two crowds on a line: A at 10 m, B at 20 m; speed 1 m/s, start at t = 0.
+        let pos = [0.0f64, 10.0, 20.0];
+        let lengths = LengthMatrix::from_fn(3, |a, b| (pos[a] - pos[b]).abs());
+        let config = RoutingConfig { energy_per_m: 0.1, speed_m_s: 1.0, dwell_s: 0.0, time_budget_s: 1.0 };
+        let start = RouteStart { position_world: [0.0, 0.0], time_s: 0.0 };
+        let mk = |id, w, end| Crowd { id, position_world: [0.0, 0.0], weight: w, window_end_s: end };
+        // Both open: A then B, cost 0.1*10 - 2 + 0.1*10 - 2 = -2.
+        let r = plan_route(&start, &[mk(1, 1.0, 100.0), mk(2, 1.0, 100.0)], &lengths, &config).unwrap();
+        assert_eq!(r.order, vec![0, 1]);
+        assert!((r.cost + 2.0).abs() < 1e-12);
+        assert_eq!(r.arrival_s, vec![10.0, 20.0]);
+        // B closes at 15 s: it cannot be reached in time, only A counts.
+        let r = plan_route(&start, &[mk(1, 1.0, 100.0), mk(2, 5.0, 15.0)], &lengths, &config).unwrap();
+        assert_eq!(r.crowd_ids, vec![1]);
+        // A closes at 9 s, B heavy: straight to B (the energy through A's place is the same, A gives nothing).
+        let r = plan_route(&start, &[mk(1, 1.0, 9.0), mk(2, 5.0, 100.0)], &lengths, &config).unwrap();
+        assert_eq!(r.crowd_ids, vec![2]);
+        assert!((r.cost - (2.0 - 6.0)).abs() < 1e-12);
+        // Nothing worth the walk: the empty route, cost 0.
+        let far = LengthMatrix::from_fn(2, |_, _| 500.0);
+        let r = plan_route(&start, &[mk(1, 1.0, 1e9)], &far, &config).unwrap();
+        assert!(r.order.is_empty() && r.cost == 0.0 && r.proven_optimal);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let (start, crowds, lengths, config) = random_instance(1, 3);
+        assert!(plan_route(&start, &crowds[..2], &lengths, &config).is_err());
+        assert!(plan_route(&start, &crowds, &lengths, &RoutingConfig { speed_m_s: 0.0, ..config }).is_err());
+        let neg = LengthMatrix::from_fn(4, |_, _| -1.0);
+        assert!(plan_route(&start, &crowds, &neg, &config).is_err());
+    }
+
+    #[test]
+    fn ten_crowds_exact_within_ten_milliseconds_and_anytime_beyond() {
+        let mut worst = Duration::ZERO;
+        for seed in 0..20 {
+            let (start, crowds, lengths, config) = random_instance(1000 + seed, 10);
+            let t0 = Instant::now();
+            let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
+            worst = worst.max(t0.elapsed());
+            assert!(r.proven_optimal);
+        }
+        // The hardest kind: every crowd worth visiting, windows wide open (no pruning by either).
+        let (start, mut crowds, lengths, mut config) = random_instance(99, 10);
+        crowds.iter_mut().for_each(|c| (c.weight, c.window_end_s) = (5.0, 1e9));
+        config.energy_per_m = 0.01;
+        let t0 = Instant::now();
+        let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
+        let hard = t0.elapsed();
+        assert!(r.proven_optimal && r.order.len() >= 9, "{r:?}");
+        worst = worst.max(hard);
+        eprintln!("routing, 10 crowds: worst of 20 random instances and one all-worth-visiting {:.2} ms (that one {:.2} ms, {} nodes)", worst.as_secs_f64() * 1e3, hard.as_secs_f64() * 1e3, r.nodes_expanded);
+        assert!(worst < Duration::from_millis(10), "{worst:?}");
+        // 24 crowds with a 5 ms budget: a valid route, at least as good as the greedy one, flagged as not proven.
+        let (start, crowds, lengths, mut config) = random_instance(7, 24);
+        config.time_budget_s = 0.005;
+        let t0 = Instant::now();
+        let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
+        assert!(t0.elapsed() < Duration::from_millis(50));
+        let (cost, _) = evaluate_route(&start, &crowds, &lengths, &config, &r.order).unwrap();
+        assert!((cost - r.cost).abs() < 1e-9 && r.cost <= 0.0);
+        eprintln!("routing, 24 crowds, 5 ms budget: cost {:.3}, proven {}, {} nodes", r.cost, r.proven_optimal, r.nodes_expanded);
+    }
+
+    #[test]
+    fn lengths_on_the_grid_follow_the_walls() {
+        use crate::costmap::{CostMap, CostMapConfig};
+        use sheepdog_localization::{Cell, OccupancyGrid};
+        // 20 m x 10 m, a wall across x = 10 m with a door near the top.
+        let mut g = OccupancyGrid::new(0.1, [0.0, 0.0], 200, 100, Cell::Free);
+        for r in 0..85 {
+            g.set(100, r, Cell::Occupied);
+        }
+        let cm = CostMap::from_grid(&g, &CostMapConfig::default());
+        let crowds = [Crowd { id: 1, position_world: [15.05, 2.05], weight: 3.0, window_end_s: 1e9 }, Crowd { id: 2, position_world: [5.05, 2.05], weight: 3.0, window_end_s: 1e9 }];
+        let m = LengthMatrix::on_grid(&cm, [2.05, 2.05], &crowds, 0.5).unwrap();
+        assert!((m.get(0, 2) - 3.0).abs() < 1e-9);
+        // Through the door: its lowest traversable point is at y ~ 8.92 m (8.5 m + the lethal band).
+        let via_door = 7.95f64.hypot(6.87) + 5.05f64.hypot(6.87);
+        assert!(m.get(0, 1) > via_door && m.get(0, 1) < via_door * 1.1, "{} vs {via_door}", m.get(0, 1));
+        assert!((m.get(1, 2) - m.get(2, 1)).abs() < 1e-9);
+        let config = RoutingConfig::default();
+        let r = plan_route(&RouteStart { position_world: [2.05, 2.05], time_s: 0.0 }, &crowds, &m, &config).unwrap();
+        assert_eq!(r.crowd_ids.first(), Some(&2), "the near crowd first");
+    }
+}
