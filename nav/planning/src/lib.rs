@@ -4,11 +4,16 @@
 //!   distances (Dijkstra / A*) between world points.
 //! - [`routing`]: crowd-aware routing, the paper's depth-first branch and
 //!   bound over crowds with time windows.
+//! - [`lattice`]: the state-lattice planner (motion primitives, ARA*).
+//! - [`test_maps`]: synthetic grids for tests and benchmarks.
 
 pub mod costmap;
 pub mod error;
+pub mod lattice;
 pub mod routing;
+pub mod test_maps;
 
 pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, DistanceField, UnknownCells};
 pub use routing::{evaluate_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
 pub use error::PlanningError;
+pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
