@@ -5,11 +5,13 @@
 //! - [`routing`]: crowd-aware routing, the paper's depth-first branch and
 //!   bound over crowds with time windows.
 //! - [`lattice`]: the state-lattice planner (motion primitives, ARA*).
+//! - [`patrol_graph`]: the topological graph of the free space, drawn.
 //! - [`test_maps`]: synthetic grids for tests and benchmarks.
 
 pub mod costmap;
 pub mod error;
 pub mod lattice;
+pub mod patrol_graph;
 pub mod routing;
 pub mod test_maps;
 
@@ -17,3 +19,4 @@ pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, D
 pub use routing::{evaluate_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
 pub use error::PlanningError;
 pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
+pub use patrol_graph::{draw, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
