@@ -6,11 +6,15 @@
 //!   bound over crowds with time windows.
 //! - [`lattice`]: the state-lattice planner (motion primitives, ARA*).
 //! - [`patrol_graph`]: the topological graph of the free space, drawn.
+//! - [`heat_map`]: the crowd heat map over its nodes, learned, decaying, saved as JSON.
+//! - [`patrol`]: the choice of direction at each node.
 //! - [`test_maps`]: synthetic grids for tests and benchmarks.
 
 pub mod costmap;
 pub mod error;
+pub mod heat_map;
 pub mod lattice;
+pub mod patrol;
 pub mod patrol_graph;
 pub mod routing;
 pub mod test_maps;
@@ -20,3 +24,5 @@ pub use routing::{evaluate_route, plan_route, Crowd, LengthMatrix, Route, RouteS
 pub use error::PlanningError;
 pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
 pub use patrol_graph::{draw, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
+pub use heat_map::{draw_heat, HeatMap};
+pub use patrol::{choose_next, PatrolWeights};
