@@ -8,10 +8,12 @@
 //! - [`patrol_graph`]: the topological graph of the free space, drawn.
 //! - [`heat_map`]: the crowd heat map over its nodes, learned, decaying, saved as JSON.
 //! - [`patrol`]: the choice of direction at each node.
+//! - [`follower`]: the pure-pursuit path follower.
 //! - [`test_maps`]: synthetic grids for tests and benchmarks.
 
 pub mod costmap;
 pub mod error;
+pub mod follower;
 pub mod heat_map;
 pub mod lattice;
 pub mod patrol;
@@ -26,3 +28,4 @@ pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
 pub use patrol_graph::{draw, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
 pub use heat_map::{draw_heat, HeatMap};
 pub use patrol::{choose_next, PatrolWeights};
+pub use follower::{FollowCommand, PurePursuit, PurePursuitConfig};
