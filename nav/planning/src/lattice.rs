@@ -85,7 +85,7 @@ impl Default for LatticeConfig {
             goal_tolerance_m: 0.3,
             snap_m: 0.6,
             initial_epsilon: 2.5,
-            epsilon_step: 0.5,
+            epsilon_step: 0.3,
             time_budget_s: 0.05,
             max_expansions: 2_000_000,
             heuristic_coarsening: 3,
@@ -268,6 +268,27 @@ fn arc(h0: usize, h1: usize, res: f64, c: &LatticeConfig) -> Primitive {
     make(h1, ex, ey, Motion::Arc, duration, length, samples, res)
 }
 
+/// An OPEN entry: smallest f first, among equal f the deepest (largest g),
+/// which walks a plateau of equal keys straight to its end.
+#[derive(Clone, Copy, PartialEq)]
+struct OpenKey {
+    f: f64,
+    g: f64,
+    id: u32,
+}
+
+impl Eq for OpenKey {}
+impl Ord for OpenKey {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.f.total_cmp(&self.f).then_with(|| self.g.total_cmp(&o.g)).then_with(|| o.id.cmp(&self.id))
+    }
+}
+impl PartialOrd for OpenKey {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
 /// A fast hasher for the packed state keys.
 #[derive(Default)]
 struct KeyHasher(u64);
@@ -373,7 +394,9 @@ impl Heuristic {
                 }
             }
         }
-        let slack_m = 2.0 * std::f64::consts::SQRT_2 * cres + config.goal_tolerance_m;
+        // A state and the goal lie anywhere in their coarse cells (half a diagonal each from the
+        // centres the distances run between), and the goal counts as reached within the tolerance.
+        let slack_m = std::f64::consts::SQRT_2 * cres + config.goal_tolerance_m;
         Self { factor: f, cw, dist_m: dist, frontier_m: frontier, slack_m, speed: config.max_forward_m_s, goal_cell, fingerprint }
     }
 
@@ -476,7 +499,7 @@ struct AraStar<'a> {
     goal: [f64; 2],
     nodes: Vec<Node>,
     index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
-    open: BinaryHeap<MinKey>,
+    open: BinaryHeap<OpenKey>,
     incons: Vec<u32>,
     epsilon: f64,
     best_goal: Option<u32>,
@@ -504,9 +527,9 @@ impl<'a> AraStar<'a> {
         id
     }
 
-    fn key(&self, id: u32) -> f64 {
+    fn key(&self, id: u32) -> OpenKey {
         let n = &self.nodes[id as usize];
-        n.g + self.epsilon * n.h
+        OpenKey { f: n.g + self.epsilon * n.h, g: n.g, id }
     }
 
     /// ARA*: weighted A* iterations with decreasing epsilon; the last
@@ -517,7 +540,7 @@ impl<'a> AraStar<'a> {
         if self.is_goal(start.0 as u32, start.1 as u32) {
             return Some((s, 1.0));
         }
-        self.open.push(MinKey(self.key(s), s));
+        self.open.push(self.key(s));
         let mut solution = None;
         loop {
             let done = self.improve_path(t0, solution.is_some());
@@ -529,7 +552,8 @@ impl<'a> AraStar<'a> {
             if !done || self.epsilon <= 1.0 || out_of_time || self.best_goal.is_none() {
                 return solution;
             }
-            self.epsilon = (self.epsilon - self.config.epsilon_step.max(0.05)).max(1.0);
+            // Rounded so that the reported epsilons read as the schedule (2.5, 2.2, ..., 1).
+            self.epsilon = (((self.epsilon - self.config.epsilon_step.max(0.05)) * 1e6).round() / 1e6).max(1.0);
             self.reopen();
         }
     }
@@ -545,12 +569,12 @@ impl<'a> AraStar<'a> {
             };
         }
         self.incons.clear();
-        self.open = (0..self.nodes.len() as u32).filter(|&i| self.nodes[i as usize].flag == Flag::Open && self.nodes[i as usize].g.is_finite()).map(|i| MinKey(self.key(i), i)).collect();
+        self.open = (0..self.nodes.len() as u32).filter(|&i| self.nodes[i as usize].flag == Flag::Open && self.nodes[i as usize].g.is_finite()).map(|i| self.key(i)).collect();
     }
 
     /// One weighted A* pass; false if stopped by the budget before it finished.
     fn improve_path(&mut self, t0: Instant, have_solution: bool) -> bool {
-        while let Some(&MinKey(f, id)) = self.open.peek() {
+        while let Some(&OpenKey { f, id, .. }) = self.open.peek() {
             if let Some(goal) = self.best_goal {
                 if self.nodes[goal as usize].g <= f {
                     return true;
@@ -595,7 +619,7 @@ impl<'a> AraStar<'a> {
                     Flag::Incons => {}
                     Flag::Open | Flag::Idle => {
                         s.flag = Flag::Open;
-                        self.open.push(MinKey(ng + self.epsilon * s.h, succ));
+                        self.open.push(OpenKey { f: ng + self.epsilon * s.h, g: ng, id: succ });
                     }
                 }
                 if s.h == 0.0 && self.is_goal(nc, nr) && self.best_goal.is_none_or(|b| ng < self.nodes[b as usize].g) {
