@@ -123,6 +123,23 @@ impl CostMap {
         &self.cost
     }
 
+    /// A map with cells `factor` times larger, each as cheap as its cheapest
+    /// cell (so a passage stays open): for fast approximate grid distances
+    /// (routing's edge lengths), not for collision checks.
+    pub fn coarsened(&self, factor: usize) -> CostMap {
+        let f = factor.max(1);
+        let (w, h) = (self.width.div_ceil(f), self.height.div_ceil(f));
+        let (mut cost, mut clearance_m) = (vec![LETHAL; w * h], vec![0.0f32; w * h]);
+        for r in 0..self.height {
+            for c in 0..self.width {
+                let (i, k) = (r * self.width + c, (r / f) * w + c / f);
+                cost[k] = cost[k].min(self.cost[i]);
+                clearance_m[k] = clearance_m[k].max(self.clearance_m[i]);
+            }
+        }
+        CostMap { resolution_m: self.resolution_m * f as f64, origin_world: self.origin_world, width: w, height: h, cost, clearance_m }
+    }
+
     /// The traversable cell nearest to a world point, searching out to
     /// `max_radius_m` (a crowd by a wall, a robot pose inside the inflation).
     pub fn nearest_free_cell(&self, world: [f64; 2], max_radius_m: f64) -> Option<(usize, usize)> {

@@ -22,7 +22,7 @@ pub mod routing;
 pub mod test_maps;
 
 pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, DistanceField, UnknownCells};
-pub use routing::{evaluate_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
+pub use routing::{evaluate_route, exhaustive_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
 pub use error::PlanningError;
 pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
 pub use patrol_graph::{draw, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};

@@ -61,20 +61,26 @@ impl LengthMatrix {
         Self { n: n_nodes, lengths_m }
     }
 
-    /// Grid path lengths on the cost map (one early-stopping Dijkstra per
-    /// node); points in the inflation snap to free cells within `snap_m`.
+    /// Grid path lengths on the cost map: the grid is undirected, so one
+    /// early-stopping Dijkstra per node to the nodes after it. Points in the
+    /// inflation snap to free cells within `snap_m`; a crowd that cannot be
+    /// placed on the map is unreachable, a robot that cannot is an error.
     pub fn on_grid(costmap: &CostMap, start_world: [f64; 2], crowds: &[Crowd], snap_m: f64) -> Result<Self, PlanningError> {
         let points: Vec<[f64; 2]> = std::iter::once(start_world).chain(crowds.iter().map(|c| c.position_world)).collect();
-        let mut rows = Vec::with_capacity(points.len());
-        for (i, &p) in points.iter().enumerate() {
-            match path_lengths_from(costmap, p, &points, snap_m) {
-                Ok(row) => rows.push(row),
-                // The robot must be on the map; a crowd that is not simply cannot be reached.
+        let n = points.len();
+        let mut lengths_m = vec![0.0; n * n];
+        for i in 0..n {
+            let row = match path_lengths_from(costmap, points[i], &points[i + 1..], snap_m) {
+                Ok(row) => row,
                 Err(e) if i == 0 => return Err(e),
-                Err(_) => rows.push(vec![f64::INFINITY; points.len()]),
+                Err(_) => vec![f64::INFINITY; n - i - 1],
+            };
+            for (k, len) in row.into_iter().enumerate() {
+                let j = i + 1 + k;
+                (lengths_m[i * n + j], lengths_m[j * n + i]) = (len, len);
             }
         }
-        Ok(Self::from_fn(points.len(), |a, b| rows[a][b]))
+        Ok(Self { n, lengths_m })
     }
 
     pub fn n_nodes(&self) -> usize {
@@ -139,6 +145,41 @@ pub fn plan_route(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, 
     let arrival_s = evaluate_route(start, crowds, lengths, config, &order).map(|(_, a)| a).unwrap_or_default();
     tracing::debug!(crowds = crowds.len(), nodes = search.nodes, complete, cost, "route planned");
     Ok(Route { crowd_ids: order.iter().map(|&i| crowds[i].id).collect(), order, arrival_s, cost, proven_optimal: complete, nodes_expanded: search.nodes })
+}
+
+/// The reference the search is checked against: every ordered subset of
+/// the crowds (feasible prefixes only), for benchmarks and tests; refuses
+/// more than 10 crowds (about ten million routes).
+pub fn exhaustive_route(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> Result<Route, PlanningError> {
+    check_inputs(crowds, lengths, config)?;
+    if crowds.len() > 10 {
+        return Err(PlanningError::Invalid(format!("exhaustive routing: {} crowds, at most 10", crowds.len())));
+    }
+    struct Walk<'a> {
+        eval: &'a dyn Fn(&[usize]) -> Option<f64>,
+        best: (f64, Vec<usize>),
+        count: u64,
+    }
+    fn go(w: &mut Walk, order: &mut Vec<usize>, n: usize) {
+        w.count += 1;
+        let Some(c) = (w.eval)(order) else { return }; // an infeasible prefix: so is every extension
+        if c < w.best.0 - 1e-12 {
+            w.best = (c, order.clone());
+        }
+        for i in 0..n {
+            if !order.contains(&i) {
+                order.push(i);
+                go(w, order, n);
+                order.pop();
+            }
+        }
+    }
+    let eval = |o: &[usize]| evaluate_route(start, crowds, lengths, config, o).map(|(c, _)| c);
+    let mut walk = Walk { eval: &eval, best: (0.0, Vec::new()), count: 0 };
+    go(&mut walk, &mut Vec::new(), crowds.len());
+    let (cost, order) = walk.best;
+    let arrival_s = evaluate_route(start, crowds, lengths, config, &order).map(|(_, a)| a).unwrap_or_default();
+    Ok(Route { crowd_ids: order.iter().map(|&i| crowds[i].id).collect(), order, arrival_s, cost, proven_optimal: true, nodes_expanded: walk.count })
 }
 
 fn check_inputs(crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> Result<(), PlanningError> {
@@ -283,33 +324,15 @@ mod tests {
         (RouteStart { position_world: [0.0, 0.0], time_s: 5.0 }, crowds, lengths, config)
     }
 
-    /// Every ordered subset of the crowds.
-    fn exhaustive(start: &RouteStart, crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig) -> f64 {
-        fn go(order: &mut Vec<usize>, n: usize, best: &mut f64, eval: &dyn Fn(&[usize]) -> Option<f64>) {
-            match eval(order) {
-                Some(c) => *best = best.min(c),
-                None => return, // infeasible prefix: every extension is too
-            }
-            for i in 0..n {
-                if !order.contains(&i) {
-                    order.push(i);
-                    go(order, n, best, eval);
-                    order.pop();
-                }
-            }
-        }
-        let mut best = f64::INFINITY;
-        go(&mut Vec::new(), crowds.len(), &mut best, &|o| evaluate_route(start, crowds, lengths, config, o).map(|(c, _)| c));
-        best
-    }
-
     #[test]
     fn branch_and_bound_matches_exhaustive_search() {
         for n in 1..=8 {
             for seed in 0..40 {
                 let (start, crowds, lengths, config) = random_instance(seed * 31 + n as u64, n);
                 let route = plan_route(&start, &crowds, &lengths, &config).unwrap();
-                let want = exhaustive(&start, &crowds, &lengths, &config);
+                let reference = exhaustive_route(&start, &crowds, &lengths, &config).unwrap();
+                let want = reference.cost;
+                assert!((evaluate_route(&start, &crowds, &lengths, &config, &reference.order).unwrap().0 - want).abs() < 1e-9);
                 assert!(route.proven_optimal);
                 assert!((route.cost - want).abs() < 1e-9, "n {n} seed {seed}: {} vs exhaustive {want}", route.cost);
                 // The reported route is feasible, costs what it says and its windows hold.
@@ -380,6 +403,11 @@ mod tests {
         worst = worst.max(hard);
         eprintln!("routing, 10 crowds: worst of 20 random instances and one all-worth-visiting {:.2} ms (that one {:.2} ms, {} nodes)", worst.as_secs_f64() * 1e3, hard.as_secs_f64() * 1e3, r.nodes_expanded);
         assert!(worst < Duration::from_millis(10), "{worst:?}");
+        // The exhaustive reference on the hard instance agrees (and takes far longer).
+        let t0 = Instant::now();
+        let reference = exhaustive_route(&start, &crowds, &lengths, &config).unwrap();
+        eprintln!("exhaustive, 10 crowds all worth visiting: {:.0} ms, {} routes", t0.elapsed().as_secs_f64() * 1e3, reference.nodes_expanded);
+        assert!((reference.cost - r.cost).abs() < 1e-9, "{} vs {}", reference.cost, r.cost);
         // 24 crowds with a 5 ms budget: a valid route, at least as good as the greedy one, flagged as not proven.
         let (start, crowds, lengths, mut config) = random_instance(7, 24);
         config.time_budget_s = 0.005;
@@ -411,5 +439,30 @@ mod tests {
         let config = RoutingConfig::default();
         let r = plan_route(&RouteStart { position_world: [2.05, 2.05], time_s: 0.0 }, &crowds, &m, &config).unwrap();
         assert_eq!(r.crowd_ids.first(), Some(&2), "the near crowd first");
+    }
+
+    #[test]
+    fn grid_lengths_for_ten_crowds_on_the_campus_timed() {
+        use crate::costmap::{grid_path_length, CostMap, CostMapConfig};
+        let cm = CostMap::from_grid(&crate::test_maps::campus_like_grid(), &CostMapConfig::default());
+        let spots = [[20.0, 10.0], [35.0, 40.0], [50.0, 35.0], [60.0, 45.0], [70.0, 30.0], [60.0, 60.0], [85.0, 10.0], [110.0, 40.0], [90.0, 70.0], [30.0, 70.0]];
+        let crowds: Vec<Crowd> = spots.iter().enumerate().map(|(i, &p)| Crowd { id: i as u64, position_world: p, weight: 3.0, window_end_s: 1e9 }).collect();
+        let t0 = Instant::now();
+        let m = LengthMatrix::on_grid(&cm, [15.0, 10.0], &crowds, 0.5).unwrap();
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        eprintln!("grid length matrix, robot + 10 crowds on the 120 m x 80 m campus at 0.1 m: {ms:.0} ms");
+        for (a, b) in [(0, 1), (0, 8), (3, 7), (10, 2)] {
+            let pa = if a == 0 { [15.0, 10.0] } else { spots[a - 1] };
+            let want = grid_path_length(&cm, pa, spots[b - 1], 0.5).unwrap();
+            assert!((m.get(a, b) - want).abs() < 1e-6, "({a}, {b}): {} vs A* {want}", m.get(a, b));
+        }
+        // On a map three times coarser: close to the exact lengths, much faster.
+        let coarse = cm.coarsened(3);
+        let t0 = Instant::now();
+        let mc = LengthMatrix::on_grid(&coarse, [15.0, 10.0], &crowds, 0.5).unwrap();
+        let coarse_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let worst = (0..11).flat_map(|a| (0..11).map(move |b| (a, b))).filter(|&(a, b)| a != b).map(|(a, b)| (mc.get(a, b) - m.get(a, b)).abs() / m.get(a, b)).fold(0.0, f64::max);
+        eprintln!("the same at 0.3 m cells: {coarse_ms:.0} ms, worst relative difference {:.1} %", worst * 100.0);
+        assert!(worst < 0.05, "{worst}");
     }
 }
