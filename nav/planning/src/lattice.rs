@@ -478,6 +478,40 @@ impl LatticePlanner {
         tracing::debug!(length_m = path.length_m, epsilon, expansions = search.expansions, ms = path.planning_time_s * 1e3, "lattice path");
         Ok(path)
     }
+
+    /// A path from a pose through waypoints in order (each reached within
+    /// the goal tolerance), one lattice search per leg, each leg starting
+    /// where the last ended; `epsilon` is the largest of the legs', the
+    /// times and expansions their sums. An unreachable waypoint is an error
+    /// naming it.
+    pub fn plan_through(&mut self, costmap: &CostMap, start_world: [f64; 3], waypoints_world: &[[f64; 2]]) -> Result<LatticePath, PlanningError> {
+        let mut out: Option<LatticePath> = None;
+        let mut from = start_world;
+        for (k, &wp) in waypoints_world.iter().enumerate() {
+            let leg = self.plan(costmap, from, wp).map_err(|e| match e {
+                PlanningError::NoPath { .. } => PlanningError::NoPath { from_x: from[0], from_y: from[1], to_x: wp[0], to_y: wp[1] },
+                other => PlanningError::Invalid(format!("waypoint {k} ({:.2}, {:.2}) m: {other}", wp[0], wp[1])),
+            })?;
+            from = *leg.poses_world.last().unwrap_or(&from);
+            out = Some(match out {
+                None => leg,
+                Some(mut acc) => {
+                    acc.poses_world.extend_from_slice(leg.poses_world.get(1..).unwrap_or(&[]));
+                    acc.lattice_poses_world.extend_from_slice(leg.lattice_poses_world.get(1..).unwrap_or(&[]));
+                    acc.motions.extend(leg.motions);
+                    acc.cost += leg.cost;
+                    acc.length_m += leg.length_m;
+                    acc.lattice_length_m += leg.lattice_length_m;
+                    acc.epsilon = acc.epsilon.max(leg.epsilon);
+                    acc.expansions += leg.expansions;
+                    acc.planning_time_s += leg.planning_time_s;
+                    acc.iterations.extend(leg.iterations);
+                    acc
+                }
+            });
+        }
+        out.ok_or_else(|| PlanningError::Invalid("lattice: no waypoints".into()))
+    }
 }
 
 /// A cheap fingerprint of the map's costs, to notice that it changed.
@@ -719,7 +753,8 @@ fn smooth(costmap: &CostMap, poses: &[[f64; 3]], start_world: [f64; 3]) -> Vec<[
         let (mut j, mut best, mut max_cost) = (i + 1, i + 1, costs[i].max(costs[i + 1]));
         while j < pts.len() && dist2(pts[i], pts[j]) <= MAX_SHORTCUT_M {
             max_cost = max_cost.max(costs[j]);
-            if segment_max_cost(costmap, pts[i], pts[j]) <= max_cost {
+            // Never through the lethal zone, even from a start the robot was found in.
+            if segment_max_cost(costmap, pts[i], pts[j]) <= max_cost.min(MAX_INFLATED) {
                 best = j;
             } else if dist2(pts[i], pts[j]) > 2.0 {
                 break; // past a blocked view; further poses rarely come back into sight
@@ -872,6 +907,31 @@ mod tests {
             assert!((ara_cost - best).abs() < 1e-9, "ARA* {ara_cost} vs uniform cost {best}");
             assert!(ara.expansions < ucs.expansions, "the heuristic saves work: {} vs {}", ara.expansions, ucs.expansions);
         }
+    }
+
+    #[test]
+    fn a_path_through_waypoints_visits_them_in_order() {
+        let grid = campus_like_grid();
+        let cm = CostMap::from_grid(&grid, &CostMapConfig::default());
+        let mut planner = LatticePlanner::new(LatticeConfig::default());
+        let wps = [[10.0, 30.0], [30.0, 40.0], [50.0, 45.0]];
+        let path = planner.plan_through(&cm, [15.0, 10.0, 0.0], &wps).unwrap();
+        assert_footprints_free(&grid, &path, 0.35);
+        let mut from = 0;
+        for wp in wps {
+            let k = path.poses_world[from..].iter().position(|p| dist2([p[0], p[1]], wp) <= 0.3 + 1e-9).expect("waypoint reached") + from;
+            from = k;
+        }
+        assert!(dist2([path.poses_world[from][0], path.poses_world[from][1]], wps[2]) <= 0.3 + 1e-9);
+        assert!(matches!(planner.plan_through(&cm, [15.0, 10.0, 0.0], &[[10.0, 30.0], [30.0, 30.0]]), Err(PlanningError::Invalid(_))), "a waypoint inside a building");
+        // From a start inside the inflation by a wall, the smoother still keeps out of the lethal zone.
+        // Once out of it (the way out is straight to the nearest free cell), never back in.
+        let mut hug = planner.plan(&cm, [20.0, 8.7, 0.0], [30.0, 11.0]).unwrap();
+        let out = hug.poses_world.iter().position(|p| cm.cost_at_world([p[0], p[1]]) < LETHAL).unwrap();
+        assert!(out <= 8, "out of the lethal zone within 0.4 m: {out}");
+        hug.poses_world.drain(..out);
+        assert_footprints_free(&grid, &hug, 0.35);
+        assert!(hug.poses_world.iter().all(|p| cm.cost_at_world([p[0], p[1]]) < LETHAL));
     }
 
     #[test]
