@@ -64,12 +64,16 @@ pub struct CostMap {
 impl CostMap {
     pub fn from_grid(grid: &OccupancyGrid, config: &CostMapConfig) -> Self {
         let is_source = |c: Cell| c == Cell::Occupied || (c == Cell::Unknown && config.unknown == UnknownCells::Obstacle);
-        let sources: Vec<bool> = grid.cells.iter().map(|&c| is_source(c)).collect();
+        // A grid whose cell list does not match its size (a damaged file) reads as unknown where short.
+        let cells: Vec<Cell> = (0..grid.width * grid.height).map(|i| grid.cells.get(i).copied().unwrap_or(Cell::Unknown)).collect();
+        if cells.len() != grid.cells.len() {
+            tracing::warn!(cells = grid.cells.len(), width = grid.width, height = grid.height, "occupancy grid: cell count does not match its size");
+        }
+        let sources: Vec<bool> = cells.iter().map(|&c| is_source(c)).collect();
         let clearance_m: Vec<f32> = squared_edt(&sources, grid.width, grid.height).into_iter().map(|d2| (d2.sqrt() * grid.resolution_m) as f32).collect();
         // A pose anywhere inside a cell may be half a diagonal from its centre.
         let lethal_below_m = config.robot_radius_m + grid.resolution_m * std::f64::consts::FRAC_1_SQRT_2;
-        let cost = grid
-            .cells
+        let cost = cells
             .iter()
             .zip(&clearance_m)
             .map(|(&cell, &d)| {
@@ -491,6 +495,14 @@ mod tests {
         let pen = CostMap::from_grid(&g, &CostMapConfig { unknown: UnknownCells::Penalty(100), ..Default::default() });
         assert_eq!(pen.cost(15, 15), 100);
         assert_eq!(pen.cost(15, 16), 0);
+    }
+
+    #[test]
+    fn a_grid_with_too_few_cells_reads_as_unknown_where_short() {
+        let mut g = OccupancyGrid::new(0.1, [0.0, 0.0], 10, 10, Cell::Free);
+        g.cells.truncate(50);
+        let cm = CostMap::from_grid(&g, &CostMapConfig { unknown: UnknownCells::Penalty(7), ..Default::default() });
+        assert_eq!((cm.cost(3, 2), cm.cost(3, 7)), (0, 7));
     }
 
     #[test]

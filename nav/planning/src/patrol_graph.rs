@@ -435,7 +435,8 @@ fn douglas_peucker(pts: &[[f64; 2]], tol: f64) -> Vec<usize> {
 /// top, the highest y) with the graph's edges in blue and its nodes:
 /// junctions red, ends green, corners orange.
 pub fn draw(grid: &OccupancyGrid, graph: &PatrolGraph) -> RgbImage {
-    let mut img = RgbImage::from_fn(grid.width as u32, grid.height as u32, |x, y| match grid.get(x as usize, grid.height - 1 - y as usize) {
+    let cell = |c: usize, r: usize| grid.cells.get(r * grid.width + c).copied().unwrap_or(Cell::Unknown);
+    let mut img = RgbImage::from_fn(grid.width as u32, grid.height as u32, |x, y| match cell(x as usize, grid.height - 1 - y as usize) {
         Cell::Free => Rgb([255, 255, 255]),
         Cell::Occupied => Rgb([0, 0, 0]),
         Cell::Unknown => Rgb([160, 160, 160]),

@@ -193,6 +193,9 @@ fn check_inputs(crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig
     if !positive(config.speed_m_s, false) || !positive(config.energy_per_m, true) || !positive(config.dwell_s, true) {
         return Err(PlanningError::Invalid(format!("routing: speed {} m/s must be > 0, energy per metre {} and dwell {} s >= 0", config.speed_m_s, config.energy_per_m, config.dwell_s)));
     }
+    if let Some(c) = crowds.iter().find(|c| !c.weight.is_finite() || c.weight < 0.0 || c.window_end_s.is_nan()) {
+        return Err(PlanningError::Invalid(format!("routing: crowd {} has weight {} (must be finite, >= 0) and window end {} s", c.id, c.weight, c.window_end_s)));
+    }
     if lengths.lengths_m.iter().any(|&l| l < 0.0 || l.is_nan()) {
         return Err(PlanningError::Invalid("routing: path lengths must be >= 0".into()));
     }
@@ -380,6 +383,9 @@ mod tests {
         assert!(plan_route(&start, &crowds, &lengths, &RoutingConfig { speed_m_s: 0.0, ..config }).is_err());
         let neg = LengthMatrix::from_fn(4, |_, _| -1.0);
         assert!(plan_route(&start, &crowds, &neg, &config).is_err());
+        let mut nan = crowds.clone();
+        nan[1].weight = f64::NAN;
+        assert!(plan_route(&start, &nan, &lengths, &config).unwrap_err().to_string().contains("crowd 101"));
     }
 
     #[test]
