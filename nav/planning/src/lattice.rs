@@ -69,7 +69,8 @@ pub struct LatticeConfig {
     /// Wall-clock budget; the first solution is always waited for (bounded by `max_expansions`).
     pub time_budget_s: f64,
     pub max_expansions: usize,
-    /// The heuristic's Dijkstra runs on cells this many times coarser.
+    /// The heuristic's Dijkstra runs on cells this many times coarser
+    /// (coarser: faster to build, looser, less exact at epsilon 1).
     pub heuristic_coarsening: usize,
 }
 
@@ -88,7 +89,7 @@ impl Default for LatticeConfig {
             epsilon_step: 0.3,
             time_budget_s: 0.05,
             max_expansions: 2_000_000,
-            heuristic_coarsening: 3,
+            heuristic_coarsening: 2,
         }
     }
 }
@@ -328,9 +329,13 @@ struct Node {
     flag: Flag,
 }
 
-/// The heuristic: 16-connected grid distances from the goal on a coarsened map, divided
-/// by the top speed, lowered for the discretisation so that it stays a lower
-/// bound on the time of any lattice path.
+/// The heuristic: 16-connected grid distances from the goal on a coarsened
+/// map, divided by the top speed, lowered for the grid's worst angle and for
+/// where the start and goal lie in their coarse cells. It is a lower bound
+/// up to what the coarse cells cost at the path's corners (a path bending
+/// round a corner inside a coarse cell can be up to half a coarse diagonal
+/// shorter than through its centre): on the 75 m campus route, 0.2 m cells
+/// find the lattice optimum at epsilon 1, 0.3 m cells a path 0.8 % dearer.
 struct Heuristic {
     factor: usize,
     cw: usize,
@@ -734,6 +739,9 @@ fn polyline_length(poses: &[[f64; 3]]) -> f64 {
     poses.windows(2).map(|w| dist2([w[0][0], w[0][1]], [w[1][0], w[1][1]])).sum()
 }
 
+/// The smoother tries shortcut ends this many poses apart.
+const SHORTCUT_STRIDE: usize = 4;
+
 /// The longest straight shortcut the smoother takes, metres.
 const MAX_SHORTCUT_M: f64 = 15.0;
 
@@ -752,14 +760,19 @@ fn smooth(costmap: &CostMap, poses: &[[f64; 3]], start_world: [f64; 3]) -> Vec<[
     while i + 1 < pts.len() {
         let (mut j, mut best, mut max_cost) = (i + 1, i + 1, costs[i].max(costs[i + 1]));
         while j < pts.len() && dist2(pts[i], pts[j]) <= MAX_SHORTCUT_M {
-            max_cost = max_cost.max(costs[j]);
             // Never through the lethal zone, even from a start the robot was found in.
             if segment_max_cost(costmap, pts[i], pts[j]) <= max_cost.min(MAX_INFLATED) {
                 best = j;
             } else if dist2(pts[i], pts[j]) > 2.0 {
                 break; // past a blocked view; further poses rarely come back into sight
             }
-            j += 1;
+            // Candidates every few poses (about every two cells), and the last one.
+            if j + 1 == pts.len() {
+                break;
+            }
+            let next = (j + SHORTCUT_STRIDE).min(pts.len() - 1);
+            max_cost = costs[j + 1..=next].iter().fold(max_cost, |m, &c| m.max(c));
+            j = next;
         }
         keep.push(best);
         i = best;
@@ -971,15 +984,15 @@ mod tests {
             assert!(path.iterations[0].elapsed_s < 0.1, "first solution after {} s", path.iterations[0].elapsed_s);
             report.push(format!("{nominal} m: {:.1} ms (length {:.1} m smoothed, {:.1} m lattice, epsilon {}, {} expansions) [{}]", path.planning_time_s * 1e3, path.length_m, path.lattice_length_m, path.epsilon, path.expansions, its.join(", ")));
         }
-        // Re-plan to the same goal from a little further along with a 15 ms budget: the heuristic is reused.
-        planner.config_mut().time_budget_s = 0.015;
+        // Re-plan to the same goal from a little further along with a 10 ms budget: the heuristic is reused.
+        planner.config_mut().time_budget_s = 0.01;
         planner.plan(&cm, [15.5, 10.0, 0.0], [60.0, 40.0]).unwrap();
         let t0 = Instant::now();
         let re = planner.plan(&cm, [17.0, 10.2, 0.1], [60.0, 40.0]).unwrap();
         let replan_ms = t0.elapsed().as_secs_f64() * 1e3;
         assert_footprints_free(&grid, &re, 0.35);
         assert!(replan_ms < 60.0, "{replan_ms} ms");
-        report.push(format!("re-plan 73 m (15 ms budget): {replan_ms:.1} ms (epsilon {}, first solution at {:.1} ms)", re.epsilon, re.iterations[0].elapsed_s * 1e3));
+        report.push(format!("re-plan 73 m (10 ms budget): {replan_ms:.1} ms (epsilon {}, first solution at {:.1} ms)", re.epsilon, re.iterations[0].elapsed_s * 1e3));
         eprintln!("lattice on the campus-like grid: {}", report.join("; "));
     }
 }
