@@ -457,6 +457,26 @@ pub fn draw(grid: &OccupancyGrid, graph: &PatrolGraph) -> RgbImage {
     img
 }
 
+/// Draws a polyline (a planned path, a route between crowds) over a grid
+/// picture from [`draw`], one pixel wide.
+pub fn draw_path(img: &mut RgbImage, grid: &OccupancyGrid, points_world: &[[f64; 2]], colour: Rgb<u8>) {
+    for w in points_world.windows(2) {
+        let n = (dist2(w[0], w[1]) / (0.5 * grid.resolution_m)).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let s = k as f64 / n as f64;
+            plot_disc(img, grid, [w[0][0] + s * (w[1][0] - w[0][0]), w[0][1] + s * (w[1][1] - w[0][1])], 0.0, colour);
+        }
+    }
+    if let [p] = points_world {
+        plot_disc(img, grid, *p, 0.0, colour);
+    }
+}
+
+/// Marks a world point (a crowd, a cue, the robot) with a filled disc.
+pub fn draw_marker(img: &mut RgbImage, grid: &OccupancyGrid, world: [f64; 2], radius_m: f64, colour: Rgb<u8>) {
+    plot_disc(img, grid, world, radius_m, colour);
+}
+
 /// Fills a disc of radius `radius_m` (at least one pixel) at a world point.
 pub(crate) fn plot_disc(img: &mut RgbImage, grid: &OccupancyGrid, world: [f64; 2], radius_m: f64, colour: Rgb<u8>) {
     let r_px = (radius_m / grid.resolution_m).round() as i64;
@@ -555,6 +575,13 @@ mod tests {
         // The junction at (10, 10) m is drawn red: image row = 799 - 100.
         let red = (95..106).any(|x| (690..705).any(|y| img.get_pixel(x, y) == &Rgb([220, 30, 30])));
         assert!(red);
+        // A path drawn over it: its end pixels take the colour.
+        let mut img = img;
+        draw_path(&mut img, &grid, &[[15.0, 10.0], [15.0, 10.0 + 0.05], [55.0, 10.05]], Rgb([200, 0, 200]));
+        draw_marker(&mut img, &grid, [55.0, 10.05], 0.5, Rgb([0, 200, 200]));
+        assert_eq!(img.get_pixel(150, 799 - 100), &Rgb([200, 0, 200]));
+        assert_eq!(img.get_pixel(300, 799 - 100), &Rgb([200, 0, 200]));
+        assert_eq!(img.get_pixel(550, 799 - 100), &Rgb([0, 200, 200]));
         if let Ok(dir) = std::env::var("SHEEPDOG_TEST_PNG_DIR") {
             let _ = img.save(std::path::Path::new(&dir).join("campus_patrol_graph.png"));
         }
