@@ -10,8 +10,8 @@
 //! The 16 headings are the directions of the grid vectors (1,0), (2,1),
 //! (1,1), (1,2), ... so that straight primitives end exactly on cells.
 
-use std::collections::{BinaryHeap, HashMap};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::collections::BinaryHeap;
+use std::hash::Hasher;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -290,7 +290,7 @@ impl PartialOrd for OpenKey {
     }
 }
 
-/// A fast hasher for the packed state keys.
+/// A fast 64-bit mixer (the cost map's fingerprint).
 #[derive(Default)]
 struct KeyHasher(u64);
 
@@ -346,22 +346,28 @@ struct Heuristic {
     speed: f64,
     goal_cell: (usize, usize),
     fingerprint: u64,
+    /// The coarse map the distances ran on (kept for the next goal on the same map).
+    open: Vec<bool>,
+}
+
+/// Optimistic coarsening: a coarse cell is open if any of its cells is traversable.
+fn coarse_open(costmap: &CostMap, f: usize) -> Vec<bool> {
+    let cw = costmap.width.div_ceil(f);
+    let mut open = vec![false; cw * costmap.height.div_ceil(f)];
+    for (i, &c) in costmap.costs().iter().enumerate() {
+        if c < LETHAL {
+            open[(i / costmap.width / f) * cw + (i % costmap.width) / f] = true;
+        }
+    }
+    open
 }
 
 impl Heuristic {
-    fn build(costmap: &CostMap, goal_cell: (usize, usize), start_cell: (usize, usize), config: &LatticeConfig, fingerprint: u64) -> Self {
+    /// `open`: the coarse map of a previous build on the same map, if any.
+    fn build(costmap: &CostMap, goal_cell: (usize, usize), start_cell: (usize, usize), config: &LatticeConfig, fingerprint: u64, open: Option<Vec<bool>>) -> Self {
         let f = config.heuristic_coarsening.max(1);
         let (cw, ch) = (costmap.width.div_ceil(f), costmap.height.div_ceil(f));
-        let costs = costmap.costs();
-        // Optimistic coarsening: a coarse cell is open if any of its cells is traversable.
-        let mut open = vec![false; cw * ch];
-        for r in 0..costmap.height {
-            for c in 0..costmap.width {
-                if costs[r * costmap.width + c] < LETHAL {
-                    open[(r / f) * cw + c / f] = true;
-                }
-            }
-        }
+        let open = open.filter(|o| o.len() == cw * ch).unwrap_or_else(|| coarse_open(costmap, f));
         let cres = costmap.resolution_m * f as f64;
         let goal = (goal_cell.1 / f) * cw + goal_cell.0 / f;
         let start = (start_cell.1 / f) * cw + start_cell.0 / f;
@@ -382,7 +388,7 @@ impl Heuristic {
             }
             if i == start {
                 // Enough of the map for the search around the best path and its detours.
-                stop_after = d * 1.5 + 20.0;
+                stop_after = d * 1.2 + 10.0;
             }
             let (c, r) = ((i % cw) as i64, (i / cw) as i64);
             let is_open = |c: i64, r: i64| c >= 0 && r >= 0 && c < cw as i64 && r < ch as i64 && open[r as usize * cw + c as usize];
@@ -402,7 +408,7 @@ impl Heuristic {
         // A state and the goal lie anywhere in their coarse cells (half a diagonal each from the
         // centres the distances run between), and the goal counts as reached within the tolerance.
         let slack_m = std::f64::consts::SQRT_2 * cres + config.goal_tolerance_m;
-        Self { factor: f, cw, dist_m: dist, frontier_m: frontier, slack_m, speed: config.max_forward_m_s, goal_cell, fingerprint }
+        Self { factor: f, cw, dist_m: dist, frontier_m: frontier, slack_m, speed: config.max_forward_m_s, goal_cell, fingerprint, open }
     }
 
     /// The search from this start cell lies within the settled part.
@@ -467,7 +473,8 @@ impl LatticePlanner {
         }
         let fingerprint = fingerprint(costmap);
         if !self.heuristic.as_ref().is_some_and(|h| h.goal_cell == goal_cell && h.fingerprint == fingerprint && h.covers(start)) {
-            self.heuristic = Some(Heuristic::build(costmap, goal_cell, start, &self.config, fingerprint));
+            let open = self.heuristic.take().filter(|h| h.fingerprint == fingerprint).map(|h| h.open);
+            self.heuristic = Some(Heuristic::build(costmap, goal_cell, start, &self.config, fingerprint, open));
         }
         let heuristic = self.heuristic.as_ref().ok_or_else(|| PlanningError::Invalid("lattice: no heuristic".into()))?;
         if heuristic.at(start.0, start.1).is_infinite() {
@@ -537,7 +544,14 @@ struct AraStar<'a> {
     config: &'a LatticeConfig,
     goal: [f64; 2],
     nodes: Vec<Node>,
-    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    /// Per heading and primitive, the swept cells as offsets in the row-major cost array.
+    linear: Vec<Vec<Vec<isize>>>,
+    /// Cells this far from the map's edge sweep only cells on the map.
+    margin: i64,
+    /// Per cell, the index into `slots` of its 16 heading slots (`u32::MAX`: none yet).
+    cell_slots: Vec<u32>,
+    /// Per touched cell, the node of each heading (`u32::MAX`: none yet).
+    slots: Vec<[u32; 16]>,
     open: BinaryHeap<OpenKey>,
     incons: Vec<u32>,
     epsilon: f64,
@@ -548,7 +562,10 @@ struct AraStar<'a> {
 
 impl<'a> AraStar<'a> {
     fn new(costmap: &'a CostMap, primitives: &'a [Vec<Primitive>], heuristic: &'a Heuristic, config: &'a LatticeConfig, goal: [f64; 2]) -> Self {
-        Self { costmap, primitives, heuristic, config, goal, nodes: Vec::new(), index: HashMap::default(), open: BinaryHeap::new(), incons: Vec::new(), epsilon: config.initial_epsilon.max(1.0), best_goal: None, expansions: 0, iterations: Vec::new() }
+        let w = costmap.width as isize;
+        let linear = primitives.iter().map(|ps| ps.iter().map(|p| p.cells.iter().map(|&(dc, dr)| dr as isize * w + dc as isize).collect()).collect()).collect();
+        let margin = primitives.iter().flatten().flat_map(|p| p.cells.iter()).map(|&(dc, dr)| dc.abs().max(dr.abs()) as i64).max().unwrap_or(0) + 1;
+        Self { costmap, primitives, heuristic, config, goal, linear, margin, nodes: Vec::new(), cell_slots: vec![u32::MAX; costmap.width * costmap.height], slots: Vec::new(), open: BinaryHeap::new(), incons: Vec::new(), epsilon: config.initial_epsilon.max(1.0), best_goal: None, expansions: 0, iterations: Vec::new() }
     }
 
     fn is_goal(&self, col: u32, row: u32) -> bool {
@@ -556,14 +573,18 @@ impl<'a> AraStar<'a> {
     }
 
     fn node_for(&mut self, col: u32, row: u32, heading: u8) -> u32 {
-        let key = ((row as u64) << 36) | ((col as u64) << 4) | heading as u64;
-        let next = self.nodes.len() as u32;
-        let id = *self.index.entry(key).or_insert(next);
-        if id == next {
+        let cell = row as usize * self.costmap.width + col as usize;
+        if self.cell_slots[cell] == u32::MAX {
+            self.cell_slots[cell] = self.slots.len() as u32;
+            self.slots.push([u32::MAX; 16]);
+        }
+        let (block, k) = (self.cell_slots[cell] as usize, heading as usize & 15);
+        if self.slots[block][k] == u32::MAX {
             let h = if self.is_goal(col, row) { 0.0 } else { self.heuristic.at(col as usize, row as usize) };
+            self.slots[block][k] = self.nodes.len() as u32;
             self.nodes.push(Node { col, row, heading, g: f64::INFINITY, h, parent: u32::MAX, prim: 0, flag: Flag::Open });
         }
-        id
+        self.slots[block][k]
     }
 
     fn key(&self, id: u32) -> OpenKey {
@@ -640,7 +661,9 @@ impl<'a> AraStar<'a> {
             (n.col as i64, n.row as i64, n.heading as usize, n.g)
         };
         for (k, p) in self.primitives[heading].iter().enumerate() {
-            let Some(cost) = primitive_cost(self.costmap, p, col, row, self.config.cost_weight) else { continue };
+            let inside = col >= self.margin && row >= self.margin && col + self.margin < self.costmap.width as i64 && row + self.margin < self.costmap.height as i64;
+            let cost = if inside { primitive_cost_inside(self.costmap.costs(), &self.linear[heading][k], (row * self.costmap.width as i64 + col) as usize, p, self.config.cost_weight) } else { primitive_cost(self.costmap, p, col, row, self.config.cost_weight) };
+            let Some(cost) = cost else { continue };
             let (nc, nr) = ((col + p.dcol as i64) as u32, (row + p.drow as i64) as u32);
             let succ = self.node_for(nc, nr, p.end_heading);
             if self.nodes[succ as usize].h.is_infinite() {
@@ -723,6 +746,21 @@ fn primitive_cost(costmap: &CostMap, p: &Primitive, col: i64, row: i64, weight: 
         sum += cost as u32;
     }
     let mean = sum as f64 / p.cells.len().max(1) as f64;
+    Some(p.duration_s * (1.0 + weight * mean / MAX_INFLATED as f64))
+}
+
+/// As [`primitive_cost`] from a cell far enough from the map's edge that
+/// every swept cell is on the map.
+fn primitive_cost_inside(costs: &[u8], offsets: &[isize], base: usize, p: &Primitive, weight: f64) -> Option<f64> {
+    let mut sum = 0u32;
+    for &off in offsets {
+        let cost = costs[(base as isize + off) as usize];
+        if cost >= LETHAL {
+            return None;
+        }
+        sum += cost as u32;
+    }
+    let mean = sum as f64 / offsets.len().max(1) as f64;
     Some(p.duration_s * (1.0 + weight * mean / MAX_INFLATED as f64))
 }
 
@@ -907,12 +945,12 @@ mod tests {
         let prims = build_primitives(0.1, &config);
         for (start, goal) in [((15usize, 15usize, 0usize), [6.05, 1.55]), ((20, 45, 12), [6.55, 4.55]), ((10, 10, 4), [3.05, 5.05])] {
             let goal_cell = cm.cell_of(goal).unwrap();
-            let h = Heuristic::build(&cm, goal_cell, (start.0, start.1), &config, 0);
+            let h = Heuristic::build(&cm, goal_cell, (start.0, start.1), &config, 0, None);
             let mut ara = AraStar::new(&cm, &prims, &h, &config, goal);
             let (node, eps) = ara.run((start.0, start.1), start.2, Instant::now()).unwrap();
             assert_eq!(eps, 1.0);
             let ara_cost = ara.nodes[node as usize].g;
-            let zero = Heuristic { speed: f64::INFINITY, ..Heuristic::build(&cm, goal_cell, (start.0, start.1), &config, 0) };
+            let zero = Heuristic { speed: f64::INFINITY, ..Heuristic::build(&cm, goal_cell, (start.0, start.1), &config, 0, None) };
             let ucs_config = LatticeConfig { initial_epsilon: 1.0, ..config };
             let mut ucs = AraStar::new(&cm, &prims, &zero, &ucs_config, goal);
             let (node, _) = ucs.run((start.0, start.1), start.2, Instant::now()).unwrap();
@@ -994,5 +1032,42 @@ mod tests {
         assert!(replan_ms < 60.0, "{replan_ms} ms");
         report.push(format!("re-plan 73 m (10 ms budget): {replan_ms:.1} ms (epsilon {}, first solution at {:.1} ms)", re.epsilon, re.iterations[0].elapsed_s * 1e3));
         eprintln!("lattice on the campus-like grid: {}", report.join("; "));
+    }
+
+    /// The figures for the record, best of five cold runs each (the
+    /// machine is shared): time to the first path, to epsilon 1.3 and to the
+    /// lattice optimum. `cargo test -p sheepdog-planning -- --ignored --nocapture lattice_figures`
+    #[test]
+    #[ignore]
+    fn lattice_figures() {
+        let cm = CostMap::from_grid(&campus_like_grid(), &CostMapConfig::default());
+        let mut planner = LatticePlanner::new(LatticeConfig { time_budget_s: 10.0, ..Default::default() });
+        for (goal, nominal) in [([25.0, 10.0], 10.0), ([55.0, 10.0], 40.0), ([60.0, 40.0], 75.0)] {
+            let mut best = [f64::INFINITY; 3];
+            let mut costs = [0.0; 3];
+            let mut cold = f64::INFINITY;
+            for _ in 0..5 {
+                // Cold (a new map: the coarse grid too), then a new goal on the known map.
+                planner.heuristic = None;
+                let p = planner.plan(&cm, [15.0, 10.0, 0.0], goal).unwrap();
+                cold = cold.min(p.iterations[0].elapsed_s * 1e3);
+                planner.plan(&cm, [15.0, 10.0, 0.0], [100.0, 10.0]).unwrap();
+                let p = planner.plan(&cm, [15.0, 10.0, 0.0], goal).unwrap();
+                let at = |eps: f64| p.iterations.iter().find(|i| i.epsilon <= eps + 1e-9).copied().unwrap();
+                for (k, it) in [p.iterations[0], at(1.3), at(1.0)].into_iter().enumerate() {
+                    best[k] = best[k].min(it.elapsed_s * 1e3);
+                    costs[k] = it.cost;
+                }
+            }
+            eprintln!("{nominal} m: first path {:.1} ms on a known map, {cold:.1} ms on a new one (cost {:.1}), epsilon 1.3 {:.1} ms (cost {:.1}), optimal {:.1} ms (cost {:.1})", best[0], costs[0], best[1], costs[1], best[2], costs[2]);
+        }
+        planner.config_mut().time_budget_s = 0.01;
+        let mut best = f64::INFINITY;
+        for k in 0..5 {
+            let t0 = Instant::now();
+            planner.plan(&cm, [16.0 + 0.2 * k as f64, 10.1, 0.05], [60.0, 40.0]).unwrap();
+            best = best.min(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        eprintln!("re-plan 74 m with a 10 ms budget: {best:.1} ms");
     }
 }
