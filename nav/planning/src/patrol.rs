@@ -30,7 +30,7 @@ pub struct PatrolWeights {
 
 impl Default for PatrolWeights {
     fn default() -> Self {
-        Self { heat: 1.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, distance_scale_m: 40.0, u_turn_factor: 0.3 }
+        Self { heat: 1.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, distance_scale_m: 80.0, u_turn_factor: 0.3 }
     }
 }
 
@@ -158,6 +158,49 @@ mod tests {
         }
         // The heat matters: the hot corner is visited more than the average node.
         assert!(visits[hot].len() as f64 > 1.5 * 1200.0 / 25.0, "{}", visits[hot].len());
+    }
+
+    #[test]
+    fn campus_patrol_revisits_every_junction_within_a_bounded_time() {
+        use crate::costmap::{CostMap, CostMapConfig};
+        use crate::patrol_graph::PatrolGraphConfig;
+        let grid = crate::test_maps::campus_like_grid();
+        let g = PatrolGraph::from_costmap(&CostMap::from_grid(&grid, &CostMapConfig::default()), &PatrolGraphConfig::default());
+        let total_m: f64 = g.edges.iter().map(|e| e.length_m).sum();
+        let speed = 0.8;
+        let mut heat = HeatMap::uniform(g.nodes.len(), 0.0, 600.0, 0.0).unwrap();
+        let w = PatrolWeights::default();
+        let hot = g.nearest_node([60.0, 40.0]).unwrap();
+        let (mut at, mut from, mut t) = (g.nearest_node([10.0, 10.0]).unwrap(), None, 0.0);
+        let mut times = vec![f64::NEG_INFINITY; g.nodes.len()];
+        let mut worst_gap = vec![0.0f64; g.nodes.len()];
+        let mut visits = vec![0usize; g.nodes.len()];
+        times[at] = 0.0;
+        let end_s = 4.0 * 3600.0;
+        while t < end_s {
+            heat.observe(&g, g.nodes[hot].position_world, 3.0, t);
+            let next = choose_next(&g, &heat, at, from, &times, t, &w).unwrap();
+            let edge = g.neighbours(at).iter().filter(|&&(n, _)| n == next).map(|&(_, e)| g.edges[e].length_m).fold(f64::INFINITY, f64::min);
+            t += edge / speed;
+            (from, at) = (Some(at), next);
+            if times[at].is_finite() {
+                worst_gap[at] = worst_gap[at].max(t - times[at]);
+            } else {
+                worst_gap[at] = t;
+            }
+            times[at] = t;
+            visits[at] += 1;
+        }
+        for (i, n) in g.nodes.iter().enumerate() {
+            worst_gap[i] = worst_gap[i].max(end_s - times[i]);
+            assert!(times[i].is_finite(), "node {i} {n:?} never visited");
+        }
+        let junction_gap = (0..g.nodes.len()).filter(|&i| g.nodes[i].kind == NodeKind::Junction).map(|i| worst_gap[i]).fold(0.0, f64::max);
+        let one_tour_s = total_m / speed;
+        let mean_visits = visits.iter().sum::<usize>() as f64 / visits.len() as f64;
+        eprintln!("campus patrol at {speed} m/s: graph {total_m:.0} m ({:.1} min to walk every edge once); longest wait between visits of a junction {:.1} min, of any node {:.1} min; the hot node visited {} times, the mean {mean_visits:.1}", one_tour_s / 60.0, junction_gap / 60.0, worst_gap.iter().fold(0.0f64, |a, &b| a.max(b)) / 60.0, visits[hot]);
+        assert!(junction_gap <= 1.25 * one_tour_s, "{junction_gap} s");
+        assert!(visits[hot] as f64 > 1.5 * mean_visits);
     }
 
     #[test]
