@@ -292,9 +292,9 @@ impl PartialOrd for OpenKey {
 
 /// A fast 64-bit mixer (the cost map's fingerprint).
 #[derive(Default)]
-struct KeyHasher(u64);
+struct Mixer(u64);
 
-impl Hasher for KeyHasher {
+impl Hasher for Mixer {
     fn finish(&self) -> u64 {
         self.0
     }
@@ -528,7 +528,7 @@ impl LatticePlanner {
 
 /// A cheap fingerprint of the map's costs, to notice that it changed.
 fn fingerprint(costmap: &CostMap) -> u64 {
-    let mut h = KeyHasher(costmap.width as u64 ^ ((costmap.height as u64) << 32));
+    let mut h = Mixer(costmap.width as u64 ^ ((costmap.height as u64) << 32));
     for chunk in costmap.costs().chunks(8) {
         let mut v = [0u8; 8];
         v[..chunk.len()].copy_from_slice(chunk);
@@ -553,7 +553,6 @@ struct AraStar<'a> {
     /// Per touched cell, the node of each heading (`u32::MAX`: none yet).
     slots: Vec<[u32; 16]>,
     open: BinaryHeap<OpenKey>,
-    incons: Vec<u32>,
     epsilon: f64,
     best_goal: Option<u32>,
     expansions: usize,
@@ -565,7 +564,7 @@ impl<'a> AraStar<'a> {
         let w = costmap.width as isize;
         let linear = primitives.iter().map(|ps| ps.iter().map(|p| p.cells.iter().map(|&(dc, dr)| dr as isize * w + dc as isize).collect()).collect()).collect();
         let margin = primitives.iter().flatten().flat_map(|p| p.cells.iter()).map(|&(dc, dr)| dc.abs().max(dr.abs()) as i64).max().unwrap_or(0) + 1;
-        Self { costmap, primitives, heuristic, config, goal, linear, margin, nodes: Vec::new(), cell_slots: vec![u32::MAX; costmap.width * costmap.height], slots: Vec::new(), open: BinaryHeap::new(), incons: Vec::new(), epsilon: config.initial_epsilon.max(1.0), best_goal: None, expansions: 0, iterations: Vec::new() }
+        Self { costmap, primitives, heuristic, config, goal, linear, margin, nodes: Vec::new(), cell_slots: vec![u32::MAX; costmap.width * costmap.height], slots: Vec::new(), open: BinaryHeap::new(), epsilon: config.initial_epsilon.max(1.0), best_goal: None, expansions: 0, iterations: Vec::new() }
     }
 
     fn is_goal(&self, col: u32, row: u32) -> bool {
@@ -628,7 +627,6 @@ impl<'a> AraStar<'a> {
                 f => f,
             };
         }
-        self.incons.clear();
         self.open = (0..self.nodes.len() as u32).filter(|&i| self.nodes[i as usize].flag == Flag::Open && self.nodes[i as usize].g.is_finite()).map(|i| self.key(i)).collect();
     }
 
@@ -674,10 +672,8 @@ impl<'a> AraStar<'a> {
             if ng < s.g - 1e-12 {
                 (s.g, s.parent, s.prim) = (ng, id, k as u8);
                 match s.flag {
-                    Flag::Closed => {
-                        s.flag = Flag::Incons;
-                        self.incons.push(succ);
-                    }
+                    // Closed in this iteration: INCONS, for the next one.
+                    Flag::Closed => s.flag = Flag::Incons,
                     Flag::Incons => {}
                     Flag::Open | Flag::Idle => {
                         s.flag = Flag::Open;
