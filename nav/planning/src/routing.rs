@@ -202,8 +202,11 @@ fn check_inputs(crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig
     Ok(())
 }
 
-/// Past this many crowds the dominance table (2^n x n) is not kept.
-const MAX_MEMO_CROWDS: usize = 16;
+/// Up to this many crowds the dominance table is a dense 2^n x n array;
+/// past it, a hash map of the (set, last) pairs actually reached.
+const DENSE_MEMO_CROWDS: usize = 11;
+/// The hash map stops taking new pairs past this size (it only prunes).
+const MAX_SPARSE_MEMO: usize = 1 << 20;
 
 struct Search<'a> {
     crowds: &'a [Crowd],
@@ -216,6 +219,7 @@ struct Search<'a> {
     best: Vec<usize>,
     /// Per (visited set, last crowd): the (cost, time) of a partial route seen there.
     memo: Vec<(f64, f64)>,
+    sparse_memo: std::collections::HashMap<(u64, u8), (f64, f64)>,
     nodes: u64,
     deadline: Instant,
     out_of_time: bool,
@@ -230,9 +234,9 @@ impl<'a> Search<'a> {
                 (config.energy_per_m * min_in - crowds[i].weight - 1.0).min(0.0)
             })
             .collect();
-        let memo = if n <= MAX_MEMO_CROWDS { vec![(f64::INFINITY, f64::INFINITY); (1usize << n) * n] } else { Vec::new() };
+        let memo = if n <= DENSE_MEMO_CROWDS { vec![(f64::INFINITY, f64::INFINITY); (1usize << n) * n] } else { Vec::new() };
         let budget = Duration::from_secs_f64(config.time_budget_s.clamp(0.0, 3600.0));
-        Self { crowds, lengths, config, start, best_gain, best_cost: 0.0, best: Vec::new(), memo, nodes: 0, deadline: Instant::now() + budget, out_of_time: false }
+        Self { crowds, lengths, config, start, best_gain, best_cost: 0.0, best: Vec::new(), memo, sparse_memo: Default::default(), nodes: 0, deadline: Instant::now() + budget, out_of_time: false }
     }
 
     /// A first incumbent: repeatedly go to the crowd that lowers the cost most.
@@ -298,10 +302,16 @@ impl<'a> Search<'a> {
     /// A partial route over the same crowds ending at the same one, no
     /// dearer and no later, was already searched: this one cannot do better.
     fn dominated(&mut self, used: u64, last: usize, cost: f64, t: f64) -> bool {
-        if self.memo.is_empty() {
-            return false;
-        }
-        let slot = &mut self.memo[used as usize * self.crowds.len() + last];
+        let slot = if self.memo.is_empty() {
+            let full = self.sparse_memo.len() >= MAX_SPARSE_MEMO;
+            match self.sparse_memo.get_mut(&(used, last as u8)) {
+                Some(slot) => slot,
+                None if full => return false,
+                None => self.sparse_memo.entry((used, last as u8)).or_insert((f64::INFINITY, f64::INFINITY)),
+            }
+        } else {
+            &mut self.memo[used as usize * self.crowds.len() + last]
+        };
         if slot.0 <= cost && slot.1 <= t {
             return true;
         }
@@ -423,6 +433,49 @@ mod tests {
         let (cost, _) = evaluate_route(&start, &crowds, &lengths, &config, &r.order).unwrap();
         assert!((cost - r.cost).abs() < 1e-9 && r.cost <= 0.0);
         eprintln!("routing, 24 crowds, 5 ms budget: cost {:.3}, proven {}, {} nodes", r.cost, r.proven_optimal, r.nodes_expanded);
+    }
+
+    /// Figures for the record: per crowd count, the worst of 20 random
+    /// instances (branch and bound with a 10 ms budget; exhaustive up to 9).
+    /// `cargo test -p sheepdog-planning -- --ignored --nocapture routing_figures`
+    #[test]
+    #[ignore]
+    fn routing_figures() {
+        for n in 2..=14 {
+            let (mut worst, mut proven, mut worst_ex) = (0.0f64, 0, 0.0f64);
+            for seed in 0..20 {
+                let (start, crowds, lengths, mut config) = random_instance(5000 + seed, n);
+                config.time_budget_s = 0.01;
+                let t0 = Instant::now();
+                let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
+                worst = worst.max(t0.elapsed().as_secs_f64() * 1e3);
+                proven += r.proven_optimal as usize;
+                if n <= 9 {
+                    let t0 = Instant::now();
+                    let e = exhaustive_route(&start, &crowds, &lengths, &config).unwrap();
+                    worst_ex = worst_ex.max(t0.elapsed().as_secs_f64() * 1e3);
+                    assert!(!r.proven_optimal || (e.cost - r.cost).abs() < 1e-9);
+                }
+            }
+            // Windows wide open and every crowd worth the walk: the search's worst case.
+            let (mut worst_open, mut proven_open, mut worst_ex_open) = (0.0f64, 0, 0.0f64);
+            for seed in 0..20 {
+                let (start, mut crowds, lengths, mut config) = random_instance(9000 + seed, n);
+                crowds.iter_mut().for_each(|c| c.window_end_s = 1e9);
+                (config.time_budget_s, config.energy_per_m) = (0.01, 0.05);
+                let t0 = Instant::now();
+                let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
+                worst_open = worst_open.max(t0.elapsed().as_secs_f64() * 1e3);
+                proven_open += r.proven_optimal as usize;
+                if n <= 9 || (n == 10 && seed < 2) {
+                    let t0 = Instant::now();
+                    let e = exhaustive_route(&start, &crowds, &lengths, &config).unwrap();
+                    worst_ex_open = worst_ex_open.max(t0.elapsed().as_secs_f64() * 1e3);
+                    assert!((e.cost - r.cost).abs() < 1e-9, "n {n} seed {seed}");
+                }
+            }
+            eprintln!("{n} crowds: random windows: branch and bound worst {worst:.3} ms, {proven}/20 proven optimal, exhaustive worst {worst_ex:.1} ms; open windows: worst {worst_open:.3} ms, {proven_open}/20 proven, exhaustive worst {worst_ex_open:.1} ms");
+        }
     }
 
     #[test]
