@@ -87,14 +87,20 @@ impl LengthMatrix {
         self.n
     }
 
+    /// Path length from node `from` to node `to` (0 = start); infinite for an index out of range.
     pub fn get(&self, from: usize, to: usize) -> f64 {
-        self.lengths_m[from * self.n + to]
+        if from < self.n && to < self.n {
+            self.lengths_m[from * self.n + to]
+        } else {
+            f64::INFINITY
+        }
     }
 }
 
 /// Where the robot starts from and when.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RouteStart {
+    /// For the record and the drawing; the search reads lengths from the matrix.
     pub position_world: [f64; 2],
     pub time_s: f64,
 }
