@@ -28,12 +28,18 @@ pub struct HeatMap {
     /// Long-run expectation per node (what the map returns to).
     prior: Vec<f64>,
     values: Vec<f64>,
+    /// The graph's node positions when the map was made for one (empty: not recorded).
+    #[serde(default)]
+    nodes_world: Vec<[f64; 2]>,
 }
+
+/// Node positions further apart than this mean another patrol graph, metres.
+const SAME_NODE_M: f64 = 0.5;
 
 impl HeatMap {
     /// A map seeded from a per-node prior (non-negative, finite).
     pub fn new(prior: Vec<f64>, half_life_s: f64, now_s: f64) -> Result<Self, PlanningError> {
-        let map = Self { version: VERSION, half_life_s, max_distance_m: 8.0, time_s: now_s, values: prior.clone(), prior };
+        let map = Self { version: VERSION, half_life_s, max_distance_m: 8.0, time_s: now_s, values: prior.clone(), prior, nodes_world: Vec::new() };
         map.check().map_err(PlanningError::Invalid)?;
         Ok(map)
     }
@@ -41,6 +47,15 @@ impl HeatMap {
     /// The same prior everywhere.
     pub fn uniform(n_nodes: usize, prior: f64, half_life_s: f64, now_s: f64) -> Result<Self, PlanningError> {
         Self::new(vec![prior; n_nodes], half_life_s, now_s)
+    }
+
+    /// A map for this graph (its node positions recorded, so that a file
+    /// for another graph is refused), seeded from a per-node prior.
+    pub fn for_graph(graph: &PatrolGraph, prior: Vec<f64>, half_life_s: f64, now_s: f64) -> Result<Self, PlanningError> {
+        let mut map = Self::new(prior, half_life_s, now_s)?;
+        map.check_matches(graph)?;
+        map.nodes_world = graph.nodes.iter().map(|n| n.position_world).collect();
+        Ok(map)
     }
 
     pub fn len(&self) -> usize {
@@ -100,11 +115,14 @@ impl HeatMap {
 
     /// Refuses a map made for another graph.
     pub fn check_matches(&self, graph: &PatrolGraph) -> Result<(), PlanningError> {
-        if self.values.len() == graph.nodes.len() {
-            Ok(())
-        } else {
-            Err(PlanningError::Invalid(format!("heat map has {} nodes, the patrol graph {}", self.values.len(), graph.nodes.len())))
+        if self.values.len() != graph.nodes.len() {
+            return Err(PlanningError::Invalid(format!("heat map has {} nodes, the patrol graph {}", self.values.len(), graph.nodes.len())));
         }
+        if let Some(i) = self.nodes_world.iter().zip(&graph.nodes).position(|(&p, n)| dist2(p, n.position_world) > SAME_NODE_M) {
+            let (p, q) = (self.nodes_world[i], graph.nodes[i].position_world);
+            return Err(PlanningError::Invalid(format!("heat map node {i} is at ({:.1}, {:.1}) m, the patrol graph's at ({:.1}, {:.1}) m: made for another graph", p[0], p[1], q[0], q[1])));
+        }
+        Ok(())
     }
 
     fn check(&self) -> Result<(), String> {
@@ -113,6 +131,9 @@ impl HeatMap {
         }
         if !(self.half_life_s.is_finite() && self.half_life_s > 0.0 && self.max_distance_m.is_finite() && self.time_s.is_finite()) {
             return Err(format!("half-life {} s, max distance {} m and time {} s must be finite, the half-life > 0", self.half_life_s, self.max_distance_m, self.time_s));
+        }
+        if !self.nodes_world.is_empty() && self.nodes_world.len() != self.values.len() {
+            return Err(format!("{} node positions for {} nodes", self.nodes_world.len(), self.values.len()));
         }
         if self.prior.len() != self.values.len() {
             return Err(format!("{} prior values for {} nodes", self.prior.len(), self.values.len()));
@@ -242,6 +263,13 @@ mod tests {
         other.save(&dir.join("other.json")).unwrap();
         let e = HeatMap::load_for(&dir.join("other.json"), &g).unwrap_err();
         assert!(e.to_string().contains("other.json") && e.to_string().contains("5 nodes"), "{e}");
+        // A map made for a graph of the same size whose nodes lie elsewhere.
+        let bound = HeatMap::for_graph(&g, vec![0.0; 3], 300.0, 0.0).unwrap();
+        bound.save(&dir.join("bound.json")).unwrap();
+        assert_eq!(HeatMap::load_for(&dir.join("bound.json"), &g).unwrap(), bound);
+        let moved = PatrolGraph::from_parts(g.nodes.iter().map(|n| PatrolNode { position_world: [n.position_world[0], 3.0], ..*n }).collect(), g.edges.clone()).unwrap();
+        let e = HeatMap::load_for(&dir.join("bound.json"), &moved).unwrap_err();
+        assert!(e.to_string().contains("bound.json") && e.to_string().contains("another graph"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
