@@ -2,7 +2,9 @@
 //! node is worth its expected crowding (the heat map, scaled to the hottest
 //! node) plus how long ago it was last visited (so that cold corners are
 //! still covered); a direction is worth the best node reached first through
-//! it, discounted by the walk there along the graph.
+//! it, discounted by the walk there along the graph. Past a coverage
+//! deadline a node's staleness grows ten times faster, so that the heat
+//! can pull hard without leaving a junction unvisited for long.
 
 use std::collections::BinaryHeap;
 
@@ -26,11 +28,15 @@ pub struct PatrolWeights {
     pub distance_scale_m: f64,
     /// Going back the way the robot came is worth this fraction (unless it is the only way).
     pub u_turn_factor: f64,
+    /// A node not visited for this long is overdue, seconds ...
+    pub coverage_deadline_s: f64,
+    /// ... and its staleness grows this many times faster from then on.
+    pub overdue_factor: f64,
 }
 
 impl Default for PatrolWeights {
     fn default() -> Self {
-        Self { heat: 1.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, distance_scale_m: 80.0, u_turn_factor: 0.3 }
+        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0 }
     }
 }
 
@@ -38,7 +44,10 @@ impl Default for PatrolWeights {
 fn node_value(heat: &HeatMap, max_heat: f64, visit_times_s: &[f64], node: usize, now_s: f64, w: &PatrolWeights) -> f64 {
     let h = if max_heat > 0.0 { heat.expected(node, now_s) / max_heat } else { 0.0 };
     let stale = match visit_times_s.get(node) {
-        Some(&t) if t.is_finite() => ((now_s - t) / w.recency_horizon_s).max(0.0),
+        Some(&t) if t.is_finite() => {
+            let age = (now_s - t).max(0.0);
+            (age + (w.overdue_factor - 1.0).max(0.0) * (age - w.coverage_deadline_s).max(0.0)) / w.recency_horizon_s
+        }
         _ => w.never_visited,
     };
     w.heat * h + w.recency * stale
@@ -168,39 +177,47 @@ mod tests {
         let g = PatrolGraph::from_costmap(&CostMap::from_grid(&grid, &CostMapConfig::default()), &PatrolGraphConfig::default());
         let total_m: f64 = g.edges.iter().map(|e| e.length_m).sum();
         let speed = 0.8;
+        // Crowds keep gathering at the corridor crossing (110, 70) m, a corner of the campus.
+        let hot = g.nearest_node([110.0, 70.0]).unwrap();
+        let (with_heat, worst_gap) = campus_walk(&g, Some(hot), speed);
+        let (without, _) = campus_walk(&g, None, speed);
+        let junction_gap = (0..g.nodes.len()).filter(|&i| g.nodes[i].kind == NodeKind::Junction).map(|i| worst_gap[i]).fold(0.0, f64::max);
+        let one_tour_s = total_m / speed;
+        eprintln!("campus patrol at {speed} m/s: graph {} nodes, {total_m:.0} m ({:.1} min to walk every edge once); longest wait between visits of a junction {:.1} min, of any node {:.1} min; the hot node visited {} times in 4 h, {} without the heat", g.nodes.len(), one_tour_s / 60.0, junction_gap / 60.0, worst_gap.iter().fold(0.0f64, |a, &b| a.max(b)) / 60.0, with_heat[hot], without[hot]);
+        // Every junction within 15 minutes (the coverage target), every node within 30, the hot one far more often.
+        assert!(junction_gap <= 15.0 * 60.0, "{junction_gap} s");
+        assert!(worst_gap.iter().all(|&g| g <= 30.0 * 60.0));
+        assert!(with_heat[hot] as f64 > 1.3 * without[hot] as f64);
+    }
+
+    /// Four hours of patrol at `speed` from the (10, 10) m crossing, crowds
+    /// reported at `hot` all along; visits and the longest wait between
+    /// visits per node.
+    fn campus_walk(g: &PatrolGraph, hot: Option<usize>, speed: f64) -> (Vec<usize>, Vec<f64>) {
         let mut heat = HeatMap::uniform(g.nodes.len(), 0.0, 600.0, 0.0).unwrap();
         let w = PatrolWeights::default();
-        let hot = g.nearest_node([60.0, 40.0]).unwrap();
         let (mut at, mut from, mut t) = (g.nearest_node([10.0, 10.0]).unwrap(), None, 0.0);
         let mut times = vec![f64::NEG_INFINITY; g.nodes.len()];
-        let mut worst_gap = vec![0.0f64; g.nodes.len()];
-        let mut visits = vec![0usize; g.nodes.len()];
+        let (mut worst_gap, mut visits) = (vec![0.0f64; g.nodes.len()], vec![0usize; g.nodes.len()]);
         times[at] = 0.0;
         let end_s = 4.0 * 3600.0;
         while t < end_s {
-            heat.observe(&g, g.nodes[hot].position_world, 3.0, t);
-            let next = choose_next(&g, &heat, at, from, &times, t, &w).unwrap();
+            if let Some(h) = hot {
+                heat.observe(g, g.nodes[h].position_world, 3.0, t);
+            }
+            let next = choose_next(g, &heat, at, from, &times, t, &w).unwrap();
             let edge = g.neighbours(at).iter().filter(|&&(n, _)| n == next).map(|&(_, e)| g.edges[e].length_m).fold(f64::INFINITY, f64::min);
             t += edge / speed;
             (from, at) = (Some(at), next);
-            if times[at].is_finite() {
-                worst_gap[at] = worst_gap[at].max(t - times[at]);
-            } else {
-                worst_gap[at] = t;
-            }
+            worst_gap[at] = worst_gap[at].max(if times[at].is_finite() { t - times[at] } else { t });
             times[at] = t;
             visits[at] += 1;
         }
         for (i, n) in g.nodes.iter().enumerate() {
-            worst_gap[i] = worst_gap[i].max(end_s - times[i]);
             assert!(times[i].is_finite(), "node {i} {n:?} never visited");
+            worst_gap[i] = worst_gap[i].max(end_s - times[i]);
         }
-        let junction_gap = (0..g.nodes.len()).filter(|&i| g.nodes[i].kind == NodeKind::Junction).map(|i| worst_gap[i]).fold(0.0, f64::max);
-        let one_tour_s = total_m / speed;
-        let mean_visits = visits.iter().sum::<usize>() as f64 / visits.len() as f64;
-        eprintln!("campus patrol at {speed} m/s: graph {total_m:.0} m ({:.1} min to walk every edge once); longest wait between visits of a junction {:.1} min, of any node {:.1} min; the hot node visited {} times, the mean {mean_visits:.1}", one_tour_s / 60.0, junction_gap / 60.0, worst_gap.iter().fold(0.0f64, |a, &b| a.max(b)) / 60.0, visits[hot]);
-        assert!(junction_gap <= 1.25 * one_tour_s, "{junction_gap} s");
-        assert!(visits[hot] as f64 > 1.5 * mean_visits);
+        (visits, worst_gap)
     }
 
     #[test]

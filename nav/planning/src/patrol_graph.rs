@@ -22,11 +22,14 @@ pub struct PatrolGraphConfig {
     pub corner_tolerance_m: f64,
     /// Junctions closer than this along the skeleton are one junction, metres.
     pub merge_junctions_m: f64,
+    /// Obstacles (with their inflation) smaller than this are ignored, so
+    /// that a pole or a tree is no loop in the graph, square metres.
+    pub min_hole_m2: f64,
 }
 
 impl Default for PatrolGraphConfig {
     fn default() -> Self {
-        Self { min_spur_m: 1.5, corner_angle_rad: 40f64.to_radians(), corner_tolerance_m: 0.4, merge_junctions_m: 1.5 }
+        Self { min_spur_m: 1.5, corner_angle_rad: 40f64.to_radians(), corner_tolerance_m: 0.4, merge_junctions_m: 1.5, min_hole_m2: 4.0 }
     }
 }
 
@@ -78,10 +81,13 @@ impl PatrolGraph {
         Ok(Self { nodes, edges, adjacency })
     }
 
-    /// The skeleton graph of the cost map's traversable cells.
+    /// The skeleton graph of the cost map's traversable cells. Small
+    /// obstacles are ignored (edges may cross them: the lattice planner
+    /// goes round); nodes lie on traversable cells.
     pub fn from_costmap(costmap: &CostMap, config: &PatrolGraphConfig) -> Self {
         let (w, h) = (costmap.width, costmap.height);
         let mut skel: Vec<bool> = (0..w * h).map(|i| !costmap.is_lethal(i % w, i / w)).collect();
+        fill_small_holes(&mut skel, w, h, (config.min_hole_m2 / (costmap.resolution_m * costmap.resolution_m)) as usize);
         zhang_suen(&mut skel, w, h);
         let spur_cells = (config.min_spur_m / costmap.resolution_m).ceil() as usize;
         for _ in 0..3 {
@@ -89,7 +95,14 @@ impl PatrolGraph {
         }
         let raw = trace_graph(&skel, w, h, costmap);
         let merged = merge_close_junctions(raw, config.merge_junctions_m);
-        let graph = split_corners(merged, config);
+        let mut graph = split_corners(merged, config);
+        for n in &mut graph.nodes {
+            if costmap.cost_at_world(n.position_world) >= crate::costmap::LETHAL {
+                if let Some((c, r)) = costmap.nearest_free_cell(n.position_world, 3.0) {
+                    n.position_world = costmap.center_of(c, r);
+                }
+            }
+        }
         tracing::debug!(nodes = graph.nodes.len(), edges = graph.edges.len(), "patrol graph");
         graph
     }
@@ -114,6 +127,33 @@ const RING: [(i64, i64); 8] = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1
 
 fn at(img: &[bool], w: usize, h: usize, c: i64, r: i64) -> bool {
     c >= 0 && r >= 0 && (c as usize) < w && (r as usize) < h && img[r as usize * w + c as usize]
+}
+
+/// Marks as open the closed regions (4-connected) of at most `max_cells`
+/// cells that do not touch the map's edge.
+fn fill_small_holes(open: &mut [bool], w: usize, h: usize, max_cells: usize) {
+    let mut seen = vec![false; w * h];
+    for s in 0..w * h {
+        if open[s] || seen[s] {
+            continue;
+        }
+        let (mut stack, mut region, mut edge) = (vec![s], Vec::new(), false);
+        seen[s] = true;
+        while let Some(i) = stack.pop() {
+            region.push(i);
+            let (c, r) = (i % w, i / w);
+            edge |= c == 0 || r == 0 || c + 1 == w || r + 1 == h;
+            for j in [(c > 0).then(|| i - 1), (c + 1 < w).then(|| i + 1), (r > 0).then(|| i - w), (r + 1 < h).then(|| i + w)].into_iter().flatten() {
+                if !open[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        if !edge && region.len() <= max_cells {
+            region.into_iter().for_each(|i| open[i] = true);
+        }
+    }
 }
 
 /// Zhang-Suen thinning in place, visiting only the current border.
@@ -538,6 +578,22 @@ mod tests {
         let total: f64 = g.edges.iter().map(|e| e.length_m).sum();
         assert!((total - 4.0 * 14.0).abs() < 4.0, "ring length {total}");
         assert!(g.nodes.iter().all(|n| g.neighbours(g.nodes.iter().position(|m| m == n).unwrap()).len() == 2));
+    }
+
+    #[test]
+    fn a_pole_in_a_room_changes_nothing() {
+        let mut room = OccupancyGrid::new(0.1, [0.0, 0.0], 120, 80, Cell::Occupied);
+        free_rect(&mut room, 1.0, 1.0, 11.0, 7.0, Cell::Free);
+        let mut with_pole = room.clone();
+        free_rect(&mut with_pole, 5.8, 3.8, 6.2, 4.2, Cell::Occupied);
+        let graph = |g: &OccupancyGrid| PatrolGraph::from_costmap(&CostMap::from_grid(g, &CostMapConfig::default()), &PatrolGraphConfig::default());
+        let (a, b) = (graph(&room), graph(&with_pole));
+        assert_eq!((a.nodes.len(), a.edges.len()), (b.nodes.len(), b.edges.len()), "{:?}\n{:?}", a.nodes, b.nodes);
+        let cm = CostMap::from_grid(&with_pole, &CostMapConfig::default());
+        assert!(b.nodes.iter().all(|n| cm.cost_at_world(n.position_world) < crate::costmap::LETHAL), "{:?}", b.nodes);
+        // Counted as an obstacle when holes that small are kept: a loop round it.
+        let kept = PatrolGraph::from_costmap(&cm, &PatrolGraphConfig { min_hole_m2: 0.0, ..Default::default() });
+        assert!(kept.edges.len() > b.edges.len(), "{} vs {}", kept.edges.len(), b.edges.len());
     }
 
     #[test]
