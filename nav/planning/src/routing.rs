@@ -212,7 +212,7 @@ fn check_inputs(crowds: &[Crowd], lengths: &LengthMatrix, config: &RoutingConfig
 /// past it, a hash map of the (set, last) pairs actually reached.
 const DENSE_MEMO_CROWDS: usize = 11;
 /// The hash map stops taking new pairs past this size (it only prunes).
-const MAX_SPARSE_MEMO: usize = 1 << 20;
+const MAX_SPARSE_MEMO: usize = 1 << 18;
 
 struct Search<'a> {
     crowds: &'a [Crowd],
@@ -273,7 +273,7 @@ impl<'a> Search<'a> {
     /// far, crowds `used`); false if the time budget ran out.
     fn dfs(&mut self, at: usize, t: f64, cost: f64, used: u64, path: &mut Vec<usize>) -> bool {
         self.nodes += 1;
-        if self.nodes.is_multiple_of(1024) && Instant::now() > self.deadline {
+        if self.nodes.is_multiple_of(256) && Instant::now() > self.deadline {
             self.out_of_time = true;
         }
         if self.out_of_time {
@@ -465,6 +465,7 @@ mod tests {
             }
             // Windows wide open and every crowd worth the walk: the search's worst case.
             let (mut worst_open, mut proven_open, mut worst_ex_open) = (0.0f64, 0, 0.0f64);
+            let mut times_open = Vec::new();
             for seed in 0..20 {
                 let (start, mut crowds, lengths, mut config) = random_instance(9000 + seed, n);
                 crowds.iter_mut().for_each(|c| c.window_end_s = 1e9);
@@ -472,6 +473,7 @@ mod tests {
                 let t0 = Instant::now();
                 let r = plan_route(&start, &crowds, &lengths, &config).unwrap();
                 worst_open = worst_open.max(t0.elapsed().as_secs_f64() * 1e3);
+                times_open.push(t0.elapsed().as_secs_f64() * 1e3);
                 proven_open += r.proven_optimal as usize;
                 if n <= 9 || (n == 10 && seed < 2) {
                     let t0 = Instant::now();
@@ -480,7 +482,7 @@ mod tests {
                     assert!((e.cost - r.cost).abs() < 1e-9, "n {n} seed {seed}");
                 }
             }
-            eprintln!("{n} crowds: random windows: branch and bound worst {worst:.3} ms, {proven}/20 proven optimal, exhaustive worst {worst_ex:.1} ms; open windows: worst {worst_open:.3} ms, {proven_open}/20 proven, exhaustive worst {worst_ex_open:.1} ms");
+            eprintln!("{n} crowds: random windows: branch and bound worst {worst:.3} ms, {proven}/20 proven optimal, exhaustive worst {worst_ex:.1} ms; open windows: median {:.3} ms, worst {worst_open:.3} ms, {proven_open}/20 proven, exhaustive worst {worst_ex_open:.1} ms", { times_open.sort_by(f64::total_cmp); times_open[10] });
         }
     }
 
