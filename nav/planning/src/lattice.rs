@@ -982,6 +982,20 @@ mod tests {
     }
 
     #[test]
+    fn a_changed_map_is_noticed_and_the_path_goes_round_the_new_obstacle() {
+        let mut g = campus_like_grid();
+        let mut planner = LatticePlanner::new(LatticeConfig::default());
+        let (start, goal) = ([15.0, 10.0, 0.0], [55.0, 10.0]);
+        let before = planner.plan(&CostMap::from_grid(&g, &CostMapConfig::default()), start, goal).unwrap();
+        assert!(before.length_m < 41.0);
+        // The corridor at x = 30 m is blocked: the way round is up to y = 40 m and back.
+        free_rect(&mut g, 29.0, 8.0, 31.0, 12.0, Cell::Occupied);
+        let after = planner.plan(&CostMap::from_grid(&g, &CostMapConfig::default()), start, goal).unwrap();
+        assert_footprints_free(&g, &after, 0.35);
+        assert!(after.length_m > 90.0, "{} m", after.length_m);
+    }
+
+    #[test]
     fn an_enclosed_goal_is_a_clean_error() {
         let mut g = open_room();
         // A closed box around (15, 15).
