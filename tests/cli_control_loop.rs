@@ -137,7 +137,7 @@ fn run_refuses_to_start_naming_what_is_silent() {
         .replace("192.168.123.162:8008", "127.0.0.1:0")
         .replace("192.168.123.10:8007", "127.0.0.1:9")
         .replace("startup_timeout_s = 5.0", "startup_timeout_s = 0.5");
-    let loopback = (0..4).fold(loopback, |t, i| t.replace(&format!("v4l2:/dev/video{i}"), &format!("udp:127.0.0.1:0")));
+    let loopback = (0..4).fold(loopback, |t, i| t.replace(&format!("v4l2:/dev/video{i}"), "udp:127.0.0.1:0"));
     std::fs::write(&robot_toml, loopback).unwrap();
     let out = sheepdog().args(["run", "--backend", "cpu", "--robot"]).arg(&robot_toml).output().unwrap();
     assert!(!out.status.success());

@@ -207,7 +207,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let live = cycle.graph.people.iter().map(|p| p.id).collect();
             seen.absorb(cycle, Vec2::new(truth.pose_world.x, truth.pose_world.y), &live);
         }
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             bar.set_position(k);
         }
         pace(args.speed, obs.time_s, wall0);
