@@ -24,6 +24,24 @@ struct Store {
     metadata: HashMap<String, String>,
 }
 
+/// Largest weights file read whole (the robot's networks are tens of MB).
+pub const MAX_WEIGHTS_FILE_BYTES: u64 = 4 << 30;
+
+/// Reads a model or weights file whole, refusing what is not a regular
+/// file (a device such as `/dev/zero` never ends, a FIFO may block) or is
+/// larger than `max_bytes`, before allocating.
+pub fn read_regular_file(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
+    let io = |source| EngineError::Io { path: path.to_path_buf(), source };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(EngineError::Weights { path: path.to_path_buf(), reason: "not a regular file".into() });
+    }
+    if meta.len() > max_bytes {
+        return Err(EngineError::Weights { path: path.to_path_buf(), reason: format!("{} bytes, more than the limit of {max_bytes}", meta.len()) });
+    }
+    std::fs::read(path).map_err(io)
+}
+
 #[derive(Clone, Debug)]
 pub struct VarBuilder {
     store: Arc<Store>,
@@ -33,7 +51,7 @@ pub struct VarBuilder {
 impl VarBuilder {
     /// Reads every tensor of a safetensors file (F32, F16, BF16 or F64, converted to f32).
     pub fn from_safetensors(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| EngineError::Io { path: path.to_path_buf(), source })?;
+        let bytes = read_regular_file(path, MAX_WEIGHTS_FILE_BYTES)?;
         Self::from_bytes(path, &bytes)
     }
 

@@ -490,11 +490,13 @@ fn the_small_fuzz_seed_imports() {
     load_and_import(&p).expect("the unmutated seed imports");
 }
 
-fn mutate(mut bytes: Vec<u8>, edits: &[(usize, u8)], cut: Option<usize>) -> Vec<u8> {
-    for &(at, v) in edits {
+/// Overwrites bytes (half of the edits within the first 32 KiB, where the
+/// graph's nodes are, ahead of the initializers' bulk data) and truncates.
+fn mutate(mut bytes: Vec<u8>, edits: &[(bool, usize, u8)], cut: Option<usize>) -> Vec<u8> {
+    for &(head, at, v) in edits {
         if !bytes.is_empty() {
-            let i = at % bytes.len();
-            bytes[i] = v;
+            let span = if head { bytes.len().min(32 << 10) } else { bytes.len() };
+            bytes[at % span] = v;
         }
     }
     if let Some(c) = cut {
@@ -504,10 +506,10 @@ fn mutate(mut bytes: Vec<u8>, edits: &[(usize, u8)], cut: Option<usize>) -> Vec<
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
-    fn mutated_real_models_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8), cut in proptest::option::of(any::<usize>())) {
+    fn mutated_real_models_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<bool>(), any::<usize>(), any::<u8>()), 1..8), cut in proptest::option::of(any::<usize>())) {
         let (d, models) = real_models();
         let (name, bytes) = &models[which];
         let p = write(&d, name, &mutate(bytes.clone(), &edits, cut));
@@ -515,7 +517,7 @@ proptest! {
     }
 
     #[test]
-    fn mutated_small_graphs_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6), cut in proptest::option::of(any::<usize>())) {
+    fn mutated_small_graphs_never_panic(edits in proptest::collection::vec((any::<bool>(), any::<usize>(), any::<u8>()), 1..6), cut in proptest::option::of(any::<usize>())) {
         let d = dir("fuzz_small");
         let p = write(&d, "m.onnx", &mutate(small_graph(), &edits, cut));
         let _ = load_and_import(&p);

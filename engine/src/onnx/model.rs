@@ -72,21 +72,9 @@ pub struct OnnxModel {
     pub initializers: HashMap<String, ConstTensor>,
 }
 
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> EngineError + '_ {
-    move |source| EngineError::Io { path: path.to_path_buf(), source }
-}
-
-/// Reads a model file whole, refusing what is not a regular file (a
-/// device such as `/dev/zero` never ends) or larger than protobuf allows.
+/// Reads a model file whole: a regular file of at most [`MAX_MODEL_FILE_BYTES`].
 fn read_model_file(path: &Path) -> Result<Vec<u8>> {
-    let meta = std::fs::metadata(path).map_err(io_err(path))?;
-    if !meta.is_file() {
-        return Err(EngineError::Weights { path: path.to_path_buf(), reason: "not a regular file".into() });
-    }
-    if meta.len() > MAX_MODEL_FILE_BYTES {
-        return Err(EngineError::Weights { path: path.to_path_buf(), reason: format!("{} bytes, more than an ONNX protobuf can hold ({MAX_MODEL_FILE_BYTES})", meta.len()) });
-    }
-    std::fs::read(path).map_err(io_err(path))
+    crate::weights::read_regular_file(path, MAX_MODEL_FILE_BYTES)
 }
 
 impl OnnxModel {

@@ -22,6 +22,15 @@
 //! The command's speeds are normalised to -1..1 of the robot's full-scale
 //! speeds (the SDK's "scale: -1~1"); [`FullScale`] maps SI to that. The
 //! packed v3.x layout of later SDKs is in [`sdk3`].
+//!
+//! Threat model: the protocol has no authentication. [`LaikagoLink`] takes
+//! states only from the robot's address and the robot (as the simulated
+//! one does) should obey only its client's; that stops other hosts and
+//! other processes, not a host on the same segment that forges the
+//! source address (or ARP-spoofs the robot). Such a host can drive the
+//! robot within the robot's own limits and feed the client false states.
+//! Keep the link on the robot's internal network (the Laikago's
+//! 192.168.123.0/24 switch), with no route to it from other networks.
 
 use std::net::{SocketAddr, UdpSocket};
 
