@@ -505,8 +505,13 @@ fn mutate(mut bytes: Vec<u8>, edits: &[(bool, usize, u8)], cut: Option<usize>) -
     bytes
 }
 
+fn fuzz_cases() -> u32 {
+    std::env::var("SHEEPDOG_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(96)
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    // 96 cases in CI; `SHEEPDOG_FUZZ_CASES=20000` for a longer run by hand.
+    #![proptest_config(ProptestConfig { cases: fuzz_cases(), ..ProptestConfig::default() })]
 
     #[test]
     fn mutated_real_models_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<bool>(), any::<usize>(), any::<u8>()), 1..8), cut in proptest::option::of(any::<usize>())) {
