@@ -138,7 +138,8 @@ fn import_onnx(model_bytes: &[u8], name: &str) -> (Output, PathBuf, PathBuf) {
 
 #[test]
 fn onnx_external_data_cannot_read_outside_the_model_directory() {
-    let cases: Vec<(&str, Vec<(&str, &str)>, Vec<&str>)> = vec![
+    type Case = (&'static str, Vec<(&'static str, &'static str)>, Vec<&'static str>);
+    let cases: Vec<Case> = vec![
         ("passwd.onnx", vec![("location", "/etc/passwd")], vec!["initializer `w`", "`/etc/passwd`", "absolute"]),
         ("zero.onnx", vec![("location", "/dev/zero")], vec!["initializer `w`", "absolute"]),
         ("escape.onnx", vec![("location", "../../../../../../etc/passwd")], vec!["initializer `w`", "`..`"]),

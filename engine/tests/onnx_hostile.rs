@@ -205,6 +205,12 @@ fn external(dims: &[i64], entries: &[(&str, &str)]) -> Vec<u8> {
 
 // ---- external data ----
 
+/// External-data entries of a case, and what its error must mention.
+type Entries = Vec<(&'static str, &'static str)>;
+type Needles = Vec<&'static str>;
+/// Encoded messages (nodes or initializers).
+type Protos = Vec<Vec<u8>>;
+
 #[test]
 fn external_data_inside_the_directory_reads_exactly_its_range() {
     let d = dir("ext_ok");
@@ -260,7 +266,7 @@ fn external_data_outside_the_directory_is_refused() {
 fn external_offsets_and_lengths_are_checked_arithmetic() {
     let d = dir("ext_range");
     write(&d, "w.bin", &[0u8; 16]);
-    let cases: Vec<(Vec<(&str, &str)>, Vec<&str>)> = vec![
+    let cases: Vec<(Entries, Needles)> = vec![
         (vec![("location", "w.bin"), ("offset", "18446744073709551615")], vec!["`w.bin`", "overflows"]),
         (vec![("location", "w.bin"), ("offset", "18446744073709551616")], vec!["offset", "not a non-negative integer"]),
         (vec![("location", "w.bin"), ("offset", "-1")], vec!["offset `-1`"]),
@@ -341,7 +347,7 @@ fn missing_inputs_and_outputs_name_node_op_and_input() {
 
 #[test]
 fn folded_shape_arithmetic_is_checked() {
-    let cases: Vec<(Vec<Vec<u8>>, Vec<Vec<u8>>, Vec<&str>)> = vec![
+    let cases: Vec<(Vec<Vec<u8>>, Protos, Needles)> = vec![
         // Concat of nothing, and of constants whose ranks differ.
         (vec![node("cat", "Concat", &[], &["k"], &[("axis", Attr::Int(0))])], vec![], vec!["node `cat` (Concat)", "at least one input"]),
         (
@@ -383,7 +389,7 @@ fn folded_shape_arithmetic_is_checked() {
 fn runtime_ops_reject_out_of_range_attributes() {
     let w = conv_weight;
     let conv = |attrs: Vec<(&'static str, Attr<'static>)>| node("cv", "Conv", &["x", "w"], &["y"], &attrs);
-    let cases: Vec<(Vec<u8>, Vec<Vec<u8>>, Vec<&str>)> = vec![
+    let cases: Vec<(Vec<u8>, Vec<Vec<u8>>, Needles)> = vec![
         (conv(vec![("pads", Attr::Ints(&[i64::MAX, 0, 0, 0]))]), vec![w()], vec!["node `cv` (Conv)", "pads"]),
         (conv(vec![("strides", Attr::Ints(&[0, 0]))]), vec![w()], vec!["node `cv` (Conv)", "strides 0"]),
         (conv(vec![("strides", Attr::Ints(&[1]))]), vec![w()], vec!["node `cv` (Conv)", "must have 2 entries"]),

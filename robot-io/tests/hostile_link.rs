@@ -106,8 +106,8 @@ fn the_robot_clamps_commands_to_its_own_limits() {
         link.receive(t).unwrap();
         link.command(VelocityCommand { yaw_rate: 3.0, ..walk(2.0, t) }, t);
         link.tick(t).unwrap();
-        for i in 0..3 {
-            peak[i] = peak[i].max(robot.velocity[i].abs());
+        for (p, v) in peak.iter_mut().zip(robot.velocity) {
+            *p = p.max(v.abs());
         }
     }
     assert!((robot.velocity[0] - 0.8).abs() < 1e-9, "{:?}", robot.velocity);

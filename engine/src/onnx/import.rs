@@ -867,7 +867,7 @@ impl Importer<'_> {
         if w.dims.len() != 4 || dims.len() != 4 {
             return Err(e(format!("only 2-D convolution is supported (input {dims:?}, weight `{}` dims {:?})", n.inputs[1], w.dims)));
         }
-        if w.dims.iter().any(|&d| d == 0) || w.dims[2] as i64 > MAX_SPATIAL || w.dims[3] as i64 > MAX_SPATIAL {
+        if w.dims.contains(&0) || w.dims[2] as i64 > MAX_SPATIAL || w.dims[3] as i64 > MAX_SPATIAL {
             return Err(e(format!("weight `{}` dims {:?}: every dim must be >= 1 and the kernel at most {MAX_SPATIAL}", n.inputs[1], w.dims)));
         }
         check_auto_pad(n)?;
