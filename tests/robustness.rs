@@ -26,10 +26,44 @@ fn tmp(name: &str) -> PathBuf {
 
 /// Runs with a deadline: a hang is a failure, not a stuck test.
 fn run(cmd: &mut Command, limit: Duration) -> Output {
+    run_measured(cmd, limit).0
+}
+
+/// Runs with a deadline and returns the child's peak resident memory in
+/// bytes (its `VmHWM`, polled from /proc while it runs: the high-water
+/// mark only grows, so the last reading is the peak up to that moment).
+fn run_measured(cmd: &mut Command, limit: Duration) -> (Output, u64) {
+    use std::io::Read;
     let start = Instant::now();
-    let out = cmd.output().expect("run");
-    assert!(start.elapsed() < limit, "took {:?} (limit {limit:?})", start.elapsed());
-    out
+    let mut child = cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect("spawn");
+    let drain = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out_t = drain(Box::new(child.stdout.take().expect("stdout")));
+    let err_t = drain(Box::new(child.stderr.take().expect("stderr")));
+    let status_path = format!("/proc/{}/status", child.id());
+    let mut peak_kb = 0u64;
+    let status = loop {
+        if let Ok(text) = std::fs::read_to_string(&status_path) {
+            if let Some(kb) = text.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()) {
+                peak_kb = peak_kb.max(kb);
+            }
+        }
+        if let Some(st) = child.try_wait().expect("wait") {
+            break st;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let out = Output { status, stdout: out_t.join().expect("stdout"), stderr: err_t.join().expect("stderr") };
+    (out, peak_kb * 1024)
 }
 
 fn stderr(o: &Output) -> String {
@@ -159,7 +193,8 @@ fn onnx_external_data_cannot_read_outside_the_model_directory() {
 
 #[test]
 fn a_device_as_the_model_file_is_refused_at_once() {
-    let o = run(sheepdog().args(["import-onnx", "/dev/zero", "-o"]).arg(tmp("dev.safetensors")), Duration::from_secs(20));
+    let (o, peak) = run_measured(sheepdog().args(["import-onnx", "/dev/zero", "-o"]).arg(tmp("dev.safetensors")), Duration::from_secs(20));
+    assert!(peak < 256 << 20, "peak resident memory {peak} bytes");
     assert_clean_failure(&o, &["/dev/zero", "not a regular file"]);
 }
 
@@ -177,7 +212,12 @@ fn a_huge_folded_constant_is_an_error_naming_node_and_size() {
     bytes_field(2, b"big", &mut cos);
     bytes_field(3, b"fill", &mut cos);
     bytes_field(4, b"ConstantOfShape", &mut cos);
-    let (o, _, out) = import_onnx(&model(&[cos], &[shape]), "cos.onnx");
+    let p = tmp("cos.onnx");
+    std::fs::write(&p, model(&[cos], &[shape])).expect("write");
+    let out = tmp("cos.onnx.safetensors");
+    let (o, peak) = run_measured(sheepdog().arg("import-onnx").arg(&p).arg("-o").arg(&out), Duration::from_secs(30));
+    // (A run this quick may end before the first reading; one that allocated gigabytes could not.)
+    assert!(peak < 256 << 20, "peak resident memory {peak} bytes");
     assert_clean_failure(&o, &["node `fill` (ConstantOfShape)", "10000000000 elements"]);
     assert!(!out.exists());
 }
@@ -215,8 +255,10 @@ fn detect_refuses_images_over_the_pixel_limit_before_decoding() {
         std::fs::write(p, png_header_only(11_000, 11_000)).expect("write");
     }
     let bus = shared_file("images/bus.jpg");
-    let o = run(sheepdog().args(["detect", "--json"]).args(&paths).arg(&bus), Duration::from_secs(120));
+    let (o, peak) = run_measured(sheepdog().args(["detect", "--json"]).args(&paths).arg(&bus), Duration::from_secs(120));
     let e = stderr(&o);
+    // Six 11,000^2 images would be 2.9 GB decoded; refused, the run stays small.
+    assert!(peak > 0 && peak < 1 << 30, "peak resident memory {peak} bytes");
     assert_eq!(o.status.code(), Some(1), "{e}");
     for p in &paths {
         assert!(e.contains(&format!("{}: 11000x11000 = 121000000 pixels, more than the limit of 50000000", p.display())), "{e}");
