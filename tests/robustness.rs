@@ -304,3 +304,12 @@ fn record_listens_on_loopback_unless_told_otherwise() {
     assert_eq!(o.status.code(), Some(2), "a usage error: {}", stderr(&o));
     let _ = std::fs::remove_file(Path::new(&out));
 }
+
+#[test]
+fn detect_refuses_sizes_and_batches_that_would_exhaust_memory() {
+    let bus = shared_file("images/bus.jpg");
+    let o = run(sheepdog().args(["detect", "--size", "65536"]).arg(&bus), Duration::from_secs(20));
+    assert_clean_failure(&o, &["--size 65536 is more than 4096"]);
+    let o = run(sheepdog().args(["detect", "--batch", "100000"]).arg(&bus), Duration::from_secs(20));
+    assert_clean_failure(&o, &["--batch 100000 is more than 64"]);
+}

@@ -69,7 +69,15 @@ struct Loaded {
     image: image::RgbaImage,
 }
 
+/// Largest network input side accepted (YOLO models run at 320..1280).
+const MAX_SIZE: usize = 4096;
+/// Most images per submission.
+const MAX_BATCH: usize = 64;
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // Both size GPU and host buffers: a typo must not ask for tens of gigabytes.
+    anyhow::ensure!(args.size <= MAX_SIZE, "--size {} is more than {MAX_SIZE}", args.size);
+    anyhow::ensure!(args.batch <= MAX_BATCH, "--batch {} is more than {MAX_BATCH}", args.batch);
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
