@@ -313,3 +313,26 @@ fn detect_refuses_sizes_and_batches_that_would_exhaust_memory() {
     let o = run(sheepdog().args(["detect", "--batch", "100000"]).arg(&bus), Duration::from_secs(20));
     assert_clean_failure(&o, &["--batch 100000 is more than 64"]);
 }
+
+#[test]
+fn detect_on_six_large_images_stays_within_memory() {
+    // Six 36-megapixel PNGs (0.86 GB as RGBA all together): decoded a batch
+    // at a time under the pixel budget, the peak stays far below that sum.
+    let first = tmp("large0.png");
+    image::RgbImage::from_fn(6000, 6000, |x, y| image::Rgb([(x % 251) as u8, (y % 241) as u8, 128])).save(&first).expect("png");
+    let mut paths = vec![first.clone()];
+    for i in 1..6 {
+        let p = tmp(&format!("large{i}.png"));
+        std::fs::copy(&first, &p).expect("copy");
+        paths.push(p);
+    }
+    let (o, peak) = run_measured(sheepdog().args(["detect", "--json", "--batch", "6"]).args(&paths), Duration::from_secs(300));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 6);
+    // About 600 MB measured (CPU backend): one 36 MP image per batch under the 64 MP budget.
+    assert!(peak < 1 << 30, "peak resident memory {} MB", peak >> 20);
+    eprintln!("detect on six 6000x6000 PNGs: peak resident memory {} MB", peak >> 20);
+    for p in paths {
+        let _ = std::fs::remove_file(p);
+    }
+}

@@ -61,7 +61,7 @@ const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;
 /// Pixels decoded and waiting for one submission: a batch is sent early
 /// rather than exceed this (with one more image being decoded, peak
 /// memory stays near (budget + one image) x 4 bytes).
-const BATCH_PIXEL_BUDGET: u64 = 100_000_000;
+const BATCH_PIXEL_BUDGET: u64 = 64_000_000;
 
 /// A decoded image and the file it came from.
 struct Loaded {
