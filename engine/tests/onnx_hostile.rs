@@ -423,6 +423,21 @@ fn runtime_ops_reject_out_of_range_attributes() {
 }
 
 #[test]
+fn the_graph_total_of_computed_tensors_is_capped() {
+    // x upsampled 4096 x to 2^28 elements, then activations of it: the
+    // eighth tensor takes the total past 2^31 elements.
+    let scales: Vec<u8> = [1f32, 1.0, 4096.0, 4096.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let mut nodes = vec![node("up", "Resize", &["x", "", "sc"], &["a0"], &[])];
+    let names: Vec<String> = (0..=17).map(|i| format!("a{i}")).collect();
+    for i in 0..17 {
+        let out = if i == 16 { "y" } else { names[i + 1].as_str() };
+        nodes.push(node(&format!("act{i}"), "Sigmoid", &[names[i].as_str()], &[out], &[]));
+    }
+    let e = expect_err(import_graph("total", &nodes, &[tensor("sc", &[4], FLOAT, &scales, &[])]), &["node `act7` (Sigmoid)", "2147483648 elements in all"]);
+    assert!(!e.contains("act6"), "{e}");
+}
+
+#[test]
 fn a_constant_node_with_external_data_follows_the_same_rules() {
     let t = tensor("c", &[4], FLOAT, &[], &[("location", "/etc/passwd")]);
     let n = node("k", "Constant", &[], &["kk"], &[("value", Attr::Tensor(t))]);
@@ -533,4 +548,24 @@ proptest! {
         let p = write(&d, "m.onnx", &mutate(small_graph(), &edits, cut));
         let _ = load_and_import(&p);
     }
+}
+
+/// Elements of the tensors a graph computes (views excluded), as the importer's budget counts them.
+fn computed_elements(g: &sheepdog_engine::graph::Graph) -> usize {
+    g.nodes.iter().filter(|n| !matches!(n.op, sheepdog_engine::graph::Op::Reshape { .. } | sheepdog_engine::graph::Op::Input)).map(|n| g.shape(n.output).numel()).sum()
+}
+
+#[test]
+fn the_real_networks_fit_the_computed_tensor_budget_with_room() {
+    use sheepdog_engine::onnx::import::MAX_RUNTIME_ELEMENTS;
+    let osnet = OnnxModel::load(&shared_file("models/osnet_x0_25_msmt17.onnx")).expect("osnet");
+    let per_crop = computed_elements(&import(&osnet, ImportOptions { batch: Some(1) }).expect("import").graph);
+    let fv2 = OnnxModel::load(&shared_file("models/yolo-fastestv2-coco.onnx")).expect("fastestv2");
+    let per_image = computed_elements(&import(&fv2, ImportOptions { batch: Some(1) }).expect("import").graph);
+    eprintln!("computed elements: OSNet {per_crop} per crop, Yolo-FastestV2 {per_image} per image; budget {MAX_RUNTIME_ELEMENTS}");
+    // 512 people re-identified in one batch, 64 camera images in one detection.
+    assert!(per_crop * 512 < MAX_RUNTIME_ELEMENTS, "{per_crop}");
+    assert!(per_image * 64 < MAX_RUNTIME_ELEMENTS, "{per_image}");
+    // And the importer agrees at those batches.
+    assert!(import(&osnet, ImportOptions { batch: Some(512) }).is_ok());
 }

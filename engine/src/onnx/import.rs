@@ -29,6 +29,11 @@ pub const MAX_FOLD_ELEMENTS: usize = 1 << 24;
 /// Elements all constants folded while importing may hold together.
 pub const MAX_FOLDED_ELEMENTS: usize = 1 << 27;
 
+/// Elements all the tensors a graph computes may hold together, counted
+/// before the planner reuses buffers (2^31): OSNet x0.25 computes 3.5 M
+/// per crop (600 crops fit), Yolo-FastestV2 5.7 M per image.
+pub const MAX_RUNTIME_ELEMENTS: usize = 1 << 31;
+
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImportOptions {
     /// Overrides the batch (first) dimension of every graph input; reshape
@@ -74,6 +79,8 @@ struct Importer<'a> {
     exported_batch: Option<usize>,
     /// Elements folded so far, against [`MAX_FOLDED_ELEMENTS`].
     folded_elements: usize,
+    /// Elements of every computed tensor so far, against [`MAX_RUNTIME_ELEMENTS`].
+    runtime_elements: usize,
 }
 
 /// Imports `model` as a graph of its own (inputs become graph inputs).
@@ -93,7 +100,7 @@ pub fn import_into(model: &OnnxModel, opts: ImportOptions, graph: Graph, feed: O
     for o in &model.structure.outputs {
         *uses.entry(o.name.clone()).or_default() += 1;
     }
-    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None, folded_elements: 0 };
+    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None, folded_elements: 0, runtime_elements: 0 };
     for (name, t) in &model.initializers {
         imp.vals.insert(name.clone(), Val::Const(t.clone()));
     }
@@ -320,8 +327,17 @@ impl Importer<'_> {
         self.g.push(Op::Reshape { shape }, &[id], format!("{label}.view"))
     }
 
+    /// Appends an op that computes a new tensor (views are free aliases and
+    /// not counted); its size and the graph's total are checked here, before
+    /// any backend allocates buffers for them.
     fn push(&mut self, op: Op, inputs: &[ValueId], label: &str) -> Result<ValueId> {
         let v = self.g.push(op, inputs, label.to_string())?;
+        let s = self.g.shape(v);
+        let numel = checked_numel(&[s.n, s.c, s.h, s.w]).map_err(|r| EngineError::Input(format!("output {s}: {r}")))?;
+        self.runtime_elements = self.runtime_elements.saturating_add(numel);
+        if self.runtime_elements > MAX_RUNTIME_ELEMENTS {
+            return Err(EngineError::Input(format!("output {s} takes the graph's computed tensors past {MAX_RUNTIME_ELEMENTS} elements in all")));
+        }
         self.producer.insert(v, self.g.nodes.len() - 1);
         Ok(v)
     }
