@@ -546,6 +546,13 @@ impl LaikagoLink {
         self.socket.local_addr()
     }
 
+    /// Which senders states are taken from: by default exactly the
+    /// target's address and port; [`PeerFilter::Ip`] for a controller that
+    /// answers from another port.
+    pub fn set_peer_filter(&mut self, peer: PeerFilter) {
+        self.peer = peer;
+    }
+
     pub fn command(&mut self, cmd: VelocityCommand, now: f64) {
         self.scheduler.set_command(cmd, now);
     }
