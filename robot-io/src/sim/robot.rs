@@ -142,17 +142,7 @@ impl SimLaikago {
                 self.active = c;
             }
         }
-        let silent = self.last_command_t.is_none_or(|tc| t - tc > self.command_timeout_s());
-        if silent && self.active.mode == RobotMode::Walk {
-            if !self.timed_out {
-                self.timeout_stops += 1;
-                tracing::warn!("simulated Laikago: no command for {:.3} s, stopping on its own", self.command_timeout_s());
-            }
-            self.timed_out = true;
-        } else if !silent {
-            self.timed_out = false;
-        }
-        let walking = self.active.mode == RobotMode::Walk && !self.timed_out;
+        let walking = self.active.mode == RobotMode::Walk && !self.check_timeout(t);
         let target = if walking { [self.active.forward, self.active.side, self.active.yaw_rate] } else { [0.0; 3] };
         // A non-finite or negative limit (rejected by `validate`) holds the body still instead of panicking in clamp.
         let acc = |a: f64| if a.is_finite() && a > 0.0 { a * dt.max(0.0) } else { 0.0 };
@@ -185,6 +175,20 @@ impl SimLaikago {
             }
         }
         Ok(())
+    }
+
+    /// Whether the robot holds still because its client went silent while
+    /// it walked (counted once per silence in `timeout_stops`).
+    fn check_timeout(&mut self, t: f64) -> bool {
+        let silent = self.last_command_t.is_none_or(|tc| t - tc > self.command_timeout_s());
+        if !silent {
+            self.timed_out = false;
+        } else if self.active.mode == RobotMode::Walk && !self.timed_out {
+            self.timeout_stops += 1;
+            self.timed_out = true;
+            tracing::warn!("simulated Laikago: no command for {:.3} s, stopping on its own", self.command_timeout_s());
+        }
+        self.timed_out
     }
 
     fn command_timeout_s(&self) -> f64 {
