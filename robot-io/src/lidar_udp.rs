@@ -13,6 +13,8 @@ use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use serde::{Deserialize, Serialize};
+
 use crate::capture::{CaptureStats, LidarPipeline};
 use crate::error::Result;
 use crate::mcap::Recorder;
@@ -20,8 +22,10 @@ use crate::packets::{DropCounter, PeerFilter};
 use crate::rs16::{DIFOP_PORT, MSOP_PORT};
 use crate::types::LidarSweep;
 
-/// Where the LiDAR sockets listen and whom they hear.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Where the LiDAR sockets listen and whom they hear (a `[lidar_udp]`
+/// table of the robot's configuration; every field has a default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Rs16UdpConfig {
     /// Local interface address to bind (default loopback; the robot's
     /// computer binds the address on the sensor's network, 192.168.1.102

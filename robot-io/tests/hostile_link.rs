@@ -293,6 +293,17 @@ fn a_frozen_azimuth_makes_capped_sweeps_not_one_huge_one() {
 }
 
 #[test]
+fn lidar_udp_config_reads_from_toml_with_defaults() {
+    let c: Rs16UdpConfig = toml::from_str("bind_ip = \"192.168.1.102\"\nsensor_ip = \"192.168.1.200\"\n").unwrap();
+    assert_eq!(c.bind_ip, IpAddr::V4(Ipv4Addr::new(192, 168, 1, 102)));
+    assert_eq!(c.sensor_ip, Some(IpAddr::V4(Ipv4Addr::new(192, 168, 1, 200))));
+    assert_eq!((c.msop_port, c.difop_port), (6699, 7788));
+    let d: Rs16UdpConfig = toml::from_str("").unwrap();
+    assert_eq!(d, Rs16UdpConfig::default());
+    assert!(d.bind_ip.is_loopback() && d.sensor_ip.is_none());
+}
+
+#[test]
 fn lidar_socket_takes_only_the_sensor() {
     let cfg = Rs16UdpConfig { bind_ip: IpAddr::V4(Ipv4Addr::LOCALHOST), msop_port: 0, difop_port: 0, sensor_ip: Some(IpAddr::V4(Ipv4Addr::new(127, 0, 0, 2))) };
     let mut sock = Rs16Socket::bind(&cfg).unwrap();
