@@ -139,8 +139,8 @@ fn crowd_config_names_the_field() {
 #[test]
 fn world_spec_names_the_field_and_a_tiny_world_does_not_panic() {
     assert_eq!(err_of(bare_spec(f64::NAN).validate()), "world.half_extent_m: NaN must be finite");
-    assert_eq!(err_of(bare_spec(0.1).validate()), "world.half_extent_m: 0.1 is outside 5..=500");
-    assert_eq!(err_of(bare_spec(1e9).validate()), "world.half_extent_m: 1000000000 is outside 5..=500");
+    assert_eq!(err_of(bare_spec(0.1).validate()), "world.half_extent_m: 0.1 is outside 10..=500");
+    assert_eq!(err_of(bare_spec(1e9).validate()), "world.half_extent_m: 1000000000 is outside 10..=500");
     let mut s = bare_spec(20.0);
     s.patrol.push([f64::NAN, 1.0]);
     assert_eq!(err_of(s.validate()), "world.patrol[1]: [NaN, 1.0] must be finite");

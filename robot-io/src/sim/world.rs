@@ -44,9 +44,10 @@ pub enum ObstacleSpec {
     Cylinder { kind: ObstacleKind, center: [f64; 2], radius: f64, height: f64 },
 }
 
-/// Smallest world: the bird's-eye pictures and the pedestrians' bounds
-/// need a few metres around the robot.
-pub const MIN_HALF_EXTENT_M: f64 = 5.0;
+/// Smallest world: the bird's-eye picture (10 px/m) must hold the
+/// perception's 120 px zoomed inset with its margin, and the pedestrians
+/// need room around the robot.
+pub const MIN_HALF_EXTENT_M: f64 = 10.0;
 /// Largest world: its bird's-eye PNG (10 px/m) stays at 10,000 px square.
 pub const MAX_HALF_EXTENT_M: f64 = 500.0;
 
