@@ -205,6 +205,12 @@ fn external(dims: &[i64], entries: &[(&str, &str)]) -> Vec<u8> {
 
 // ---- external data ----
 
+/// External-data entries of a case, and what its error must mention.
+type Entries = Vec<(&'static str, &'static str)>;
+type Needles = Vec<&'static str>;
+/// Encoded messages (nodes or initializers).
+type Protos = Vec<Vec<u8>>;
+
 #[test]
 fn external_data_inside_the_directory_reads_exactly_its_range() {
     let d = dir("ext_ok");
@@ -260,7 +266,7 @@ fn external_data_outside_the_directory_is_refused() {
 fn external_offsets_and_lengths_are_checked_arithmetic() {
     let d = dir("ext_range");
     write(&d, "w.bin", &[0u8; 16]);
-    let cases: Vec<(Vec<(&str, &str)>, Vec<&str>)> = vec![
+    let cases: Vec<(Entries, Needles)> = vec![
         (vec![("location", "w.bin"), ("offset", "18446744073709551615")], vec!["`w.bin`", "overflows"]),
         (vec![("location", "w.bin"), ("offset", "18446744073709551616")], vec!["offset", "not a non-negative integer"]),
         (vec![("location", "w.bin"), ("offset", "-1")], vec!["offset `-1`"]),
@@ -341,7 +347,7 @@ fn missing_inputs_and_outputs_name_node_op_and_input() {
 
 #[test]
 fn folded_shape_arithmetic_is_checked() {
-    let cases: Vec<(Vec<Vec<u8>>, Vec<Vec<u8>>, Vec<&str>)> = vec![
+    let cases: Vec<(Vec<Vec<u8>>, Protos, Needles)> = vec![
         // Concat of nothing, and of constants whose ranks differ.
         (vec![node("cat", "Concat", &[], &["k"], &[("axis", Attr::Int(0))])], vec![], vec!["node `cat` (Concat)", "at least one input"]),
         (
@@ -383,7 +389,7 @@ fn folded_shape_arithmetic_is_checked() {
 fn runtime_ops_reject_out_of_range_attributes() {
     let w = conv_weight;
     let conv = |attrs: Vec<(&'static str, Attr<'static>)>| node("cv", "Conv", &["x", "w"], &["y"], &attrs);
-    let cases: Vec<(Vec<u8>, Vec<Vec<u8>>, Vec<&str>)> = vec![
+    let cases: Vec<(Vec<u8>, Vec<Vec<u8>>, Needles)> = vec![
         (conv(vec![("pads", Attr::Ints(&[i64::MAX, 0, 0, 0]))]), vec![w()], vec!["node `cv` (Conv)", "pads"]),
         (conv(vec![("strides", Attr::Ints(&[0, 0]))]), vec![w()], vec!["node `cv` (Conv)", "strides 0"]),
         (conv(vec![("strides", Attr::Ints(&[1]))]), vec![w()], vec!["node `cv` (Conv)", "must have 2 entries"]),
@@ -414,6 +420,21 @@ fn runtime_ops_reject_out_of_range_attributes() {
             expect_err(r, &needles);
         }
     }
+}
+
+#[test]
+fn the_graph_total_of_computed_tensors_is_capped() {
+    // x upsampled 4096 x to 2^28 elements, then activations of it: the
+    // eighth tensor takes the total past 2^31 elements.
+    let scales: Vec<u8> = [1f32, 1.0, 4096.0, 4096.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let mut nodes = vec![node("up", "Resize", &["x", "", "sc"], &["a0"], &[])];
+    let names: Vec<String> = (0..=17).map(|i| format!("a{i}")).collect();
+    for i in 0..17 {
+        let out = if i == 16 { "y" } else { names[i + 1].as_str() };
+        nodes.push(node(&format!("act{i}"), "Sigmoid", &[names[i].as_str()], &[out], &[]));
+    }
+    let e = expect_err(import_graph("total", &nodes, &[tensor("sc", &[4], FLOAT, &scales, &[])]), &["node `act7` (Sigmoid)", "2147483648 elements in all"]);
+    assert!(!e.contains("act6"), "{e}");
 }
 
 #[test]
@@ -490,11 +511,13 @@ fn the_small_fuzz_seed_imports() {
     load_and_import(&p).expect("the unmutated seed imports");
 }
 
-fn mutate(mut bytes: Vec<u8>, edits: &[(usize, u8)], cut: Option<usize>) -> Vec<u8> {
-    for &(at, v) in edits {
+/// Overwrites bytes (half of the edits within the first 32 KiB, where the
+/// graph's nodes are, ahead of the initializers' bulk data) and truncates.
+fn mutate(mut bytes: Vec<u8>, edits: &[(bool, usize, u8)], cut: Option<usize>) -> Vec<u8> {
+    for &(head, at, v) in edits {
         if !bytes.is_empty() {
-            let i = at % bytes.len();
-            bytes[i] = v;
+            let span = if head { bytes.len().min(32 << 10) } else { bytes.len() };
+            bytes[at % span] = v;
         }
     }
     if let Some(c) = cut {
@@ -503,11 +526,16 @@ fn mutate(mut bytes: Vec<u8>, edits: &[(usize, u8)], cut: Option<usize>) -> Vec<
     bytes
 }
 
+fn fuzz_cases() -> u32 {
+    std::env::var("SHEEPDOG_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(96)
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    // 96 cases in CI; `SHEEPDOG_FUZZ_CASES=20000` for a longer run by hand.
+    #![proptest_config(ProptestConfig { cases: fuzz_cases(), ..ProptestConfig::default() })]
 
     #[test]
-    fn mutated_real_models_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8), cut in proptest::option::of(any::<usize>())) {
+    fn mutated_real_models_never_panic(which in 0usize..2, edits in proptest::collection::vec((any::<bool>(), any::<usize>(), any::<u8>()), 1..8), cut in proptest::option::of(any::<usize>())) {
         let (d, models) = real_models();
         let (name, bytes) = &models[which];
         let p = write(&d, name, &mutate(bytes.clone(), &edits, cut));
@@ -515,9 +543,29 @@ proptest! {
     }
 
     #[test]
-    fn mutated_small_graphs_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6), cut in proptest::option::of(any::<usize>())) {
+    fn mutated_small_graphs_never_panic(edits in proptest::collection::vec((any::<bool>(), any::<usize>(), any::<u8>()), 1..6), cut in proptest::option::of(any::<usize>())) {
         let d = dir("fuzz_small");
         let p = write(&d, "m.onnx", &mutate(small_graph(), &edits, cut));
         let _ = load_and_import(&p);
     }
+}
+
+/// Elements of the tensors a graph computes (views excluded), as the importer's budget counts them.
+fn computed_elements(g: &sheepdog_engine::graph::Graph) -> usize {
+    g.nodes.iter().filter(|n| !matches!(n.op, sheepdog_engine::graph::Op::Reshape { .. } | sheepdog_engine::graph::Op::Input)).map(|n| g.shape(n.output).numel()).sum()
+}
+
+#[test]
+fn the_real_networks_fit_the_computed_tensor_budget_with_room() {
+    use sheepdog_engine::onnx::import::MAX_RUNTIME_ELEMENTS;
+    let osnet = OnnxModel::load(&shared_file("models/osnet_x0_25_msmt17.onnx")).expect("osnet");
+    let per_crop = computed_elements(&import(&osnet, ImportOptions { batch: Some(1) }).expect("import").graph);
+    let fv2 = OnnxModel::load(&shared_file("models/yolo-fastestv2-coco.onnx")).expect("fastestv2");
+    let per_image = computed_elements(&import(&fv2, ImportOptions { batch: Some(1) }).expect("import").graph);
+    eprintln!("computed elements: OSNet {per_crop} per crop, Yolo-FastestV2 {per_image} per image; budget {MAX_RUNTIME_ELEMENTS}");
+    // 512 people re-identified in one batch, 64 camera images in one detection.
+    assert!(per_crop * 512 < MAX_RUNTIME_ELEMENTS, "{per_crop}");
+    assert!(per_image * 64 < MAX_RUNTIME_ELEMENTS, "{per_image}");
+    // And the importer agrees at those batches.
+    assert!(import(&osnet, ImportOptions { batch: Some(512) }).is_ok());
 }

@@ -3,9 +3,8 @@
 //! simulator while recording MCAP and/or pcap.
 
 use std::collections::BTreeMap;
-use std::net::UdpSocket;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde::Serialize;
 
@@ -123,35 +122,12 @@ pub fn pcap_to_mcap(pcap: &Path, mcap: &Path) -> Result<CaptureStats> {
     Ok(pipe.stats)
 }
 
-/// Records live RS-16 traffic from UDP ports for `duration`.
+/// Records live RS-16 traffic from UDP ports on loopback for `duration`
+/// (any sender); [`crate::lidar_udp::record_rs16_udp`] takes the interface
+/// and the sensor's address.
 pub fn record_udp(msop_port: u16, difop_port: u16, duration: Duration, mcap: &Path) -> Result<CaptureStats> {
-    let msop = UdpSocket::bind(("0.0.0.0", msop_port))?;
-    let difop = UdpSocket::bind(("0.0.0.0", difop_port))?;
-    msop.set_read_timeout(Some(Duration::from_millis(20)))?;
-    difop.set_nonblocking(true)?;
-    let mut rec = Recorder::create(mcap)?;
-    let mut pipe = LidarPipeline::default();
-    let start = Instant::now();
-    let mut buf = vec![0u8; 2048];
-    while start.elapsed() < duration {
-        let t = start.elapsed().as_secs_f64();
-        for (sock, port) in [(&msop, MSOP_PORT), (&difop, DIFOP_PORT)] {
-            match sock.recv_from(&mut buf) {
-                Ok((n, _)) => {
-                    rec.packet(t, port, &buf[..n])?;
-                    let sweeps: Vec<LidarSweep> = pipe.push(&buf[..n]).collect();
-                    for s in &sweeps {
-                        rec.sweep(t, s)?;
-                    }
-                }
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
-                Err(e) => return Err(e.into()),
-            }
-        }
-    }
-    pipe.finish();
-    rec.finish()?;
-    Ok(pipe.stats)
+    let config = crate::lidar_udp::Rs16UdpConfig { msop_port, difop_port, ..Default::default() };
+    crate::lidar_udp::record_rs16_udp(&config, duration, mcap)
 }
 
 /// Records a run of the control loop (real or simulated) as it goes: raw

@@ -106,8 +106,8 @@ fn the_robot_clamps_commands_to_its_own_limits() {
         link.receive(t).unwrap();
         link.command(VelocityCommand { yaw_rate: 3.0, ..walk(2.0, t) }, t);
         link.tick(t).unwrap();
-        for i in 0..3 {
-            peak[i] = peak[i].max(robot.velocity[i].abs());
+        for (p, v) in peak.iter_mut().zip(robot.velocity) {
+            *p = p.max(v.abs());
         }
     }
     assert!((robot.velocity[0] - 0.8).abs() < 1e-9, "{:?}", robot.velocity);
@@ -290,6 +290,17 @@ fn a_frozen_azimuth_makes_capped_sweeps_not_one_huge_one() {
     assert_eq!(dec.capped_sweeps, sweeps.len() as u64);
     let rest = dec.flush().unwrap().points.len();
     assert_eq!(rest + sweeps.len() * MAX_SWEEP_POINTS, 2000 * BLOCKS * per_block);
+}
+
+#[test]
+fn lidar_udp_config_reads_from_toml_with_defaults() {
+    let c: Rs16UdpConfig = toml::from_str("bind_ip = \"192.168.1.102\"\nsensor_ip = \"192.168.1.200\"\n").unwrap();
+    assert_eq!(c.bind_ip, IpAddr::V4(Ipv4Addr::new(192, 168, 1, 102)));
+    assert_eq!(c.sensor_ip, Some(IpAddr::V4(Ipv4Addr::new(192, 168, 1, 200))));
+    assert_eq!((c.msop_port, c.difop_port), (6699, 7788));
+    let d: Rs16UdpConfig = toml::from_str("").unwrap();
+    assert_eq!(d, Rs16UdpConfig::default());
+    assert!(d.bind_ip.is_loopback() && d.sensor_ip.is_none());
 }
 
 #[test]

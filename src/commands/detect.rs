@@ -61,7 +61,7 @@ const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;
 /// Pixels decoded and waiting for one submission: a batch is sent early
 /// rather than exceed this (with one more image being decoded, peak
 /// memory stays near (budget + one image) x 4 bytes).
-const BATCH_PIXEL_BUDGET: u64 = 100_000_000;
+const BATCH_PIXEL_BUDGET: u64 = 64_000_000;
 
 /// A decoded image and the file it came from.
 struct Loaded {
@@ -69,7 +69,15 @@ struct Loaded {
     image: image::RgbaImage,
 }
 
+/// Largest network input side accepted (YOLO models run at 320..1280).
+const MAX_SIZE: usize = 4096;
+/// Most images per submission.
+const MAX_BATCH: usize = 64;
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // Both size GPU and host buffers: a typo must not ask for tens of gigabytes.
+    anyhow::ensure!(args.size <= MAX_SIZE, "--size {} is more than {MAX_SIZE}", args.size);
+    anyhow::ensure!(args.batch <= MAX_BATCH, "--batch {} is more than {MAX_BATCH}", args.batch);
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());

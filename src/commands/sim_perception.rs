@@ -112,7 +112,9 @@ impl SimPerception {
         self.draw_view(&mut inset, out, *robot, &zoom);
         let x0 = img.width().saturating_sub(side + 12);
         for (x, y, p) in inset.enumerate_pixels() {
-            img.put_pixel(x0 + x, 12 + y, *p);
+            if x0 + x < img.width() && 12 + y < img.height() {
+                img.put_pixel(x0 + x, 12 + y, *p);
+            }
         }
         for k in 0..=side + 1 {
             for (x, y) in [(x0 + k, 11), (x0 + k, 12 + side), (x0 - 1, 11 + k), (x0 + side, 11 + k)] {

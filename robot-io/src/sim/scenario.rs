@@ -77,6 +77,9 @@ impl Scenario {
         if !(self.duration_s >= 0.0 && self.duration_s.is_finite()) {
             return Err("duration_s must be finite and non-negative".into());
         }
+        if self.duration_s / self.step_s > 1e7 {
+            return Err(format!("duration_s / step_s = {:.0} steps is over 10 million", self.duration_s / self.step_s));
+        }
         if self.world.patrol.is_empty() {
             return Err("the world needs at least one patrol waypoint".into());
         }
@@ -91,6 +94,10 @@ impl Scenario {
         }
         if ![self.start.x, self.start.y, self.start.yaw].iter().all(|v| v.is_finite()) {
             return Err("start: x, y and yaw must be finite".into());
+        }
+        let h = self.world.half_extent_m;
+        if self.start.x.abs() >= h || self.start.y.abs() >= h {
+            return Err(format!("start ({}, {}) is outside the world (half extent {h} m)", self.start.x, self.start.y));
         }
         self.world.validate()?;
         self.crowd.validate()?;
