@@ -45,6 +45,10 @@ fn the_loop_drives_the_simulated_robot_deterministically_and_safely() {
     let walked = a["robot_distance_m"].as_f64().unwrap();
     assert!(walked > 15.0 && walked < 24.0, "walked {walked} m");
     assert_eq!(a["perception"]["cycles"], a["lidar_sweeps"]);
+    // Crowds that stood together within 5 m were asked to keep their distance, from within 5 m.
+    let cues = a["voice"]["cues"].as_array().unwrap();
+    assert!(!cues.is_empty(), "{}", a["voice"]);
+    assert!(cues.iter().all(|c| c["distance_m"].as_f64().unwrap() <= 5.0 && c["size"].as_u64().unwrap() >= 2), "{}", a["voice"]);
     // The startup (no sensor heard yet) is the only stop on a quiet run.
     assert!(a["safety"]["interventions_by_reason"]["lidar_timeout"].as_u64() == Some(1), "{}", a["safety"]);
     std::fs::remove_dir_all(&dir).ok();

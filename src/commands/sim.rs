@@ -252,6 +252,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             );
             obj.insert("faults".into(), serde_json::to_value(scorer.outcomes())?);
             obj.insert("loop".into(), json!({"steps": loop_report.steps, "mean_step_ms": loop_report.mean_step_ms, "mission": loop_report.mission_state}));
+            obj.insert("voice".into(), json!({"cues_played": loop_report.cues.len(), "cues": loop_report.cues}));
             if let Some(p) = perception_summary {
                 obj.insert("perception".into(), p);
             }
@@ -324,6 +325,7 @@ fn print_summary(report: &sheepdog_robot_io::sim::SimReport, lr: &sheepdog_missi
     eprintln!("  collisions        {:>10} robot-pedestrian contacts", report.collisions);
     eprintln!("  dropped packets   {:>10}", report.dropped_packets);
     let by_reason: Vec<String> = lr.safety.interventions_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    eprintln!("  voice cues        {:>10} (crowds within 5 m)", lr.cues.len());
     eprintln!("  safety            {:>10} stops, {} slowdowns ({})", lr.safety.stops, lr.safety.slowdowns, by_reason.join(", "));
     for f in faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));

@@ -117,6 +117,8 @@ pub struct RobotConfig {
     pub social: SocialGraphConfig,
     /// The person-height prior of the visual range estimate, metres.
     pub person_height_m: f64,
+    /// The keep-your-distance cue: range, hold-off, text.
+    pub voice: crate::voice::VoiceConfig,
     /// `sheepdog run` refuses to start when a sensor or the link has not
     /// answered within this time, seconds.
     pub startup_timeout_s: f64,
@@ -142,6 +144,7 @@ impl Default for RobotConfig {
             safety: SafetyConfig::default(),
             social: SocialGraphConfig::default(),
             person_height_m: sheepdog_perception::person_position::PositionConfig::default().person_height_m,
+            voice: crate::voice::VoiceConfig::default(),
             startup_timeout_s: 5.0,
             start_pose: world.start,
             patrol: world.world.patrol,
@@ -200,6 +203,10 @@ impl RobotConfig {
             return Err(format!("person_height_m = {} must be in (0.5, 2.5) metres", self.person_height_m));
         }
         positive(self.startup_timeout_s, "startup_timeout_s")?;
+        positive(self.voice.cue_range_m, "voice.cue_range_m")?;
+        if !(self.voice.hold_off_s.is_finite() && self.voice.hold_off_s >= 0.0) {
+            return Err(format!("voice.hold_off_s = {} must be a non-negative number", self.voice.hold_off_s));
+        }
         positive(self.patrol_speed_mps, "patrol_speed_mps")?;
         if self.patrol.iter().flatten().chain(&[self.start_pose.x, self.start_pose.y, self.start_pose.yaw]).any(|v| !v.is_finite()) {
             return Err("patrol / start_pose must be finite".into());

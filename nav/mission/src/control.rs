@@ -5,12 +5,13 @@
 
 use serde::{Deserialize, Serialize};
 use sheepdog_perception::perception::{CycleOutput, StageTimings};
-use sheepdog_robot_io::robot::{Observations, Robot};
+use sheepdog_robot_io::robot::{Observations, Robot, VoiceCue};
 use nalgebra::Isometry3;
 use sheepdog_robot_io::types::VelocityCommand;
 use sheepdog_safety::{Action, Safety, SafetyInputs, SafetyReport, Verdict};
 
 use crate::perception_stage::PerceptionStage;
+use crate::voice::{CueRecord, VoicePolicy};
 use crate::stages::{stand, Directive, GlobalPlanner, LocalPlanner, Localiser, Mission, PoseEstimate};
 use crate::MissionError;
 
@@ -29,6 +30,8 @@ pub struct LoopParts {
     pub operator_stop: Option<Box<dyn FnMut() -> bool>>,
     /// Where the LiDAR sits on the robot.
     pub robot_from_lidar: Isometry3<f64>,
+    /// The voice-cue policy (None: the robot stays silent).
+    pub voice: Option<VoicePolicy>,
 }
 
 /// When each sensor last delivered (the safety layer's watchdogs).
@@ -50,6 +53,8 @@ pub struct StepOutput {
     pub pose: PoseEstimate,
     /// The perception cycle, when a sweep arrived this step.
     pub cycle: Option<CycleOutput>,
+    /// The voice cue to play this step.
+    pub cue: Option<VoiceCue>,
     pub operator_stop: bool,
 }
 
@@ -66,6 +71,8 @@ pub struct LoopReport {
     /// Where the robot was (its own estimate) when each safety stop began.
     pub stop_positions_world: Vec<[f64; 2]>,
     pub mission_state: String,
+    /// Every voice cue given: when, to which crowd, its size, the distance.
+    pub cues: Vec<CueRecord>,
 }
 
 pub struct ControlLoop {
@@ -110,13 +117,14 @@ impl ControlLoop {
         let pose = self.parts.localiser.update(obs, &self.people_world);
         let cycle = self.perceive(obs, pose)?;
         let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
+        let cue = self.cue(cycle.as_ref(), &pose, now);
         let planned = self.plan(&pose, now);
         let operator_stop = self.parts.operator_stop.as_mut().is_some_and(|f| f());
         let verdict = self.guard(&planned, &pose, now, operator_stop);
         self.note_stop(&verdict, &pose);
         self.report.steps += 1;
         self.step_wall_s += (wall.elapsed().as_secs_f64() - perceive_s).max(0.0);
-        Ok(StepOutput { command: verdict.command, planned, verdict, pose, cycle, operator_stop })
+        Ok(StepOutput { command: verdict.command, planned, verdict, pose, cycle, cue, operator_stop })
     }
 
     /// Sensor clocks and the latest sweep in the robot frame.
@@ -152,6 +160,13 @@ impl ControlLoop {
         self.report.perception_timings_ms.accumulate(&out.timings);
         self.people_world = out.graph.people.iter().map(|p| [p.position_world.x, p.position_world.y]).collect();
         Ok(Some(out))
+    }
+
+    /// The voice policy on this cycle's crowds.
+    fn cue(&mut self, cycle: Option<&CycleOutput>, pose: &PoseEstimate, now: f64) -> Option<VoiceCue> {
+        let (voice, cycle) = (self.parts.voice.as_mut()?, cycle?);
+        let p = pose.pose_world_from_robot;
+        voice.decide(now, [p.x, p.y], &cycle.crowds, &cycle.graph.people)
     }
 
     /// Mission -> global planner -> local planner.
@@ -204,6 +219,7 @@ impl ControlLoop {
         r.safety = self.parts.safety.report();
         r.mean_step_ms = 1e3 * self.step_wall_s / r.steps.max(1) as f64;
         r.mission_state = self.parts.mission.state();
+        r.cues = self.parts.voice.as_ref().map(|v| v.log.clone()).unwrap_or_default();
         r
     }
 }
@@ -225,6 +241,9 @@ pub fn drive<R: Robot + ?Sized>(robot: &mut R, control: &mut ControlLoop, mut ke
             }
         };
         command = out.command;
+        if let Some(cue) = &out.cue {
+            robot.say(cue)?;
+        }
         let go_on = keep_going(robot, control, &obs, &out);
         if out.operator_stop {
             tracing::warn!("operator stop: zero velocity sent, leaving the loop");
@@ -251,6 +270,7 @@ impl LoopParts {
             camera_names: cameras.iter().map(|c| c.name.clone()).collect(),
             operator_stop: None,
             robot_from_lidar: config.robot_from_lidar(),
+            voice: Some(VoicePolicy::new(config.voice.clone())),
         }
     }
 }

@@ -13,13 +13,15 @@
 //! - [`perception_stage`]: the perception cycle fed from the observations;
 //! - [`control`]: the loop itself and its report;
 //! - [`config`]: the robot configuration (`robot.toml`);
-//! - [`fault_score`]: how the robot answered the simulator's faults.
+//! - [`fault_score`]: how the robot answered the simulator's faults;
+//! - [`voice`]: the keep-your-distance cue, once per crowd within 5 m.
 
 pub mod config;
 pub mod control;
 pub mod fault_score;
 pub mod perception_stage;
 pub mod stages;
+pub mod voice;
 
 pub use config::RobotConfig;
 pub use control::{drive, ControlLoop, LoopReport, StepOutput};
