@@ -101,6 +101,11 @@ pub fn synthesize_chime(rate: u32) -> Pcm {
     Pcm { rate, samples }
 }
 
+/// About how long a text takes to say at espeak-ng's 150 words a minute, seconds.
+pub fn spoken_duration_s(text: &str) -> f64 {
+    0.5 + text.split_whitespace().count() as f64 * 60.0 / 150.0
+}
+
 /// How a cue file was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum CueOrigin {

@@ -51,6 +51,8 @@ pub struct RealRobotSetup {
     pub cameras: Vec<(CameraInfo, CameraSource)>,
     /// The loop's period, seconds.
     pub step_s: f64,
+    /// Where the cue's WAV is made (espeak-ng's neutral voice, else a chime).
+    pub cue_dir: PathBuf,
 }
 
 enum CameraDriver {
@@ -69,6 +71,13 @@ pub struct RealRobot {
     step_s: f64,
     start: Instant,
     next_tick: Duration,
+    cue_dir: PathBuf,
+    cue: Option<PathBuf>,
+    #[cfg(feature = "audio-device")]
+    speaker: crate::audio::DeviceVoice,
+    #[cfg(not(feature = "audio-device"))]
+    speaker: crate::audio::HeadlessVoice,
+    voice_busy_until: f64,
 }
 
 impl RealRobot {
@@ -92,7 +101,20 @@ impl RealRobot {
             });
         }
         let rig = setup.cameras.iter().map(|(c, _)| c.clone()).collect();
-        Ok(Self { rig, link, msop, difop, cameras, step_s: setup.step_s, start: Instant::now(), next_tick: Duration::ZERO })
+        Ok(Self {
+            rig,
+            link,
+            msop,
+            difop,
+            cameras,
+            step_s: setup.step_s,
+            start: Instant::now(),
+            next_tick: Duration::ZERO,
+            cue_dir: setup.cue_dir.clone(),
+            cue: None,
+            speaker: Default::default(),
+            voice_busy_until: f64::NEG_INFINITY,
+        })
     }
 
     /// Waits until the link, the LiDAR and every camera have delivered, or
@@ -174,7 +196,8 @@ impl Robot for RealRobot {
         }
         let t = self.time_s();
         self.link.receive(t)?;
-        let mut obs = Observations { time_s: t, state: self.link.last_state.take(), voice: VoiceState::Idle, ..Default::default() };
+        let voice = if t < self.voice_busy_until { VoiceState::Playing } else { VoiceState::Idle };
+        let mut obs = Observations { time_s: t, state: self.link.last_state.take(), voice, ..Default::default() };
         self.msop.drain(t, &mut obs.sweeps, &mut obs.packets)?;
         // DIFOP carries the calibration; its sweeps (none) and packets join the MSOP's.
         let mut none = Vec::new();
@@ -190,7 +213,22 @@ impl Robot for RealRobot {
         Ok(())
     }
 
+    /// Plays the recorded cue (made on first use; without the
+    /// `audio-device` feature the play is logged, not heard).
     fn say(&mut self, cue: &VoiceCue) -> Result<()> {
+        use crate::audio::VoiceOutput;
+        let wav = match &self.cue {
+            Some(p) => p.clone(),
+            None => {
+                let (p, origin) = crate::audio::ensure_default_cue(&self.cue_dir)?;
+                tracing::info!("voice cue file {} ({origin:?})", p.display());
+                self.cue = Some(p.clone());
+                p
+            }
+        };
+        let t = self.time_s();
+        let played = self.speaker.play(t, &wav)?;
+        self.voice_busy_until = played.t + played.duration_s;
         tracing::info!(crowd = cue.crowd_id, "voice cue: {}", cue.text);
         Ok(())
     }

@@ -268,6 +268,7 @@ impl RobotConfig {
             lidar_sensor: Some(self.lidar.sensor_ip),
             cameras,
             step_s,
+            cue_dir: self.voice.cue_dir.clone(),
         })
     }
 

@@ -117,7 +117,8 @@ impl ControlLoop {
         let pose = self.parts.localiser.update(obs, &self.people_world);
         let cycle = self.perceive(obs, pose)?;
         let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
-        let cue = self.cue(cycle.as_ref(), &pose, now);
+        // One cue at a time: none while the speaker still plays the last.
+        let cue = if obs.voice == sheepdog_robot_io::robot::VoiceState::Playing { None } else { self.cue(cycle.as_ref(), &pose, now) };
         let planned = self.plan(&pose, now);
         let operator_stop = self.parts.operator_stop.as_mut().is_some_and(|f| f());
         let verdict = self.guard(&planned, &pose, now, operator_stop);

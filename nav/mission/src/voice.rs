@@ -21,11 +21,13 @@ pub struct VoiceConfig {
     /// passing each other are not a crowd to speak to), seconds.
     pub min_crowd_age_s: f64,
     pub text: String,
+    /// Where the real robot makes and keeps the cue's WAV.
+    pub cue_dir: std::path::PathBuf,
 }
 
 impl Default for VoiceConfig {
     fn default() -> Self {
-        Self { cue_range_m: 5.0, hold_off_s: 30.0, min_crowd_age_s: 2.0, text: sheepdog_robot_io::audio::CUE_TEXT.to_string() }
+        Self { cue_range_m: 5.0, hold_off_s: 30.0, min_crowd_age_s: 2.0, text: sheepdog_robot_io::audio::CUE_TEXT.to_string(), cue_dir: "sheepdog-voice".into() }
     }
 }
 

@@ -136,6 +136,8 @@ pub struct Sim {
     next_difop_t: f64,
     next_path_t: f64,
     packets: Vec<[u8; PACKET_LEN]>,
+    /// The simulated speaker plays until then.
+    voice_busy_until: f64,
     in_contact: Vec<bool>,
     robot_path: Vec<[f64; 2]>,
     ped_paths: Vec<Vec<[f64; 2]>>,
@@ -227,6 +229,7 @@ impl Sim {
             next_difop_t: 0.0,
             next_path_t: PATH_SAMPLE_S,
             packets: Vec::new(),
+            voice_busy_until: f64::NEG_INFINITY,
             in_contact: vec![false; n],
             robot_path: vec![[scn.start.x, scn.start.y]],
             ped_paths: vec![Vec::new(); n],
@@ -283,7 +286,8 @@ impl Sim {
         self.step_pedestrians(t);
         self.laikago.link_up = !self.active_faults.link_loss;
         self.laikago.step(t, dt, &self.world)?;
-        let mut obs = Observations { time_s: t, voice: VoiceState::Idle, ..Default::default() };
+        let voice = if t < self.voice_busy_until { VoiceState::Playing } else { VoiceState::Idle };
+        let mut obs = Observations { time_s: t, voice, ..Default::default() };
         if let Some(c) = self.computer.as_mut() {
             c.link.receive(t)?;
             obs.state = c.link.last_state.take();
@@ -458,8 +462,10 @@ impl Robot for Sim {
         Ok(())
     }
 
+    /// The simulated speaker: busy for as long as the cue would take to say.
     fn say(&mut self, cue: &VoiceCue) -> Result<()> {
         tracing::info!(crowd = cue.crowd_id, t = self.t, "voice cue: {}", cue.text);
+        self.voice_busy_until = self.t + crate::audio::spoken_duration_s(&cue.text);
         Ok(())
     }
 
