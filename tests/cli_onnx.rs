@@ -2,6 +2,7 @@
 //! bad ONNX input (truncated file, missing external data, an operator the
 //! engine does not know) reported by file and node.
 
+use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -81,26 +82,6 @@ fn truncated_onnx_and_missing_external_data_are_named() {
 }
 
 /// Minimal protobuf writer for a synthetic model.
-fn varint(mut v: u64, out: &mut Vec<u8>) {
-    loop {
-        let b = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(b);
-            return;
-        }
-        out.push(b | 0x80);
-    }
-}
-fn bytes_field(num: u64, payload: &[u8], out: &mut Vec<u8>) {
-    varint((num << 3) | 2, out);
-    varint(payload.len() as u64, out);
-    out.extend_from_slice(payload);
-}
-fn int_field(num: u64, v: u64, out: &mut Vec<u8>) {
-    varint(num << 3, out);
-    varint(v, out);
-}
 
 fn model_with_op(op: &str) -> Vec<u8> {
     let mut dim = Vec::new();

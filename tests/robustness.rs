@@ -6,6 +6,7 @@
 //! with exit code 1 (2 for a usage error), never a panic, a hang or an
 //! unbounded allocation.
 
+use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -81,26 +82,6 @@ fn assert_clean_failure(o: &Output, needles: &[&str]) {
 
 // ---- a minimal protobuf writer for onnx.proto ----
 
-fn varint(mut v: u64, out: &mut Vec<u8>) {
-    loop {
-        let b = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(b);
-            return;
-        }
-        out.push(b | 0x80);
-    }
-}
-fn bytes_field(num: u64, payload: &[u8], out: &mut Vec<u8>) {
-    varint((num << 3) | 2, out);
-    varint(payload.len() as u64, out);
-    out.extend_from_slice(payload);
-}
-fn int_field(num: u64, v: u64, out: &mut Vec<u8>) {
-    varint(num << 3, out);
-    varint(v, out);
-}
 
 fn value_info(name: &str) -> Vec<u8> {
     let mut dim = Vec::new();
@@ -148,7 +129,7 @@ fn model(extra_nodes: &[Vec<u8>], inits: &[Vec<u8>]) -> Vec<u8> {
 /// A float tensor `w` of `n` values stored as external data.
 fn external_tensor(n: u64, entries: &[(&str, &str)]) -> Vec<u8> {
     let mut t = Vec::new();
-    int_field(1, n, &mut t);
+    int_field(1, n as i64, &mut t);
     int_field(2, 1, &mut t);
     bytes_field(8, b"w", &mut t);
     for (k, v) in entries {

@@ -7,6 +7,7 @@
 //! the tensor or node; none panics. Then proptest mutates real model files
 //! and hand-built graphs through load + import.
 
+use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field, varint};
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
@@ -16,26 +17,6 @@ use sheepdog_engine::paths::shared_file;
 
 // ---- a minimal protobuf writer for onnx.proto ----
 
-fn varint(mut v: u64, out: &mut Vec<u8>) {
-    loop {
-        let b = (v & 0x7f) as u8;
-        v >>= 7;
-        if v == 0 {
-            out.push(b);
-            return;
-        }
-        out.push(b | 0x80);
-    }
-}
-fn bytes_field(num: u64, payload: &[u8], out: &mut Vec<u8>) {
-    varint((num << 3) | 2, out);
-    varint(payload.len() as u64, out);
-    out.extend_from_slice(payload);
-}
-fn int_field(num: u64, v: i64, out: &mut Vec<u8>) {
-    varint(num << 3, out);
-    varint(v as u64, out);
-}
 
 const FLOAT: i64 = 1;
 const INT64: i64 = 7;

@@ -429,11 +429,11 @@ impl ValueInfo {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn varint(mut v: u64, out: &mut Vec<u8>) {
+/// The writing side of the wire format, as small as a hand-built model
+/// needs (tests and tools that make ONNX files field by field).
+pub mod wire {
+    /// A base-128 varint.
+    pub fn varint(mut v: u64, out: &mut Vec<u8>) {
         loop {
             let b = (v & 0x7f) as u8;
             v >>= 7;
@@ -445,10 +445,27 @@ mod tests {
         }
     }
 
-    fn field_bytes(num: u32, payload: &[u8], out: &mut Vec<u8>) {
-        varint(((num as u64) << 3) | 2, out);
+    /// A length-delimited field (wire type 2): bytes, strings, messages.
+    pub fn bytes_field(num: u64, payload: &[u8], out: &mut Vec<u8>) {
+        varint((num << 3) | 2, out);
         varint(payload.len() as u64, out);
         out.extend_from_slice(payload);
+    }
+
+    /// A varint field (wire type 0); negative values as two's complement, as protobuf's int64.
+    pub fn int_field(num: u64, v: i64, out: &mut Vec<u8>) {
+        varint(num << 3, out);
+        varint(v as u64, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wire::{bytes_field, varint};
+    use super::*;
+
+    fn field_bytes(num: u32, payload: &[u8], out: &mut Vec<u8>) {
+        bytes_field(num as u64, payload, out);
     }
 
     #[test]
