@@ -1,15 +1,25 @@
 //! MCAP recording and replay with Foxglove-compatible schemas.
 //!
-//! A small hand-written writer and reader of the MCAP container (magic,
-//! Header, Schema, Channel, Message, DataEnd, Footer, magic; unchunked and
-//! without a summary section, which the spec allows and readers scan). JSON
-//! message encoding with `jsonschema` schemas named after Foxglove's
+//! Written through the `mcap` crate: zstd chunks with CRCs, message
+//! indexes, and a summary (schemas, channels, statistics, chunk indexes)
+//! and footer when the recording finishes. Chunks close at 4 MB or one
+//! second of log time and are flushed at once, so a killed process loses
+//! at most the last chunk and the rest reads with any streaming reader.
+//! JSON message encoding with `jsonschema` schemas named after Foxglove's
 //! (`foxglove.PointCloud`, `foxglove.PoseInFrame`, `foxglove.ImageAnnotations`,
 //! `foxglove.Log`), so Foxglove shows them; raw sensor packets go on their
 //! own channels as bytes, so a replay runs them through the same drivers.
+//! Reading streams record by record ([`McapReader`]), checks each chunk's
+//! CRC and skips damaged chunks, reporting them by byte offset.
+
+mod read;
+mod write;
+
+pub use read::{Damage, McapReader, MAX_RECORD_BYTES};
+pub use write::{ChunkLimits, McapWriter};
 
 use std::collections::BTreeMap;
-use std::io::Write;
+use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
 use serde_json::json;
@@ -18,101 +28,9 @@ use crate::error::{Result, RobotIoError};
 use crate::types::{CameraFrame, LidarSweep, Pose2};
 
 pub const MAGIC: [u8; 8] = [0x89, b'M', b'C', b'A', b'P', 0x30, b'\r', b'\n'];
-const OP_HEADER: u8 = 0x01;
-const OP_FOOTER: u8 = 0x02;
-const OP_SCHEMA: u8 = 0x03;
-const OP_CHANNEL: u8 = 0x04;
-const OP_MESSAGE: u8 = 0x05;
-const OP_DATA_END: u8 = 0x0F;
 
 /// Message encoding of raw UDP payload channels.
 pub const RAW_ENCODING: &str = "sheepdog.udp-payload";
-
-fn put_str(b: &mut Vec<u8>, s: &str) {
-    b.extend_from_slice(&(s.len() as u32).to_le_bytes());
-    b.extend_from_slice(s.as_bytes());
-}
-
-/// Writes an MCAP file record by record.
-pub struct McapWriter<W: Write> {
-    out: W,
-    next_schema: u16,
-    next_channel: u16,
-    seq: BTreeMap<u16, u32>,
-    pub messages: u64,
-}
-
-impl<W: Write> McapWriter<W> {
-    pub fn new(mut out: W) -> Result<Self> {
-        out.write_all(&MAGIC)?;
-        let mut h = Vec::new();
-        put_str(&mut h, "");
-        put_str(&mut h, "sheepdog-robot-io");
-        let mut w = Self { out, next_schema: 1, next_channel: 0, seq: BTreeMap::new(), messages: 0 };
-        w.record(OP_HEADER, &h)?;
-        Ok(w)
-    }
-
-    fn record(&mut self, op: u8, body: &[u8]) -> Result<()> {
-        self.out.write_all(&[op])?;
-        self.out.write_all(&(body.len() as u64).to_le_bytes())?;
-        self.out.write_all(body)?;
-        Ok(())
-    }
-
-    /// Registers a schema; returns its id.
-    pub fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> Result<u16> {
-        let id = self.next_schema;
-        self.next_schema += 1;
-        let mut b = Vec::new();
-        b.extend_from_slice(&id.to_le_bytes());
-        put_str(&mut b, name);
-        put_str(&mut b, encoding);
-        b.extend_from_slice(&(data.len() as u32).to_le_bytes());
-        b.extend_from_slice(data);
-        self.record(OP_SCHEMA, &b)?;
-        Ok(id)
-    }
-
-    /// Registers a channel (schema 0 = none); returns its id.
-    pub fn add_channel(&mut self, schema_id: u16, topic: &str, message_encoding: &str) -> Result<u16> {
-        let id = self.next_channel;
-        self.next_channel += 1;
-        let mut b = Vec::new();
-        b.extend_from_slice(&id.to_le_bytes());
-        b.extend_from_slice(&schema_id.to_le_bytes());
-        put_str(&mut b, topic);
-        put_str(&mut b, message_encoding);
-        b.extend_from_slice(&0u32.to_le_bytes()); // empty metadata map
-        self.record(OP_CHANNEL, &b)?;
-        Ok(id)
-    }
-
-    pub fn write_message(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> Result<()> {
-        let seq = self.seq.entry(channel).or_insert(0);
-        let mut b = Vec::with_capacity(22 + data.len());
-        b.extend_from_slice(&channel.to_le_bytes());
-        b.extend_from_slice(&seq.to_le_bytes());
-        b.extend_from_slice(&log_time_ns.to_le_bytes());
-        b.extend_from_slice(&log_time_ns.to_le_bytes());
-        b.extend_from_slice(data);
-        *seq += 1;
-        self.messages += 1;
-        self.record(OP_MESSAGE, &b)
-    }
-
-    pub fn finish(mut self) -> Result<W> {
-        self.record(OP_DATA_END, &0u32.to_le_bytes())?;
-        let mut f = Vec::new();
-        f.extend_from_slice(&0u64.to_le_bytes());
-        f.extend_from_slice(&0u64.to_le_bytes());
-        f.extend_from_slice(&0u32.to_le_bytes());
-        self.record(OP_FOOTER, &f)?;
-        self.out.write_all(&MAGIC)?;
-        self.out.flush()?;
-        Ok(self.out)
-    }
-}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schema {
@@ -136,113 +54,36 @@ pub struct Message {
     pub data: Vec<u8>,
 }
 
-/// A whole MCAP file read into memory.
+/// A whole MCAP file read into memory (tests and small files; `replay`
+/// streams with [`McapReader`] instead).
 #[derive(Debug, Clone, Default)]
 pub struct McapFile {
     pub schemas: BTreeMap<u16, Schema>,
     pub channels: BTreeMap<u16, Channel>,
     pub messages: Vec<Message>,
-    /// Records skipped because they were malformed (counted, not fatal).
+    /// Damaged stretches skipped (counted, not fatal).
     pub bad_records: u64,
-}
-
-struct Cur<'a> {
-    b: &'a [u8],
-    p: usize,
-}
-
-impl<'a> Cur<'a> {
-    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
-        let s = self.b.get(self.p..self.p.checked_add(n)?)?;
-        self.p += n;
-        Some(s)
-    }
-    fn u16(&mut self) -> Option<u16> {
-        self.take(2).map(|s| u16::from_le_bytes([s[0], s[1]]))
-    }
-    fn u32(&mut self) -> Option<u32> {
-        self.take(4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
-    }
-    fn u64(&mut self) -> Option<u64> {
-        self.take(8).map(|s| u64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]]))
-    }
-    fn string(&mut self) -> Option<String> {
-        let n = self.u32()? as usize;
-        self.take(n).map(|s| String::from_utf8_lossy(s).into_owned())
-    }
-    fn rest(&mut self) -> &'a [u8] {
-        let s = &self.b[self.p.min(self.b.len())..];
-        self.p = self.b.len();
-        s
-    }
+    pub damaged: Vec<Damage>,
+    /// Whether the file ends with a footer (it was finished).
+    pub finished: bool,
 }
 
 impl McapFile {
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| RobotIoError::file(path, e))?;
-        Self::parse(&bytes, path)
+        Self::collect(McapReader::open(path)?)
     }
 
-    /// Parses an unchunked MCAP file. Chunked files (other writers'
-    /// default) are reported as unsupported rather than misread.
+    /// Parses an MCAP file held in memory, chunked or not.
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self> {
-        if bytes.len() < 8 || bytes[..8] != MAGIC {
-            return Err(RobotIoError::malformed(path, "not an MCAP file (bad magic)"));
+        Self::collect(McapReader::new(std::io::Cursor::new(bytes), path)?)
+    }
+
+    fn collect<R: std::io::Read + std::io::Seek>(mut r: McapReader<R>) -> Result<Self> {
+        let mut messages = Vec::new();
+        while let Some(m) = r.next_message()? {
+            messages.push(m);
         }
-        let mut out = McapFile::default();
-        let mut c = Cur { b: bytes, p: 8 };
-        loop {
-            if c.p + 9 > bytes.len() {
-                if c.p < bytes.len() && bytes[c.p..] != MAGIC[..bytes.len() - c.p] {
-                    tracing::warn!(path = %path.display(), "MCAP ends inside a record header");
-                }
-                break;
-            }
-            let Some(op) = c.take(1).map(|s| s[0]) else { break };
-            let Some(len) = c.u64() else { break };
-            let Some(body) = usize::try_from(len).ok().and_then(|l| c.take(l)) else {
-                tracing::warn!(path = %path.display(), "MCAP record at byte {} runs past the end ({} bytes); stopping", c.p - 9, len);
-                out.bad_records += 1;
-                break;
-            };
-            let mut r = Cur { b: body, p: 0 };
-            let ok = match op {
-                OP_SCHEMA => (|| {
-                    let id = r.u16()?;
-                    let name = r.string()?;
-                    let encoding = r.string()?;
-                    let n = r.u32()? as usize;
-                    let data = r.take(n)?.to_vec();
-                    out.schemas.insert(id, Schema { name, encoding, data });
-                    Some(())
-                })(),
-                OP_CHANNEL => (|| {
-                    let id = r.u16()?;
-                    let schema_id = r.u16()?;
-                    let topic = r.string()?;
-                    let message_encoding = r.string()?;
-                    out.channels.insert(id, Channel { schema_id, topic, message_encoding });
-                    Some(())
-                })(),
-                OP_MESSAGE => (|| {
-                    let channel_id = r.u16()?;
-                    let sequence = r.u32()?;
-                    let log_time_ns = r.u64()?;
-                    let _publish = r.u64()?;
-                    let data = r.rest().to_vec();
-                    out.messages.push(Message { channel_id, sequence, log_time_ns, data });
-                    Some(())
-                })(),
-                0x06 => return Err(RobotIoError::malformed(path, "chunked MCAP files are not supported by this reader")),
-                OP_FOOTER => break,
-                _ => Some(()),
-            };
-            if ok.is_none() {
-                out.bad_records += 1;
-                tracing::warn!(path = %path.display(), "malformed MCAP record (opcode {op:#04x}) skipped");
-            }
-        }
-        Ok(out)
+        Ok(Self { schemas: r.schemas, channels: r.channels, messages, bad_records: r.damaged.len() as u64, damaged: r.damaged, finished: r.finished })
     }
 
     /// Messages of one topic, in file order.
@@ -312,7 +153,7 @@ pub struct Recorder {
 impl Recorder {
     pub fn create(path: &Path) -> Result<Self> {
         let f = std::fs::File::create(path).map_err(|e| RobotIoError::file(path, e))?;
-        let w = McapWriter::new(std::io::BufWriter::new(f))?;
+        let w = McapWriter::with_limits(std::io::BufWriter::with_capacity(1 << 16, f), path, ChunkLimits::default())?;
         Ok(Self { w, path: path.to_path_buf(), ch: BTreeMap::new(), schemas: BTreeMap::new(), cloud_every: 10, sweeps_seen: 0 })
     }
 
@@ -434,8 +275,13 @@ impl Recorder {
         self.w.messages
     }
 
+    /// Closes the last chunk and writes the summary and footer; the file
+    /// is synced so a power cut after this loses nothing.
     pub fn finish(self) -> Result<()> {
-        self.w.finish().map(|_| ())
+        let path = self.path.clone();
+        let out = self.w.finish()?;
+        let f = out.into_inner().map_err(|e| RobotIoError::file(&path, e.into_error()))?;
+        f.sync_all().map_err(|e| RobotIoError::file(&path, e))
     }
 }
 
@@ -448,26 +294,109 @@ pub struct LidarReplay {
     pub recorded_clouds: u64,
 }
 
+/// Feeds recorded DIFOP/MSOP packets, one message at a time, through the
+/// same decoder a live run uses.
+pub struct LidarReplayer {
+    dec: crate::rs16::Rs16Decoder,
+    drops: crate::packets::DropCounter,
+    pub packets: u64,
+    pub recorded_clouds: u64,
+}
+
+impl Default for LidarReplayer {
+    fn default() -> Self {
+        Self { dec: crate::rs16::Rs16Decoder::default(), drops: crate::packets::DropCounter::new("replay"), packets: 0, recorded_clouds: 0 }
+    }
+}
+
+impl LidarReplayer {
+    /// Takes one message on `topic`; completed sweeps go to `sweeps`.
+    pub fn push(&mut self, topic: &str, m: &Message, sweeps: &mut Vec<LidarSweep>) {
+        match topic {
+            TOPIC_DIFOP => {
+                self.packets += 1;
+                match crate::rs16::DifopPacket::decode(&m.data) {
+                    Ok(d) => self.dec.apply_difop(&d),
+                    Err(e) => self.drops.record(&e),
+                }
+            }
+            TOPIC_MSOP => {
+                self.packets += 1;
+                if let Err(e) = self.dec.push_packet(&m.data, sweeps) {
+                    self.drops.record(&e);
+                }
+            }
+            TOPIC_POINTS => self.recorded_clouds += 1,
+            _ => {}
+        }
+    }
+
+    pub fn dropped(&self) -> u64 {
+        self.drops.total()
+    }
+}
+
 /// Feeds the recorded DIFOP/MSOP packets, in recorded order, through the
 /// same decoder a live run uses.
 pub fn replay_lidar(file: &McapFile) -> LidarReplay {
-    let mut dec = crate::rs16::Rs16Decoder::default();
-    let mut drops = crate::packets::DropCounter::new("replay");
-    let mut out = LidarReplay::default();
-    let raw: Vec<u16> = file.channels.iter().filter(|(_, c)| c.topic == TOPIC_MSOP || c.topic == TOPIC_DIFOP).map(|(id, _)| *id).collect();
-    let difop: Vec<u16> = file.channels.iter().filter(|(_, c)| c.topic == TOPIC_DIFOP).map(|(id, _)| *id).collect();
-    for m in file.messages.iter().filter(|m| raw.contains(&m.channel_id)) {
-        out.packets += 1;
-        if difop.contains(&m.channel_id) {
-            match crate::rs16::DifopPacket::decode(&m.data) {
-                Ok(d) => dec.apply_difop(&d),
-                Err(e) => drops.record(&e),
-            }
-        } else if let Err(e) = dec.push_packet(&m.data, &mut out.sweeps) {
-            drops.record(&e);
+    let mut r = LidarReplayer::default();
+    let mut sweeps = Vec::new();
+    for m in &file.messages {
+        if let Some(c) = file.channels.get(&m.channel_id) {
+            r.push(&c.topic, m, &mut sweeps);
         }
     }
-    out.dropped = drops.total();
-    out.recorded_clouds = file.topic(TOPIC_POINTS).count() as u64;
-    out
+    LidarReplay { sweeps, packets: r.packets, dropped: r.dropped(), recorded_clouds: r.recorded_clouds }
+}
+
+/// What a streaming replay saw, besides the sweeps it handed out.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReplaySummary {
+    pub messages: u64,
+    /// (topic, messages) per channel, in channel-id order.
+    pub topics: Vec<(String, u64)>,
+    pub packets: u64,
+    pub sweeps: u64,
+    pub recorded_clouds: u64,
+    pub dropped: u64,
+    /// Messages whose channel was never defined (its chunk was lost).
+    pub unknown_channel: u64,
+    pub damaged: Vec<Damage>,
+    pub chunks: u64,
+    /// Whether the file ends with a footer (it was finished).
+    pub finished: bool,
+}
+
+/// Streams a recording through the RS-16 driver in constant memory: each
+/// completed sweep goes to `on_sweep` (index, sweep) and is dropped; a
+/// `false` from it stops the sweeps but the file is still read to the end
+/// for the counts.
+pub fn replay_stream<R: Read + Seek>(mut reader: McapReader<R>, mut on_sweep: impl FnMut(usize, &LidarSweep) -> bool) -> Result<ReplaySummary> {
+    let mut rep = LidarReplayer::default();
+    let mut out = ReplaySummary::default();
+    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
+    let mut sweeps = Vec::new();
+    let mut wanted = true;
+    while let Some(m) = reader.next_message()? {
+        out.messages += 1;
+        *counts.entry(m.channel_id).or_insert(0) += 1;
+        let Some(c) = reader.channels.get(&m.channel_id) else {
+            out.unknown_channel += 1;
+            continue;
+        };
+        rep.push(&c.topic, &m, &mut sweeps);
+        for s in sweeps.drain(..) {
+            wanted = wanted && on_sweep(out.sweeps as usize, &s);
+            out.sweeps += 1;
+        }
+    }
+    out.topics = counts.iter().map(|(id, n)| (reader.channels.get(id).map_or_else(|| format!("<channel {id}>"), |c| c.topic.clone()), *n)).collect();
+    for (id, c) in &reader.channels {
+        if !counts.contains_key(id) {
+            out.topics.push((c.topic.clone(), 0));
+        }
+    }
+    (out.packets, out.recorded_clouds, out.dropped) = (rep.packets, rep.recorded_clouds, rep.dropped());
+    (out.damaged, out.chunks, out.finished) = (reader.damaged, reader.chunks, reader.finished);
+    Ok(out)
 }

@@ -33,11 +33,14 @@ fn writer_produces_spec_records_and_reader_reads_them() {
     assert_eq!(b[8], 0x01);
     let len = u64::from_le_bytes(b[9..17].try_into().unwrap());
     assert_eq!(len as usize, 4 + 4 + "sheepdog-robot-io".len());
+    // the next record is a chunk (opcode 6) holding schema, channels, messages
+    assert_eq!(b[17 + len as usize], 0x06);
     // footer: opcode 2, length 20, before the closing magic
     let f = b.len() - 8 - 29;
     assert_eq!(b[f], 0x02);
     assert_eq!(u64::from_le_bytes(b[f + 1..f + 9].try_into().unwrap()), 20);
     let file = McapFile::parse(&b, Path::new("mem.mcap")).unwrap();
+    assert!(file.finished);
     assert_eq!(file.schemas[&s].name, "foxglove.Log");
     assert_eq!(file.channels[&raw].topic, "/lidar/msop");
     assert_eq!(file.messages.len(), 3);
@@ -46,6 +49,15 @@ fn writer_produces_spec_records_and_reader_reads_them() {
     assert_eq!((logs[1].sequence, logs[1].log_time_ns), (1, 3_000));
     assert_eq!(file.topic("/lidar/msop").next().unwrap().data, vec![1, 2, 3]);
     assert_eq!(file.bad_records, 0);
+    // the mcap crate's own reader agrees, and the summary indexes the chunk
+    let theirs: Vec<_> = mcap::MessageStream::new(&b).unwrap().map(|m| m.unwrap()).collect();
+    assert_eq!(theirs.len(), 3);
+    assert_eq!(theirs[1].channel.topic, "/lidar/msop");
+    assert_eq!(&theirs[2].data[..], br#"{"message":"again"}"#);
+    let summary = mcap::Summary::read(&b).unwrap().expect("summary");
+    assert_eq!(summary.chunk_indexes.len(), 1);
+    assert_eq!(summary.stats.as_ref().map(|s| s.message_count), Some(3));
+    assert_eq!(summary.chunk_indexes[0].compression, "zstd");
 }
 
 #[test]
@@ -55,12 +67,159 @@ fn malformed_files_are_errors_or_counted() {
     let c = w.add_channel(0, "/a", RAW_ENCODING).unwrap();
     w.write_message(c, 1, &[9; 100]).unwrap();
     let mut b = w.finish().unwrap();
-    // cut inside the message: the channel survives, the message is dropped
-    b.truncate(b.len() - 8 - 29 - 13 - 50);
+    let chunk = mcap::Summary::read(&b).unwrap().unwrap().chunk_indexes[0].clone();
+    // cut inside the only chunk: nothing is readable, the cut is reported at the chunk
+    b.truncate((chunk.chunk_start_offset + chunk.chunk_length / 2) as usize);
     let f = McapFile::parse(&b, Path::new("cut.mcap")).unwrap();
-    assert_eq!(f.channels.len(), 1);
+    assert!(!f.finished);
     assert_eq!(f.messages.len(), 0);
     assert_eq!(f.bad_records, 1);
+    assert_eq!(f.damaged[0].offset, chunk.chunk_start_offset);
+    assert!(f.damaged[0].what.contains("truncated"), "{:?}", f.damaged);
+}
+
+/// A synthetic recording: `n` messages on two channels, 10 ms apart, in
+/// chunks of at most `limits`.
+fn synthetic(n: u64, limits: ChunkLimits) -> (Vec<u8>, Vec<(u16, u64, Vec<u8>)>) {
+    let mut w = McapWriter::with_limits(Vec::new(), Path::new("synthetic.mcap"), limits).unwrap();
+    let s = w.add_schema("foxglove.Log", "jsonschema", b"{}").unwrap();
+    let log = w.add_channel(s, TOPIC_LOG, "json").unwrap();
+    let raw = w.add_channel(0, TOPIC_MSOP, RAW_ENCODING).unwrap();
+    let mut sent = Vec::new();
+    for i in 0..n {
+        let (ch, data) = if i % 3 == 0 { (log, format!(r#"{{"message":"m{i}"}}"#).into_bytes()) } else { (raw, (0..200u64).map(|k| ((i * 7 + k * k) % 251) as u8).collect()) };
+        w.write_message(ch, i * 10_000_000, &data).unwrap();
+        sent.push((ch, i * 10_000_000, data));
+    }
+    (w.finish().unwrap(), sent)
+}
+
+/// (end offset, messages) of each chunk, from the summary the crate reads.
+fn chunk_ends(b: &[u8]) -> Vec<(u64, usize)> {
+    let summary = mcap::Summary::read(b).unwrap().expect("summary");
+    summary
+        .chunk_indexes
+        .iter()
+        .map(|ci| (ci.chunk_start_offset + ci.chunk_length, summary.stream_chunk(b, ci).unwrap().count()))
+        .collect()
+}
+
+#[test]
+fn chunks_close_on_time_and_size_and_round_trip() {
+    // 10 ms apart, 1 s chunks: 100 messages per chunk
+    let (b, sent) = synthetic(1000, ChunkLimits::default());
+    let ends = chunk_ends(&b);
+    assert_eq!(ends.len(), 10);
+    assert!(ends.iter().all(|&(_, n)| n == 100), "{ends:?}");
+    let f = McapFile::parse(&b, Path::new("rt.mcap")).unwrap();
+    let got: Vec<(u16, u64, Vec<u8>)> = f.messages.iter().map(|m| (m.channel_id, m.log_time_ns, m.data.clone())).collect();
+    assert_eq!(got, sent);
+    assert!(f.damaged.is_empty());
+    // size limit: ~231 bytes per raw message, 2 kB chunks close every ~9 messages
+    let (b, _) = synthetic(300, ChunkLimits { bytes: 2000, span_ns: u64::MAX });
+    let ends = chunk_ends(&b);
+    assert!(ends.len() >= 20 && ends.len() <= 300 / 8, "{} chunks", ends.len());
+    let uncompressed: u64 = mcap::Summary::read(&b).unwrap().unwrap().chunk_indexes.iter().map(|c| c.uncompressed_size).max().unwrap();
+    assert!(uncompressed < 2000 + 400, "largest chunk {uncompressed} bytes");
+}
+
+#[test]
+fn a_file_cut_anywhere_yields_every_complete_chunk() {
+    use rand::{Rng, SeedableRng};
+    let (b, sent) = synthetic(1000, ChunkLimits { bytes: 8000, span_ns: u64::MAX });
+    let ends = chunk_ends(&b);
+    assert!(ends.len() > 20);
+    let data_end = ends.last().unwrap().0;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+    for _ in 0..40 {
+        let cut = rng.gen_range(40..data_end as usize + 40);
+        let part = &b[..cut];
+        let f = McapFile::parse(part, Path::new("killed.mcap")).unwrap();
+        let complete: usize = ends.iter().filter(|(e, _)| *e as usize <= cut).map(|(_, n)| n).sum();
+        assert_eq!(f.messages.len(), complete, "cut at {cut}");
+        for (m, s) in f.messages.iter().zip(&sent) {
+            assert_eq!((m.channel_id, m.log_time_ns, &m.data), (s.0, s.1, &s.2));
+        }
+        assert!(!f.finished);
+        // a cut inside a chunk is reported as damage at that chunk's start
+        if let Some(open) = ends.iter().position(|(e, _)| *e as usize > cut) {
+            let start = mcap::Summary::read(&b).unwrap().unwrap().chunk_indexes[open].chunk_start_offset as usize;
+            if cut > start {
+                assert_eq!(f.damaged.len(), 1, "cut at {cut}: {:?}", f.damaged);
+                assert_eq!(f.damaged[0].offset as usize, start);
+            }
+        }
+        // the mcap crate's streaming reader recovers the same messages before its error
+        let theirs = mcap::MessageStream::new(part).map_or(0, |s| s.take_while(|m| m.is_ok()).count());
+        assert_eq!(theirs, complete, "crate's MessageStream, cut at {cut}");
+    }
+}
+
+#[test]
+fn flipped_bytes_in_a_chunk_fail_its_crc_and_only_it_is_skipped() {
+    let (b, sent) = synthetic(1000, ChunkLimits { bytes: 8000, span_ns: u64::MAX });
+    let summary = mcap::Summary::read(&b).unwrap().unwrap();
+    let ends = chunk_ends(&b);
+    let k = 5;
+    let ci = &summary.chunk_indexes[k];
+    // flip 20 bytes in the middle of the compressed records
+    let mut bad = b.clone();
+    let mid = (ci.chunk_start_offset + ci.chunk_length / 2) as usize;
+    for p in &mut bad[mid..mid + 20] {
+        *p ^= 0x5a;
+    }
+    let f = McapFile::parse(&bad, Path::new("flipped.mcap")).unwrap();
+    assert_eq!(f.damaged.len(), 1, "{:?}", f.damaged);
+    assert_eq!(f.damaged[0].offset, ci.chunk_start_offset);
+    assert_eq!(f.damaged[0].bytes, ci.chunk_length);
+    assert!(f.damaged[0].what.contains("CRC") || f.damaged[0].what.contains("zstd"), "{}", f.damaged[0].what);
+    assert_eq!(f.messages.len(), sent.len() - ends[k].1);
+    // every message outside chunk k is there, in order
+    let before: usize = ends[..k].iter().map(|e| e.1).sum();
+    let expect: Vec<_> = sent[..before].iter().chain(&sent[before + ends[k].1..]).map(|s| s.1).collect();
+    assert_eq!(f.messages.iter().map(|m| m.log_time_ns).collect::<Vec<_>>(), expect);
+}
+
+#[test]
+fn a_corrupted_chunk_length_costs_only_that_chunk() {
+    let (b, sent) = synthetic(1000, ChunkLimits { bytes: 8000, span_ns: u64::MAX });
+    let summary = mcap::Summary::read(&b).unwrap().unwrap();
+    let ends = chunk_ends(&b);
+    let k = 3;
+    let at = summary.chunk_indexes[k].chunk_start_offset as usize;
+    let mut bad = b.clone();
+    bad[at + 1..at + 9].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    // finished file: the summary's chunk index finds the next chunk
+    let f = McapFile::parse(&bad, Path::new("len.mcap")).unwrap();
+    assert_eq!(f.damaged.len(), 1, "{:?}", f.damaged);
+    assert_eq!(f.damaged[0].offset as usize, at);
+    assert_eq!(f.messages.len(), sent.len() - ends[k].1);
+    // unfinished file (no summary): the next chunk header is found by search
+    let data_end = ends.last().unwrap().0 as usize;
+    let f = McapFile::parse(&bad[..data_end], Path::new("len-unfinished.mcap")).unwrap();
+    assert!(!f.finished);
+    assert_eq!(f.damaged.len(), 1, "{:?}", f.damaged);
+    assert_eq!(f.damaged[0].offset as usize, at);
+    assert_eq!(f.messages.len(), sent.len() - ends[k].1);
+}
+
+#[test]
+fn reads_files_of_other_writers_chunked_and_uncompressed() {
+    // the mcap crate with its own defaults (1 MB zstd chunks) and without compression or chunks
+    for opts in [mcap::WriteOptions::new(), mcap::WriteOptions::new().compression(None), mcap::WriteOptions::new().use_chunks(false)] {
+        let mut w = opts.create(std::io::Cursor::new(Vec::new())).unwrap();
+        let ch = w.add_channel(0, TOPIC_LOG, "json", &Default::default()).unwrap();
+        for i in 0..500u32 {
+            let h = mcap::records::MessageHeader { channel_id: ch, sequence: i, log_time: i as u64, publish_time: i as u64 };
+            w.write_to_known_channel(&h, format!("{{\"i\":{i}}}").as_bytes()).unwrap();
+        }
+        w.finish().unwrap();
+        let b = w.into_inner().into_inner();
+        let f = McapFile::parse(&b, Path::new("other.mcap")).unwrap();
+        assert!(f.damaged.is_empty(), "{:?}", f.damaged);
+        assert_eq!(f.topic(TOPIC_LOG).count(), 500);
+        assert_eq!(f.messages[499].data, br#"{"i":499}"#.to_vec());
+    }
 }
 
 /// Walks the simulated robot slowly forward for the scenario's duration,

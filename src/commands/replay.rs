@@ -1,11 +1,15 @@
 //! `sheepdog replay FILE.mcap`: feed a recording's sensor packets back
 //! through the same RS-16 driver, in recorded order, and report per sweep.
+//! The file is streamed (one chunk in memory at a time); damaged chunks are
+//! reported by byte offset and skipped, and the exit status is 1 when
+//! anything was skipped.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use sheepdog_robot_io::mcap::{replay_lidar, McapFile};
+use sheepdog_robot_io::mcap::{replay_stream, McapReader};
+use sheepdog_robot_io::types::LidarSweep;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -17,41 +21,54 @@ pub struct Args {
     pub first: usize,
 }
 
+fn sweep_line(i: usize, s: &LidarSweep, args: &Args) -> String {
+    if !args.json {
+        return format!("sweep {i}: {} points, t={:.6}", s.points.len(), s.stamp);
+    }
+    let first: Vec<serde_json::Value> = s
+        .points
+        .iter()
+        .take(args.first)
+        .map(|p| serde_json::json!([(p.x as f64 * 1e4).round() / 1e4, (p.y as f64 * 1e4).round() / 1e4, (p.z as f64 * 1e4).round() / 1e4, p.intensity, p.ring]))
+        .collect();
+    serde_json::json!({"sweep": i, "points": s.points.len(), "first": first}).to_string()
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let file = McapFile::read(&args.file)?;
-    let rep = replay_lidar(&file);
+    let reader = McapReader::open(&args.file)?;
     let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    for (i, s) in rep.sweeps.iter().enumerate() {
-        let first: Vec<serde_json::Value> = s
-            .points
-            .iter()
-            .take(args.first)
-            .map(|p| serde_json::json!([(p.x as f64 * 1e4).round() / 1e4, (p.y as f64 * 1e4).round() / 1e4, (p.z as f64 * 1e4).round() / 1e4, p.intensity, p.ring]))
-            .collect();
-        let r = if args.json {
-            writeln!(out, "{}", serde_json::json!({"sweep": i, "points": s.points.len(), "first": first}))
-        } else {
-            writeln!(out, "sweep {i}: {} points, t={:.6}", s.points.len(), s.stamp)
-        };
-        match r {
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => break,
-            r => r?,
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut write_err: Option<std::io::Error> = None;
+    let rep = replay_stream(reader, |i, s| match writeln!(out, "{}", sweep_line(i, s, &args)) {
+        Ok(()) => true,
+        Err(e) => {
+            write_err = Some(e);
+            false
         }
+    })?;
+    let flushed = out.flush();
+    match write_err.map_or(flushed, Err) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        r => r?,
     }
-    let mut topics: Vec<String> = Vec::new();
-    for (id, c) in &file.channels {
-        let n = file.messages.iter().filter(|m| m.channel_id == *id).count();
-        topics.push(format!("{} ({n})", c.topic));
-    }
-    eprintln!("{}: {} messages on {}", args.file.display(), file.messages.len(), topics.join(", "));
+    let topics: Vec<String> = rep.topics.iter().map(|(t, n)| format!("{t} ({n})")).collect();
+    eprintln!("{}: {} messages on {}", args.file.display(), rep.messages, topics.join(", "));
     eprintln!(
-        "replayed {} packets through the RS-16 driver: {} sweeps (recording holds {} point clouds), {} dropped, {} malformed records",
+        "replayed {} packets through the RS-16 driver: {} sweeps (recording holds {} point clouds), {} dropped, {} damaged chunks or records",
         rep.packets,
-        rep.sweeps.len(),
+        rep.sweeps,
         rep.recorded_clouds,
         rep.dropped,
-        file.bad_records
+        rep.damaged.len()
     );
-    Ok(ExitCode::SUCCESS)
+    for d in &rep.damaged {
+        eprintln!("damaged: {d}");
+    }
+    if !rep.finished {
+        eprintln!("note: the recording has no footer (it was not finished); read up to its last complete chunk");
+    }
+    if rep.unknown_channel > 0 {
+        eprintln!("note: {} messages on channels whose definition was lost", rep.unknown_channel);
+    }
+    Ok(if rep.damaged.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
