@@ -1,0 +1,88 @@
+//! The official MCAP reader (Python `mcap` package) on our recordings: a
+//! finished one reads whole with CRCs validated, and one cut as a SIGKILL
+//! cuts it reads up to its last complete chunk with the stream reader.
+//! Runs only where `python3 -c "import mcap"` works (say so otherwise);
+//! where it runs it asserts.
+
+use std::path::Path;
+use std::process::Command;
+
+use sheepdog_robot_io::capture::RunRecorder;
+use sheepdog_robot_io::mcap::McapFile;
+use sheepdog_robot_io::sim::peds::CrowdConfig;
+use sheepdog_robot_io::sim::{Scenario, Sim};
+use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
+
+const SCRIPT: &str = r#"
+import sys
+from mcap.reader import make_reader, NonSeekingReader
+path, mode = sys.argv[1], sys.argv[2]
+n = 0
+with open(path, "rb") as f:
+    if mode == "seeking":
+        r = make_reader(f, validate_crcs=True)
+        s = r.get_summary()
+        for _ in r.iter_messages():
+            n += 1
+        print(n, s.statistics.message_count, len(s.chunk_indexes))
+    else:
+        try:
+            for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
+                n += 1
+        except Exception as e:
+            print("stopped:", type(e).__name__, file=sys.stderr)
+        print(n)
+"#;
+
+fn python_mcap() -> bool {
+    Command::new("python3").args(["-c", "import mcap, zstandard"]).output().map(|o| o.status.success()).unwrap_or(false)
+}
+
+fn py(path: &Path, mode: &str) -> Vec<u64> {
+    let out = Command::new("python3").args(["-c", SCRIPT]).arg(path).arg(mode).output().unwrap();
+    assert!(out.status.success(), "python mcap reader failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).split_whitespace().map(|w| w.parse().unwrap()).collect()
+}
+
+fn record(path: &Path, duration_s: f64) {
+    let scn = Scenario { seed: 5, duration_s, crowd: CrowdConfig { count: 8, ..Default::default() }, ..Default::default() };
+    let mut rec = RunRecorder::create(Some(path), None, 10).unwrap();
+    let mut sim = Sim::new(&scn).unwrap();
+    sim.keep_packets(rec.wants_packets());
+    for _ in 0..(scn.duration_s / scn.step_s).round() as u64 {
+        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
+        let obs = sim.step(scn.step_s, &cmd).unwrap();
+        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
+        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
+    }
+    rec.finish().unwrap();
+}
+
+#[test]
+fn the_official_python_reader_reads_finished_and_killed_recordings() {
+    if !python_mcap() {
+        eprintln!("SKIPPED: python3 with the `mcap` and `zstandard` packages is not installed (pip install mcap zstandard)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("sheepdog-mcap-py-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.mcap");
+    record(&path, 4.5);
+    let ours = McapFile::read(&path).unwrap();
+    assert!(ours.finished && ours.damaged.is_empty());
+    let total = ours.messages.len() as u64;
+    let got = py(&path, "seeking");
+    assert_eq!(got[0], total, "messages read by the official reader");
+    assert_eq!(got[1], total, "statistics message count");
+    assert!(got[2] >= 4, "4.5 s in 1 s chunks: {} chunks", got[2]);
+    // cut in the middle of the file, as a SIGKILL leaves it
+    let bytes = std::fs::read(&path).unwrap();
+    for frac in [0.37, 0.61, 0.93] {
+        let cut = dir.join(format!("cut-{frac}.mcap"));
+        std::fs::write(&cut, &bytes[..(bytes.len() as f64 * frac) as usize]).unwrap();
+        let ours = McapFile::read(&cut).unwrap();
+        assert!(!ours.messages.is_empty());
+        assert_eq!(py(&cut, "stream"), vec![ours.messages.len() as u64], "cut at {frac}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
