@@ -78,9 +78,12 @@ fn malformed_files_are_errors_or_counted() {
     assert!(f.damaged[0].what.contains("truncated"), "{:?}", f.damaged);
 }
 
+/// (channel, log time, data) of one message written.
+type Sent = (u16, u64, Vec<u8>);
+
 /// A synthetic recording: `n` messages on two channels, 10 ms apart, in
 /// chunks of at most `limits`.
-fn synthetic(n: u64, limits: ChunkLimits) -> (Vec<u8>, Vec<(u16, u64, Vec<u8>)>) {
+fn synthetic(n: u64, limits: ChunkLimits) -> (Vec<u8>, Vec<Sent>) {
     let mut w = McapWriter::with_limits(Vec::new(), Path::new("synthetic.mcap"), limits).unwrap();
     let s = w.add_schema("foxglove.Log", "jsonschema", b"{}").unwrap();
     let log = w.add_channel(s, TOPIC_LOG, "json").unwrap();
@@ -112,7 +115,7 @@ fn chunks_close_on_time_and_size_and_round_trip() {
     assert_eq!(ends.len(), 10);
     assert!(ends.iter().all(|&(_, n)| n == 100), "{ends:?}");
     let f = McapFile::parse(&b, Path::new("rt.mcap")).unwrap();
-    let got: Vec<(u16, u64, Vec<u8>)> = f.messages.iter().map(|m| (m.channel_id, m.log_time_ns, m.data.clone())).collect();
+    let got: Vec<Sent> = f.messages.iter().map(|m| (m.channel_id, m.log_time_ns, m.data.clone())).collect();
     assert_eq!(got, sent);
     assert!(f.damaged.is_empty());
     // size limit: ~231 bytes per raw message, 2 kB chunks close every ~9 messages
@@ -201,6 +204,22 @@ fn a_corrupted_chunk_length_costs_only_that_chunk() {
     assert_eq!(f.damaged.len(), 1, "{:?}", f.damaged);
     assert_eq!(f.damaged[0].offset as usize, at);
     assert_eq!(f.messages.len(), sent.len() - ends[k].1);
+}
+
+#[test]
+fn a_chunk_opcode_flipped_to_message_or_data_end_is_caught_by_the_summary() {
+    let (b, sent) = synthetic(1000, ChunkLimits { bytes: 8000, span_ns: u64::MAX });
+    let summary = mcap::Summary::read(&b).unwrap().unwrap();
+    let ends = chunk_ends(&b);
+    for (k, opcode) in [(2usize, 0x05u8), (6, 0x0F)] {
+        let at = summary.chunk_indexes[k].chunk_start_offset as usize;
+        let mut bad = b.clone();
+        bad[at] = opcode;
+        let f = McapFile::parse(&bad, Path::new("opcode.mcap")).unwrap();
+        assert_eq!(f.damaged.len(), 1, "{:?}", f.damaged);
+        assert_eq!(f.damaged[0].offset as usize, at);
+        assert_eq!(f.messages.len(), sent.len() - ends[k].1, "opcode {opcode:#x}");
+    }
 }
 
 #[test]
@@ -328,4 +347,28 @@ fn records_live_udp_traffic() {
     let file = McapFile::read(&out).unwrap();
     assert_eq!(file.topic(TOPIC_MSOP).count() as u64, sent);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Bytes flipped anywhere, the file cut anywhere: no panic, and every
+    /// message read is one that was written, in order (the CRC keeps a
+    /// damaged chunk's garbage out); each skipped stretch is named.
+    #[test]
+    fn damaged_files_yield_only_written_messages(flips in proptest::collection::vec((0usize..1_000_000, 1u8..=255), 0..30), cut in 0.0f64..1.2) {
+        let (b, sent) = synthetic(600, ChunkLimits { bytes: 6000, span_ns: u64::MAX });
+        let mut bad = b.clone();
+        for (at, x) in flips {
+            let n = bad.len();
+            bad[at % n] ^= x;
+        }
+        bad.truncate(((b.len() as f64 * cut) as usize).min(b.len()));
+        if let Ok(f) = McapFile::parse(&bad, Path::new("mutated.mcap")) {
+            let mut rest = sent.iter();
+            for m in &f.messages {
+                proptest::prop_assert!(rest.any(|s| (s.0, s.1, &s.2) == (m.channel_id, m.log_time_ns, &m.data)), "message at {} not written, or out of order", m.log_time_ns);
+            }
+            proptest::prop_assert!(f.messages.len() == sent.len() || !f.damaged.is_empty() || !f.finished, "{} of {} messages without a damage report", f.messages.len(), sent.len());
+        }
+    }
 }

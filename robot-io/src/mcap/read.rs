@@ -176,7 +176,8 @@ impl<R: Read + Seek> McapReader<R> {
     }
 
     fn damage(&mut self, offset: u64, bytes: u64, what: String) {
-        tracing::warn!(path = %self.path.display(), "MCAP damage at byte {offset}: {what}");
+        // the caller reports damage (it is returned); a log line would say it twice
+        tracing::debug!(path = %self.path.display(), "MCAP damage at byte {offset}: {what}");
         self.damaged.push(Damage { offset, bytes, what });
     }
 
@@ -251,6 +252,12 @@ impl<R: Read + Seek> McapReader<R> {
         }
         if n > MAX_RECORD_BYTES {
             return self.resync(at, format!("record (opcode {opcode:#04x}) of {n} bytes exceeds the {MAX_RECORD_BYTES}-byte limit"));
+        }
+        if opcode != op::CHUNK && self.chunk_offsets.binary_search(&at).is_ok() {
+            return self.resync(at, format!("the summary indexes a chunk here but the record has opcode {opcode:#04x}"));
+        }
+        if matches!(opcode, op::FOOTER | op::DATA_END) && self.chunk_offsets.last().is_some_and(|&o| o > at) {
+            return self.resync(at, format!("data section ends (opcode {opcode:#04x}) before the last chunk the summary indexes"));
         }
         self.pos = at + 9 + n;
         match opcode {
