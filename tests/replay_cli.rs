@@ -105,6 +105,21 @@ fn replay_reports_damaged_chunks_by_offset_and_exits_1() {
     let got = sweep_lines(&stdout);
     assert!(got.len() >= want.sweeps.len() / 2, "{} of {} sweeps", got.len(), want.sweeps.len());
     assert_eq!(got[..], lines[..got.len()], "the sweeps before the cut are the same");
+    // --recover writes a finished copy of what was readable, which replays cleanly
+    let fixed = dir.join("recovered.mcap");
+    let (out, _, stderr) = replay(&cut, &["--recover", fixed.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let (cut_file, fixed_file) = (McapFile::read(&cut).unwrap(), McapFile::read(&fixed).unwrap());
+    assert!(fixed_file.finished && fixed_file.damaged.is_empty());
+    assert_eq!(fixed_file.messages.len(), cut_file.messages.len());
+    assert!(fixed_file.messages.iter().zip(&cut_file.messages).all(|(a, b)| (a.log_time_ns, &a.data) == (b.log_time_ns, &b.data)));
+    let (out, stdout, stderr) = replay(&fixed, &[]);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert_eq!(sweep_lines(&stdout), got);
+    let (out, _, stderr) = replay(&fixed, &["--recover", fixed.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr.contains("must not overwrite"), "{stderr}");
+    assert!(McapFile::read(&fixed).unwrap().finished, "source left intact");
     // not an MCAP file: an error naming it, exit 1
     let junk = dir.join("junk.mcap");
     std::fs::write(&junk, b"definitely not mcap").unwrap();

@@ -400,3 +400,59 @@ pub fn replay_stream<R: Read + Seek>(mut reader: McapReader<R>, mut on_sweep: im
     (out.damaged, out.chunks, out.finished) = (reader.damaged, reader.chunks, reader.finished);
     Ok(out)
 }
+
+/// What [`recover`] wrote.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Recovered {
+    pub messages: u64,
+    /// Messages dropped because their channel's definition was lost.
+    pub unknown_channel: u64,
+    pub damaged: Vec<Damage>,
+    /// Whether the source had a footer.
+    pub source_finished: bool,
+}
+
+/// Copies every readable message of `src` (a killed or damaged recording)
+/// into a new finished recording at `dst`, with summary and footer, so
+/// readers that need the index (Foxglove, the official seeking readers)
+/// open it. Channel ids and sequence numbers are renumbered; log times and
+/// data are kept, the publish time becomes the log time.
+pub fn recover(src: &Path, dst: &Path) -> Result<Recovered> {
+    let mut r = McapReader::open(src)?;
+    if std::fs::canonicalize(dst).ok().is_some_and(|d| std::fs::canonicalize(src).ok() == Some(d)) {
+        return Err(RobotIoError::malformed(dst, "the recovered recording must not overwrite its source"));
+    }
+    let f = std::fs::File::create(dst).map_err(|e| RobotIoError::file(dst, e))?;
+    let mut w = McapWriter::with_limits(std::io::BufWriter::with_capacity(1 << 16, f), dst, ChunkLimits::default())?;
+    let (mut channels, mut schemas) = (BTreeMap::<u16, u16>::new(), BTreeMap::<u16, u16>::new());
+    let mut out = Recovered::default();
+    while let Some(m) = r.next_message()? {
+        let id = match channels.get(&m.channel_id) {
+            Some(id) => *id,
+            None => {
+                let Some(c) = r.channels.get(&m.channel_id) else {
+                    out.unknown_channel += 1;
+                    continue;
+                };
+                let sid = match (schemas.get(&c.schema_id), r.schemas.get(&c.schema_id)) {
+                    (Some(s), _) => *s,
+                    (None, Some(s)) => {
+                        let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
+                        schemas.insert(c.schema_id, id);
+                        id
+                    }
+                    (None, None) => 0,
+                };
+                let id = w.add_channel(sid, &c.topic, &c.message_encoding)?;
+                channels.insert(m.channel_id, id);
+                id
+            }
+        };
+        w.write_message(id, m.log_time_ns, &m.data)?;
+        out.messages += 1;
+    }
+    let f = w.finish()?.into_inner().map_err(|e| RobotIoError::file(dst, e.into_error()))?;
+    f.sync_all().map_err(|e| RobotIoError::file(dst, e))?;
+    (out.damaged, out.source_finished) = (r.damaged, r.finished);
+    Ok(out)
+}

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 use sheepdog_robot_io::capture::RunRecorder;
-use sheepdog_robot_io::mcap::McapFile;
+use sheepdog_robot_io::mcap::{recover, McapFile};
 use sheepdog_robot_io::sim::peds::CrowdConfig;
 use sheepdog_robot_io::sim::{Scenario, Sim};
 use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
@@ -83,6 +83,12 @@ fn the_official_python_reader_reads_finished_and_killed_recordings() {
         let ours = McapFile::read(&cut).unwrap();
         assert!(!ours.messages.is_empty());
         assert_eq!(py(&cut, "stream"), vec![ours.messages.len() as u64], "cut at {frac}");
+        // the official seeking reader needs the summary: a recovered copy has it
+        let fixed = dir.join(format!("recovered-{frac}.mcap"));
+        let rec = recover(&cut, &fixed).unwrap();
+        assert_eq!(rec.messages, ours.messages.len() as u64);
+        let n = ours.messages.len() as u64;
+        assert_eq!(py(&fixed, "seeking")[..2], [n, n], "recovered copy of the cut at {frac}");
     }
     std::fs::remove_dir_all(&dir).ok();
 }

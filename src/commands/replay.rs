@@ -8,7 +8,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use sheepdog_robot_io::mcap::{replay_stream, McapReader};
+use sheepdog_robot_io::mcap::{recover, replay_stream, McapReader};
 use sheepdog_robot_io::types::LidarSweep;
 
 #[derive(clap::Args)]
@@ -17,8 +17,13 @@ pub struct Args {
     /// One JSON object per sweep (as `sheepdog lidar --json`).
     #[arg(long)]
     pub json: bool,
+    /// Points of each sweep shown with --json.
     #[arg(long, default_value_t = 5)]
     pub first: usize,
+    /// Also write every readable message into a new, finished recording
+    /// (summary and footer), e.g. to open a killed recording in Foxglove.
+    #[arg(long, value_name = "OUT.mcap")]
+    pub recover: Option<PathBuf>,
 }
 
 fn sweep_line(i: usize, s: &LidarSweep, args: &Args) -> String {
@@ -69,6 +74,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     if rep.unknown_channel > 0 {
         eprintln!("note: {} messages on channels whose definition was lost", rep.unknown_channel);
+    }
+    if let Some(dst) = &args.recover {
+        let r = recover(&args.file, dst)?;
+        eprintln!("recovered {} messages into {} ({} on lost channels dropped)", r.messages, dst.display(), r.unknown_channel);
     }
     Ok(if rep.damaged.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
