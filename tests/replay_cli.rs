@@ -102,6 +102,13 @@ fn replay_reports_damaged_chunks_by_offset_and_exits_1() {
     let (out, stdout, stderr) = replay(&cut, &[]);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("truncated") && stderr.contains("no footer"), "{stderr}");
+    // cut exactly after a complete chunk (the kill came while the next was in memory): nothing damaged, still exit 1
+    let clean_cut = dir.join("killed-between-chunks.mcap");
+    let at = McapFile::read(&cut).unwrap().damaged[0].offset as usize;
+    std::fs::write(&clean_cut, &whole[..at]).unwrap();
+    let (out, _, stderr) = replay(&clean_cut, &[]);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(", 0 damaged") && stderr.contains("incomplete"), "{stderr}");
     let got = sweep_lines(&stdout);
     assert!(got.len() >= want.sweeps.len() / 2, "{} of {} sweeps", got.len(), want.sweeps.len());
     assert_eq!(got[..], lines[..got.len()], "the sweeps before the cut are the same");

@@ -2,7 +2,7 @@
 //! through the same RS-16 driver, in recorded order, and report per sweep.
 //! The file is streamed (one chunk in memory at a time); damaged chunks are
 //! reported by byte offset and skipped, and the exit status is 1 when
-//! anything was skipped.
+//! anything was skipped or the file has no footer (its writer died).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -70,7 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("damaged: {d}");
     }
     if !rep.finished {
-        eprintln!("note: the recording has no footer (it was not finished); read up to its last complete chunk");
+        eprintln!("incomplete: the recording has no footer (its writer was killed?); read up to its last complete chunk");
     }
     if rep.unknown_channel > 0 {
         eprintln!("note: {} messages on channels whose definition was lost", rep.unknown_channel);
@@ -79,5 +79,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let r = recover(&args.file, dst)?;
         eprintln!("recovered {} messages into {} ({} on lost channels dropped)", r.messages, dst.display(), r.unknown_channel);
     }
-    Ok(if rep.damaged.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    // a file without its footer lost its last chunk in the writer: that counts as skipped too
+    Ok(if rep.damaged.is_empty() && rep.finished { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
