@@ -92,3 +92,40 @@ fn the_official_python_reader_reads_finished_and_killed_recordings() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+const WRITER: &str = r#"
+import sys
+from mcap.writer import Writer, CompressionType
+comp = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}[sys.argv[2]]
+with open(sys.argv[1], "wb") as f:
+    w = Writer(f, chunk_size=4096, compression=comp)
+    w.start(profile="", library="python-test")
+    s = w.register_schema(name="foxglove.Log", encoding="jsonschema", data=b"{}")
+    c = w.register_channel(topic="/log", message_encoding="json", schema_id=s)
+    for i in range(2000):
+        w.add_message(channel_id=c, log_time=i * 1000, publish_time=i * 1000, sequence=i, data=('{"i":%d}' % i).encode())
+    w.finish()
+"#;
+
+#[test]
+fn files_of_the_official_python_writer_read_whole() {
+    if !python_mcap() {
+        eprintln!("SKIPPED: python3 with the `mcap` and `zstandard` packages is not installed (pip install mcap zstandard lz4)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("sheepdog-mcap-pyw-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for comp in ["lz4", "zstd", "none"] {
+        let path = dir.join(format!("{comp}.mcap"));
+        let out = Command::new("python3").args(["-c", WRITER]).arg(&path).arg(comp).output().unwrap();
+        assert!(out.status.success(), "python mcap writer ({comp}): {}", String::from_utf8_lossy(&out.stderr));
+        let f = McapFile::read(&path).unwrap();
+        assert!(f.finished && f.damaged.is_empty(), "{comp}: {:?}", f.damaged);
+        let logs: Vec<_> = f.topic("/log").collect();
+        assert_eq!(logs.len(), 2000, "{comp}");
+        assert_eq!(logs[1234].data, br#"{"i":1234}"#.to_vec());
+        assert_eq!((logs[1234].sequence, logs[1234].log_time_ns), (1234, 1_234_000));
+        assert_eq!(f.schemas.values().next().map(|s| s.name.as_str()), Some("foxglove.Log"));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

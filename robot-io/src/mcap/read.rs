@@ -4,7 +4,7 @@
 //! its byte offset and skipped rather than ending the read.
 //!
 //! Record bodies are parsed by the `mcap` crate, so chunked files from
-//! other writers (ROS 2 bags, Foxglove) read the same way; zstd and
+//! other writers (ROS 2 bags, Foxglove) read the same way; zstd, lz4 and
 //! uncompressed chunks are decoded, other compressions are reported as
 //! skipped chunks. When the file has a valid footer, its summary gives the
 //! channels and every chunk's offset, so a corrupted record length costs
@@ -316,6 +316,12 @@ fn decompress(header: &::mcap::records::ChunkHeader, data: &[u8]) -> std::result
     let out = match header.compression.as_str() {
         "" => data.to_vec(),
         "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd chunk does not decompress: {e}"))?,
+        "lz4" => {
+            // read one byte past the claimed size, so a longer stream is caught below
+            let mut out = Vec::with_capacity(size);
+            std::io::Read::take(lz4_flex::frame::FrameDecoder::new(data), size as u64 + 1).read_to_end(&mut out).map_err(|e| format!("lz4 chunk does not decompress: {e}"))?;
+            out
+        }
         other => return Err(format!("chunk compression {other:?} is not supported")),
     };
     if out.len() != size {
