@@ -34,8 +34,12 @@ with open(path, "rb") as f:
         print(n)
 "#;
 
+/// Whether the official reader is there; in CI (which installs it through
+/// `scripts/install-deps.sh`) its absence is a failure, not a skip.
 fn python_mcap() -> bool {
-    Command::new("python3").args(["-c", "import mcap, zstandard"]).output().map(|o| o.status.success()).unwrap_or(false)
+    let there = Command::new("python3").args(["-c", "import mcap, zstandard"]).output().map(|o| o.status.success()).unwrap_or(false);
+    assert!(there || std::env::var_os("CI").is_none(), "CI: python3 with mcap and zstandard must be installed (scripts/install-deps.sh)");
+    there
 }
 
 fn py(path: &Path, mode: &str) -> Vec<u64> {
