@@ -11,6 +11,7 @@ use sheepdog_robot_io::rs16::Rs16Decoder;
 use sheepdog_robot_io::sim::camera::{render, SimCameraConfig};
 use sheepdog_robot_io::sim::lidar::{SimLidar, SimLidarConfig};
 use sheepdog_robot_io::sim::peds::{Crowd, CrowdConfig, Pedestrian, Trajectories};
+use sheepdog_robot_io::sim::odometry::OdometryDrift;
 use sheepdog_robot_io::sim::robot::{SimLaikago, SimRobotConfig};
 use sheepdog_robot_io::sim::world::{ObstacleKind, ObstacleSpec, World, WorldSpec};
 use sheepdog_robot_io::sim::{Scenario, Sim, SimReport};
@@ -91,7 +92,9 @@ fn simulated_lidar_sees_a_wall_and_a_pedestrian() {
 #[test]
 fn simulated_laikago_integrates_commands_with_latency_and_limits() {
     let w = bare_world(vec![]);
-    let mut robot = SimLaikago::bind(SimRobotConfig::default(), Pose2::default()).unwrap();
+    // Perfect odometry here: the test is about latency and limits.
+    let config = SimRobotConfig { odometry: OdometryDrift::none(), ..Default::default() };
+    let mut robot = SimLaikago::bind(config, Pose2::default()).unwrap();
     let local: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let mut link = LaikagoLink::bind(local, robot.local_addr().unwrap(), LinkConfig::default()).unwrap();
     let dt = 0.01;
@@ -442,4 +445,47 @@ fn birds_eye_png_shows_obstacles_and_the_robot_path() {
     let red = (-3i32..=3).flat_map(|dy| (-3i32..=3).map(move |dx| (dx, dy))).any(|(dx, dy)| img.get_pixel((x + dx) as u32, (y + dy) as u32).0 == [220, 30, 30]);
     assert!(red, "robot path at the start pose");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Walks open loop on an empty field (forward at 0.6 m/s, a slow left
+/// curve): returns the true pose, the HighState odometry (start frame) and
+/// the true distance walked.
+fn open_loop_walk(seed: u64, odometry: OdometryDrift, seconds: f64) -> (Pose2, Pose2, f64) {
+    let world = WorldSpec { half_extent_m: 100.0, obstacles: vec![], path_points: vec![[0.0, 0.0]], patrol: vec![[0.0, 0.0]] };
+    let scn = Scenario { seed, world, crowd: CrowdConfig { count: 0, ..Default::default() }, start: Pose2::default(), robot: SimRobotConfig { odometry, ..Default::default() }, ..Default::default() };
+    let mut sim = Sim::new(&scn).unwrap();
+    let mut odo = None;
+    let steps = (seconds / scn.step_s).round() as usize;
+    for k in 0..steps {
+        let cmd = VelocityCommand { stamp: k as f64 * scn.step_s, forward: 0.6, yaw_rate: 0.02, mode: RobotMode::Walk, ..Default::default() };
+        let obs = sim.step(scn.step_s, &cmd).unwrap();
+        if let Some(s) = obs.state {
+            odo = Some(s.pose_odom_from_robot);
+        }
+    }
+    let distance = sim.report(1.0).robot_distance_m;
+    (sim.truth().pose_world, odo.unwrap(), distance)
+}
+
+#[test]
+fn the_laikago_odometry_drifts_like_a_legged_robots_and_the_truth_does_not() {
+    let seconds = 40.0;
+    let (truth, perfect, _) = open_loop_walk(3, OdometryDrift::none(), seconds);
+    // Without drift the HighState pose is the true one (start at the origin; f32 on the wire).
+    assert!((truth.x - perfect.x).abs() < 1e-3 && (truth.y - perfect.y).abs() < 1e-3 && (truth.yaw - perfect.yaw).abs() < 1e-4, "{truth:?} {perfect:?}");
+    for seed in [3, 4] {
+        let (t, odo, distance) = open_loop_walk(seed, OdometryDrift::default(), seconds);
+        // The drift changes what the robot is told, never where it is.
+        assert_eq!(t, truth, "seed {seed}");
+        let odo_distance = odo.x.hypot(odo.y);
+        let chord = t.x.hypot(t.y);
+        let rel = odo_distance / chord - 1.0;
+        assert!(distance > 20.0, "{distance}");
+        assert!(rel > 0.015 && rel < 0.06, "seed {seed}: distance error {rel}");
+        let yaw_deg_per_min = (odo.yaw - t.yaw).to_degrees().abs() / (seconds / 60.0);
+        assert!(yaw_deg_per_min > 0.3 && yaw_deg_per_min < 6.0, "seed {seed}: {yaw_deg_per_min} deg/min");
+    }
+    // Deterministic per seed, different between seeds.
+    assert_eq!(open_loop_walk(4, OdometryDrift::default(), 5.0), open_loop_walk(4, OdometryDrift::default(), 5.0));
+    assert_ne!(open_loop_walk(4, OdometryDrift::default(), 5.0).1, open_loop_walk(5, OdometryDrift::default(), 5.0).1);
 }

@@ -6,6 +6,7 @@
 pub mod camera;
 pub mod faults;
 pub mod lidar;
+pub mod odometry;
 pub mod peds;
 pub mod render;
 pub mod robot;

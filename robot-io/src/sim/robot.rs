@@ -13,6 +13,7 @@ use std::net::{SocketAddr, UdpSocket};
 
 use serde::{Deserialize, Serialize};
 
+use super::odometry::{DriftingOdometry, OdometryDrift};
 use super::world::World;
 use crate::laikago::{in_range, wire_to_si, FullScale, HighCmd, HighState, VelocityLimits};
 use crate::packets::{DropCounter, PacketError, PeerFilter};
@@ -33,6 +34,8 @@ pub struct SimRobotConfig {
     pub limits: VelocityLimits,
     /// The robot stops by itself when no valid command arrived for this long.
     pub command_timeout_s: f64,
+    /// How the HighState odometry drifts (slip, bias, noise).
+    pub odometry: OdometryDrift,
 }
 
 impl Default for SimRobotConfig {
@@ -45,6 +48,7 @@ impl Default for SimRobotConfig {
             full_scale: FullScale::default(),
             limits: VelocityLimits::default(),
             command_timeout_s: 0.2,
+            odometry: OdometryDrift::default(),
         }
     }
 }
@@ -62,6 +66,7 @@ impl SimRobotConfig {
         in_range("robot.max_yaw_accel_rps2", self.max_yaw_accel_rps2, 1e-3, 100.0)?;
         in_range("robot.radius_m", self.radius_m, 0.01, 5.0)?;
         in_range("robot.command_timeout_s", self.command_timeout_s, 0.01, 5.0)?;
+        self.odometry.validate("robot.odometry")?;
         self.full_scale.validate("robot.full_scale")?;
         self.limits.validate("robot.limits")
     }
@@ -80,7 +85,8 @@ pub struct SimLaikago {
     /// Body velocity: forward, side, yaw rate.
     pub velocity: [f64; 3],
     pub pose_world: Pose2,
-    start: Pose2,
+    /// What the robot believes of its motion (the HighState pose and speeds).
+    pub odometry: DriftingOdometry,
     pub drops: DropCounter,
     pub commands_received: u64,
     /// Times the body was stopped by an obstacle.
@@ -119,7 +125,7 @@ impl SimLaikago {
             active: VelocityCommand::default(),
             velocity: [0.0; 3],
             pose_world: start,
-            start,
+            odometry: DriftingOdometry::new(config.odometry, 0),
             drops: DropCounter::new("sim-laikago"),
             commands_received: 0,
             obstacle_contacts: 0,
@@ -129,6 +135,11 @@ impl SimLaikago {
             link_up: true,
             distance_m: 0.0,
         })
+    }
+
+    /// Draws this run's odometry drift from `seed` (the scenario's), from the start pose.
+    pub fn seed_odometry(&mut self, seed: u64) {
+        self.odometry = DriftingOdometry::new(self.config.odometry, seed);
     }
 
     /// Obeys only `client` from now on (the link's address, once it is bound).
@@ -188,6 +199,7 @@ impl SimLaikago {
             self.distance_m += (next.x - p.x).hypot(next.y - p.y);
             self.pose_world = next;
         }
+        self.odometry.step(self.velocity, dt);
         self.tick_us = self.tick_us.wrapping_add((dt * 1e6) as u32);
         // Only a client that sent valid commands this step is answered.
         if let (Some(client), true) = (self.client, self.link_up) {
@@ -259,24 +271,24 @@ impl SimLaikago {
         HighCmd::decode(bytes)
     }
 
-    /// The state packet: odometry relative to the start pose.
+    /// The state packet: the drifting odometry, relative to the start pose.
     pub fn state(&self) -> HighState {
-        let (s, c) = self.start.yaw.sin_cos();
-        let (dx, dy) = (self.pose_world.x - self.start.x, self.pose_world.y - self.start.y);
-        let yaw = self.pose_world.yaw - self.start.yaw;
+        let odo = self.odometry.pose_odom();
+        let measured = self.odometry.measured();
+        let yaw = odo.yaw;
         let (hy, hc) = (yaw / 2.0).sin_cos();
         HighState {
             mode: self.active.mode.to_wire(),
             quaternion: [hc as f32, 0.0, 0.0, hy as f32],
             rpy_deg: [0.0, 0.0, yaw.to_degrees() as f32],
-            gyroscope: [0.0, 0.0, self.velocity[2].to_degrees() as f32],
+            gyroscope: [0.0, 0.0, measured[2].to_degrees() as f32],
             acceleration: [0.0, 0.0, 9.81],
-            forward_speed: self.velocity[0] as f32,
-            side_speed: self.velocity[1] as f32,
-            rotate_speed: self.velocity[2] as f32,
+            forward_speed: measured[0] as f32,
+            side_speed: measured[1] as f32,
+            rotate_speed: measured[2] as f32,
             body_height: self.active.body_height as f32,
-            forward_position: [(c * dx + s * dy) as f32, 0.0, 0.0],
-            side_position: [(-s * dx + c * dy) as f32, 0.0, 0.0],
+            forward_position: [odo.x as f32, 0.0, 0.0],
+            side_position: [odo.y as f32, 0.0, 0.0],
             tick: self.tick_us,
             imu_temp: 30.0,
             ..Default::default()

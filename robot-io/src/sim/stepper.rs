@@ -171,13 +171,14 @@ impl Sim {
     fn assemble(
         scn: &Scenario,
         faults: Vec<Fault>,
-        laikago: SimLaikago,
+        mut laikago: SimLaikago,
         computer: Option<RobotComputer>,
         lidar_tx: UdpSocket,
         (msop_to, difop_to): (SocketAddr, SocketAddr),
         cameras_to: Option<Vec<SocketAddr>>,
     ) -> Result<Self> {
         scn.validate().map_err(RobotIoError::Config)?;
+        laikago.seed_odometry(scn.seed);
         let mut rng = ChaCha8Rng::seed_from_u64(scn.seed);
         let world = World::new(scn.world.clone());
         let mut crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
