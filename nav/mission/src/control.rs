@@ -66,6 +66,8 @@ pub struct LoopReport {
     /// Where the robot was (its own estimate) when each safety stop began.
     pub stop_positions_world: Vec<[f64; 2]>,
     pub mission_state: String,
+    #[serde(default)]
+    pub localiser: crate::stages::LocaliserReport,
 }
 
 pub struct ControlLoop {
@@ -204,6 +206,7 @@ impl ControlLoop {
         r.safety = self.parts.safety.report();
         r.mean_step_ms = 1e3 * self.step_wall_s / r.steps.max(1) as f64;
         r.mission_state = self.parts.mission.state();
+        r.localiser = self.parts.localiser.report();
         r
     }
 }

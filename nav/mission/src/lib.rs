@@ -13,16 +13,19 @@
 //! - [`perception_stage`]: the perception cycle fed from the observations;
 //! - [`control`]: the loop itself and its report;
 //! - [`config`]: the robot configuration (`robot.toml`);
-//! - [`fault_score`]: how the robot answered the simulator's faults.
+//! - [`fault_score`]: how the robot answered the simulator's faults;
+//! - [`ndt_localiser`]: the pose on a map by NDT at every sweep, odometry between.
 
 pub mod config;
 pub mod control;
 pub mod fault_score;
+pub mod ndt_localiser;
 pub mod perception_stage;
 pub mod stages;
 
 pub use config::RobotConfig;
 pub use control::{drive, ControlLoop, LoopReport, StepOutput};
+pub use ndt_localiser::{NdtLocaliser, NdtLocaliserConfig};
 pub use perception_stage::PerceptionStage;
 
 /// Errors of the loop: a stage failed (the robot has been told to stop).

@@ -4,6 +4,7 @@
 //! straight line until the lattice planner does, turn-then-go until
 //! CrowdMove does.
 
+use serde::{Deserialize, Serialize};
 use sheepdog_robot_io::robot::Observations;
 use sheepdog_robot_io::types::{Pose2, RobotMode, VelocityCommand};
 
@@ -20,6 +21,37 @@ pub struct PoseEstimate {
 /// its last cycle (their returns are not the map's, a scan matcher drops them).
 pub trait Localiser {
     fn update(&mut self, obs: &Observations, people_world: &[[f64; 2]]) -> PoseEstimate;
+    /// What the localiser did so far (sweeps matched, divergences, time per sweep).
+    fn report(&self) -> LocaliserReport {
+        LocaliserReport { kind: "odometry".into(), ..Default::default() }
+    }
+}
+
+/// A localiser's account of its run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LocaliserReport {
+    /// "odometry" or "ndt".
+    pub kind: String,
+    /// The scorer's backend ("cpu", "gpu"), for a scan matcher.
+    pub backend: String,
+    pub sweeps: u64,
+    /// Sweeps whose match was taken.
+    pub matched: u64,
+    /// Sweeps whose match was refused (not converged, low NVTL, a jump against odometry).
+    pub divergences: u64,
+    /// Wall time of each sweep's matching, milliseconds.
+    pub ms_per_scan: Vec<f64>,
+}
+
+impl LocaliserReport {
+    /// The q-quantile (0..=1) of the per-sweep time, nearest rank; None without sweeps.
+    pub fn ms_quantile(&self, q: f64) -> Option<f64> {
+        let mut v = self.ms_per_scan.clone();
+        v.sort_by(f64::total_cmp);
+        let last = v.len().checked_sub(1)?;
+        v.get(((q.clamp(0.0, 1.0) * last as f64).round() as usize).min(last)).copied()
+    }
 }
 
 /// Dead reckoning from the Laikago's own odometry and a known start pose.

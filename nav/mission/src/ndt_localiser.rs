@@ -1,0 +1,313 @@
+//! The NDT localiser: the robot's pose on a map at every LiDAR sweep.
+//!
+//! Between sweeps the estimate moves with the Laikago's odometry. At a
+//! sweep the odometry's increment since the last sweep is the prior; the
+//! sweep (deskewed with the measured body velocity, into the robot frame
+//! through the LiDAR mount, cropped, without the returns of the people the
+//! perception last saw, voxel-filtered) is aligned by NDT against the map
+//! from that prior. A match is taken only when it is healthy: converged,
+//! its NVTL above a floor, and its correction within what the odometry's
+//! uncertainty since the last good match allows. Otherwise the match is
+//! counted as a divergence, the estimate stays on odometry and reports
+//! itself unhealthy until a good match comes.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3};
+use serde::{Deserialize, Serialize};
+use sheepdog_engine::Device;
+use sheepdog_localization::{voxel_grid, NdtAlignConfig, NdtAligner, NdtMap, NdtResult, PointCloud};
+use sheepdog_robot_io::robot::Observations;
+use sheepdog_robot_io::types::{LidarSweep, Pose2};
+
+use crate::stages::{compose, wrap_angle, Localiser, LocaliserReport, PoseEstimate};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct NdtLocaliserConfig {
+    /// The sweep is voxel-filtered to this leaf before matching, metres.
+    pub scan_leaf_m: f32,
+    /// Returns nearer than this (the robot's own body) or farther are dropped, metres.
+    pub min_range_m: f32,
+    pub max_range_m: f32,
+    /// Returns within this horizontal distance of a person the perception saw are dropped, metres.
+    pub people_clearance_m: f64,
+    /// A match whose NVTL (finest resolution) is below this is not trusted.
+    pub min_nvtl: f64,
+    /// A correction beyond this many of the odometry's sigmas is a divergence.
+    pub jump_sigmas: f64,
+    /// The odometry's sigma since the last good match: a floor plus a share
+    /// of the distance walked (translation, metres); a floor plus shares of
+    /// the rotation and of the distance (heading, radians).
+    pub odom_sigma_floor_m: f64,
+    pub odom_sigma_per_m: f64,
+    pub odom_yaw_sigma_floor_rad: f64,
+    pub odom_yaw_sigma_per_rad: f64,
+    pub odom_yaw_sigma_per_m: f64,
+    /// The optimiser's settings (the prior is close: no yaw search).
+    #[serde(skip)]
+    pub align: NdtAlignConfig,
+}
+
+impl Default for NdtLocaliserConfig {
+    fn default() -> Self {
+        Self {
+            scan_leaf_m: 0.25,
+            min_range_m: 0.8,
+            max_range_m: 60.0,
+            people_clearance_m: 0.5,
+            min_nvtl: 0.15,
+            jump_sigmas: 4.0,
+            odom_sigma_floor_m: 0.05,
+            odom_sigma_per_m: 0.1,
+            odom_yaw_sigma_floor_rad: 0.5f64.to_radians(),
+            odom_yaw_sigma_per_rad: 0.05,
+            odom_yaw_sigma_per_m: 0.5f64.to_radians(),
+            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 20, ..Default::default() },
+        }
+    }
+}
+
+/// Why a sweep's match was not taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Rejection {
+    NotConverged,
+    LowNvtl,
+    Jump,
+}
+
+/// The odometry's travel since the last good match: what its uncertainty grows with.
+#[derive(Debug, Clone, Copy, Default)]
+struct DeadReckoning {
+    distance_m: f64,
+    rotation_rad: f64,
+}
+
+pub struct NdtLocaliser {
+    aligner: NdtAligner,
+    robot_from_lidar: Isometry3<f64>,
+    config: NdtLocaliserConfig,
+    pose_world: Pose2,
+    last_odom: Option<Pose2>,
+    /// The body velocity the Laikago last measured (forward, side, yaw rate): deskews the sweep.
+    velocity: [f64; 3],
+    since_fix: DeadReckoning,
+    healthy: bool,
+    stamp: f64,
+    report: LocaliserReport,
+    last_result: Option<NdtResult>,
+    last_rejection: Option<Rejection>,
+}
+
+impl NdtLocaliser {
+    /// A localiser on `map` (scoring on `device`: GPU adapter or CPU
+    /// reference) from a known start pose.
+    pub fn new(map: &NdtMap, device: &Device, start_world: Pose2, robot_from_lidar: Isometry3<f64>, config: NdtLocaliserConfig) -> sheepdog_localization::Result<Self> {
+        // A sweep of the RS-16 has at most 16 x 2,000 returns.
+        let aligner = NdtAligner::new(map, device, 40_000, config.align)?;
+        let report = LocaliserReport { kind: "ndt".into(), backend: aligner.backend().into(), ..Default::default() };
+        Ok(Self {
+            aligner,
+            robot_from_lidar,
+            config,
+            pose_world: start_world,
+            last_odom: None,
+            velocity: [0.0; 3],
+            since_fix: DeadReckoning::default(),
+            healthy: false,
+            stamp: 0.0,
+            report,
+            last_result: None,
+            last_rejection: None,
+        })
+    }
+
+    /// The last sweep's NDT result, when one was aligned.
+    pub fn last_result(&self) -> Option<&NdtResult> {
+        self.last_result.as_ref()
+    }
+
+    /// Why the last sweep's match was refused (None: it was taken).
+    pub fn last_rejection(&self) -> Option<Rejection> {
+        self.last_rejection
+    }
+
+    /// Moves the estimate by the odometry's increment since the last state.
+    fn propagate(&mut self, odom: Pose2) {
+        if let Some(last) = self.last_odom {
+            let inc = relative(last, odom);
+            self.pose_world = compose(self.pose_world, inc);
+            self.since_fix.distance_m += inc.x.hypot(inc.y);
+            self.since_fix.rotation_rad += wrap_angle(inc.yaw).abs();
+        }
+        self.last_odom = Some(odom);
+    }
+
+    /// Aligns one sweep from the propagated estimate; takes the match when healthy.
+    fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]]) {
+        let started = Instant::now();
+        let scan = prepare_scan(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
+        let init = [self.pose_world.x, self.pose_world.y, 0.0, 0.0, 0.0, self.pose_world.yaw];
+        let result = match self.aligner.align(&scan, &init) {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!("NDT localiser: alignment failed: {e}");
+                self.reject(Rejection::NotConverged);
+                self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+                return;
+            }
+        };
+        let matched = Pose2 { x: result.pose[0], y: result.pose[1], yaw: result.pose[5] };
+        match self.judge(&result, matched) {
+            None => {
+                self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
+                self.since_fix = DeadReckoning::default();
+                self.healthy = true;
+                self.last_rejection = None;
+                self.report.matched += 1;
+            }
+            Some(why) => self.reject(why),
+        }
+        self.last_result = Some(result);
+        self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+    }
+
+    fn reject(&mut self, why: Rejection) {
+        self.healthy = false;
+        self.last_rejection = Some(why);
+        self.report.divergences += 1;
+        tracing::debug!(?why, "NDT localiser: match refused, staying on odometry");
+    }
+
+    /// None when the match is healthy, else why not.
+    fn judge(&self, r: &NdtResult, matched: Pose2) -> Option<Rejection> {
+        let c = &self.config;
+        if !r.converged {
+            return Some(Rejection::NotConverged);
+        }
+        if r.nvtl < c.min_nvtl {
+            return Some(Rejection::LowNvtl);
+        }
+        let d = self.since_fix;
+        let sigma_t = c.odom_sigma_floor_m + c.odom_sigma_per_m * d.distance_m;
+        let sigma_r = c.odom_yaw_sigma_floor_rad + c.odom_yaw_sigma_per_rad * d.rotation_rad + c.odom_yaw_sigma_per_m * d.distance_m;
+        let jump_t = (matched.x - self.pose_world.x).hypot(matched.y - self.pose_world.y);
+        let jump_r = wrap_angle(matched.yaw - self.pose_world.yaw).abs();
+        (jump_t > c.jump_sigmas * sigma_t || jump_r > c.jump_sigmas * sigma_r).then_some(Rejection::Jump)
+    }
+}
+
+impl Localiser for NdtLocaliser {
+    fn update(&mut self, obs: &Observations, people_world: &[[f64; 2]]) -> PoseEstimate {
+        if let Some(s) = &obs.state {
+            self.propagate(s.pose_odom_from_robot);
+            self.velocity = [s.forward, s.side, s.yaw_rate];
+            self.stamp = obs.time_s;
+        }
+        // Without odometry there is no prior to match from yet.
+        if let (Some(sweep), Some(_)) = (obs.sweeps.last(), self.last_odom) {
+            self.report.sweeps += 1;
+            self.correct(sweep, people_world);
+            self.stamp = obs.time_s;
+        }
+        PoseEstimate { pose_world_from_robot: self.pose_world, stamp: self.stamp, healthy: self.healthy }
+    }
+
+    fn report(&self) -> LocaliserReport {
+        self.report.clone()
+    }
+}
+
+/// `b` in `a`'s frame (`a^-1 * b`).
+pub fn relative(a: Pose2, b: Pose2) -> Pose2 {
+    let (s, c) = a.yaw.sin_cos();
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    Pose2 { x: c * dx + s * dy, y: -s * dx + c * dy, yaw: wrap_angle(b.yaw - a.yaw) }
+}
+
+/// The sweep as NDT matches it, robot frame at the sweep's last firing:
+/// each return moved by the body's motion between its firing and the last
+/// (constant measured velocity), through the LiDAR mount, cropped by range,
+/// the returns near people dropped (`pose_world` places them), voxel-filtered.
+pub fn prepare_scan(sweep: &LidarSweep, robot_from_lidar: &Isometry3<f64>, velocity: [f64; 3], pose_world: Pose2, people_world: &[[f64; 2]], config: &NdtLocaliserConfig) -> Vec<[f32; 3]> {
+    let t_end = sweep.points.iter().map(|p| p.time).fold(f64::NEG_INFINITY, f64::max);
+    let (s, c) = pose_world.yaw.sin_cos();
+    let people_robot: Vec<[f64; 2]> = people_world
+        .iter()
+        .map(|q| {
+            let (dx, dy) = (q[0] - pose_world.x, q[1] - pose_world.y);
+            [c * dx + s * dy, -s * dx + c * dy]
+        })
+        .collect();
+    let clear2 = config.people_clearance_m * config.people_clearance_m;
+    let (r0, r1) = (config.min_range_m, config.max_range_m);
+    let points: Vec<[f32; 3]> = sweep
+        .points
+        .iter()
+        .filter(|p| {
+            let r = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
+            r.is_finite() && r >= r0 && r <= r1
+        })
+        .filter_map(|p| {
+            let q = robot_from_lidar * Point3::new(p.x as f64, p.y as f64, p.z as f64);
+            // The body at the last firing is ahead of the body at this
+            // firing by the velocity times the time between them.
+            let dt = if t_end.is_finite() && p.time.is_finite() { (t_end - p.time).clamp(0.0, 0.2) } else { 0.0 };
+            let (sy, cy) = (velocity[2] * dt).sin_cos();
+            let (x, y) = (q.x - velocity[0] * dt, q.y - velocity[1] * dt);
+            let (x, y) = (cy * x + sy * y, -sy * x + cy * y);
+            let near_person = people_robot.iter().any(|h| (h[0] - x).powi(2) + (h[1] - y).powi(2) < clear2);
+            (!near_person).then_some([x as f32, y as f32, q.z as f32])
+        })
+        .collect();
+    match voxel_grid(&PointCloud::from_points(points.clone()), config.scan_leaf_m) {
+        Ok(c) => c.points,
+        Err(e) => {
+            tracing::warn!("NDT localiser: voxel filter: {e}; matching the unfiltered sweep");
+            points
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sheepdog_robot_io::types::LidarPoint;
+
+    fn point(x: f32, y: f32, time: f64) -> LidarPoint {
+        LidarPoint { x, y, z: 0.25, intensity: 0, ring: 0, azimuth: 0.0, time }
+    }
+
+    #[test]
+    fn the_scan_drops_people_and_is_deskewed_to_the_last_firing() {
+        let sweep = LidarSweep { points: vec![point(5.0, 0.0, 10.0), point(5.0, 0.3, 10.05), point(0.0, 4.0, 10.0), point(-3.0, 0.0, 10.1)], ..Default::default() };
+        let mount = Isometry3::translation(0.0, 0.0, 0.5);
+        let config = NdtLocaliserConfig { scan_leaf_m: 0.01, ..Default::default() };
+        // A person at (6, 1) in the world; the robot at (1, 1), facing +x.
+        let pose = Pose2 { x: 1.0, y: 1.0, yaw: 0.0 };
+        let still = prepare_scan(&sweep, &mount, [0.0; 3], pose, &[[6.0, 1.0]], &config);
+        let mut got: Vec<[f32; 3]> = still.clone();
+        got.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert_eq!(got, vec![[-3.0, 0.0, 0.75], [0.0, 4.0, 0.75]]);
+        // Walking at 1 m/s: a return fired 0.1 s before the last one is 0.1 m
+        // further behind the body at the end; turning at 1 rad/s, it is
+        // rotated back by 0.1 rad.
+        let walking = prepare_scan(&sweep, &mount, [1.0, 0.0, 0.0], pose, &[], &config);
+        let near = |want: [f32; 2]| walking.iter().any(|p| (p[0] - want[0]).abs() < 1e-4 && (p[1] - want[1]).abs() < 1e-4);
+        assert!(near([-0.1, 4.0]) && near([4.9, 0.0]) && near([4.95, 0.3]) && near([-3.0, 0.0]), "{walking:?}");
+        let turning = prepare_scan(&sweep, &mount, [0.0, 0.0, 1.0], pose, &[], &config);
+        let (s, c) = (0.1f32.sin(), 0.1f32.cos());
+        assert!(turning.iter().any(|p| (p[0] - 4.0 * s).abs() < 1e-4 && (p[1] - 4.0 * c).abs() < 1e-4), "{turning:?}");
+        // The body's own returns are cropped.
+        let body = LidarSweep { points: vec![point(0.3, 0.0, 0.0)], ..Default::default() };
+        assert!(prepare_scan(&body, &mount, [0.0; 3], pose, &[], &config).is_empty());
+    }
+
+    #[test]
+    fn relative_undoes_compose() {
+        let a = Pose2 { x: 1.0, y: -2.0, yaw: 2.5 };
+        let b = Pose2 { x: 0.3, y: 0.7, yaw: 1.0 };
+        let c = relative(a, compose(a, b));
+        assert!((c.x - b.x).abs() < 1e-12 && (c.y - b.y).abs() < 1e-12 && (c.yaw - b.yaw).abs() < 1e-12, "{c:?}");
+    }
+}
