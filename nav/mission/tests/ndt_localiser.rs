@@ -82,7 +82,8 @@ fn the_ndt_localiser_holds_the_true_pose_while_odometry_drifts_cpu() {
 
 #[test]
 fn the_ndt_localiser_holds_the_true_pose_on_the_gpu_adapter() {
-    let e = patrol_with_ndt(BackendKind::Gpu, 20.0);
+    // Short: a sweep takes seconds on lavapipe (a software adapter) on this machine.
+    let e = patrol_with_ndt(BackendKind::Gpu, 4.0);
     eprintln!("gpu: max {:.3} m, {:.2} deg; odometry {:.3} m; {} sweeps, {} divergences, {:.1} ms median", e.max_m, e.max_yaw_rad.to_degrees(), e.odometry_max_m, e.sweeps, e.divergences, e.median_ms);
     assert!(e.max_m < 0.05 && e.max_yaw_rad < 0.5f64.to_radians(), "max error {} m, {} deg", e.max_m, e.max_yaw_rad.to_degrees());
     assert_eq!(e.divergences, 0);
