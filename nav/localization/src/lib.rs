@@ -9,11 +9,13 @@
 //! - [`ndt_score`]: pose parametrisation, the scorer trait, NVTL; sums on the engine.
 //! - [`ndt_optimize`]: Newton with backtracking, coarse to fine; the result and its health.
 //! - [`occupancy`]: the grid from the map and live log-odds; PNG and map_server PGM/YAML.
+//! - [`mapping`]: scan-to-map NDT odometry with keyframes; the map as a cloud.
 //! - [`grid`]: the occupancy grid, the map every planner reads.
 
 pub mod cloud;
 pub mod error;
 pub mod grid;
+pub mod mapping;
 pub mod ndt_map;
 pub mod ndt_optimize;
 pub mod ndt_score;
@@ -27,6 +29,7 @@ pub use cloud::{crop, voxel_grid, PointCloud};
 pub use error::{LocalizationError, PcdPlace, Result};
 pub use grid::{Cell, OccupancyGrid};
 pub use pcd::{encode_pcd, parse_pcd, read_pcd, read_pcd_with, write_pcd, NanPolicy, PcdEncoding, PcdReadOptions};
+pub use mapping::{Keyframe, Mapper, MappingConfig, MappingStep};
 pub use ndt_map::{NdtLayer, NdtMap, NdtMapConfig, NdtVoxel};
 pub use ndt_score::{EngineScorer, NdtScorer, Pose6};
 pub use scan2d::{scan2d, scan2d_from_lidar, Scan2d, Scan2dConfig};

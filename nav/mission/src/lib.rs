@@ -14,11 +14,15 @@
 //! - [`control`]: the loop itself and its report;
 //! - [`config`]: the robot configuration (`robot.toml`);
 //! - [`fault_score`]: how the robot answered the simulator's faults;
-//! - [`ndt_localiser`]: the pose on a map by NDT at every sweep, odometry between.
+//! - [`ndt_localiser`]: the pose on a map by NDT at every sweep, odometry between;
+//! - [`map_builder`]: mapping beside the loop (scan-to-map NDT, keyframes);
+//! - [`eval_localize`]: the localiser scored against the simulator's truth.
 
 pub mod config;
 pub mod control;
+pub mod eval_localize;
 pub mod fault_score;
+pub mod map_builder;
 pub mod ndt_localiser;
 pub mod perception_stage;
 pub mod stages;
@@ -35,6 +39,8 @@ pub enum MissionError {
     Robot(#[from] sheepdog_robot_io::RobotIoError),
     #[error(transparent)]
     Perception(#[from] sheepdog_perception::perception::PerceptionError),
+    #[error(transparent)]
+    Localization(#[from] sheepdog_localization::LocalizationError),
     #[error("{path}: {what}")]
     Config { path: std::path::PathBuf, what: String },
 }

@@ -1,0 +1,205 @@
+//! Mapping from the robot's own patrol: scan-to-map NDT odometry with
+//! keyframes. Each sweep (robot frame) is aligned against an NDT map of the
+//! keyframes around the robot, from the odometry's increment as the prior;
+//! a sweep becomes a keyframe when the robot has moved about a metre or
+//! turned about ten degrees since the last one, and the local map is
+//! rebuilt with it. The map is every keyframe's cloud in the world frame,
+//! voxel-filtered, written as PCD. No loop closure: the drift is the
+//! scan-to-map matcher's, far below the odometry's.
+
+use nalgebra::Point3;
+
+use crate::cloud::{voxel_grid, PointCloud};
+use crate::error::Result;
+use crate::ndt_map::{NdtMap, NdtMapConfig};
+use crate::ndt_optimize::{NdtAlignConfig, NdtAligner};
+use crate::ndt_score::{isometry_to_pose, pose_to_isometry, Pose6};
+use sheepdog_engine::Device;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MappingConfig {
+    /// A new keyframe after this much travel or this much turn since the last one.
+    pub keyframe_distance_m: f64,
+    pub keyframe_angle_rad: f64,
+    /// Each keyframe's cloud is voxel-filtered to this leaf, metres.
+    pub keyframe_leaf_m: f32,
+    /// The written map is voxel-filtered to this leaf, metres.
+    pub map_leaf_m: f32,
+    /// The local map holds the keyframes within this distance of the robot.
+    pub local_radius_m: f64,
+    /// Only the sweep's points at least this high (robot frame, metres) are
+    /// matched: a single keyframe's ground is a set of rings around where it
+    /// was taken, and a sweep's own rings lock onto them (the pose sticks to
+    /// the keyframe's). The keyframes keep their ground for the map.
+    pub match_min_z_m: f32,
+    /// The robot walks on the ground: height, roll and pitch are kept from
+    /// the prior and only x, y and yaw are taken from the match.
+    pub planar: bool,
+    pub ndt: NdtMapConfig,
+    pub align: NdtAlignConfig,
+}
+
+impl Default for MappingConfig {
+    fn default() -> Self {
+        Self {
+            keyframe_distance_m: 1.0,
+            keyframe_angle_rad: 10f64.to_radians(),
+            keyframe_leaf_m: 0.1,
+            map_leaf_m: 0.1,
+            local_radius_m: 40.0,
+            match_min_z_m: 0.3,
+            planar: true,
+            ndt: NdtMapConfig::default(),
+            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 20, ..Default::default() },
+        }
+    }
+}
+
+/// A sweep kept for the map: where it was taken and its points (robot frame).
+#[derive(Debug, Clone)]
+pub struct Keyframe {
+    pub pose_world_from_robot: Pose6,
+    pub cloud_robot: Vec<[f32; 3]>,
+}
+
+/// What one sweep did to the map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MappingStep {
+    pub pose_world_from_robot: Pose6,
+    /// The match was taken (else the prior was kept).
+    pub matched: bool,
+    pub keyframe: bool,
+}
+
+pub struct Mapper {
+    device: Device,
+    config: MappingConfig,
+    keyframes: Vec<Keyframe>,
+    aligner: Option<NdtAligner>,
+    pose: Pose6,
+    /// Sweeps whose match failed (the prior was kept).
+    pub failed_matches: u64,
+    pub sweeps: u64,
+}
+
+impl Mapper {
+    /// A mapper from a known start pose (`world_from_robot`), scoring on `device`.
+    pub fn new(device: &Device, start: Pose6, config: MappingConfig) -> Self {
+        Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, failed_matches: 0, sweeps: 0 }
+    }
+
+    pub fn keyframes(&self) -> &[Keyframe] {
+        &self.keyframes
+    }
+
+    pub fn pose(&self) -> Pose6 {
+        self.pose
+    }
+
+    /// One sweep (robot frame, deskewed) and the odometry's motion since the
+    /// previous sweep (`previous_from_current`): the pose scan-to-map.
+    pub fn add_scan(&mut self, scan_robot: &[[f32; 3]], increment: &Pose6) -> Result<MappingStep> {
+        self.sweeps += 1;
+        let prior = isometry_to_pose(&(pose_to_isometry(&self.pose) * pose_to_isometry(increment)));
+        let cloud = voxel_grid(&PointCloud::from_points(scan_robot.to_vec()), self.config.keyframe_leaf_m)?.points;
+        let mut matched = false;
+        self.pose = prior;
+        if let Some(aligner) = self.aligner.as_mut() {
+            let above: Vec<[f32; 3]> = cloud.iter().filter(|p| p[2] >= self.config.match_min_z_m).copied().collect();
+            let r = aligner.align(&above, &prior)?;
+            if r.converged {
+                self.pose = if self.config.planar { [r.pose[0], r.pose[1], prior[2], prior[3], prior[4], r.pose[5]] } else { r.pose };
+                matched = true;
+            } else {
+                self.failed_matches += 1;
+                tracing::debug!("mapping: sweep {} did not converge, keeping the odometry prior", self.sweeps);
+            }
+        }
+        let keyframe = self.keyframes.last().is_none_or(|k| self.moved_enough(&k.pose_world_from_robot));
+        if keyframe {
+            self.keyframes.push(Keyframe { pose_world_from_robot: self.pose, cloud_robot: cloud });
+            self.rebuild_local_map()?;
+        }
+        Ok(MappingStep { pose_world_from_robot: self.pose, matched, keyframe })
+    }
+
+    fn moved_enough(&self, last: &Pose6) -> bool {
+        let d = pose_to_isometry(last).inverse() * pose_to_isometry(&self.pose);
+        d.translation.vector.norm() >= self.config.keyframe_distance_m || d.rotation.angle() >= self.config.keyframe_angle_rad
+    }
+
+    /// The NDT map of the keyframes near the robot, and its aligner.
+    fn rebuild_local_map(&mut self) -> Result<()> {
+        let (x, y) = (self.pose[0], self.pose[1]);
+        let r2 = self.config.local_radius_m.powi(2);
+        let near: Vec<&Keyframe> = self.keyframes.iter().filter(|k| (k.pose_world_from_robot[0] - x).powi(2) + (k.pose_world_from_robot[1] - y).powi(2) <= r2).collect();
+        let points = world_points(near.into_iter());
+        let map = NdtMap::build(&points, &self.config.ndt)?;
+        self.aligner = Some(NdtAligner::new(&map, &self.device, 40_000, self.config.align)?);
+        Ok(())
+    }
+
+    /// Every keyframe's cloud in the world frame, voxel-filtered: the map.
+    pub fn map_cloud(&self) -> Result<PointCloud> {
+        voxel_grid(&PointCloud::from_points(world_points(self.keyframes.iter())), self.config.map_leaf_m)
+    }
+}
+
+fn world_points<'a>(keyframes: impl Iterator<Item = &'a Keyframe>) -> Vec<[f32; 3]> {
+    keyframes
+        .flat_map(|k| {
+            let iso = pose_to_isometry(&k.pose_world_from_robot);
+            k.cloud_robot.iter().map(move |p| {
+                let q = iso * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+        })
+        .collect()
+}
+
+#[cfg(all(test, feature = "testing"))]
+mod tests {
+    use super::*;
+    use crate::testing::{sweep, SweepPattern};
+    use sheepdog_robot_io::sim::world::{default_campus, World};
+
+    /// Sweeps every 0.3 m along a leg of the campus, the prior from an
+    /// odometry that claims 5 % more distance and turns 0.3 degrees per
+    /// sweep too far: the mapper's poses stay on the truth, the map's
+    /// points on the world's surfaces.
+    #[test]
+    fn scan_to_map_odometry_stays_on_the_truth_where_the_odometry_drifts() {
+        let world = World::new(default_campus());
+        let lidar_height = sheepdog_robot_io::types::LIDAR_HEIGHT_M;
+        let pattern = SweepPattern { azimuth_steps: 900, ..Default::default() };
+        let truth = |k: usize| -> Pose6 { [0.0, -2.0 + 0.3 * k as f64, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2] };
+        let mut mapper = Mapper::new(&Device::Cpu, truth(0), MappingConfig::default());
+        let drifted: Pose6 = [0.3 * 1.05, 0.0, 0.0, 0.0, 0.0, 0.3f64.to_radians()];
+        let mut odometry_pose = truth(0);
+        let mut max_err: f64 = 0.0;
+        for k in 0..60 {
+            let t = truth(k);
+            let lidar = pose_to_isometry(&[t[0], t[1], lidar_height, 0.0, 0.0, t[5]]);
+            let scan_lidar = sweep(&world, &lidar, &SweepPattern { seed: k as u64, ..pattern });
+            let scan_robot: Vec<[f32; 3]> = scan_lidar.iter().map(|p| [p[0], p[1], p[2] + lidar_height as f32]).collect();
+            let inc = if k == 0 { [0.0; 6] } else { drifted };
+            odometry_pose = isometry_to_pose(&(pose_to_isometry(&odometry_pose) * pose_to_isometry(&inc)));
+            let step = mapper.add_scan(&scan_robot, &inc).unwrap();
+            let p = step.pose_world_from_robot;
+            max_err = max_err.max((p[0] - t[0]).hypot(p[1] - t[1]));
+        }
+        let t = truth(59);
+        let odo_err = (odometry_pose[0] - t[0]).hypot(odometry_pose[1] - t[1]);
+        assert!(max_err < 0.05, "mapper {max_err} m off");
+        assert!(odo_err > 1.0, "odometry only {odo_err} m off");
+        assert_eq!(mapper.failed_matches, 0);
+        // 17.7 m travelled: a keyframe about every metre.
+        let n = mapper.keyframes().len();
+        assert!((15..=22).contains(&n), "{n} keyframes");
+        // The map's points lie on the ground or on an obstacle.
+        let map = mapper.map_cloud().unwrap();
+        assert!(map.len() > 5_000, "{}", map.len());
+        let off = map.points.iter().filter(|p| p[2].abs() > 0.05 && world.clearance([p[0] as f64, p[1] as f64]) > 0.1).count();
+        assert!(off * 100 < map.len(), "{off} of {} points off every surface", map.len());
+    }
+}

@@ -1,0 +1,124 @@
+//! The localisation evaluation: a map built by the robot itself on one
+//! seed's patrol (drifting odometry, pedestrians, scan-to-map mapping), then
+//! the loop with the NDT localiser on another seed's patrol, its estimate
+//! scored at every step against the simulator's true pose.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use sheepdog_engine::Device;
+use sheepdog_localization::{MappingConfig, NdtMap, NdtMapConfig, PointCloud};
+use sheepdog_robot_io::robot::Robot;
+use sheepdog_robot_io::sim::{Scenario, Sim};
+
+use crate::control::LoopParts;
+use crate::map_builder::MapBuilder;
+use crate::ndt_localiser::{NdtLocaliser, NdtLocaliserConfig};
+use crate::stages::{wrap_angle, WaypointPatrol};
+use crate::{drive, ControlLoop, MissionError, RobotConfig};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MsPerScan {
+    pub median: f64,
+    pub p99: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LocalizeReport {
+    pub seed: u64,
+    pub duration_s: f64,
+    pub rmse_m: f64,
+    pub yaw_rmse_deg: f64,
+    pub max_error_m: f64,
+    /// The raw odometry's largest error on the same run, for scale.
+    pub odometry_max_error_m: f64,
+    pub divergences: u64,
+    pub sweeps: u64,
+    pub ms_per_scan: MsPerScan,
+    pub backend: String,
+    pub adapter: String,
+    pub map_points: usize,
+    /// Where the map came from: "built from seed N's patrol (D s)" or the file.
+    pub map_source: String,
+    pub robot_distance_m: f64,
+}
+
+/// The robot configuration of a simulated run: defaults, the scenario's start and patrol.
+pub fn robot_config_of(scn: &Scenario) -> RobotConfig {
+    RobotConfig { start_pose: scn.start, patrol: scn.world.patrol.clone(), patrol_speed_mps: scn.patrol_speed_mps, ..Default::default() }
+}
+
+/// Patrols `scn` for its duration on odometry (no perception) and maps it.
+pub fn build_map(scn: &Scenario, device: &Device, config: MappingConfig) -> Result<PointCloud, MissionError> {
+    let cfg = robot_config_of(scn);
+    let mut sim = Sim::new(scn)?;
+    let rig = sim.cameras().to_vec();
+    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None));
+    let mut builder = MapBuilder::new(device, scn.start, cfg.robot_from_lidar(), config);
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    let (mut k, mut failed) = (0u64, None);
+    drive(&mut sim, &mut control, |_, _, obs, _| {
+        k += 1;
+        if let Err(e) = builder.observe(obs, &[]) {
+            failed = Some(e);
+            return false;
+        }
+        k < steps
+    })?;
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
+    let m = builder.mapper();
+    tracing::info!(keyframes = m.keyframes().len(), sweeps = m.sweeps, failed = m.failed_matches, "map built");
+    Ok(builder.map()?)
+}
+
+/// Runs the loop with the NDT localiser on `map` over `scn` and scores it.
+pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_source: String) -> Result<LocalizeReport, MissionError> {
+    let map = NdtMap::build(map_points, &NdtMapConfig::default())?;
+    let cfg = robot_config_of(scn);
+    let mut sim = Sim::new(scn)?;
+    let rig = sim.cameras().to_vec();
+    let localiser = NdtLocaliser::new(&map, device, scn.start, cfg.robot_from_lidar(), NdtLocaliserConfig::default())?;
+    let mut parts = LoopParts::standard(&cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None);
+    parts.localiser = Box::new(localiser);
+    let mut control = ControlLoop::new(parts);
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    let (mut k, mut n, mut se, mut se_yaw, mut max_e, mut odo_max) = (0u64, 0u64, 0.0, 0.0, 0.0f64, 0.0f64);
+    let wall = Instant::now();
+    drive(&mut sim, &mut control, |sim, _, obs, out| {
+        k += 1;
+        let truth = sim.truth().pose_world;
+        // From the first sweep on (before it the estimate is the start pose).
+        if out.pose.healthy || obs.time_s > 0.2 {
+            let e = out.pose.pose_world_from_robot;
+            let d = (e.x - truth.x).hypot(e.y - truth.y);
+            let y = wrap_angle(e.yaw - truth.yaw);
+            (n, se, se_yaw, max_e) = (n + 1, se + d * d, se_yaw + y * y, max_e.max(d));
+        }
+        if let Some(s) = &obs.state {
+            let raw = crate::stages::compose(scn.start, s.pose_odom_from_robot);
+            odo_max = odo_max.max((raw.x - truth.x).hypot(raw.y - truth.y));
+        }
+        k < steps
+    })?;
+    tracing::info!(seconds = wall.elapsed().as_secs_f64(), "localisation run done");
+    let lr = control.report().localiser;
+    let n = n.max(1) as f64;
+    Ok(LocalizeReport {
+        seed: scn.seed,
+        duration_s: scn.duration_s,
+        rmse_m: (se / n).sqrt(),
+        yaw_rmse_deg: (se_yaw / n).sqrt().to_degrees(),
+        max_error_m: max_e,
+        odometry_max_error_m: odo_max,
+        divergences: lr.divergences,
+        sweeps: lr.sweeps,
+        ms_per_scan: MsPerScan { median: lr.ms_quantile(0.5).unwrap_or(f64::NAN), p99: lr.ms_quantile(0.99).unwrap_or(f64::NAN) },
+        backend: device.backend_name().into(),
+        adapter: device.adapter_name(),
+        map_points: map_points.len(),
+        map_source,
+        robot_distance_m: sim.report(1.0).robot_distance_m,
+    })
+}
