@@ -3,6 +3,10 @@
 //! `sheepdog eval predict --data ../shared/data/eth-ucy [--json] [--out FILE]`:
 //! the standard ETH/UCY protocol (observe 8 frames = 3.2 s, predict 12 = 4.8 s),
 //! ADE/FDE per scene and averaged, for F-RVO and constant velocity in one run.
+//!
+//! `sheepdog eval localize --seed S --duration D [--map MAP.pcd] --json`: the
+//! NDT localiser against the simulator's true pose, on a map built from
+//! another seed's patrol when none is given.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -16,6 +20,8 @@ pub enum EvalCommand {
     Predict(PredictArgs),
     /// The LiDAR + camera perception chain in the simulator against ground truth.
     Perception(super::eval_perception::PerceptionArgs),
+    /// The NDT localiser on a map the robot built itself, against the simulator's true pose.
+    Localize(super::eval_localize::LocalizeArgs),
 }
 
 #[derive(clap::Args)]
@@ -38,6 +44,7 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         EvalCommand::Predict(args) => run_predict(args),
         EvalCommand::Perception(args) => super::eval_perception::run(args),
+        EvalCommand::Localize(args) => super::eval_localize::run(args),
     }
 }
 

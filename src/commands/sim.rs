@@ -20,6 +20,7 @@ use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
 
+use super::sim_mapping;
 use super::sim_perception::{sim_config, SimPerception};
 
 #[derive(clap::Args)]
@@ -80,6 +81,15 @@ pub struct Args {
     /// at real-time pace, and write the matching robot.toml here.
     #[arg(long, value_name = "ROBOT.toml")]
     pub serve: Option<PathBuf>,
+    /// Map the patrol (scan-to-map NDT with keyframes) and write the map here as PCD.
+    #[arg(long, value_name = "MAP.pcd")]
+    pub build_map: Option<PathBuf>,
+    /// The map the NDT localiser matches against (with --localiser ndt).
+    #[arg(long, value_name = "MAP.pcd")]
+    pub map: Option<PathBuf>,
+    /// The loop's localiser: odometry (the Laikago's, drifting) or ndt (on --map).
+    #[arg(long, default_value = "odometry")]
+    pub localiser: String,
 }
 
 /// Poses sampled every 0.1 s, written as CSV.
@@ -181,7 +191,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None
     };
     let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
-    let mut control = ControlLoop::new(LoopParts::standard(&cfg, &rig, Box::new(patrol), perception));
+    let mut parts = LoopParts::standard(&cfg, &rig, Box::new(patrol), perception);
+    if let Some(localiser) = sim_mapping::localiser_of(&args.localiser, args.map.as_ref(), args.backend.as_deref(), &cfg)? {
+        parts.localiser = localiser;
+    }
+    let mut control = ControlLoop::new(parts);
+    let mut map_builder = sim_mapping::map_builder_of(args.build_map.as_ref(), args.backend.as_deref(), &cfg)?;
+    let mut map_error = None;
 
     let mut seen = SimPerception::new(args.perception_range);
     let mut scorer = FaultScorer::new(sim.faults());
@@ -201,12 +217,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let live = cycle.graph.people.iter().map(|p| p.id).collect();
             seen.absorb(cycle, Vec2::new(truth.pose_world.x, truth.pose_world.y), &live);
         }
+        if let Some(builder) = map_builder.as_mut() {
+            if let Err(e) = builder.observe(obs, &sim_mapping::people_of(out.cycle.as_ref())) {
+                map_error = Some(e);
+                return false;
+            }
+        }
         if k % 100 == 0 {
             bar.set_position(k);
         }
         pace(args.speed, obs.time_s, wall0);
         k < steps
     })?;
+    if let Some(e) = map_error {
+        anyhow::bail!("mapping: {e}");
+    }
     bar.finish_and_clear();
     if let Some(path) = &args.trajectory {
         trajectory.write(path)?;
@@ -224,6 +249,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None
     };
     print_summary(&report, &loop_report, perception_summary.as_ref(), scorer.outcomes());
+    if let (Some(builder), Some(path)) = (map_builder.as_ref(), args.build_map.as_ref()) {
+        sim_mapping::finish_map(builder, path)?;
+    }
     eprintln!("  picture           {}", png.display());
     if let Some(r) = &args.record {
         eprintln!("  recording         {}", r.display());
@@ -246,6 +274,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             );
             obj.insert("faults".into(), serde_json::to_value(scorer.outcomes())?);
             obj.insert("loop".into(), json!({"steps": loop_report.steps, "mean_step_ms": loop_report.mean_step_ms, "mission": loop_report.mission_state}));
+            let l = &loop_report.localiser;
+            obj.insert("localiser".into(), json!({"kind": l.kind, "backend": l.backend, "sweeps": l.sweeps, "matched": l.matched, "divergences": l.divergences, "ms_per_scan": {"median": l.ms_quantile(0.5), "p99": l.ms_quantile(0.99)}}));
             if let Some(p) = perception_summary {
                 obj.insert("perception".into(), p);
             }

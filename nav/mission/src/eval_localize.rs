@@ -43,6 +43,16 @@ pub struct LocalizeReport {
     pub robot_distance_m: f64,
 }
 
+/// The points of a map PCD.
+pub fn read_map_points(path: &std::path::Path) -> Result<Vec<[f32; 3]>, MissionError> {
+    Ok(sheepdog_localization::read_pcd(path)?.points)
+}
+
+/// Writes a map as binary PCD.
+pub fn write_map(path: &std::path::Path, cloud: &PointCloud) -> Result<(), MissionError> {
+    Ok(sheepdog_localization::write_pcd(path, cloud, sheepdog_localization::PcdEncoding::Binary)?)
+}
+
 /// The robot configuration of a simulated run: defaults, the scenario's start and patrol.
 pub fn robot_config_of(scn: &Scenario) -> RobotConfig {
     RobotConfig { start_pose: scn.start, patrol: scn.world.patrol.clone(), patrol_speed_mps: scn.patrol_speed_mps, ..Default::default() }

@@ -122,6 +122,12 @@ impl NdtLocaliser {
         })
     }
 
+    /// A localiser on the map of a PCD (its NDT voxels cached beside it).
+    pub fn from_pcd(path: &std::path::Path, device: &Device, start_world: Pose2, robot_from_lidar: Isometry3<f64>, config: NdtLocaliserConfig) -> sheepdog_localization::Result<Self> {
+        let map = NdtMap::load_or_build(path, &sheepdog_localization::NdtMapConfig::default())?;
+        Self::new(&map, device, start_world, robot_from_lidar, config)
+    }
+
     /// The last sweep's NDT result, when one was aligned.
     pub fn last_result(&self) -> Option<&NdtResult> {
         self.last_result.as_ref()
