@@ -48,6 +48,11 @@ enum Command {
     Eval(commands::eval::EvalCommand),
     /// Track people through a video (frames in a directory): YOLOv8n + OSNet + DensePeds.
     Track(commands::track::Args),
+    /// NDT scan matching: align a scan against a map.
+    #[command(subcommand)]
+    Ndt(commands::ndt::NdtCommand),
+    /// The occupancy grid of a map (PNG and the ROS map_server PGM/YAML).
+    Occupancy(commands::ndt::OccupancyArgs),
 }
 
 fn main() -> ExitCode {
@@ -71,6 +76,8 @@ fn main() -> ExitCode {
         Command::Replay(args) => commands::replay::run(args),
         Command::Eval(cmd) => commands::eval::run(cmd),
         Command::Track(args) => commands::track::run(args),
+        Command::Ndt(cmd) => commands::ndt::run(cmd),
+        Command::Occupancy(args) => commands::ndt::occupancy(args),
     };
     match result {
         Ok(code) => code,

@@ -59,3 +59,76 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/map.pcd"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A small scene as ASCII PCD: the ground and walls of three boxes, points every 5 cm.
+fn scene() -> Vec<[f64; 3]> {
+    let mut pts = Vec::new();
+    let step = 0.1;
+    for i in 0..200 {
+        for j in 0..200 {
+            pts.push([-10.0 + i as f64 * step, -10.0 + j as f64 * step, 0.0]);
+        }
+    }
+    for (cx, cy, sx, sy) in [(4.0, 3.0, 2.0, 1.0), (-3.0, 5.0, 1.0, 3.0), (2.0, -5.0, 3.0, 1.5)] {
+        for k in 0..20 {
+            let z = k as f64 * step;
+            for t in 0..((2.0 * (sx + sy) / step) as usize) {
+                let s = t as f64 * step;
+                let (x, y) = if s < sx { (cx - sx / 2.0 + s, cy - sy / 2.0) } else if s < sx + sy { (cx + sx / 2.0, cy - sy / 2.0 + s - sx) } else if s < 2.0 * sx + sy { (cx + sx / 2.0 - (s - sx - sy), cy + sy / 2.0) } else { (cx - sx / 2.0, cy + sy / 2.0 - (s - 2.0 * sx - sy)) };
+                pts.push([x, y, z]);
+            }
+        }
+    }
+    pts
+}
+
+fn write_ascii_pcd(path: &std::path::Path, pts: &[[f64; 3]]) {
+    let mut s = format!("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {}\nDATA ascii\n", pts.len(), pts.len());
+    for p in pts {
+        s.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn ndt_align_recovers_a_known_pose_and_occupancy_writes_the_grid() {
+    let dir = temp_dir("align");
+    let (map, scan) = (dir.join("map.pcd"), dir.join("scan.pcd"));
+    let world = scene();
+    write_ascii_pcd(&map, &world);
+    // The scan: the scene around the truth, in the scan frame of truth (x 1, y 0.5, yaw 0.1).
+    let (tx, ty, yaw) = (1.0f64, 0.5f64, 0.1f64);
+    let (s, c) = yaw.sin_cos();
+    let local: Vec<[f64; 3]> = world.iter().step_by(3).filter(|p| (p[0] - tx).hypot(p[1] - ty) < 8.0).map(|p| {
+        let (dx, dy) = (p[0] - tx, p[1] - ty);
+        [c * dx + s * dy, -s * dx + c * dy, p[2]]
+    }).collect();
+    write_ascii_pcd(&scan, &local);
+    let out = sheepdog().args(["ndt", "align", "--backend", "cpu", "--json", "--init", "1.3,0.3,0.05,0,0,0.05", "--map"]).arg(&map).arg("--scan").arg(&scan).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pose: Vec<f64> = r["pose"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!((pose[0] - tx).abs() < 0.03 && (pose[1] - ty).abs() < 0.03 && pose[2].abs() < 0.03 && (pose[5] - yaw).abs() < 0.5f64.to_radians(), "{r}");
+    assert_eq!(r["converged"], true);
+    assert!(r["iterations"].as_u64().unwrap() > 0 && r["align_ms"].as_f64().unwrap() > 0.0 && r["nvtl"].as_f64().unwrap() > 0.0, "{r}");
+    assert_eq!(r["backend"], "cpu");
+    // A bad --init is refused, naming it.
+    let bad = sheepdog().args(["ndt", "align", "--init", "1,2,x", "--map"]).arg(&map).arg("--scan").arg(&scan).output().unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--init"));
+    // The occupancy grid: the boxes' walls are occupied cells, the ground free.
+    let png = dir.join("grid.png");
+    let occ = sheepdog().args(["occupancy", "--map"]).arg(&map).arg("-o").arg(&png).output().unwrap();
+    assert!(occ.status.success(), "{}", String::from_utf8_lossy(&occ.stderr));
+    let yaml = std::fs::read_to_string(dir.join("grid.yaml")).unwrap();
+    assert!(yaml.contains("image: grid.pgm") && yaml.contains("resolution: 0.1"), "{yaml}");
+    let img = image::open(&png).unwrap().to_luma8();
+    let (w, h) = img.dimensions();
+    assert!(w > 190 && h > 190, "{w} x {h}");
+    let occupied = img.pixels().filter(|p| p.0[0] < 50).count();
+    let free = img.pixels().filter(|p| p.0[0] > 200).count();
+    // Box perimeters: 6 + 8 + 9 m of wall at 0.1 m cells, about 230 cells (one or two cells thick).
+    assert!(occupied > 150 && occupied < 1200, "{occupied} occupied cells");
+    assert!(free > 30_000, "{free} free cells");
+    assert!(dir.join("grid.pgm").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

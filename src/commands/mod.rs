@@ -9,6 +9,7 @@ pub mod eval;
 pub mod eval_localize;
 pub mod eval_perception;
 pub mod lidar;
+pub mod ndt;
 pub mod record;
 pub mod replay;
 pub mod run;

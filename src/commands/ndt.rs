@@ -1,0 +1,95 @@
+//! `sheepdog ndt align --map MAP.pcd --scan SCAN.pcd --init x,y,z,roll,pitch,yaw
+//! [--res 1.0] [--backend] --json`: one NDT alignment of a scan against a map,
+//! printed with its health; and `sheepdog occupancy --map MAP.pcd -o grid.png`:
+//! the map's occupancy grid as PNG and as the ROS map_server pair.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use serde_json::json;
+use sheepdog_engine::{BackendKind, Device};
+use sheepdog_localization::{occupancy_from_map, read_pcd, write_map_server, write_png, NdtAlignConfig, NdtAligner, NdtMap, NdtMapConfig, OccupancyConfig, Pose6};
+
+#[derive(clap::Subcommand)]
+pub enum NdtCommand {
+    /// Align a scan (PCD, scan frame) against a map (PCD) from an initial pose.
+    Align(AlignArgs),
+}
+
+#[derive(clap::Args)]
+pub struct AlignArgs {
+    #[arg(long, value_name = "MAP.pcd")]
+    map: PathBuf,
+    #[arg(long, value_name = "SCAN.pcd")]
+    scan: PathBuf,
+    /// The initial `world_from_scan`: x,y,z (m),roll,pitch,yaw (rad).
+    #[arg(long, allow_hyphen_values = true, value_name = "x,y,z,roll,pitch,yaw")]
+    init: String,
+    /// One resolution (metres) instead of the map's 2, 1, 0.5 coarse to fine.
+    #[arg(long)]
+    res: Option<f64>,
+    /// auto | gpu | cpu.
+    #[arg(long)]
+    backend: Option<String>,
+    #[arg(long)]
+    json: bool,
+}
+
+/// Six comma-separated finite numbers.
+fn parse_pose(s: &str) -> anyhow::Result<Pose6> {
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().with_context(|| format!("--init {s}: {x:?} is not a number"))).collect::<anyhow::Result<_>>()?;
+    anyhow::ensure!(v.len() == 6 && v.iter().all(|x| x.is_finite()), "--init {s}: expected six finite numbers x,y,z,roll,pitch,yaw");
+    Ok([v[0], v[1], v[2], v[3], v[4], v[5]])
+}
+
+pub fn run(cmd: NdtCommand) -> anyhow::Result<ExitCode> {
+    let NdtCommand::Align(args) = cmd;
+    let init = parse_pose(&args.init)?;
+    let config = match args.res {
+        Some(r) => NdtMapConfig { resolutions_m: vec![r], ..Default::default() },
+        None => NdtMapConfig::default(),
+    };
+    let map = NdtMap::load_or_build(&args.map, &config)?;
+    let scan = read_pcd(&args.scan)?.points;
+    let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+    let mut aligner = NdtAligner::new(&map, &device, scan.len().max(1), NdtAlignConfig::default())?;
+    let t0 = Instant::now();
+    let r = aligner.align(&scan, &init)?;
+    let align_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let out = json!({
+        "pose": r.pose, "iterations": r.iterations, "converged": r.converged, "score": r.score, "nvtl": r.nvtl,
+        "align_ms": align_ms, "backend": device.backend_name(), "adapter": device.adapter_name(),
+        "degenerate_directions": r.degenerate_directions,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let p = r.pose;
+        println!("pose x {:.4} y {:.4} z {:.4} m, roll {:.3} pitch {:.3} yaw {:.3} deg", p[0], p[1], p[2], p[3].to_degrees(), p[4].to_degrees(), p[5].to_degrees());
+        println!("converged {} after {} iterations, score {:.1}, NVTL {:.3}, {align_ms:.1} ms on {}", r.converged, r.iterations, r.score, r.nvtl, device.adapter_name());
+    }
+    Ok(if r.converged { ExitCode::SUCCESS } else { ExitCode::from(2) })
+}
+
+#[derive(clap::Args)]
+pub struct OccupancyArgs {
+    #[arg(long, value_name = "MAP.pcd")]
+    map: PathBuf,
+    /// The PNG; the map_server pair (.pgm + .yaml) is written beside it.
+    #[arg(short, long, value_name = "grid.png")]
+    out: PathBuf,
+    /// Cell size, metres.
+    #[arg(long, default_value_t = 0.1)]
+    resolution: f64,
+}
+
+pub fn occupancy(args: OccupancyArgs) -> anyhow::Result<ExitCode> {
+    let cloud = read_pcd(&args.map)?;
+    let grid = occupancy_from_map(&cloud.points, &OccupancyConfig { resolution_m: args.resolution, ..Default::default() })?;
+    write_png(&grid, &args.out)?;
+    let yaml = write_map_server(&grid, &args.out.with_extension("yaml"))?;
+    eprintln!("occupancy: {} x {} cells of {} m from {} points: {}, {} (+ .pgm)", grid.width, grid.height, grid.resolution_m, cloud.len(), args.out.display(), yaml.display());
+    Ok(ExitCode::SUCCESS)
+}
