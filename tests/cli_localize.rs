@@ -60,7 +60,7 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// A small scene as ASCII PCD: the ground and walls of three boxes, points every 5 cm.
+/// A small scene as ASCII PCD: the ground and the 3 m walls of three boxes, points every 10 cm.
 fn scene() -> Vec<[f64; 3]> {
     let mut pts = Vec::new();
     let step = 0.1;
@@ -70,7 +70,7 @@ fn scene() -> Vec<[f64; 3]> {
         }
     }
     for (cx, cy, sx, sy) in [(4.0, 3.0, 2.0, 1.0), (-3.0, 5.0, 1.0, 3.0), (2.0, -5.0, 3.0, 1.5)] {
-        for k in 0..20 {
+        for k in 0..30 {
             let z = k as f64 * step;
             for t in 0..((2.0 * (sx + sy) / step) as usize) {
                 let s = t as f64 * step;
@@ -99,7 +99,8 @@ fn ndt_align_recovers_a_known_pose_and_occupancy_writes_the_grid() {
     // The scan: the scene around the truth, in the scan frame of truth (x 1, y 0.5, yaw 0.1).
     let (tx, ty, yaw) = (1.0f64, 0.5f64, 0.1f64);
     let (s, c) = yaw.sin_cos();
-    let local: Vec<[f64; 3]> = world.iter().step_by(3).filter(|p| (p[0] - tx).hypot(p[1] - ty) < 8.0).map(|p| {
+    // The ground thinned (a sweep's rings are sparse far out), the walls whole.
+    let local: Vec<[f64; 3]> = world.iter().enumerate().filter(|(i, p)| (p[2] > 0.0 || i % 4 == 0) && (p[0] - tx).hypot(p[1] - ty) < 9.0).map(|(_, p)| {
         let (dx, dy) = (p[0] - tx, p[1] - ty);
         [c * dx + s * dy, -s * dx + c * dy, p[2]]
     }).collect();
