@@ -73,6 +73,8 @@ pub struct LoopReport {
     pub mission_state: String,
     /// Every voice cue given: when, to which crowd, its size, the distance.
     pub cues: Vec<CueRecord>,
+    #[serde(default)]
+    pub localiser: crate::stages::LocaliserReport,
 }
 
 pub struct ControlLoop {
@@ -221,6 +223,7 @@ impl ControlLoop {
         r.mean_step_ms = 1e3 * self.step_wall_s / r.steps.max(1) as f64;
         r.mission_state = self.parts.mission.state();
         r.cues = self.parts.voice.as_ref().map(|v| v.log.clone()).unwrap_or_default();
+        r.localiser = self.parts.localiser.report();
         r
     }
 }
