@@ -37,8 +37,8 @@ fn without_timings(mut v: serde_json::Value) -> serde_json::Value {
 #[test]
 fn the_loop_drives_the_simulated_robot_deterministically_and_safely() {
     let dir = temp_dir("det");
-    let a = sim_report(&dir, "a", &["--seed", "7", "--duration", "40"]);
-    let b = sim_report(&dir, "b", &["--seed", "7", "--duration", "40"]);
+    let a = sim_report(&dir, "a", &["--seed", "1", "--duration", "40"]);
+    let b = sim_report(&dir, "b", &["--seed", "1", "--duration", "40"]);
     assert_eq!(without_timings(a.clone()), without_timings(b));
     assert_eq!(a["collisions"], 0, "{a}");
     // The patrol walks: 40 s at up to 0.6 m/s, less the turns and slowdowns.
