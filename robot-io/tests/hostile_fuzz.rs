@@ -68,7 +68,7 @@ proptest! {
 
     #[test]
     fn any_robot_config_steps_without_panicking(latency in any_f64(), acc in any_f64(), yaw_acc in any_f64(), radius in any_f64(), timeout in any_f64(), lim in limits(), fs in full_scale()) {
-        let cfg = SimRobotConfig { latency_s: latency, max_accel_mps2: acc, max_yaw_accel_rps2: yaw_acc, radius_m: radius, command_timeout_s: timeout, limits: lim, full_scale: fs };
+        let cfg = SimRobotConfig { latency_s: latency, max_accel_mps2: acc, max_yaw_accel_rps2: yaw_acc, radius_m: radius, command_timeout_s: timeout, limits: lim, full_scale: fs, ..SimRobotConfig::default() };
         let _ = cfg.validate();
         let world = bare_world(20.0);
         let mut robot = SimLaikago::bind(cfg, Pose2::default()).unwrap();
