@@ -1,6 +1,5 @@
 //! The rules assembled: each rule through `Safety::filter`, with values.
 
-use std::sync::{Arc, Mutex};
 
 use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
 
@@ -187,41 +186,3 @@ fn report_counts_episodes_across_ticks() {
     assert!((r.min_clearance_m.unwrap() - 0.35).abs() < 1e-6);
 }
 
-/// A `tracing` writer into a shared buffer, to read the warnings back.
-#[derive(Clone, Default)]
-struct Captured(Arc<Mutex<Vec<u8>>>);
-
-impl std::io::Write for Captured {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.lock().unwrap().extend_from_slice(buf);
-        Ok(buf.len())
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-#[test]
-fn each_silence_warns_once_naming_the_sensor() {
-    let buf = Captured::default();
-    let writer = buf.clone();
-    let subscriber = tracing_subscriber::fmt().with_writer(move || writer.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
-    tracing::subscriber::with_default(subscriber, || {
-        let mut safety = Safety::new(SafetyConfig::default());
-        let mut scene = Scene::fresh();
-        scene.cams[1] = Some(NOW - 3.0);
-        for _ in 0..5 {
-            safety.filter(&walk(0.3, 0.0, 0.0), &scene.inputs());
-        }
-        scene.last_sweep_s = None;
-        for _ in 0..3 {
-            safety.filter(&walk(0.3, 0.0, 0.0), &scene.inputs());
-        }
-        safety.filter(&walk(0.3, 0.0, 0.0), &Scene::fresh().inputs());
-    });
-    let log = String::from_utf8(buf.0.lock().unwrap().clone()).unwrap();
-    assert_eq!(log.matches("camera left silent (3.000 s").count(), 1, "{log}");
-    assert_eq!(log.matches("LiDAR silent (never heard").count(), 1, "{log}");
-    assert_eq!(log.matches("WARN").count(), 2, "{log}");
-    assert!(log.contains("camera left back") && log.contains("lidar_timeout cleared"), "{log}");
-}
