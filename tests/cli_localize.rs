@@ -27,6 +27,12 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     // The map came from another seed's patrol, and says so.
     assert!(r["map_source"].as_str().unwrap().contains("seed 1003"), "{r}");
     assert!(r["map_points"].as_u64().unwrap() > 20_000, "{r}");
+    // The mapping run's own poses stayed near the truth while its odometry drifted.
+    let b = &r["map_build"];
+    assert_eq!(b["seed"], 1003, "{r}");
+    // (Its largest error, about 0.2 m, is a transient; it ends within about 6 cm.)
+    assert!(b["keyframes"].as_u64().unwrap() >= 8 && b["max_pose_error_m"].as_f64().unwrap() < 0.25 && b["final_pose_error_m"].as_f64().unwrap() < 0.1, "{r}");
+    assert!(b["final_odometry_error_m"].as_f64().unwrap() > b["final_pose_error_m"].as_f64().unwrap(), "{r}");
     assert!(f("rmse_m") < 0.05 && f("max_error_m") < 0.1 && f("yaw_rmse_deg") < 0.5, "{r}");
     // The raw odometry of the same run drifts more than that (20 s: a few percent of 8 m).
     assert!(f("odometry_max_error_m") > 0.1 && f("odometry_max_error_m") > 2.0 * f("max_error_m"), "{r}");

@@ -58,22 +58,23 @@ fn scenario(seed: u64, duration_s: f64, pedestrians: Option<usize>) -> anyhow::R
 pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let scored = scenario(args.seed, args.duration, args.pedestrians)?;
-    let (points, source) = match &args.map {
-        Some(path) => (read_map_points(path).with_context(|| format!("reading the map {}", path.display()))?, format!("file {}", path.display())),
+    let (points, source, map_build) = match &args.map {
+        Some(path) => (read_map_points(path).with_context(|| format!("reading the map {}", path.display()))?, format!("file {}", path.display()), None),
         None => {
             let map_seed = args.map_seed.unwrap_or(args.seed.wrapping_add(1000));
             anyhow::ensure!(map_seed != args.seed, "--map-seed {map_seed} is the scored run's seed: a map is never built on the run it scores");
             let map_duration = args.map_duration.unwrap_or(args.duration + 10.0);
             eprintln!("eval localize: building the map from seed {map_seed}'s patrol ({map_duration:.0} s) on {}", device.adapter_name());
-            let cloud = build_map(&scenario(map_seed, map_duration, args.pedestrians)?, &device, Default::default())?;
+            let (cloud, built) = build_map(&scenario(map_seed, map_duration, args.pedestrians)?, &device, Default::default())?;
             if let Some(path) = &args.write_map {
                 write_map(path, &cloud)?;
             }
-            (cloud.points, format!("built from seed {map_seed}'s patrol ({map_duration:.0} s)"))
+            (cloud.points, format!("built from seed {map_seed}'s patrol ({map_duration:.0} s)"), Some(built))
         }
     };
     eprintln!("eval localize: seed {}, {:.0} s on a map of {} points ({source})", args.seed, args.duration, points.len());
-    let report = evaluate(&scored, &points, &device, source)?;
+    let mut report = evaluate(&scored, &points, &device, source)?;
+    report.map_build = map_build;
     let json = serde_json::to_string_pretty(&report)?;
     if let Some(out) = &args.out {
         std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
@@ -83,6 +84,9 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
     } else {
         println!("localisation, seed {} over {:.0} s ({:.1} m walked), map {} points ({})", report.seed, report.duration_s, report.robot_distance_m, report.map_points, report.map_source);
         println!("  RMSE {:.3} m, yaw RMSE {:.3} deg, max {:.3} m (raw odometry max {:.3} m)", report.rmse_m, report.yaw_rmse_deg, report.max_error_m, report.odometry_max_error_m);
+        if let Some(b) = &report.map_build {
+            println!("  mapping run: {} keyframes from {} sweeps, its poses at most {:.3} m / {:.2} deg from the truth (raw odometry {:.3} m at its end)", b.keyframes, b.sweeps, b.max_pose_error_m, b.max_yaw_error_deg, b.final_odometry_error_m);
+        }
         println!("  {} sweeps, {} divergences; {:.1} ms per scan median, {:.1} p99 ({} on {})", report.sweeps, report.divergences, report.ms_per_scan.median, report.ms_per_scan.p99, report.backend, report.adapter);
     }
     Ok(ExitCode::SUCCESS)

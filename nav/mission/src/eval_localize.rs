@@ -41,6 +41,26 @@ pub struct LocalizeReport {
     /// Where the map came from: "built from seed N's patrol (D s)" or the file.
     pub map_source: String,
     pub robot_distance_m: f64,
+    /// How the mapping run went, when the map was built here.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_build: Option<MapBuildReport>,
+}
+
+/// The mapping run: its keyframes and how far its own poses strayed from the truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct MapBuildReport {
+    pub seed: u64,
+    pub duration_s: f64,
+    pub sweeps: u64,
+    pub keyframes: usize,
+    pub failed_matches: u64,
+    pub points: usize,
+    /// The mapper's pose against the simulator's at each sweep.
+    pub max_pose_error_m: f64,
+    pub final_pose_error_m: f64,
+    pub max_yaw_error_deg: f64,
+    /// The raw odometry's error at the end of the mapping run.
+    pub final_odometry_error_m: f64,
 }
 
 /// The points of a map PCD.
@@ -59,7 +79,7 @@ pub fn robot_config_of(scn: &Scenario) -> RobotConfig {
 }
 
 /// Patrols `scn` for its duration on odometry (no perception) and maps it.
-pub fn build_map(scn: &Scenario, device: &Device, config: MappingConfig) -> Result<PointCloud, MissionError> {
+pub fn build_map(scn: &Scenario, device: &Device, config: MappingConfig) -> Result<(PointCloud, MapBuildReport), MissionError> {
     let cfg = robot_config_of(scn);
     let mut sim = Sim::new(scn)?;
     let rig = sim.cameras().to_vec();
@@ -67,20 +87,48 @@ pub fn build_map(scn: &Scenario, device: &Device, config: MappingConfig) -> Resu
     let mut builder = MapBuilder::new(device, scn.start, cfg.robot_from_lidar(), config);
     let steps = (scn.duration_s / scn.step_s).round() as u64;
     let (mut k, mut failed) = (0u64, None);
-    drive(&mut sim, &mut control, |_, _, obs, _| {
+    let (mut max_e, mut last_e, mut max_yaw, mut odo_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    drive(&mut sim, &mut control, |sim, _, obs, _| {
         k += 1;
-        if let Err(e) = builder.observe(obs, &[]) {
-            failed = Some(e);
-            return false;
+        let truth = sim.truth().pose_world;
+        match builder.observe(obs, &[]) {
+            Ok(Some(step)) => {
+                let p = step.pose_world_from_robot;
+                last_e = (p[0] - truth.x).hypot(p[1] - truth.y);
+                max_e = max_e.max(last_e);
+                max_yaw = max_yaw.max(wrap_angle(p[5] - truth.yaw).abs());
+            }
+            Ok(None) => {}
+            Err(e) => {
+                failed = Some(e);
+                return false;
+            }
+        }
+        if let Some(s) = &obs.state {
+            let raw = crate::stages::compose(scn.start, s.pose_odom_from_robot);
+            odo_e = (raw.x - truth.x).hypot(raw.y - truth.y);
         }
         k < steps
     })?;
     if let Some(e) = failed {
         return Err(e.into());
     }
+    let cloud = builder.map()?;
     let m = builder.mapper();
-    tracing::info!(keyframes = m.keyframes().len(), sweeps = m.sweeps, failed = m.failed_matches, "map built");
-    Ok(builder.map()?)
+    let report = MapBuildReport {
+        seed: scn.seed,
+        duration_s: scn.duration_s,
+        sweeps: m.sweeps,
+        keyframes: m.keyframes().len(),
+        failed_matches: m.failed_matches,
+        points: cloud.len(),
+        max_pose_error_m: max_e,
+        final_pose_error_m: last_e,
+        max_yaw_error_deg: max_yaw.to_degrees(),
+        final_odometry_error_m: odo_e,
+    };
+    tracing::info!(?report, "map built");
+    Ok((cloud, report))
 }
 
 /// Runs the loop with the NDT localiser on `map` over `scn` and scores it.
@@ -130,5 +178,6 @@ pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_so
         map_points: map_points.len(),
         map_source,
         robot_distance_m: sim.report(1.0).robot_distance_m,
+        map_build: None,
     })
 }
