@@ -97,6 +97,7 @@ pub fn build_map(scn: &Scenario, device: &Device, config: MappingConfig) -> Resu
                 last_e = (p[0] - truth.x).hypot(p[1] - truth.y);
                 max_e = max_e.max(last_e);
                 max_yaw = max_yaw.max(wrap_angle(p[5] - truth.yaw).abs());
+                tracing::debug!(t = obs.time_s, error_m = last_e, yaw_error_deg = wrap_angle(p[5] - truth.yaw).to_degrees(), matched = step.matched, keyframe = step.keyframe, "mapping step");
             }
             Ok(None) => {}
             Err(e) => {
