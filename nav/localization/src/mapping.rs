@@ -50,7 +50,12 @@ impl Default for MappingConfig {
             match_min_z_m: 0.3,
             planar: true,
             ndt: NdtMapConfig::default(),
-            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 20, ..Default::default() },
+            // Tight: along a corridor the scan barely fixes the pose, and a
+            // Newton run stopped early there leans toward its prior (the
+            // odometry, which overestimates the distance); the map would
+            // keep that lean (about 0.2 m after 30 s at the default
+            // tolerances, 0.09 m at these).
+            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, ..Default::default() },
         }
     }
 }
