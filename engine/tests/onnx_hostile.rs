@@ -7,6 +7,9 @@
 //! the tensor or node; none panics. Then proptest mutates real model files
 //! and hand-built graphs through load + import.
 
+// The case tables spell each hostile input out in place.
+#![allow(clippy::type_complexity)]
+
 use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field, varint};
 use std::path::{Path, PathBuf};
 
