@@ -10,7 +10,6 @@ use nalgebra::Isometry3;
 use sheepdog_robot_io::types::VelocityCommand;
 use sheepdog_safety::{Action, Safety, SafetyInputs, SafetyReport, Verdict};
 
-use crate::blind_zone::{BlindZoneConfig, BlindZoneMemory};
 use crate::perception_stage::PerceptionStage;
 use crate::voice::{CueRecord, VoicePolicy};
 use crate::stages::{stand, Directive, GlobalPlanner, LocalPlanner, Localiser, Mission, PoseEstimate};
@@ -83,10 +82,6 @@ pub struct ControlLoop {
     clocks: SensorClocks,
     /// The latest sweep in the robot frame, for the safety layer's own scan.
     sweep_robot: Vec<[f32; 3]>,
-    /// Near returns the LiDAR has dropped below its lowest ring.
-    blind_zone: BlindZoneMemory,
-    /// The latest sweep and the remembered blind returns, for the safety layer.
-    guarded: Vec<[f32; 3]>,
     /// The people of the latest perception cycle, world frame.
     people_world: Vec<[f64; 2]>,
     report: LoopReport,
@@ -101,8 +96,6 @@ impl ControlLoop {
             parts,
             clocks: SensorClocks { last_camera_s: vec![None; cameras], ..Default::default() },
             sweep_robot: Vec::new(),
-            blind_zone: BlindZoneMemory::new(BlindZoneConfig::default()),
-            guarded: Vec::new(),
             people_world: Vec::new(),
             report: LoopReport::default(),
             step_wall_s: 0.0,
@@ -124,9 +117,6 @@ impl ControlLoop {
         let now = obs.time_s;
         self.take_in(obs);
         let pose = self.parts.localiser.update(obs, &self.people_world);
-        if !obs.sweeps.is_empty() {
-            self.blind_zone.add_sweep(&self.sweep_robot, pose.pose_world_from_robot, &self.people_world);
-        }
         let cycle = self.perceive(obs, pose)?;
         let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
         // One cue at a time: none while the speaker still plays the last.
@@ -205,16 +195,13 @@ impl ControlLoop {
                 [c * dx + s * dy, -s * dx + c * dy]
             })
             .collect();
-        self.guarded.clear();
-        self.guarded.extend_from_slice(&self.sweep_robot);
-        self.guarded.extend(self.blind_zone.blind_points(p));
         let inputs = SafetyInputs {
             now_s: now,
             last_sweep_s: self.clocks.last_sweep_s,
             last_state_s: self.clocks.last_state_s,
             last_camera_s: &self.clocks.last_camera_s,
             camera_names: &self.parts.camera_names,
-            sweep_robot: &self.guarded,
+            sweep_robot: &self.sweep_robot,
             people_robot: &people_robot,
             operator_stop,
         };

@@ -10,7 +10,6 @@
 //! - [`stages`]: the traits and today's simplest honest implementations
 //!   (odometry localiser, waypoint patrol, straight-line planner,
 //!   turn-then-go follower);
-//! - [`blind_zone`]: near returns the LiDAR no longer sees, kept for the safety layer;
 //! - [`perception_stage`]: the perception cycle fed from the observations;
 //! - [`control`]: the loop itself and its report;
 //! - [`config`]: the robot configuration (`robot.toml`);
@@ -20,7 +19,6 @@
 //! - [`map_builder`]: mapping beside the loop (scan-to-map NDT, keyframes);
 //! - [`eval_localize`]: the localiser scored against the simulator's truth.
 
-pub mod blind_zone;
 pub mod config;
 pub mod control;
 pub mod eval_localize;
