@@ -10,8 +10,7 @@ use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::mcap::{replay_lidar, ChunkLimits, McapFile, McapWriter, RAW_ENCODING, TOPIC_MSOP};
 use sheepdog_robot_io::rs16::{MsopEncoder, CHANNELS};
 use sheepdog_robot_io::sim::peds::CrowdConfig;
-use sheepdog_robot_io::sim::{Scenario, Sim};
-use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
+use sheepdog_robot_io::sim::Scenario;
 
 fn sheepdog() -> Command {
     Command::new(env!("CARGO_BIN_EXE_sheepdog"))
@@ -26,14 +25,7 @@ fn temp_dir(name: &str) -> PathBuf {
 fn record(path: &Path, duration_s: f64) {
     let scn = Scenario { seed: 9, duration_s, crowd: CrowdConfig { count: 6, ..Default::default() }, ..Default::default() };
     let mut rec = RunRecorder::create(Some(path), None, 10).unwrap();
-    let mut sim = Sim::new(&scn).unwrap();
-    sim.keep_packets(rec.wants_packets());
-    for _ in 0..(scn.duration_s / scn.step_s).round() as u64 {
-        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
-        let obs = sim.step(scn.step_s, &cmd).unwrap();
-        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
-        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
-    }
+    sheepdog_robot_io::testing::record_walk(&scn, &mut rec, |_| {}).unwrap();
     rec.finish().unwrap();
 }
 

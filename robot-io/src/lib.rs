@@ -26,6 +26,8 @@ pub mod real;
 pub mod rs16;
 pub mod sim;
 pub mod types;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod v4l2;
 
 pub use error::{Result, RobotIoError};

@@ -6,6 +6,7 @@ use std::path::Path;
 use sheepdog_robot_io::mcap::*;
 use sheepdog_robot_io::sim::peds::CrowdConfig;
 use sheepdog_robot_io::capture::RunRecorder;
+use sheepdog_robot_io::testing::record_walk;
 use sheepdog_robot_io::sim::{Scenario, Sim, SimReport};
 use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
 use sheepdog_robot_io::types::LidarSweep;
@@ -241,22 +242,6 @@ fn reads_files_of_other_writers_chunked_and_uncompressed() {
     }
 }
 
-/// Walks the simulated robot slowly forward for the scenario's duration,
-/// recording every step.
-fn drive(scn: &Scenario, rec: &mut RunRecorder, mut each: impl FnMut(&sheepdog_robot_io::robot::Observations)) -> SimReport {
-    let mut sim = Sim::new(scn).unwrap();
-    sim.keep_packets(rec.wants_packets());
-    let steps = (scn.duration_s / scn.step_s).round() as u64;
-    for _ in 0..steps {
-        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
-        let obs = sim.step(scn.step_s, &cmd).unwrap();
-        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
-        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
-        each(&obs);
-    }
-    sim.report(1.0)
-}
-
 #[test]
 fn a_recorded_run_replays_to_the_same_sweeps() {
     let scn = Scenario { seed: 3, duration_s: 2.5, crowd: CrowdConfig { count: 10, ..Default::default() }, ..Default::default() };
@@ -265,7 +250,7 @@ fn a_recorded_run_replays_to_the_same_sweeps() {
     let path = dir.join("run.mcap");
     let mut rec = RunRecorder::create(Some(&path), None, 1).unwrap();
     let mut live: Vec<LidarSweep> = Vec::new();
-    let report = drive(&scn, &mut rec, |obs| live.extend(obs.sweeps.iter().cloned()));
+    let report = record_walk(&scn, &mut rec, |obs| live.extend(obs.sweeps.iter().cloned())).unwrap();
     rec.finish().unwrap();
     let file = McapFile::read(&path).unwrap();
     let topics: Vec<&str> = file.channels.values().map(|c| c.topic.as_str()).collect();
@@ -292,7 +277,7 @@ fn simulated_capture_decodes_from_pcap_and_converts_to_mcap() {
     let pcap = dir.join("run.pcap");
     let scn = Scenario { seed: 4, duration_s: 1.55, crowd: CrowdConfig { count: 5, ..Default::default() }, ..Default::default() };
     let mut rec = RunRecorder::create(None, Some(&pcap), 10).unwrap();
-    let report = drive(&scn, &mut rec, |_| {});
+    let report = record_walk(&scn, &mut rec, |_| {}).unwrap();
     rec.finish().unwrap();
     let mut sizes = Vec::new();
     let stats = decode_pcap(&pcap, |s| sizes.push(s.points.len())).unwrap();

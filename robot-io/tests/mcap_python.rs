@@ -51,14 +51,7 @@ fn py(path: &Path, mode: &str) -> Vec<u64> {
 fn record(path: &Path, duration_s: f64) {
     let scn = Scenario { seed: 5, duration_s, crowd: CrowdConfig { count: 8, ..Default::default() }, ..Default::default() };
     let mut rec = RunRecorder::create(Some(path), None, 10).unwrap();
-    let mut sim = Sim::new(&scn).unwrap();
-    sim.keep_packets(rec.wants_packets());
-    for _ in 0..(scn.duration_s / scn.step_s).round() as u64 {
-        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
-        let obs = sim.step(scn.step_s, &cmd).unwrap();
-        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
-        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
-    }
+    sheepdog_robot_io::testing::record_walk(&scn, &mut rec, |_| {}).unwrap();
     rec.finish().unwrap();
 }
 
