@@ -152,7 +152,7 @@ fn world_spec_names_the_field_and_a_tiny_world_does_not_panic() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut crowd = Crowd::new(CrowdConfig { count: 5, ..Default::default() }, &world, &mut rng).unwrap();
     for k in 1..=10 {
-        crowd.step(k as f64 * 0.04, 0.04, &world, ([0.0, 0.0], 0.35), &mut rng);
+        crowd.step(k as f64 * 0.04, 0.04, &world, Some(([0.0, 0.0], 0.35)), &mut rng);
     }
     assert!(crowd.peds.iter().all(|p| p.pos == [0.0, 0.0]), "pinned at the centre");
 }

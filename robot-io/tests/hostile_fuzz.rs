@@ -93,7 +93,7 @@ proptest! {
             Err(e) => prop_assert!(cfg.validate().is_err() && e.to_string().contains("crowd."), "{e}"),
             Ok(mut crowd) => {
                 for k in 1..=20 {
-                    crowd.step(k as f64 * 0.5, 0.5, &world, ([0.0, 0.0], 0.35), &mut rng);
+                    crowd.step(k as f64 * 0.5, 0.5, &world, Some(([0.0, 0.0], 0.35)), &mut rng);
                 }
             }
         }

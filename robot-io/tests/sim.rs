@@ -22,7 +22,7 @@ fn bare_world(obstacles: Vec<ObstacleSpec>) -> World {
 }
 
 fn ped(id: u32, x: f64, y: f64) -> Pedestrian {
-    Pedestrian { id, pos: [x, y], vel: [0.0; 2], goal: [x, y], desired_speed: 1.2, group: None, active: true, stuck_s: 0.0 }
+    Pedestrian::at(id, [x, y])
 }
 
 #[test]
@@ -162,7 +162,7 @@ fn head_on_pedestrians_avoid_each_other() {
     crowd.peds = vec![a, b];
     let mut min_d = f64::MAX;
     for k in 0..300 {
-        crowd.step(k as f64 * 0.04, 0.04, &w, ([100.0, 100.0], 0.35), &mut rng);
+        crowd.step(k as f64 * 0.04, 0.04, &w, Some(([100.0, 100.0], 0.35)), &mut rng);
         let d = (crowd.peds[0].pos[0] - crowd.peds[1].pos[0]).hypot(crowd.peds[0].pos[1] - crowd.peds[1].pos[1]);
         min_d = min_d.min(d);
     }
@@ -179,7 +179,7 @@ fn groups_gather_and_stand_close() {
     let mut crowd = Crowd::new(cfg, &w, &mut rng).unwrap();
     assert_eq!(crowd.groups.len(), 2);
     for k in 0..2000 {
-        crowd.step(k as f64 * 0.04, 0.04, &w, ([100.0, 100.0], 0.35), &mut rng);
+        crowd.step(k as f64 * 0.04, 0.04, &w, Some(([100.0, 100.0], 0.35)), &mut rng);
     }
     for g in &crowd.groups {
         assert!(matches!(g.phase, sheepdog_robot_io::sim::peds::GroupPhase::Standing { .. }), "{:?}", g.phase);
@@ -208,7 +208,7 @@ fn eth_ucy_trajectories_replay_from_shared_data() {
     let w = World::new(WorldSpec::default());
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut crowd = Crowd::new(CrowdConfig { replay: Some(path.display().to_string()), replay_offset: [1.0, 2.0], ..Default::default() }, &w, &mut rng).unwrap();
-    crowd.step(0.2, 0.04, &w, ([0.0, 0.0], 0.35), &mut rng);
+    crowd.step(0.2, 0.04, &w, Some(([0.0, 0.0], 0.35)), &mut rng);
     let c1 = crowd.peds.iter().find(|p| p.id == 1).unwrap();
     assert!(c1.active);
     assert!((c1.pos[0] - (pos[0] + 1.0)).abs() < 1e-9 && (c1.pos[1] - (pos[1] + 2.0)).abs() < 1e-9);
@@ -379,7 +379,7 @@ fn a_pedestrian_stuck_behind_a_wall_gives_up_its_goal() {
     p.goal = [3.0, 0.0];
     crowd.peds = vec![p];
     for k in 0..250 {
-        crowd.step(k as f64 * 0.04, 0.04, &w, ([100.0, 100.0], 0.35), &mut rng);
+        crowd.step(k as f64 * 0.04, 0.04, &w, Some(([100.0, 100.0], 0.35)), &mut rng);
     }
     // after ~4 s pressed against the wall it heads for a path point instead
     let g = crowd.peds[0].goal;

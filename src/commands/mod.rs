@@ -15,5 +15,6 @@ pub mod replay;
 pub mod run;
 pub mod sim;
 pub mod sim_mapping;
+pub mod sim_no_robot;
 pub mod sim_perception;
 pub mod track;

@@ -91,6 +91,10 @@ pub struct Args {
     /// The loop's localiser: odometry (the Laikago's, drifting) or ndt (on --map).
     #[arg(long, default_value = "odometry")]
     pub localiser: String,
+    /// The crowd alone: the same seed and pedestrians, no robot in the world
+    /// (no sensors, no loop); reports the crowd truth for comparison.
+    #[arg(long, conflicts_with_all = ["serve", "record", "pcap", "build_map", "map", "faults"])]
+    pub no_robot: bool,
 }
 
 /// Poses sampled every 0.1 s, written as CSV.
@@ -165,6 +169,9 @@ pub fn robot_config_for(scn: &Scenario, path: Option<&std::path::Path>) -> anyho
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let scn = scenario_of(&args)?;
+    if args.no_robot {
+        return super::sim_no_robot::run(&args, &scn);
+    }
     if let Some(robot_toml) = &args.serve {
         return serve(&args, &scn, robot_toml);
     }
@@ -355,6 +362,7 @@ fn print_summary(report: &sheepdog_robot_io::sim::SimReport, lr: &sheepdog_missi
     eprintln!("  dropped packets   {:>10}", report.dropped_packets);
     let by_reason: Vec<String> = lr.safety.interventions_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect();
     eprintln!("  voice cues        {:>10} (crowds within 5 m)", lr.cues.len());
+    super::sim_no_robot::print_crowds(&report.crowds);
     eprintln!("  safety            {:>10} stops, {} slowdowns ({})", lr.safety.stops, lr.safety.slowdowns, by_reason.join(", "));
     for f in faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::lidar::gaussian;
-use super::peds::{Pedestrian, PED_HEIGHT_M, PED_RADIUS_M};
+use super::peds::Pedestrian;
 use super::world::World;
 use crate::types::{CameraFrame, CameraInfo, PersonBox, PixelFormat, Pose2};
 
@@ -73,7 +73,7 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                 if dist > cfg.max_range_m || dist < 0.3 {
                     continue;
                 }
-                let centre = cam_from_world * Point3::new(p.pos[0], p.pos[1], PED_HEIGHT_M / 2.0);
+                let centre = cam_from_world * Point3::new(p.pos[0], p.pos[1], p.height_m / 2.0);
                 let Some(cpx) = intr.project(&centre) else { continue };
                 if cpx[0] < 0.0 || cpx[0] >= intr.width as f64 {
                     continue;
@@ -82,8 +82,8 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                 let mut behind = false;
                 for k in 0..8 {
                     let a = k as f64 / 8.0 * std::f64::consts::TAU;
-                    for z in [0.0, PED_HEIGHT_M] {
-                        let q = cam_from_world * Point3::new(p.pos[0] + PED_RADIUS_M * a.cos(), p.pos[1] + PED_RADIUS_M * a.sin(), z);
+                    for z in [0.0, p.height_m] {
+                        let q = cam_from_world * Point3::new(p.pos[0] + p.radius_m * a.cos(), p.pos[1] + p.radius_m * a.sin(), z);
                         match intr.project(&q) {
                             Some(px) => {
                                 x0 = x0.min(px[0]);
@@ -99,7 +99,9 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                     continue;
                 }
                 // Occlusion: sight lines to five points on the body.
-                let samples = [(0.0, 1.6), (0.0, 1.0), (0.2, 1.0), (-0.2, 1.0), (0.0, 0.3)];
+                // Head, chest, both shoulders and knees, scaled to this body.
+                let (h, w) = (p.height_m, 0.8 * p.radius_m);
+                let samples = [(0.0, 0.94 * h), (0.0, 0.59 * h), (w, 0.59 * h), (-w, 0.59 * h), (0.0, 0.18 * h)];
                 let (ux, uy) = ((p.pos[0] - eye.x) / dist, (p.pos[1] - eye.y) / dist);
                 let mut seen = 0;
                 for (lat, z) in samples {
@@ -111,7 +113,7 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                         continue;
                     }
                     let blocked = peds.iter().enumerate().any(|(j, q)| {
-                        j != i && q.active && segment_hits_circle([eye.x, eye.y], [target[0], target[1]], q.pos, PED_RADIUS_M) && {
+                        j != i && q.active && segment_hits_circle([eye.x, eye.y], [target[0], target[1]], q.pos, q.radius_m) && {
                             // only people nearer than the target occlude it
                             (q.pos[0] - eye.x).hypot(q.pos[1] - eye.y) < dist
                         }

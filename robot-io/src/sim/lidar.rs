@@ -8,7 +8,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::peds::{Pedestrian, PED_HEIGHT_M, PED_RADIUS_M};
+use super::peds::Pedestrian;
 use super::world::{ray_upright_capsule, World};
 use crate::rs16::{beam_geometry, DifopPacket, MsopEncoder, WireTime, BLOCK_DURATION_S, CHANNELS, CHANNEL_DELAY_S, DEFAULT_VERTICAL_DEG, FIRING_CYCLE_S, MAX_RANGE_M, PACKET_LEN};
 use crate::types::Pose2;
@@ -81,7 +81,7 @@ impl SimLidar {
         let (sy, cy) = robot.yaw.sin_cos();
         self.build_bins(robot, world, peds);
         let step_cdeg = self.config.rpm / 60.0 * 36000.0 * BLOCK_DURATION_S;
-        let ped_poses: Vec<Option<[f64; 2]>> = peds.iter().map(|p| p.active.then_some(p.pos)).collect();
+        let ped_poses: Vec<Option<&Pedestrian>> = peds.iter().map(|p| p.active.then_some(p)).collect();
         while (self.next_firing as f64) * FIRING_CYCLE_S < t_end {
             let k = self.next_firing;
             self.next_firing += 1;
@@ -150,7 +150,7 @@ impl SimLidar {
         let base = world.obstacles.len() as u32;
         for (i, p) in peds.iter().enumerate() {
             if p.active {
-                add(&mut self.bins, base + i as u32, p.pos, PED_RADIUS_M);
+                add(&mut self.bins, base + i as u32, p.pos, p.radius_m);
             }
         }
         for b in &mut self.bins {
@@ -158,7 +158,7 @@ impl SimLidar {
         }
     }
 
-    fn cast(&self, o: [f64; 3], d: [f64; 3], bin: usize, world: &World, peds: &[Option<[f64; 2]>]) -> Option<(f64, u8)> {
+    fn cast(&self, o: [f64; 3], d: [f64; 3], bin: usize, world: &World, peds: &[Option<&Pedestrian>]) -> Option<(f64, u8)> {
         let mut best = MAX_RANGE_M;
         let mut hit: Option<(f64, u8)> = None;
         if d[2] < -1e-9 {
@@ -182,8 +182,8 @@ impl SimLidar {
                     None => continue,
                 }
             } else {
-                let Some(c) = peds[(id - base) as usize] else { continue };
-                match ray_upright_capsule(o, d, c, PED_RADIUS_M, 0.0, PED_HEIGHT_M) {
+                let Some(p) = peds[(id - base) as usize] else { continue };
+                match ray_upright_capsule(o, d, p.pos, p.radius_m, 0.0, p.height_m) {
                     Some(t) if t < best => (t as f32, 100),
                     _ => continue,
                 }

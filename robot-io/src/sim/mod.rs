@@ -4,16 +4,23 @@
 //! outside it decides where the robot goes.
 
 pub mod camera;
+pub mod compliance;
+pub mod crowd_truth;
 pub mod faults;
+pub mod hotspots;
 pub mod lidar;
+pub mod no_robot;
 pub mod odometry;
 pub mod peds;
+pub mod population;
 pub mod render;
 pub mod robot;
 pub mod scenario;
 pub mod stepper;
 pub mod world;
 
+pub use crowd_truth::{CrowdEpisode, CrowdTruthReport};
 pub use faults::{parse_faults, Fault, FaultKind};
+pub use no_robot::CrowdOnly;
 pub use scenario::Scenario;
 pub use stepper::{ServeEndpoints, Sim, SimReport, Truth};

@@ -9,13 +9,19 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::compliance::{self, ComplianceConfig, CueResponse};
+use super::hotspots::{self, HotSpot, HotSpotSchedule};
 use super::world::World;
 use crate::error::{Result, RobotIoError};
 use crate::laikago::in_range;
 
-/// Body radius used for collisions, forces and the LiDAR capsule.
+/// Nominal body radius and height: replayed pedestrians and test fixtures
+/// have them; simulated ones draw their own from `CrowdConfig`.
 pub const PED_RADIUS_M: f64 = 0.25;
 pub const PED_HEIGHT_M: f64 = 1.7;
+/// Beyond this centre distance pedestrians exert no force on each other
+/// (nor the robot on them), metres.
+pub const INTERACTION_RANGE_M: f64 = 5.0;
 
 /// Social-force parameters (Helbing & Molnar 1995; Helbing et al. 2000).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -50,21 +56,53 @@ impl Default for SocialForceParams {
     }
 }
 
-/// What a group is doing.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a group is doing (times in seconds of simulated time).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "phase", rename_all = "snake_case")]
 pub enum GroupPhase {
     /// Members walk to their own goals until `until`.
     Walking { until: f64 },
     /// Members walk to the meeting point (giving up at `give_up`).
     Gathering { meet: [f64; 2], give_up: f64 },
-    /// Members stand at the meeting point until `until`.
+    /// Members stand at the meeting point until `until` (the standing time
+    /// drawn when they met; a cue may end it earlier).
     Standing { meet: [f64; 2], until: f64 },
+    /// Members walk off to separate goals after answering the cue, then
+    /// behave as walking until `until`.
+    Dispersing { until: f64 },
 }
 
-#[derive(Debug, Clone)]
+impl GroupPhase {
+    /// Members head for their own goals (walking or dispersing).
+    pub fn is_walking(&self) -> bool {
+        matches!(self, Self::Walking { .. } | Self::Dispersing { .. })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Group {
+    pub id: u32,
+    /// Indices into the crowd's pedestrians (equal to their ids when simulated).
     pub members: Vec<usize>,
     pub phase: GroupPhase,
+    /// When the current standing episode began, seconds; `None` unless standing.
+    pub standing_since_s: Option<f64>,
+    /// The group's answer to the first cue it heard while standing now.
+    pub cue: Option<CueResponse>,
+}
+
+impl Group {
+    /// The meeting point while gathering or standing, world frame.
+    pub fn meeting_point(&self) -> Option<[f64; 2]> {
+        match self.phase {
+            GroupPhase::Gathering { meet, .. } | GroupPhase::Standing { meet, .. } => Some(meet),
+            _ => None,
+        }
+    }
+
+    pub fn is_standing(&self) -> bool {
+        matches!(self.phase, GroupPhase::Standing { .. })
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +117,17 @@ pub struct Pedestrian {
     pub active: bool,
     /// Seconds spent barely moving while far from the goal.
     pub stuck_s: f64,
+    /// Standing height, metres (the LiDAR capsule's and the camera box's top).
+    pub height_m: f64,
+    /// Body radius, metres: collisions, forces, clearance, the LiDAR capsule.
+    pub radius_m: f64,
+}
+
+impl Pedestrian {
+    /// A single pedestrian standing at `pos` (its own goal) with the nominal body.
+    pub fn at(id: u32, pos: [f64; 2]) -> Self {
+        Self { id, pos, vel: [0.0; 2], goal: pos, desired_speed: 1.2, group: None, active: true, stuck_s: 0.0, height_m: PED_HEIGHT_M, radius_m: PED_RADIUS_M }
+    }
 }
 
 /// Crowd configuration.
@@ -92,6 +141,21 @@ pub struct CrowdConfig {
     /// Seconds groups walk before meeting, and stand once met.
     pub walk_s: [f64; 2],
     pub stand_s: [f64; 2],
+    /// Heights and body radii, metres, drawn uniformly per pedestrian.
+    pub height_m: [f64; 2],
+    pub radius_m: [f64; 2],
+    /// Where groups gather. Unset: the open squares of the built-in campus
+    /// when the world is the built-in campus, otherwise a 3 m disc around
+    /// every path point of the world; empty: near any path point.
+    pub hot_spots: Option<Vec<HotSpot>>,
+    /// How many hot spots are active at once (at most as many as there are).
+    pub active_hot_spots: usize,
+    /// Seconds between redraws of the active hot spots.
+    pub hot_spot_switch_s: [f64; 2],
+    /// Seconds a gathering group tries to meet before it gives up.
+    pub gather_timeout_s: f64,
+    /// How groups answer the voice cue.
+    pub compliance: ComplianceConfig,
     pub params: SocialForceParams,
     /// Replay an ETH/UCY file (name like "biwi_eth" or a path) instead of
     /// simulating; positions are offset by `replay_offset`.
@@ -106,7 +170,14 @@ impl Default for CrowdConfig {
             group_fraction: 0.5,
             group_size: [2, 4],
             walk_s: [20.0, 60.0],
-            stand_s: [20.0, 60.0],
+            stand_s: [30.0, 240.0],
+            height_m: [1.50, 1.95],
+            radius_m: [0.20, 0.30],
+            hot_spots: None,
+            active_hot_spots: 3,
+            hot_spot_switch_s: [180.0, 420.0],
+            gather_timeout_s: 120.0,
+            compliance: ComplianceConfig::default(),
             params: SocialForceParams::default(),
             replay: None,
             replay_offset: [-8.0, -6.0],
@@ -117,8 +188,8 @@ impl Default for CrowdConfig {
 /// Most pedestrians a scenario may ask for (the force model is O(n^2) per step).
 pub const MAX_PEDESTRIANS: usize = 10_000;
 
-/// A `[lo, hi]` range of seconds: finite, `0 <= lo <= hi`.
-fn check_range(field: &str, r: [f64; 2], max: f64) -> std::result::Result<(), String> {
+/// A `[lo, hi]` range: finite, `0 <= lo <= hi <= max`.
+pub(crate) fn check_range(field: &str, r: [f64; 2], max: f64) -> std::result::Result<(), String> {
     for (which, v) in [("lower", r[0]), ("upper", r[1])] {
         if !v.is_finite() {
             return Err(format!("{field}: {which} bound {v} must be finite"));
@@ -134,6 +205,15 @@ fn check_range(field: &str, r: [f64; 2], max: f64) -> std::result::Result<(), St
 }
 
 impl CrowdConfig {
+    /// The hot spots in force in `world` (see `hot_spots`).
+    pub fn hot_spots_in(&self, world: &super::world::WorldSpec) -> Vec<HotSpot> {
+        match &self.hot_spots {
+            Some(spots) => spots.clone(),
+            None if *world == super::world::default_campus() => hotspots::campus_hot_spots(),
+            None => world.path_points.iter().map(|p| HotSpot { center: *p, radius_m: 3.0 }).collect(),
+        }
+    }
+
     /// The whole crowd configuration checked; the error names the field
     /// (`crowd.walk_s: upper bound inf must be finite`).
     pub fn validate(&self) -> std::result::Result<(), String> {
@@ -147,6 +227,23 @@ impl CrowdConfig {
         }
         check_range("crowd.walk_s", self.walk_s, 1e6)?;
         check_range("crowd.stand_s", self.stand_s, 1e6)?;
+        check_range("crowd.hot_spot_switch_s", self.hot_spot_switch_s, 1e6)?;
+        check_range("crowd.height_m", self.height_m, 3.0)?;
+        check_range("crowd.radius_m", self.radius_m, 1.0)?;
+        if self.height_m[0] < 0.5 {
+            return Err(format!("crowd.height_m: lower bound {} is below 0.5 m", self.height_m[0]));
+        }
+        if self.radius_m[0] < 0.05 {
+            return Err(format!("crowd.radius_m: lower bound {} is below 0.05 m", self.radius_m[0]));
+        }
+        in_range("crowd.gather_timeout_s", self.gather_timeout_s, 1.0, 1e6)?;
+        if self.active_hot_spots == 0 || self.active_hot_spots > 1000 {
+            return Err(format!("crowd.active_hot_spots: {} must be in 1..=1000", self.active_hot_spots));
+        }
+        if let Some(spots) = &self.hot_spots {
+            hotspots::validate(spots)?;
+        }
+        self.compliance.validate()?;
         if self.replay_offset.iter().any(|v| !v.is_finite()) {
             return Err(format!("crowd.replay_offset: {:?} must be finite", self.replay_offset));
         }
@@ -237,13 +334,17 @@ pub struct Crowd {
     pub config: CrowdConfig,
     pub peds: Vec<Pedestrian>,
     pub groups: Vec<Group>,
+    /// The hot spots in force (`CrowdConfig::hot_spots_in`).
+    pub spots: Vec<HotSpot>,
+    /// Which of them are active now.
+    pub hot_spots: HotSpotSchedule,
     replay: Option<Trajectories>,
     path_points: Vec<[f64; 2]>,
 }
 
 /// A uniform sample of `[lo, hi)`; a range that is empty or not finite
 /// (rejected by `validate`) gives its lower bound, or 0, never a panic.
-fn rand_range(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
+pub(crate) fn rand_range(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
     let fin = |v: f64| if v.is_finite() { v } else { 0.0 };
     let (lo, hi) = (fin(r[0]), fin(r[1]));
     if hi > lo && (hi - lo).is_finite() { rng.gen_range(lo..hi) } else { lo }
@@ -268,48 +369,41 @@ impl Crowd {
         if path_points.is_empty() && config.replay.is_none() && config.count > 0 {
             return Err(RobotIoError::Config("pedestrians need at least one path point in the world".into()));
         }
+        let spots = config.hot_spots_in(&world.spec);
+        let hot_spots = HotSpotSchedule::new(spots.len(), config.active_hot_spots, config.hot_spot_switch_s, rng);
         if let Some(name) = &config.replay {
             let traj = Trajectories::load(&resolve_replay(name))?;
-            let peds = traj
-                .tracks
-                .keys()
-                .map(|id| Pedestrian { id: *id, pos: [0.0; 2], vel: [0.0; 2], goal: [0.0; 2], desired_speed: 0.0, group: None, active: false, stuck_s: 0.0 })
-                .collect();
-            let mut c = Self { config, peds, groups: Vec::new(), replay: Some(traj), path_points };
+            let peds = traj.tracks.keys().map(|id| Pedestrian { active: false, desired_speed: 0.0, ..Pedestrian::at(*id, [0.0; 2]) }).collect();
+            let mut c = Self { config, peds, groups: Vec::new(), spots, hot_spots, replay: Some(traj), path_points };
             c.update_replay(0.0);
             return Ok(c);
         }
-        let mut peds = Vec::with_capacity(config.count);
-        for i in 0..config.count {
-            // Start near a path point, in free space.
-            let mut pos = jitter_pick(rng, &path_points, 4.0);
-            for _ in 0..20 {
-                if world.clearance(pos) > 0.5 {
-                    break;
-                }
-                pos = jitter_pick(rng, &path_points, 4.0);
-            }
-            let goal = jitter_pick(rng, &path_points, 2.0);
-            peds.push(Pedestrian { id: i as u32, pos, vel: [0.0; 2], goal, desired_speed: rng.gen_range(1.0..1.5), group: None, active: true, stuck_s: 0.0 });
-        }
-        let mut groups = Vec::new();
-        let grouped = (config.count as f64 * config.group_fraction.clamp(0.0, 1.0)) as usize;
+        let peds = (0..config.count).map(|i| spawn(i as u32, &config, world, &path_points, rng)).collect();
+        let mut c = Self { config, peds, groups: Vec::new(), spots, hot_spots, replay: None, path_points };
+        c.form_groups(rng);
+        Ok(c)
+    }
+
+    /// The first `group_fraction` of the pedestrians in groups of
+    /// `group_size`, each walking for a while before its first meeting.
+    fn form_groups(&mut self, rng: &mut ChaCha8Rng) {
+        let cfg = &self.config;
+        let grouped = (cfg.count as f64 * cfg.group_fraction.clamp(0.0, 1.0)) as usize;
         let mut i = 0;
         while i + 1 < grouped {
-            let lo = config.group_size[0].max(2);
-            let n = rng.gen_range(lo..=config.group_size[1].max(lo)).min(grouped - i);
+            let lo = cfg.group_size[0].max(2);
+            let n = rng.gen_range(lo..=cfg.group_size[1].max(lo)).min(grouped - i);
             if n < 2 {
                 break;
             }
             let members: Vec<usize> = (i..i + n).collect();
             for m in &members {
-                peds[*m].group = Some(groups.len());
+                self.peds[*m].group = Some(self.groups.len());
             }
-            let until = rand_range(rng, config.walk_s) * rng.gen_range(0.1..1.0);
-            groups.push(Group { members, phase: GroupPhase::Walking { until } });
+            let until = rand_range(rng, cfg.walk_s) * rng.gen_range(0.1..1.0);
+            self.groups.push(Group { id: self.groups.len() as u32, members, phase: GroupPhase::Walking { until }, standing_since_s: None, cue: None });
             i += n;
         }
-        Ok(Self { config, peds, groups, replay: None, path_points })
     }
 
     fn update_replay(&mut self, t: f64) {
@@ -329,81 +423,93 @@ impl Crowd {
     }
 
     /// Advances by `dt` at time `t`. `robot` is the robot's position and
-    /// radius, which pedestrians avoid like another person.
-    pub fn step(&mut self, t: f64, dt: f64, world: &World, robot: ([f64; 2], f64), rng: &mut ChaCha8Rng) {
+    /// radius, which pedestrians avoid like another person; `None` when
+    /// the world has no robot in it.
+    pub fn step(&mut self, t: f64, dt: f64, world: &World, robot: Option<([f64; 2], f64)>, rng: &mut ChaCha8Rng) {
         if self.replay.is_some() {
             self.update_replay(t);
             return;
         }
-        self.update_groups(t, rng);
+        self.update_groups(t, world, rng);
+        let acc: Vec<[f64; 2]> = (0..self.peds.len()).map(|i| self.acceleration(i, world, robot)).collect();
+        self.integrate(&acc, dt, world);
+        self.renew_goals(dt, rng);
+    }
+
+    /// The social force on pedestrian `i`: its goal, the others, the robot
+    /// and the walls.
+    fn acceleration(&self, i: usize, world: &World, robot: Option<([f64; 2], f64)>) -> [f64; 2] {
         let prm = self.config.params;
-        let n = self.peds.len();
-        let mut acc = vec![[0.0f64; 2]; n];
-        #[allow(clippy::needless_range_loop)] // i indexes peds, acc and the pair loop
-        for i in 0..n {
-            let p = &self.peds[i];
-            let standing = p.group.map(|g| matches!(self.groups[g].phase, GroupPhase::Standing { .. })).unwrap_or(false);
-            let (gx, gy) = (p.goal[0] - p.pos[0], p.goal[1] - p.pos[1]);
-            let gd = (gx * gx + gy * gy).sqrt();
-            // Slow down on arrival so people stop at their goal.
-            // Standing members hold their slot gently instead of drifting.
-            let v0 = if standing { 0.5 * (gd / 0.5).min(1.0) } else { p.desired_speed * (gd / 1.0).min(1.0) };
-            let e = if gd > 1e-6 { [gx / gd, gy / gd] } else { [0.0, 0.0] };
-            let mut a = [(v0 * e[0] - p.vel[0]) / prm.relaxation_s, (v0 * e[1] - p.vel[1]) / prm.relaxation_s];
-            let heading = {
-                let s = (p.vel[0] * p.vel[0] + p.vel[1] * p.vel[1]).sqrt();
-                if s > 1e-3 { [p.vel[0] / s, p.vel[1] / s] } else { e }
-            };
-            let mut push = |other: [f64; 2], r_sum: f64, strength: f64| {
-                let (dx, dy) = (p.pos[0] - other[0], p.pos[1] - other[1]);
-                let d = (dx * dx + dy * dy).sqrt().max(1e-6);
-                if d > 5.0 {
-                    return;
-                }
-                let nx = [dx / d, dy / d];
-                let cos_phi = -(nx[0] * heading[0] + nx[1] * heading[1]);
-                let w = prm.lambda + (1.0 - prm.lambda) * (1.0 + cos_phi) / 2.0;
-                let f = strength * ((r_sum - d) / prm.ped_range_m).exp() * w;
-                a[0] += f * nx[0];
-                a[1] += f * nx[1];
-                // Someone ahead: also step aside to the right (keeps
-                // head-on encounters from deadlocking on the line between them).
-                if cos_phi > 0.0 {
-                    let side = 0.4 * f * cos_phi;
-                    a[0] += side * heading[1];
-                    a[1] -= side * heading[0];
-                }
-            };
-            for j in 0..n {
-                if j == i || !self.peds[j].active {
-                    continue;
-                }
-                let same_group = p.group.is_some() && p.group == self.peds[j].group;
-                // Members of a standing group keep a conversational distance.
-                let s = if same_group { prm.ped_strength * 0.3 } else { prm.ped_strength };
-                push(self.peds[j].pos, 2.0 * PED_RADIUS_M, s);
+        let p = &self.peds[i];
+        let standing = p.group.and_then(|g| self.groups.get(g)).is_some_and(Group::is_standing);
+        let (gx, gy) = (p.goal[0] - p.pos[0], p.goal[1] - p.pos[1]);
+        let gd = (gx * gx + gy * gy).sqrt();
+        // Slow down on arrival so people stop at their goal.
+        // Standing members hold their slot gently instead of drifting.
+        let v0 = if standing { 0.5 * (gd / 0.5).min(1.0) } else { p.desired_speed * (gd / 1.0).min(1.0) };
+        let e = if gd > 1e-6 { [gx / gd, gy / gd] } else { [0.0, 0.0] };
+        let mut a = [(v0 * e[0] - p.vel[0]) / prm.relaxation_s, (v0 * e[1] - p.vel[1]) / prm.relaxation_s];
+        let heading = {
+            let s = (p.vel[0] * p.vel[0] + p.vel[1] * p.vel[1]).sqrt();
+            if s > 1e-3 { [p.vel[0] / s, p.vel[1] / s] } else { e }
+        };
+        let mut push = |other: [f64; 2], r_sum: f64, strength: f64| {
+            let (dx, dy) = (p.pos[0] - other[0], p.pos[1] - other[1]);
+            let d = (dx * dx + dy * dy).sqrt().max(1e-6);
+            if d > INTERACTION_RANGE_M {
+                return;
             }
-            push(robot.0, PED_RADIUS_M + robot.1 + 0.3, prm.ped_strength * 2.0);
-            for o in &world.obstacles {
-                let dc = ((p.pos[0] - o.center[0]).powi(2) + (p.pos[1] - o.center[1]).powi(2)).sqrt();
-                if dc - o.bound_radius > 3.0 {
-                    continue;
-                }
-                let (q, d) = o.closest_point_2d(p.pos);
-                if d < 3.0 {
-                    let (dx, dy) = (p.pos[0] - q[0], p.pos[1] - q[1]);
-                    let dn = (dx * dx + dy * dy).sqrt().max(1e-6);
-                    let f = prm.wall_strength * ((PED_RADIUS_M - d) / prm.wall_range_m).exp();
-                    a[0] += f * dx / dn;
-                    a[1] += f * dy / dn;
-                }
+            let nx = [dx / d, dy / d];
+            let cos_phi = -(nx[0] * heading[0] + nx[1] * heading[1]);
+            let w = prm.lambda + (1.0 - prm.lambda) * (1.0 + cos_phi) / 2.0;
+            let f = strength * ((r_sum - d) / prm.ped_range_m).exp() * w;
+            a[0] += f * nx[0];
+            a[1] += f * nx[1];
+            // Someone ahead: also step aside to the right (keeps
+            // head-on encounters from deadlocking on the line between them).
+            if cos_phi > 0.0 {
+                let side = 0.4 * f * cos_phi;
+                a[0] += side * heading[1];
+                a[1] -= side * heading[0];
             }
-            acc[i] = a;
+        };
+        for (j, q) in self.peds.iter().enumerate() {
+            if j == i || !q.active {
+                continue;
+            }
+            let same_group = p.group.is_some() && p.group == q.group;
+            // Members of a group keep a conversational distance.
+            let s = if same_group { prm.ped_strength * 0.3 } else { prm.ped_strength };
+            push(q.pos, p.radius_m + q.radius_m, s);
         }
+        if let Some((rp, rr)) = robot {
+            push(rp, p.radius_m + rr + 0.3, prm.ped_strength * 2.0);
+        }
+        for o in &world.obstacles {
+            let dc = ((p.pos[0] - o.center[0]).powi(2) + (p.pos[1] - o.center[1]).powi(2)).sqrt();
+            if dc - o.bound_radius > 3.0 {
+                continue;
+            }
+            let (q, d) = o.closest_point_2d(p.pos);
+            if d < 3.0 {
+                let (dx, dy) = (p.pos[0] - q[0], p.pos[1] - q[1]);
+                let dn = (dx * dx + dy * dy).sqrt().max(1e-6);
+                let f = prm.wall_strength * ((p.radius_m - d) / prm.wall_range_m).exp();
+                a[0] += f * dx / dn;
+                a[1] += f * dy / dn;
+            }
+        }
+        a
+    }
+
+    /// Velocities and positions from the forces, kept inside the world and
+    /// out of every obstacle.
+    fn integrate(&mut self, acc: &[[f64; 2]], dt: f64, world: &World) {
+        let prm = self.config.params;
         // A world too small (or not finite, rejected by `validate`) pins
         // everyone at the centre rather than panicking in clamp.
         let h = if world.spec.half_extent_m.is_finite() { (world.spec.half_extent_m - 0.5).max(0.0) } else { 0.0 };
-        for (p, a) in self.peds.iter_mut().zip(&acc) {
+        for (p, a) in self.peds.iter_mut().zip(acc) {
             p.vel[0] += a[0] * dt;
             p.vel[1] += a[1] * dt;
             let s = (p.vel[0] * p.vel[0] + p.vel[1] * p.vel[1]).sqrt();
@@ -413,28 +519,16 @@ impl Crowd {
             }
             p.pos[0] = (p.pos[0] + p.vel[0] * dt).clamp(-h, h);
             p.pos[1] = (p.pos[1] + p.vel[1] * dt).clamp(-h, h);
-            // Never inside an obstacle: push back out to its surface.
-            for o in &world.obstacles {
-                let (q, d) = o.closest_point_2d(p.pos);
-                if d < PED_RADIUS_M {
-                    let (dx, dy) = (p.pos[0] - q[0], p.pos[1] - q[1]);
-                    let dn = (dx * dx + dy * dy).sqrt();
-                    if dn > 1e-6 {
-                        p.pos = [q[0] + dx / dn * PED_RADIUS_M, q[1] + dy / dn * PED_RADIUS_M];
-                    } else {
-                        // Centre exactly on the surface or inside: move away from the centre.
-                        let (cx, cy) = (p.pos[0] - o.center[0], p.pos[1] - o.center[1]);
-                        let cn = (cx * cx + cy * cy).sqrt().max(1e-6);
-                        p.pos = [o.center[0] + cx / cn * (o.bound_radius + PED_RADIUS_M), o.center[1] + cy / cn * (o.bound_radius + PED_RADIUS_M)];
-                    }
-                }
-            }
+            push_out_of_obstacles(p, world);
         }
-        // Singles (and walking group members) pick a new goal on arrival,
-        // or when stuck: the force model has no route planning, so a wall
-        // between a person and the goal is a local minimum to walk away from.
-        for i in 0..n {
-            let walking = self.peds[i].group.map(|g| matches!(self.groups[g].phase, GroupPhase::Walking { .. })).unwrap_or(true);
+    }
+
+    /// Singles (and walking group members) pick a new goal on arrival,
+    /// or when stuck: the force model has no route planning, so a wall
+    /// between a person and the goal is a local minimum to walk away from.
+    fn renew_goals(&mut self, dt: f64, rng: &mut ChaCha8Rng) {
+        for i in 0..self.peds.len() {
+            let walking = self.peds[i].group.and_then(|g| self.groups.get(g)).is_none_or(|g| g.phase.is_walking());
             let p = &mut self.peds[i];
             let to_goal = (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]);
             let speed = p.vel[0].hypot(p.vel[1]);
@@ -446,45 +540,143 @@ impl Crowd {
         }
     }
 
-    fn update_groups(&mut self, t: f64, rng: &mut ChaCha8Rng) {
+    /// The voice cue plays at `t` with the robot at `robot_xy`: every
+    /// standing group that has not yet heard it in this episode and whose
+    /// nearest member is within the audible range decides how to answer.
+    /// Returns the ids of the groups that heard it now.
+    pub fn hear_cue(&mut self, t: f64, robot_xy: [f64; 2], rng: &mut ChaCha8Rng) -> Vec<u32> {
+        let cfg = self.config.compliance;
+        let mut heard = Vec::new();
+        for g in &mut self.groups {
+            if !g.is_standing() || g.cue.is_some() {
+                continue;
+            }
+            let nearest = g.members.iter().filter_map(|m| self.peds.get(*m)).map(|p| (p.pos[0] - robot_xy[0]).hypot(p.pos[1] - robot_xy[1])).fold(f64::INFINITY, f64::min);
+            if nearest <= cfg.audible_range_m {
+                g.cue = Some(compliance::decide(&cfg, t, rng));
+                heard.push(g.id);
+            }
+        }
+        heard
+    }
+
+    fn update_groups(&mut self, t: f64, world: &World, rng: &mut ChaCha8Rng) {
+        let cfg = &self.config;
+        self.hot_spots.update(t, self.spots.len(), cfg.active_hot_spots, cfg.hot_spot_switch_s, rng);
         for gi in 0..self.groups.len() {
-            let phase = self.groups[gi].phase;
-            let members = self.groups[gi].members.clone();
-            let next = match phase {
-                GroupPhase::Walking { until } if t >= until => {
-                    let meet = jitter_pick(rng, &self.path_points, 3.0);
-                    // Each member heads for a slot around the meeting point,
-                    // close enough to break distancing rules.
-                    for (k, m) in members.iter().enumerate() {
-                        let a = k as f64 / members.len() as f64 * std::f64::consts::TAU;
-                        self.peds[*m].goal = [meet[0] + 0.45 * a.cos(), meet[1] + 0.45 * a.sin()];
-                    }
-                    Some(GroupPhase::Gathering { meet, give_up: t + 90.0 })
-                }
+            let g = &self.groups[gi];
+            let next = match g.phase {
+                GroupPhase::Walking { until } | GroupPhase::Dispersing { until } if t >= until => Some(self.start_gathering(gi, t, world, rng)),
                 GroupPhase::Gathering { give_up, .. } if t >= give_up => {
                     // Could not all get there (a wall in the way): walk on.
-                    for m in &members {
-                        self.peds[*m].goal = jitter_pick(rng, &self.path_points, 2.0);
-                    }
+                    self.send_members_off(gi, None, rng);
                     Some(GroupPhase::Walking { until: t + rand_range(rng, self.config.walk_s) })
                 }
                 GroupPhase::Gathering { meet, .. } => {
-                    let arrived = members.iter().all(|m| {
-                        let p = &self.peds[*m];
-                        (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]) < 0.8
-                    });
+                    let arrived = g.members.iter().filter_map(|m| self.peds.get(*m)).all(|p| (p.pos[0] - p.goal[0]).hypot(p.pos[1] - p.goal[1]) < 0.8);
                     arrived.then(|| GroupPhase::Standing { meet, until: t + rand_range(rng, self.config.stand_s) })
                 }
+                GroupPhase::Standing { meet, .. } if g.cue.is_some_and(|c| c.complies && t >= c.disperse_at_s) => {
+                    self.send_members_off(gi, Some(meet), rng);
+                    Some(GroupPhase::Dispersing { until: t + rand_range(rng, self.config.walk_s) })
+                }
                 GroupPhase::Standing { until, .. } if t >= until => {
-                    for m in &members {
-                        self.peds[*m].goal = jitter_pick(rng, &self.path_points, 2.0);
-                    }
+                    self.send_members_off(gi, None, rng);
                     Some(GroupPhase::Walking { until: t + rand_range(rng, self.config.walk_s) })
                 }
                 _ => None,
             };
             if let Some(p) = next {
-                self.groups[gi].phase = p;
+                let g = &mut self.groups[gi];
+                g.phase = p;
+                g.standing_since_s = matches!(p, GroupPhase::Standing { .. }).then_some(t);
+                g.cue = None;
+            }
+        }
+    }
+
+    /// A meeting point in an active hot spot (or near a path point when
+    /// none is configured), and each member a slot around it, close enough
+    /// to break distancing rules.
+    fn start_gathering(&mut self, gi: usize, t: f64, world: &World, rng: &mut ChaCha8Rng) -> GroupPhase {
+        let meet = hotspots::meeting_point(&self.spots, &self.hot_spots, world, rng).unwrap_or_else(|| jitter_pick(rng, &self.path_points, 3.0));
+        let members = &self.groups[gi].members;
+        let n = members.len().max(1) as f64;
+        // Neighbours on the ring stay about 0.7 m apart for large groups.
+        let slot_r = 0.45f64.max(0.35 / (std::f64::consts::PI / n).sin());
+        for (k, m) in members.iter().enumerate() {
+            let a = k as f64 / n * std::f64::consts::TAU;
+            if let Some(p) = self.peds.get_mut(*m) {
+                p.goal = [meet[0] + slot_r * a.cos(), meet[1] + slot_r * a.sin()];
+            }
+        }
+        GroupPhase::Gathering { meet, give_up: t + self.config.gather_timeout_s }
+    }
+
+    /// Every member a goal of its own; leaving `from` (a dispersal), the
+    /// members take different path points away from it.
+    fn send_members_off(&mut self, gi: usize, from: Option<[f64; 2]>, rng: &mut ChaCha8Rng) {
+        let members = self.groups[gi].members.clone();
+        let Some(meet) = from else {
+            for m in &members {
+                let goal = jitter_pick(rng, &self.path_points, 2.0);
+                if let Some(p) = self.peds.get_mut(*m) {
+                    p.goal = goal;
+                }
+            }
+            return;
+        };
+        let far: Vec<[f64; 2]> = self.path_points.iter().copied().filter(|q| (q[0] - meet[0]).hypot(q[1] - meet[1]) > 8.0).collect();
+        let mut pool = if far.is_empty() { self.path_points.clone() } else { far };
+        for (k, m) in members.iter().enumerate() {
+            // Without replacement while the pool lasts: separate goals.
+            let left = pool.len() - k.min(pool.len());
+            let goal = if left > 0 {
+                let j = k + rng.gen_range(0..left);
+                pool.swap(k, j);
+                jitter(rng, pool[k], 1.0)
+            } else {
+                jitter_pick(rng, &pool, 2.0)
+            };
+            if let Some(p) = self.peds.get_mut(*m) {
+                p.goal = goal;
+            }
+        }
+    }
+}
+
+/// A new simulated pedestrian near a path point, in free space, with a
+/// body of its own.
+fn spawn(id: u32, cfg: &CrowdConfig, world: &World, path_points: &[[f64; 2]], rng: &mut ChaCha8Rng) -> Pedestrian {
+    let mut pos = jitter_pick(rng, path_points, 4.0);
+    for _ in 0..20 {
+        if world.clearance(pos) > 0.5 {
+            break;
+        }
+        pos = jitter_pick(rng, path_points, 4.0);
+    }
+    let goal = jitter_pick(rng, path_points, 2.0);
+    let desired_speed = rng.gen_range(1.0..1.5);
+    let height_m = rand_range(rng, cfg.height_m);
+    let radius_m = rand_range(rng, cfg.radius_m);
+    Pedestrian { id, pos, vel: [0.0; 2], goal, desired_speed, group: None, active: true, stuck_s: 0.0, height_m, radius_m }
+}
+
+/// Never inside an obstacle: pushed back out to its surface.
+fn push_out_of_obstacles(p: &mut Pedestrian, world: &World) {
+    let r = p.radius_m;
+    for o in &world.obstacles {
+        let (q, d) = o.closest_point_2d(p.pos);
+        if d < r {
+            let (dx, dy) = (p.pos[0] - q[0], p.pos[1] - q[1]);
+            let dn = (dx * dx + dy * dy).sqrt();
+            if dn > 1e-6 {
+                p.pos = [q[0] + dx / dn * r, q[1] + dy / dn * r];
+            } else {
+                // Centre exactly on the surface or inside: move away from the centre.
+                let (cx, cy) = (p.pos[0] - o.center[0], p.pos[1] - o.center[1]);
+                let cn = (cx * cx + cy * cy).sqrt().max(1e-6);
+                p.pos = [o.center[0] + cx / cn * (o.bound_radius + r), o.center[1] + cy / cn * (o.bound_radius + r)];
             }
         }
     }

@@ -101,6 +101,11 @@ impl Scenario {
         }
         self.world.validate()?;
         self.crowd.validate()?;
+        for (i, s) in self.crowd.hot_spots.iter().flatten().enumerate() {
+            if s.center.iter().any(|v| v.abs() > h) {
+                return Err(format!("crowd.hot_spots[{i}].center: {:?} lies outside the world (half_extent_m {h})", s.center));
+            }
+        }
         self.lidar.validate()?;
         self.camera.validate()?;
         self.robot.validate()?;

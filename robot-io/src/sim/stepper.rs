@@ -5,8 +5,9 @@
 //! go over loopback UDP into the real driver; the cameras give truth boxes.
 //! Nothing here decides where the robot goes: the caller's command does.
 //! Deterministic for a seed: one thread, sockets drained after every step,
-//! the world's randomness from one seeded ChaCha stream and the faults'
-//! from another (so a fault changes nothing but what it injects).
+//! the sensors' randomness from one seeded ChaCha stream, the pedestrians'
+//! from another (so sensor noise never changes what people do) and the
+//! faults' from a third (so a fault changes nothing but what it injects).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
@@ -16,9 +17,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::camera;
+use super::crowd_truth::CrowdTruthReport;
 use super::faults::{active_at, ActiveFaults, Fault};
 use super::lidar::SimLidar;
-use super::peds::{Crowd, Pedestrian, PED_RADIUS_M};
+use super::peds::{Group, Pedestrian};
+use super::population::Population;
 use super::robot::SimLaikago;
 use super::scenario::Scenario;
 use super::world::World;
@@ -29,8 +32,6 @@ use crate::robot::{LinkStats, Observations, Robot, VoiceCue, VoiceState};
 use crate::rs16::PACKET_LEN;
 use crate::types::{default_camera_rig, CameraInfo, Pose2, VelocityCommand};
 
-/// Pedestrians step at 25 Hz (the social-force model's rate).
-const PED_STEP_S: f64 = 0.04;
 /// The bird's-eye picture samples the paths this often, seconds.
 const PATH_SAMPLE_S: f64 = 0.5;
 
@@ -58,6 +59,45 @@ pub struct SimReport {
     /// Every contact: when, who, and how fast each was moving.
     pub contacts: Vec<Contact>,
     pub png: Option<String>,
+    /// False for a run of the crowd alone (`sheepdog sim --no-robot`).
+    #[serde(default = "yes")]
+    pub robot_in_world: bool,
+    /// The crowding from the simulator's truth: episodes and violation person-seconds.
+    #[serde(default)]
+    pub crowds: CrowdTruthReport,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl SimReport {
+    /// An empty report for `pedestrians` people at the start of a run.
+    pub fn empty(seed: u64, pedestrians: usize, robot_in_world: bool) -> Self {
+        Self {
+            seed,
+            sim_seconds: 0.0,
+            wall_seconds: 0.0,
+            realtime_factor: 0.0,
+            pedestrians,
+            robot_distance_m: 0.0,
+            lidar_sweeps: 0,
+            lidar_points: 0,
+            lidar_packets: 0,
+            camera_frames: 0,
+            person_boxes: 0,
+            collisions: 0,
+            obstacle_contacts: 0,
+            dropped_packets: 0,
+            commands_sent: 0,
+            states_received: 0,
+            min_pedestrian_clearance_m: None,
+            contacts: Vec::new(),
+            png: None,
+            robot_in_world,
+            crowds: CrowdTruthReport::default(),
+        }
+    }
 }
 
 /// A robot-pedestrian contact.
@@ -80,6 +120,8 @@ pub struct Truth<'a> {
     /// The command the body is executing now (after the link and latency).
     pub executing: VelocityCommand,
     pub pedestrians: &'a [Pedestrian],
+    /// The groups: members, phase, meeting point, standing since, cue answer.
+    pub groups: &'a [Group],
     pub faults: &'a ActiveFaults,
 }
 
@@ -115,7 +157,7 @@ pub struct Sim {
     rng: ChaCha8Rng,
     fault_rng: ChaCha8Rng,
     world: World,
-    crowd: Crowd,
+    people: Population,
     rig: Vec<CameraInfo>,
     faults: Vec<Fault>,
     active_faults: ActiveFaults,
@@ -131,7 +173,6 @@ pub struct Sim {
     sim_lidar: SimLidar,
     base_range_noise_m: f64,
     t: f64,
-    next_ped_t: f64,
     next_cam_t: f64,
     next_difop_t: f64,
     next_path_t: f64,
@@ -181,38 +222,16 @@ impl Sim {
     ) -> Result<Self> {
         scn.validate().map_err(RobotIoError::Config)?;
         laikago.seed_odometry(scn.seed);
-        let mut rng = ChaCha8Rng::seed_from_u64(scn.seed);
         let world = World::new(scn.world.clone());
-        let mut crowd = Crowd::new(scn.crowd.clone(), &world, &mut rng)?;
-        clear_start(&mut crowd, scn.start, scn.robot.radius_m);
-        let n = crowd.peds.len();
-        let report = SimReport {
-            seed: scn.seed,
-            sim_seconds: 0.0,
-            wall_seconds: 0.0,
-            realtime_factor: 0.0,
-            pedestrians: n,
-            robot_distance_m: 0.0,
-            lidar_sweeps: 0,
-            lidar_points: 0,
-            lidar_packets: 0,
-            camera_frames: 0,
-            person_boxes: 0,
-            collisions: 0,
-            obstacle_contacts: 0,
-            dropped_packets: 0,
-            commands_sent: 0,
-            states_received: 0,
-            min_pedestrian_clearance_m: None,
-            contacts: Vec::new(),
-            png: None,
-        };
+        let people = Population::new(scn, &world)?;
+        let n = people.crowd.peds.len();
+        let report = SimReport::empty(scn.seed, n, true);
         Ok(Self {
             scenario: scn.clone(),
-            rng,
+            rng: ChaCha8Rng::seed_from_u64(scn.seed),
             fault_rng: ChaCha8Rng::seed_from_u64(scn.seed ^ 0x5eed_fa17),
             world,
-            crowd,
+            people,
             rig: default_camera_rig(),
             faults,
             active_faults: ActiveFaults::default(),
@@ -225,7 +244,6 @@ impl Sim {
             sim_lidar: SimLidar::new(scn.lidar),
             base_range_noise_m: scn.lidar.range_noise_m,
             t: 0.0,
-            next_ped_t: PED_STEP_S,
             next_cam_t: 1.0 / scn.camera.rate_hz,
             next_difop_t: 0.0,
             next_path_t: PATH_SAMPLE_S,
@@ -265,7 +283,8 @@ impl Sim {
             pose_world: self.laikago.pose_world,
             velocity: self.laikago.velocity,
             executing: self.laikago.executing(),
-            pedestrians: &self.crowd.peds,
+            pedestrians: &self.people.crowd.peds,
+            groups: self.people.groups(),
             faults: &self.active_faults,
         }
     }
@@ -307,11 +326,8 @@ impl Sim {
     }
 
     fn step_pedestrians(&mut self, t: f64) {
-        while self.next_ped_t <= t + 1e-9 {
-            let robot = ([self.laikago.pose_world.x, self.laikago.pose_world.y], self.laikago.config.radius_m);
-            self.crowd.step(self.next_ped_t, PED_STEP_S, &self.world, robot, &mut self.rng);
-            self.next_ped_t += PED_STEP_S;
-        }
+        let robot = ([self.laikago.pose_world.x, self.laikago.pose_world.y], self.laikago.config.radius_m);
+        self.people.advance_to(t, &self.world, Some(robot));
     }
 
     /// Fires the simulated RS-16 and sends its packets over loopback, less
@@ -320,7 +336,7 @@ impl Sim {
         let f = &self.active_faults;
         self.sim_lidar.config.range_noise_m = self.base_range_noise_m.hypot(f.extra_range_noise_m);
         self.packets.clear();
-        self.sim_lidar.emit(t, self.laikago.pose_world, &self.world, &self.crowd.peds, &mut self.rng, &mut self.packets);
+        self.sim_lidar.emit(t, self.laikago.pose_world, &self.world, &self.people.crowd.peds, &mut self.rng, &mut self.packets);
         let to = self.msop_to;
         if t + 1e-9 >= self.next_difop_t {
             self.next_difop_t += 1.0;
@@ -346,7 +362,7 @@ impl Sim {
             return Ok(());
         }
         self.next_cam_t += 1.0 / self.scenario.camera.rate_hz;
-        let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.crowd.peds, &mut self.rng);
+        let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.people.crowd.peds, &mut self.rng);
         for f in frames {
             if self.active_faults.cameras_down.contains(&f.camera.name) {
                 continue;
@@ -368,12 +384,12 @@ impl Sim {
     fn score_contacts(&mut self, t: f64) {
         let rp = self.laikago.pose_world;
         let radius = self.laikago.config.radius_m;
-        for (i, p) in self.crowd.peds.iter().enumerate() {
+        for (i, p) in self.people.crowd.peds.iter().enumerate() {
             if !p.active {
                 self.in_contact[i] = false;
                 continue;
             }
-            let gap = (p.pos[0] - rp.x).hypot(p.pos[1] - rp.y) - PED_RADIUS_M - radius;
+            let gap = (p.pos[0] - rp.x).hypot(p.pos[1] - rp.y) - p.radius_m - radius;
             let best = self.report.min_pedestrian_clearance_m.get_or_insert(gap);
             *best = best.min(gap);
             let touching = gap < 0.0;
@@ -397,7 +413,7 @@ impl Sim {
         if t + 1e-9 >= self.next_path_t {
             self.next_path_t += PATH_SAMPLE_S;
             self.robot_path.push([rp.x, rp.y]);
-            for (i, p) in self.crowd.peds.iter().enumerate() {
+            for (i, p) in self.people.crowd.peds.iter().enumerate() {
                 if p.active {
                     self.ped_paths[i].push(p.pos);
                 }
@@ -417,6 +433,7 @@ impl Sim {
         r.commands_sent = stats.commands_sent;
         r.states_received = stats.states_received;
         r.obstacle_contacts = self.laikago.obstacle_contacts;
+        r.crowds = self.people.truth_report(self.t);
         r
     }
 
@@ -425,21 +442,7 @@ impl Sim {
     pub fn draw(&self, png: &Path, marks: &[[f64; 2]]) -> Result<()> {
         let mut path = self.robot_path.clone();
         path.push([self.laikago.pose_world.x, self.laikago.pose_world.y]);
-        super::render::birds_eye(&self.world, &path, &self.ped_paths, &self.crowd.peds, marks, png)
-    }
-}
-
-/// Nobody starts inside or against the robot: pedestrians spawned within a
-/// metre of its body are moved out along the line from the robot.
-fn clear_start(crowd: &mut Crowd, start: Pose2, robot_radius_m: f64) {
-    let keep = robot_radius_m + PED_RADIUS_M + 1.0;
-    for p in &mut crowd.peds {
-        let (dx, dy) = (p.pos[0] - start.x, p.pos[1] - start.y);
-        let d = dx.hypot(dy);
-        if d < keep {
-            let (ux, uy) = if d > 1e-6 { (dx / d, dy / d) } else { (1.0, 0.0) };
-            p.pos = [start.x + ux * keep, start.y + uy * keep];
-        }
+        super::render::birds_eye(&self.world, &path, &self.ped_paths, &self.people.crowd.peds, marks, png)
     }
 }
 
@@ -466,6 +469,8 @@ impl Robot for Sim {
     /// The simulated speaker: busy for as long as the cue would take to say.
     fn say(&mut self, cue: &VoiceCue) -> Result<()> {
         tracing::info!(crowd = cue.crowd_id, t = self.t, "voice cue: {}", cue.text);
+        let at = [self.laikago.pose_world.x, self.laikago.pose_world.y];
+        self.people.hear_cue(self.t, at);
         self.voice_busy_until = self.t + crate::audio::spoken_duration_s(&cue.text);
         Ok(())
     }

@@ -1,0 +1,57 @@
+//! How standing groups answer the robot's voice cue: a group that hears it
+//! (its nearest member within the audible range of the robot) decides once
+//! per standing episode, with probability `probability`, to break up after
+//! a delay drawn in `delay_s`; its members then walk off to separate goals.
+//! About half of the cued groups dispersing within 10-30 s is what the
+//! paper's field trial reports; both are configurable.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::laikago::in_range;
+
+/// The cue response model (`[crowd.compliance]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ComplianceConfig {
+    /// A group hears the cue when its nearest member is this close to the robot, metres.
+    pub audible_range_m: f64,
+    /// Probability that a group that hears the cue disperses.
+    pub probability: f64,
+    /// Seconds from the cue to the dispersal, drawn uniformly in `[lo, hi]`.
+    pub delay_s: [f64; 2],
+}
+
+impl Default for ComplianceConfig {
+    fn default() -> Self {
+        Self { audible_range_m: 6.0, probability: 0.5, delay_s: [10.0, 30.0] }
+    }
+}
+
+impl ComplianceConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        in_range("crowd.compliance.audible_range_m", self.audible_range_m, 0.0, 1000.0)?;
+        in_range("crowd.compliance.probability", self.probability, 0.0, 1.0)?;
+        super::peds::check_range("crowd.compliance.delay_s", self.delay_s, 1e6)
+    }
+}
+
+/// A group's answer to the first cue it heard in its current standing episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CueResponse {
+    /// When the group first heard the cue, seconds.
+    pub heard_at_s: f64,
+    /// Whether it will disperse.
+    pub complies: bool,
+    /// When it disperses (if it complies and is still standing then), seconds.
+    pub disperse_at_s: f64,
+}
+
+/// The decision of a group hearing the cue at `t`. Both draws are always
+/// made, so the stream advances the same whatever is decided.
+pub fn decide(cfg: &ComplianceConfig, t: f64, rng: &mut ChaCha8Rng) -> CueResponse {
+    let u: f64 = rng.gen();
+    let delay = super::peds::rand_range(rng, cfg.delay_s);
+    CueResponse { heard_at_s: t, complies: u < cfg.probability, disperse_at_s: t + delay }
+}
