@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::lidar::gaussian;
-use super::peds::Pedestrian;
+use super::peds::{Pedestrian, PED_HEIGHT_M, PED_RADIUS_M};
 use super::world::World;
 use crate::types::{CameraFrame, CameraInfo, PersonBox, PixelFormat, Pose2};
 
@@ -99,9 +99,10 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                     continue;
                 }
                 // Occlusion: sight lines to five points on the body.
-                // Head, chest, both shoulders and knees, scaled to this body.
-                let (h, w) = (p.height_m, 0.8 * p.radius_m);
-                let samples = [(0.0, 0.94 * h), (0.0, 0.59 * h), (w, 0.59 * h), (-w, 0.59 * h), (0.0, 0.18 * h)];
+                // Head, chest, both shoulders and knees of the nominal body,
+                // scaled to this one.
+                let (h, w) = (p.height_m / PED_HEIGHT_M, 0.2 * p.radius_m / PED_RADIUS_M);
+                let samples = [(0.0, 1.6 * h), (0.0, 1.0 * h), (w, 1.0 * h), (-w, 1.0 * h), (0.0, 0.3 * h)];
                 let (ux, uy) = ((p.pos[0] - eye.x) / dist, (p.pos[1] - eye.y) / dist);
                 let mut seen = 0;
                 for (lat, z) in samples {
