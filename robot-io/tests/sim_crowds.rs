@@ -46,6 +46,7 @@ fn groups_gather_at_active_hot_spots_and_stand_as_long_as_configured() {
         hot_spots: Some(spots.clone()),
         active_hot_spots: 1,
         hot_spot_switch_s: [60.0, 80.0],
+        initial_standing_fraction: 0.0,
         ..Default::default()
     };
     let world = World::new(WorldSpec::default());
@@ -193,36 +194,51 @@ fn standing_groups(n: usize, compliance: ComplianceConfig) -> (Crowd, World, Vec
 #[test]
 fn about_the_configured_share_of_cued_groups_disperse_after_the_configured_delay() {
     let n = 400;
-    let cfg = ComplianceConfig { audible_range_m: 6.0, probability: 0.5, delay_s: [10.0, 30.0] };
+    let cfg = ComplianceConfig { audible_range_m: 6.0, probability: 0.5, delay_s: [10.0, 30.0], rehear_s: 10.0 };
     let (mut crowd, _, meets) = standing_groups(n, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     // Below group 0 (the grid's corner): its nearest member 6.11 m away
     // does not hear, 5.91 m away it does; the next group is 11 m off.
     let m0 = meets[0];
-    assert!(crowd.hear_cue(1.0, [m0[0], m0[1] - 6.1], &mut rng).is_empty());
-    assert_eq!(crowd.hear_cue(1.0, [m0[0], m0[1] - 5.9], &mut rng), vec![0]);
-    // Every group cued once from 2 m; a second cue changes nothing.
+    assert!(crowd.hear_cue(2.0, [m0[0], m0[1] - 6.1], &mut rng).is_empty());
+    assert_eq!(crowd.hear_cue(2.0, [m0[0], m0[1] - 5.9], &mut rng), vec![0]);
+    // Every group cued from 2 m; the same cue again within the hold-off is not heard.
     for (g, m) in meets.iter().enumerate().skip(1) {
         assert_eq!(crowd.hear_cue(2.0, [m[0], m[1] + 2.0], &mut rng), vec![g as u32]);
-        assert!(crowd.hear_cue(3.0, [m[0], m[1] + 2.0], &mut rng).is_empty(), "a group answers once per episode");
+        assert!(crowd.hear_cue(3.0, [m[0], m[1] + 2.0], &mut rng).is_empty(), "a burst of cues counts once");
     }
-    let answers: Vec<_> = crowd.groups.iter().map(|g| g.cue.unwrap()).collect();
-    let complied = answers.iter().filter(|c| c.complies).count() as f64;
-    // Binomial(400, 0.5): four standard deviations are 40 groups.
-    let sd = (n as f64 * 0.25).sqrt();
-    assert!((complied - 0.5 * n as f64).abs() < 4.0 * sd, "{complied} of {n} complied");
-    for c in &answers {
+    let first: Vec<_> = crowd.groups.iter().map(|g| g.cue.unwrap()).collect();
+    // Binomial(n, p) within four standard deviations.
+    let within = |k: usize, p: f64| (k as f64 - p * n as f64).abs() < 4.0 * (n as f64 * p * (1.0 - p)).sqrt();
+    let complied = first.iter().filter(|c| c.complies).count();
+    assert!(within(complied, 0.5), "{complied} of {n} complied");
+    for c in &first {
         let delay = c.disperse_at_s - c.heard_at_s;
         assert!((10.0..=30.0).contains(&delay), "delay {delay}");
     }
-    let delays: Vec<f64> = answers.iter().map(|c| c.disperse_at_s - c.heard_at_s).collect();
-    let mean = delays.iter().sum::<f64>() / n as f64;
+    let mean = first.iter().map(|c| c.disperse_at_s - c.heard_at_s).sum::<f64>() / n as f64;
     assert!((mean - 20.0).abs() < 1.5, "mean delay {mean}");
+    // A second cue 12 s later: those that declined draw again, those
+    // leaving keep their time. Together 1 - (1 - p)^2 of the groups.
+    for m in &meets {
+        crowd.hear_cue(14.0, [m[0], m[1] + 2.0], &mut rng);
+    }
+    let second: Vec<_> = crowd.groups.iter().map(|g| g.cue.unwrap()).collect();
+    let complied = second.iter().filter(|c| c.complies).count();
+    assert!(within(complied, 0.75), "{complied} of {n} complied after two cues");
+    for (a, b) in first.iter().zip(&second) {
+        assert_eq!((b.cues_heard, b.heard_at_s, b.last_heard_s), (2, 2.0, 14.0));
+        if a.complies {
+            assert_eq!(a.disperse_at_s, b.disperse_at_s, "an earlier decision to leave stands");
+        } else if b.complies {
+            assert!((24.0..=44.0).contains(&b.disperse_at_s), "delay from the second cue: {}", b.disperse_at_s);
+        }
+    }
 }
 
 #[test]
 fn cued_groups_walk_off_apart_at_their_time_and_uncued_ones_stay() {
-    let cfg = ComplianceConfig { audible_range_m: 6.0, probability: 0.5, delay_s: [10.0, 30.0] };
+    let cfg = ComplianceConfig { audible_range_m: 6.0, probability: 0.5, delay_s: [10.0, 30.0], rehear_s: 10.0 };
     let (mut crowd, world, meets) = standing_groups(36, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let mut cue_rng = ChaCha8Rng::seed_from_u64(8);

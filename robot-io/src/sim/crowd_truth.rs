@@ -37,6 +37,9 @@ pub struct CrowdEpisode {
     pub planned_end_s: f64,
     /// When the group first heard the voice cue, if it did.
     pub cued_at_s: Option<f64>,
+    /// How many cues it heard (at most one per `compliance.rehear_s`).
+    #[serde(default)]
+    pub cues_heard: u32,
     /// The group broke up because of the cue (not because its time was up).
     pub dispersed_after_cue: bool,
 }
@@ -115,8 +118,9 @@ impl CrowdTruth {
         for (gi, g) in crowd.groups.iter().enumerate() {
             if let Some(k) = self.open[gi] {
                 let e = &mut self.episodes[k];
-                if e.cued_at_s.is_none() {
-                    e.cued_at_s = g.cue.map(|c| c.heard_at_s);
+                if let Some(c) = g.cue {
+                    e.cued_at_s = Some(c.heard_at_s);
+                    e.cues_heard = c.cues_heard;
                 }
                 let same = g.is_standing() && g.standing_since_s == Some(e.start_s);
                 if !same {
@@ -142,6 +146,7 @@ impl CrowdTruth {
                     ongoing: true,
                     planned_end_s: until,
                     cued_at_s: g.cue.map(|c| c.heard_at_s),
+                    cues_heard: g.cue.map_or(0, |c| c.cues_heard),
                     dispersed_after_cue: false,
                 });
             }

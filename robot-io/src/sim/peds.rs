@@ -87,7 +87,7 @@ pub struct Group {
     pub phase: GroupPhase,
     /// When the current standing episode began, seconds; `None` unless standing.
     pub standing_since_s: Option<f64>,
-    /// The group's answer to the first cue it heard while standing now.
+    /// The group's answer to the cues it heard while standing now.
     pub cue: Option<CueResponse>,
 }
 
@@ -152,6 +152,9 @@ pub struct CrowdConfig {
     pub active_hot_spots: usize,
     /// Seconds between redraws of the active hot spots.
     pub hot_spot_switch_s: [f64; 2],
+    /// Share of the groups already standing at a hot spot when the run
+    /// starts (a campus in the middle of its day), for part of a standing time.
+    pub initial_standing_fraction: f64,
     /// Seconds a gathering group tries to meet before it gives up.
     pub gather_timeout_s: f64,
     /// How groups answer the voice cue.
@@ -176,6 +179,7 @@ impl Default for CrowdConfig {
             hot_spots: None,
             active_hot_spots: 3,
             hot_spot_switch_s: [180.0, 420.0],
+            initial_standing_fraction: 0.5,
             gather_timeout_s: 120.0,
             compliance: ComplianceConfig::default(),
             params: SocialForceParams::default(),
@@ -237,6 +241,7 @@ impl CrowdConfig {
             return Err(format!("crowd.radius_m: lower bound {} is below 0.05 m", self.radius_m[0]));
         }
         in_range("crowd.gather_timeout_s", self.gather_timeout_s, 1.0, 1e6)?;
+        in_range("crowd.initial_standing_fraction", self.initial_standing_fraction, 0.0, 1.0)?;
         if self.active_hot_spots == 0 || self.active_hot_spots > 1000 {
             return Err(format!("crowd.active_hot_spots: {} must be in 1..=1000", self.active_hot_spots));
         }
@@ -381,6 +386,7 @@ impl Crowd {
         let peds = (0..config.count).map(|i| spawn(i as u32, &config, world, &path_points, rng)).collect();
         let mut c = Self { config, peds, groups: Vec::new(), spots, hot_spots, replay: None, path_points };
         c.form_groups(rng);
+        c.start_some_standing(world, rng);
         Ok(c)
     }
 
@@ -403,6 +409,25 @@ impl Crowd {
             let until = rand_range(rng, cfg.walk_s) * rng.gen_range(0.1..1.0);
             self.groups.push(Group { id: self.groups.len() as u32, members, phase: GroupPhase::Walking { until }, standing_since_s: None, cue: None });
             i += n;
+        }
+    }
+
+    /// `initial_standing_fraction` of the groups stand at an active hot
+    /// spot at time zero, members in their slots, for a part of a standing time.
+    fn start_some_standing(&mut self, world: &World, rng: &mut ChaCha8Rng) {
+        for gi in 0..self.groups.len() {
+            if rng.gen::<f64>() >= self.config.initial_standing_fraction {
+                continue;
+            }
+            let GroupPhase::Gathering { meet, .. } = self.start_gathering(gi, 0.0, world, rng) else { continue };
+            for m in &self.groups[gi].members {
+                if let Some(p) = self.peds.get_mut(*m) {
+                    p.pos = p.goal;
+                }
+            }
+            let until = rand_range(rng, self.config.stand_s) * rng.gen_range(0.1..1.0);
+            let g = &mut self.groups[gi];
+            (g.phase, g.standing_since_s) = (GroupPhase::Standing { meet, until }, Some(0.0));
         }
     }
 
@@ -541,20 +566,22 @@ impl Crowd {
     }
 
     /// The voice cue plays at `t` with the robot at `robot_xy`: every
-    /// standing group that has not yet heard it in this episode and whose
-    /// nearest member is within the audible range decides how to answer.
+    /// standing group whose nearest member is within the audible range
+    /// answers it (`compliance::answer`).
     /// Returns the ids of the groups that heard it now.
     pub fn hear_cue(&mut self, t: f64, robot_xy: [f64; 2], rng: &mut ChaCha8Rng) -> Vec<u32> {
         let cfg = self.config.compliance;
         let mut heard = Vec::new();
         for g in &mut self.groups {
-            if !g.is_standing() || g.cue.is_some() {
+            if !g.is_standing() {
                 continue;
             }
             let nearest = g.members.iter().filter_map(|m| self.peds.get(*m)).map(|p| (p.pos[0] - robot_xy[0]).hypot(p.pos[1] - robot_xy[1])).fold(f64::INFINITY, f64::min);
             if nearest <= cfg.audible_range_m {
-                g.cue = Some(compliance::decide(&cfg, t, rng));
-                heard.push(g.id);
+                if let Some(a) = compliance::answer(&cfg, t, g.cue, rng) {
+                    g.cue = Some(a);
+                    heard.push(g.id);
+                }
             }
         }
         heard
