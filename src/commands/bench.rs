@@ -20,6 +20,8 @@ pub enum BenchCommand {
     Project(ProjectArgs),
     /// The whole perception cycle on four camera pictures and one sweep, per stage.
     Cycle(super::bench_cycle::CycleArgs),
+    /// NDT alignment, ours (CPU backend, GPU adapter) beside PCL's: time, iterations, error, basin.
+    Ndt(super::bench_ndt::NdtArgs),
 }
 
 #[derive(clap::Args)]
@@ -85,6 +87,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Embed(args) => embed(args),
         BenchCommand::Project(args) => project(args),
         BenchCommand::Cycle(args) => super::bench_cycle::run(args),
+        BenchCommand::Ndt(args) => super::bench_ndt::run(args),
     }
 }
 

@@ -22,6 +22,8 @@ pub enum EvalCommand {
     Perception(super::eval_perception::PerceptionArgs),
     /// The NDT localiser on a map the robot built itself, against the simulator's true pose.
     Localize(super::eval_localize::LocalizeArgs),
+    /// 2D NDT mapping of a real Radish laser log, scored with the relations metric.
+    Map2d(super::eval_map2d::Map2dArgs),
 }
 
 #[derive(clap::Args)]
@@ -45,6 +47,7 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<ExitCode> {
         EvalCommand::Predict(args) => run_predict(args),
         EvalCommand::Perception(args) => super::eval_perception::run(args),
         EvalCommand::Localize(args) => super::eval_localize::run(args),
+        EvalCommand::Map2d(args) => super::eval_map2d::run(args),
     }
 }
 

@@ -1,12 +1,14 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod bench_cycle;
+pub mod bench_ndt;
 pub mod config;
 pub mod detect;
 pub mod embed;
 pub mod import_onnx;
 pub mod eval;
 pub mod eval_localize;
+pub mod eval_map2d;
 pub mod eval_perception;
 pub mod lidar;
 pub mod ndt;

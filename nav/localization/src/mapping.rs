@@ -55,7 +55,7 @@ impl Default for MappingConfig {
             // odometry, which overestimates the distance); the map would
             // keep that lean (about 0.2 m after 30 s at the default
             // tolerances, 0.09 m at these).
-            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, ..Default::default() },
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, ..Default::default() },
         }
     }
 }

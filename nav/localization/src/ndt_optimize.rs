@@ -12,6 +12,7 @@ use sheepdog_engine::ndt::{NdtNeighbours, NdtSums};
 use sheepdog_engine::Device;
 
 use crate::cloud::{voxel_grid, PointCloud};
+use crate::correlative::{CorrelativeGrid, SearchWindow, DEFAULT_LEVELS};
 use crate::error::{LocalizationError, Result};
 use crate::ndt_map::NdtMap;
 use crate::ndt_score::{EngineScorer, NdtScorer, Pose6};
@@ -45,6 +46,18 @@ pub struct NdtAlignConfig {
     /// a few degrees wide. 0 turns the search off.
     pub yaw_search_rad: f64,
     pub yaw_search_step_rad: f64,
+    /// Before NDT, a correlative 2D search (x, y, yaw) of the scan's
+    /// obstacle points against the map's (the finest layer's voxels in the
+    /// same height band) within +/- `correlative_xy_m` and
+    /// +/- `correlative_yaw_rad` of the initial guess: NDT's own basin is a
+    /// metre or so and a few degrees. 0 turns it off (then the yaw search
+    /// above runs instead).
+    pub correlative_xy_m: f64,
+    pub correlative_yaw_rad: f64,
+    /// The height band of the obstacle points, metres above `ground_z_m`
+    /// (world frame; the scan's points are levelled by the guess's z, roll and pitch).
+    pub correlative_band_m: [f64; 2],
+    pub ground_z_m: f64,
     /// A direction is degenerate when its marginal information is below
     /// this fraction of the best direction's (translation and rotation apart).
     pub degenerate_ratio: f64,
@@ -65,6 +78,10 @@ impl Default for NdtAlignConfig {
             yaw_search_rad: 30f64.to_radians(),
             yaw_search_step_rad: 5f64.to_radians(),
             degenerate_ratio: 0.02,
+            correlative_xy_m: 3.5,
+            correlative_yaw_rad: 35f64.to_radians(),
+            correlative_band_m: [0.3, 3.0],
+            ground_z_m: 0.0,
         }
     }
 }
@@ -106,6 +123,8 @@ impl NdtResult {
 /// Scorers for every resolution of a map, coarse to fine, and the optimiser over them.
 pub struct NdtAligner {
     scorers: Vec<Box<dyn NdtScorer>>,
+    /// The map's obstacles as a likelihood field, for the correlative stage.
+    correlative: Option<CorrelativeGrid>,
     pub config: NdtAlignConfig,
 }
 
@@ -118,7 +137,10 @@ impl NdtAligner {
             .iter()
             .map(|l| EngineScorer::new(device, l, config.outlier_ratio, config.neighbours, max_points).map(|s| Box::new(s) as Box<dyn NdtScorer>))
             .collect::<Result<Vec<_>>>()?;
-        Self::with_scorers(scorers, config)
+        let mut aligner = Self::with_scorers(scorers, config)?;
+        // Built even when the coarse stage is off: re-localisation searches it.
+        aligner.correlative = obstacle_field(map, &config);
+        Ok(aligner)
     }
 
     /// Any scorers, coarse to fine.
@@ -126,7 +148,7 @@ impl NdtAligner {
         if scorers.is_empty() {
             return Err(LocalizationError::Input("an NDT aligner needs at least one resolution".into()));
         }
-        Ok(Self { scorers, config })
+        Ok(Self { scorers, correlative: None, config })
     }
 
     pub fn backend(&self) -> &'static str {
@@ -136,6 +158,35 @@ impl NdtAligner {
     /// Aligns a scan (scan frame) to the map from `init` (`world_from_scan`).
     /// Too few points give `converged: false` at `init`.
     pub fn align(&mut self, scan: &[[f32; 3]], init: &Pose6) -> Result<NdtResult> {
+        let coarse = self.config.correlative_xy_m > 0.0 || self.config.correlative_yaw_rad > 0.0;
+        self.align_from(scan, init, coarse)
+    }
+
+    /// Re-localisation when the pose is lost: the correlative search over
+    /// `window` around `centre` (x, y, yaw of a `world_from_scan` guess whose
+    /// z, roll and pitch are kept), NDT from each of the best `hypotheses`,
+    /// and the converged result with the highest NVTL. None when no
+    /// hypothesis converges (or the map has no obstacle field).
+    pub fn relocalise(&mut self, scan: &[[f32; 3]], centre: &Pose6, window: &SearchWindow, hypotheses: usize) -> Result<Option<NdtResult>> {
+        let Some(grid) = &self.correlative else { return Ok(None) };
+        let points = obstacle_points(scan, centre, &self.config);
+        if points.len() < self.config.min_points {
+            return Ok(None);
+        }
+        let candidates = grid.search(&points, [centre[0], centre[1], centre[5]], window, hypotheses.max(1));
+        let mut best: Option<NdtResult> = None;
+        for c in candidates {
+            let init = [c.pose[0], c.pose[1], centre[2], centre[3], centre[4], c.pose[2]];
+            let r = self.align_from(scan, &init, false)?;
+            tracing::debug!(correlative = c.score, nvtl = r.nvtl, converged = r.converged, x = r.pose[0], y = r.pose[1], "NDT re-localisation hypothesis");
+            if r.converged && best.as_ref().is_none_or(|b| r.nvtl > b.nvtl) {
+                best = Some(r);
+            }
+        }
+        Ok(best)
+    }
+
+    fn align_from(&mut self, scan: &[[f32; 3]], init: &Pose6, coarse_search: bool) -> Result<NdtResult> {
         let finite = scan.iter().filter(|p| p.iter().all(|v| v.is_finite())).count();
         if finite < self.config.min_points || init.iter().any(|v| !v.is_finite()) {
             tracing::debug!(points = finite, "NDT: scan too small to align");
@@ -156,7 +207,10 @@ impl NdtAligner {
             // one's basin: a centimetre / ten milliradians is enough there.
             let epsilon = if i + 1 < layers { self.config.epsilon.max(self.config.coarse_epsilon) } else { self.config.epsilon };
             if i == 0 {
-                pose = yaw_search(scorer.as_mut(), pose, &self.config)?;
+                pose = match &self.correlative {
+                    Some(grid) if coarse_search => correlative_start(grid, scorer.as_mut(), scan, pose, &self.config)?,
+                    _ => yaw_search(scorer.as_mut(), pose, &self.config)?,
+                };
             }
             let run = newton(scorer.as_mut(), pose, epsilon, &self.config)?;
             layer_iterations.push(run.iterations);
@@ -189,6 +243,62 @@ fn wrap_angle(a: f64) -> f64 {
     } else {
         w
     }
+}
+
+/// The obstacle field of a map: per voxel of the finest layer whose mean
+/// lies in the height band, its mean and the two ends of its longest axis
+/// (one standard deviation out), so walls are lines and not dots.
+fn obstacle_field(map: &NdtMap, config: &NdtAlignConfig) -> Option<CorrelativeGrid> {
+    let layer = map.layers.last()?;
+    let (lo, hi) = (config.ground_z_m + config.correlative_band_m[0], config.ground_z_m + config.correlative_band_m[1]);
+    let mut points = Vec::new();
+    for v in layer.voxels.values().filter(|v| v.mean[2] > lo && v.mean[2] < hi) {
+        let c = Matrix3::from_fn(|r, k| v.covariance[r][k]);
+        let e = SymmetricEigen::new(c);
+        let (k, l) = e.eigenvalues.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (k, &l)| if l > b.1 { (k, l) } else { b });
+        let axis = e.eigenvectors.column(k) * l.max(0.0).sqrt();
+        for s in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+            points.push([v.mean[0] + s * axis[0], v.mean[1] + s * axis[1]]);
+        }
+    }
+    match CorrelativeGrid::from_points(&points, 0.1, 0.2, DEFAULT_LEVELS) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            tracing::debug!("NDT: no correlative stage: {e}");
+            None
+        }
+    }
+}
+
+/// The scan's obstacle points for the correlative stage: levelled by the
+/// guess's roll and pitch, in the height band, thinned to one per 0.2 m cell.
+fn obstacle_points(scan: &[[f32; 3]], init: &Pose6, config: &NdtAlignConfig) -> Vec<[f32; 2]> {
+    let level = crate::ndt_score::pose_to_isometry(&[0.0, 0.0, init[2], init[3], init[4], 0.0]);
+    let (lo, hi) = (config.ground_z_m + config.correlative_band_m[0], config.ground_z_m + config.correlative_band_m[1]);
+    let mut seen = std::collections::HashSet::new();
+    scan.iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .filter_map(|p| {
+            let q = level * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let cell = ((q.x / 0.2).floor() as i64, (q.y / 0.2).floor() as i64);
+            (q.z > lo && q.z < hi && seen.insert(cell)).then_some([q.x as f32, q.y as f32])
+        })
+        .collect()
+}
+
+/// The correlative search's best pose when NDT's coarsest score prefers it
+/// to the initial guess (a guess already in the basin is kept).
+fn correlative_start(grid: &CorrelativeGrid, scorer: &mut dyn NdtScorer, scan: &[[f32; 3]], init: Pose6, config: &NdtAlignConfig) -> Result<Pose6> {
+    let points = obstacle_points(scan, &init, config);
+    if points.len() < config.min_points {
+        return yaw_search(scorer, init, config);
+    }
+    let window = SearchWindow { half_xy_m: config.correlative_xy_m, half_yaw_rad: config.correlative_yaw_rad, yaw_step_rad: 0.5f64.to_radians() };
+    let Some(best) = grid.search(&points, [init[0], init[1], init[5]], &window, 1).first().copied() else { return Ok(init) };
+    let cand: Pose6 = [best.pose[0], best.pose[1], init[2], init[3], init[4], best.pose[2]];
+    let (a, b) = (scorer.derivatives(&init, false)?.score, scorer.derivatives(&cand, false)?.score);
+    tracing::trace!(score = best.score, ndt_init = a, ndt_candidate = b, "NDT: correlative start");
+    Ok(if b > a { cand } else { init })
 }
 
 /// The pose among yaw offsets of the initial guess that scores best.
@@ -407,7 +517,7 @@ mod tests {
         let field: Vec<[f32; 3]> = (0..60_000).map(|_| [rng.gen_range(-20.0..20.0), rng.gen_range(-20.0..20.0), rng.gen_range(-0.01..0.01)]).collect();
         let map = NdtMap::build(&field, &NdtMapConfig::default()).unwrap();
         let scan: Vec<[f32; 3]> = field.iter().step_by(15).filter(|p| p[0].hypot(p[1]) < 12.0).map(|p| [p[0], p[1], p[2] - 0.05]).collect();
-        let config = NdtAlignConfig { yaw_search_rad: 0.0, ..Default::default() };
+        let config = NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, ..Default::default() };
         let mut aligner = NdtAligner::new(&map, &Device::Cpu, scan.len(), config).unwrap();
         let r = aligner.align(&scan, &[0.0; 6]).unwrap();
         // The height is recovered (the scan was 5 cm low).

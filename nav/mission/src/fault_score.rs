@@ -44,7 +44,7 @@ fn reason_for(kind: &FaultKind) -> Option<Reason> {
         FaultKind::LidarDrop => Some(Reason::LidarTimeout),
         FaultKind::CameraDrop { .. } => Some(Reason::CameraTimeout),
         FaultKind::LinkLoss => Some(Reason::StateTimeout),
-        FaultKind::PacketLoss { .. } | FaultKind::LidarNoise { .. } => None,
+        FaultKind::PacketLoss { .. } | FaultKind::LidarNoise { .. } | FaultKind::Kidnap { .. } => None,
     }
 }
 

@@ -63,7 +63,7 @@ impl Default for NdtLocaliserConfig {
             odom_yaw_sigma_floor_rad: 0.5f64.to_radians(),
             odom_yaw_sigma_per_rad: 0.05,
             odom_yaw_sigma_per_m: 0.5f64.to_radians(),
-            align: NdtAlignConfig { yaw_search_rad: 0.0, max_iterations: 20, ..Default::default() },
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, ..Default::default() },
         }
     }
 }

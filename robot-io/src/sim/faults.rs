@@ -19,6 +19,9 @@ pub enum FaultKind {
     PacketLoss { probability: f64 },
     /// Extra range noise on every return, standard deviation in metres.
     LidarNoise { sigma_m: f64 },
+    /// At its start the robot is carried this far (metres) to a clear spot,
+    /// its heading kept, without its odometry noticing (a localisation test).
+    Kidnap { distance_m: f64 },
 }
 
 impl FaultKind {
@@ -29,6 +32,7 @@ impl FaultKind {
             Self::LinkLoss => "link-loss",
             Self::PacketLoss { .. } => "packet-loss",
             Self::LidarNoise { .. } => "lidar-noise",
+            Self::Kidnap { .. } => "kidnap",
         }
     }
 
@@ -93,7 +97,8 @@ fn parse_one(item: &str, cameras: &[String]) -> std::result::Result<Fault, Strin
         }
         "packet-loss" => FaultKind::PacketLoss { probability: fraction("probability")? },
         "lidar-noise" => FaultKind::LidarNoise { sigma_m: fraction("sigma in metres")? },
-        other => return Err(format!("unknown fault kind `{other}` (lidar-drop, camera-drop, link-loss, packet-loss, lidar-noise)")),
+        "kidnap" => FaultKind::Kidnap { distance_m: param.map_or(Ok(5.0), |p| number(p, "distance in metres"))? },
+        other => return Err(format!("unknown fault kind `{other}` (lidar-drop, camera-drop, link-loss, packet-loss, lidar-noise, kidnap)")),
     };
     Ok(Fault { kind, start_s, duration_s })
 }
@@ -117,9 +122,30 @@ pub fn active_at(faults: &[Fault], t: f64) -> ActiveFaults {
             FaultKind::CameraDrop { camera } => a.cameras_down.push(camera.clone()),
             FaultKind::PacketLoss { probability } => a.packet_loss = a.packet_loss.max(*probability),
             FaultKind::LidarNoise { sigma_m } => a.extra_range_noise_m = a.extra_range_noise_m.max(*sigma_m),
+            FaultKind::Kidnap { .. } => {}
         }
     }
     a
+}
+
+/// The distance of a kidnap that starts in `(t0, t1]`, if one does.
+pub fn kidnap_due(faults: &[Fault], t0: f64, t1: f64) -> Option<f64> {
+    faults.iter().find_map(|f| match f.kind {
+        FaultKind::Kidnap { distance_m } if f.start_s > t0 && f.start_s <= t1 => Some(distance_m),
+        _ => None,
+    })
+}
+
+/// Where a kidnapped robot lands: `distance_m` away in the first of 16
+/// directions (straight ahead first, then alternating sides) whose spot is
+/// at least 0.8 m clear of every obstacle; the heading is kept. Nowhere
+/// clear: it stays.
+pub fn kidnap_target(world: &super::world::World, from: crate::types::Pose2, distance_m: f64) -> crate::types::Pose2 {
+    (0..16)
+        .map(|k| from.yaw + if k % 2 == 0 { 1.0 } else { -1.0 } * ((k + 1) / 2) as f64 * std::f64::consts::TAU / 16.0)
+        .map(|a| crate::types::Pose2 { x: from.x + distance_m * a.cos(), y: from.y + distance_m * a.sin(), yaw: from.yaw })
+        .find(|p| world.clearance([p.x, p.y]) >= 0.8)
+        .unwrap_or(from)
 }
 
 #[cfg(test)]
@@ -142,6 +168,19 @@ mod tests {
         assert!(a.lidar_drop && !a.link_loss);
         assert_eq!(a.packet_loss, 0.2);
         assert!(!active_at(&f, 125.0).lidar_drop);
+    }
+
+    #[test]
+    fn a_kidnap_is_due_once_and_lands_clear_of_obstacles() {
+        let f = parse_faults("kidnap@30+0:5", &rig()).unwrap();
+        assert_eq!(f[0].kind, FaultKind::Kidnap { distance_m: 5.0 });
+        assert_eq!(kidnap_due(&f, 29.95, 30.05), Some(5.0));
+        assert_eq!(kidnap_due(&f, 30.05, 30.15), None);
+        let world = super::super::world::World::new(super::super::world::default_campus());
+        let from = crate::types::Pose2 { x: 0.0, y: 5.0, yaw: 0.3 };
+        let to = kidnap_target(&world, from, 5.0);
+        assert!(((to.x - from.x).hypot(to.y - from.y) - 5.0).abs() < 1e-9 && to.yaw == from.yaw, "{to:?}");
+        assert!(world.clearance([to.x, to.y]) >= 0.8);
     }
 
     #[test]

@@ -284,6 +284,9 @@ impl Sim {
         self.t = t0 + dt;
         let t = self.t;
         self.active_faults = active_at(&self.faults, t);
+        if let Some(d) = super::faults::kidnap_due(&self.faults, t0, t) {
+            self.laikago.pose_world = super::faults::kidnap_target(&self.world, self.laikago.pose_world, d);
+        }
         self.step_pedestrians(t);
         self.laikago.link_up = !self.active_faults.link_loss;
         self.laikago.step(t, dt, &self.world)?;

@@ -1,4 +1,4 @@
-//! Test and benchmark helpers (feature `testing`): a 16-beam LiDAR sweep
+//! Synthetic sweeps for tests and benchmarks: a 16-beam LiDAR sweep
 //! ray-cast into the simulator's world (its obstacles and the ground
 //! plane), and a map accumulated from such sweeps, as the robot's own
 //! mapping run would record it.
