@@ -53,6 +53,8 @@ enum Command {
     Ndt(commands::ndt::NdtCommand),
     /// The occupancy grid of a map (PNG and the ROS map_server PGM/YAML).
     Occupancy(commands::ndt::OccupancyArgs),
+    /// Build a map (PCD) from a recording: scan-to-map NDT, keyframes, loop closure.
+    Map(commands::map::Args),
 }
 
 fn main() -> ExitCode {
@@ -78,6 +80,7 @@ fn main() -> ExitCode {
         Command::Track(args) => commands::track::run(args),
         Command::Ndt(cmd) => commands::ndt::run(cmd),
         Command::Occupancy(args) => commands::ndt::occupancy(args),
+        Command::Map(args) => commands::map::run(args),
     };
     match result {
         Ok(code) => code,

@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use sheepdog_engine::{BackendKind, Device};
 use sheepdog_mission::eval_localize::{build_map, evaluate, read_map_points, write_map};
-use sheepdog_robot_io::sim::Scenario;
+use sheepdog_robot_io::sim::{Fault, FaultKind, Scenario};
 
 #[derive(clap::Args)]
 pub struct LocalizeArgs {
@@ -34,6 +34,12 @@ pub struct LocalizeArgs {
     /// Number of simulated pedestrians (both runs).
     #[arg(long)]
     pedestrians: Option<usize>,
+    /// Carry the robot away at this time (seconds; repeatable).
+    #[arg(long, value_name = "T")]
+    kidnap: Vec<f64>,
+    /// How far a kidnap carries it, metres.
+    #[arg(long, default_value_t = 5.0)]
+    kidnap_distance: f64,
     /// auto | gpu | cpu (the NDT scorer's backend).
     #[arg(long)]
     backend: Option<String>,
@@ -73,7 +79,9 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
         }
     };
     eprintln!("eval localize: seed {}, {:.0} s on a map of {} points ({source})", args.seed, args.duration, points.len());
-    let mut report = evaluate(&scored, &points, &device, source)?;
+    anyhow::ensure!(args.kidnap.iter().all(|t| t.is_finite() && *t >= 0.0) && args.kidnap_distance.is_finite() && args.kidnap_distance > 0.0, "--kidnap times must be non-negative and --kidnap-distance positive");
+    let faults = args.kidnap.iter().map(|&t| Fault { kind: FaultKind::Kidnap { distance_m: args.kidnap_distance }, start_s: t, duration_s: 0.0 }).collect();
+    let mut report = evaluate(&scored, &points, &device, source, faults)?;
     report.map_build = map_build;
     let json = serde_json::to_string_pretty(&report)?;
     if let Some(out) = &args.out {
@@ -87,6 +95,11 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
         if let Some(b) = &report.map_build {
             println!("  mapping run: {} keyframes from {} sweeps, its poses at most {:.3} m / {:.2} deg from the truth (raw odometry {:.3} m at its end)", b.keyframes, b.sweeps, b.max_pose_error_m, b.max_yaw_error_deg, b.final_odometry_error_m);
         }
+        for k in &report.kidnaps {
+            let f = |v: Option<f64>| v.map_or("never".to_string(), |t| format!("after {t:.1} s"));
+            println!("  kidnap at {:.0} s ({:.1} m): noticed {}, recovered {}", k.at_s, k.distance_m, f(k.detected_after_s), f(k.recovered_after_s));
+        }
+        println!("  lost {} times, {} re-localisations, {} of {} kidnaps recovered in time", report.lost, report.recoveries, report.kidnaps_recovered, report.kidnaps.len());
         println!("  {} sweeps, {} divergences; {:.1} ms per scan median, {:.1} p99 ({} on {})", report.sweeps, report.divergences, report.ms_per_scan.median, report.ms_per_scan.p99, report.backend, report.adapter);
     }
     Ok(ExitCode::SUCCESS)

@@ -11,6 +11,7 @@ pub mod eval_localize;
 pub mod eval_map2d;
 pub mod eval_perception;
 pub mod lidar;
+pub mod map;
 pub mod ndt;
 pub mod record;
 pub mod replay;

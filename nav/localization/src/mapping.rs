@@ -4,8 +4,15 @@
 //! a sweep becomes a keyframe when the robot has moved about a metre or
 //! turned about ten degrees since the last one, and the local map is
 //! rebuilt with it. The map is every keyframe's cloud in the world frame,
-//! voxel-filtered, written as PCD. No loop closure: the drift is the
-//! scan-to-map matcher's, far below the odometry's.
+//! voxel-filtered, written as PCD.
+//!
+//! Loop closure: when a new keyframe lies near a keyframe taken long
+//! before (the robot came back), its cloud is aligned by NDT against the
+//! map of that old keyframe's neighbourhood alone; a healthy match is an
+//! edge of a planar pose graph over the keyframes (x, y, yaw; consecutive
+//! keyframes tied by their scan-to-map poses), which is optimised and
+//! written back into the keyframes, so the drift accumulated around the
+//! loop is spread along it instead of tearing the map where it closes.
 
 use nalgebra::Point3;
 
@@ -14,6 +21,7 @@ use crate::error::Result;
 use crate::ndt_map::{NdtMap, NdtMapConfig};
 use crate::ndt_optimize::{NdtAlignConfig, NdtAligner};
 use crate::ndt_score::{isometry_to_pose, pose_to_isometry, Pose6};
+use crate::pose_graph::{between, information_of, Edge2, PoseGraph2};
 use sheepdog_engine::Device;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +45,19 @@ pub struct MappingConfig {
     pub planar: bool,
     pub ndt: NdtMapConfig,
     pub align: NdtAlignConfig,
+    /// Loop closure: an old keyframe at least `loop_min_gap` keyframes back
+    /// and within `loop_radius_m`; the neighbourhood matched (keyframes
+    /// either side); the NVTL and the largest correction a closure may have;
+    /// the sigmas of the graph's edges. `loop_min_gap` 0 turns it off.
+    pub loop_min_gap: usize,
+    pub loop_radius_m: f64,
+    pub loop_neighbourhood: usize,
+    pub loop_min_nvtl: f64,
+    pub loop_max_correction_m: f64,
+    pub odom_sigma_m: f64,
+    pub odom_sigma_rad: f64,
+    pub loop_sigma_m: f64,
+    pub loop_sigma_rad: f64,
 }
 
 impl Default for MappingConfig {
@@ -56,6 +77,15 @@ impl Default for MappingConfig {
             // keep that lean (about 0.2 m after 30 s at the default
             // tolerances, 0.09 m at these).
             align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, ..Default::default() },
+            loop_min_gap: 40,
+            loop_radius_m: 5.0,
+            loop_neighbourhood: 10,
+            loop_min_nvtl: 0.3,
+            loop_max_correction_m: 2.0,
+            odom_sigma_m: 0.02,
+            odom_sigma_rad: 0.3f64.to_radians(),
+            loop_sigma_m: 0.03,
+            loop_sigma_rad: 0.3f64.to_radians(),
         }
     }
 }
@@ -64,6 +94,8 @@ impl Default for MappingConfig {
 #[derive(Debug, Clone)]
 pub struct Keyframe {
     pub pose_world_from_robot: Pose6,
+    /// The pose scan-to-map matching gave it, before any loop closure moved it.
+    pub pose_before_loops: Pose6,
     pub cloud_robot: Vec<[f32; 3]>,
 }
 
@@ -74,6 +106,8 @@ pub struct MappingStep {
     /// The match was taken (else the prior was kept).
     pub matched: bool,
     pub keyframe: bool,
+    /// A loop was closed at this keyframe (the graph was optimised).
+    pub loop_closed: bool,
 }
 
 pub struct Mapper {
@@ -82,15 +116,19 @@ pub struct Mapper {
     keyframes: Vec<Keyframe>,
     aligner: Option<NdtAligner>,
     pose: Pose6,
+    /// Keyframes x, y, yaw and their edges.
+    graph: PoseGraph2,
     /// Sweeps whose match failed (the prior was kept).
     pub failed_matches: u64,
     pub sweeps: u64,
+    pub loop_candidates: u64,
+    pub loop_closures: u64,
 }
 
 impl Mapper {
     /// A mapper from a known start pose (`world_from_robot`), scoring on `device`.
     pub fn new(device: &Device, start: Pose6, config: MappingConfig) -> Self {
-        Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, failed_matches: 0, sweeps: 0 }
+        Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, graph: PoseGraph2::default(), failed_matches: 0, sweeps: 0, loop_candidates: 0, loop_closures: 0 }
     }
 
     pub fn keyframes(&self) -> &[Keyframe] {
@@ -121,11 +159,65 @@ impl Mapper {
             }
         }
         let keyframe = self.keyframes.last().is_none_or(|k| self.moved_enough(&k.pose_world_from_robot));
+        let mut loop_closed = false;
         if keyframe {
-            self.keyframes.push(Keyframe { pose_world_from_robot: self.pose, cloud_robot: cloud });
+            self.keyframes.push(Keyframe { pose_world_from_robot: self.pose, pose_before_loops: self.pose, cloud_robot: cloud });
+            loop_closed = self.add_to_graph()?;
             self.rebuild_local_map()?;
         }
-        Ok(MappingStep { pose_world_from_robot: self.pose, matched, keyframe })
+        Ok(MappingStep { pose_world_from_robot: self.pose, matched, keyframe, loop_closed })
+    }
+
+    /// The newest keyframe as a graph node tied to the previous one; a loop
+    /// closure when one is found (then the graph is optimised and the
+    /// keyframes and the current pose follow it).
+    fn add_to_graph(&mut self) -> Result<bool> {
+        let p = self.pose;
+        let k = self.graph.add_pose([p[0], p[1], p[5]]);
+        if k == 0 {
+            return Ok(false);
+        }
+        let m = between(self.graph.poses[k - 1], self.graph.poses[k]);
+        self.graph.add_edge(Edge2 { from: k - 1, to: k, measurement: m, information: information_of(self.config.odom_sigma_m, self.config.odom_sigma_rad) })?;
+        let Some((old, matched)) = self.find_loop(k)? else { return Ok(false) };
+        let m = between(self.graph.poses[old], [matched[0], matched[1], matched[5]]);
+        self.graph.add_edge(Edge2 { from: old, to: k, measurement: m, information: information_of(self.config.loop_sigma_m, self.config.loop_sigma_rad) })?;
+        self.graph.optimize(10, 1e-6);
+        for (kf, g) in self.keyframes.iter_mut().zip(&self.graph.poses) {
+            let q = &mut kf.pose_world_from_robot;
+            (q[0], q[1], q[5]) = (g[0], g[1], g[2]);
+        }
+        self.pose = self.keyframes[k].pose_world_from_robot;
+        self.loop_closures += 1;
+        Ok(true)
+    }
+
+    /// An old keyframe near keyframe `k` and the pose NDT gives `k` against
+    /// the old keyframe's neighbourhood, when the match is healthy.
+    fn find_loop(&mut self, k: usize) -> Result<Option<(usize, Pose6)>> {
+        let c = &self.config;
+        if c.loop_min_gap == 0 || k < c.loop_min_gap {
+            return Ok(None);
+        }
+        let here = self.graph.poses[k];
+        let dist = |i: usize, g: &PoseGraph2| (g.poses[i][0] - here[0]).hypot(g.poses[i][1] - here[1]);
+        let Some(old) = (0..=k - c.loop_min_gap).filter(|&i| dist(i, &self.graph) < c.loop_radius_m).min_by(|&a, &b| dist(a, &self.graph).total_cmp(&dist(b, &self.graph))) else { return Ok(None) };
+        self.loop_candidates += 1;
+        let (lo, hi) = (old.saturating_sub(c.loop_neighbourhood), (old + c.loop_neighbourhood).min(k - c.loop_min_gap));
+        let points = world_points(self.keyframes[lo..=hi].iter());
+        let map = NdtMap::build(&points, &c.ndt)?;
+        // The drift since the old keyframe may exceed NDT's basin: the correlative stage first.
+        let align = NdtAlignConfig { correlative_xy_m: 2.0, correlative_yaw_rad: 10f64.to_radians(), ..c.align };
+        let mut aligner = NdtAligner::new(&map, &self.device, 40_000, align)?;
+        let above: Vec<[f32; 3]> = self.keyframes[k].cloud_robot.iter().filter(|p| p[2] >= c.match_min_z_m).copied().collect();
+        let r = aligner.align(&above, &self.pose)?;
+        let correction = (r.pose[0] - self.pose[0]).hypot(r.pose[1] - self.pose[1]);
+        if !r.converged || r.nvtl < c.loop_min_nvtl || correction > c.loop_max_correction_m {
+            tracing::debug!(k, old, nvtl = r.nvtl, correction, "mapping: loop candidate refused");
+            return Ok(None);
+        }
+        tracing::debug!(k, old, nvtl = r.nvtl, correction, "mapping: loop closed");
+        Ok(Some((old, r.pose)))
     }
 
     fn moved_enough(&self, last: &Pose6) -> bool {

@@ -58,6 +58,9 @@ pub struct NdtAlignConfig {
     /// (world frame; the scan's points are levelled by the guess's z, roll and pitch).
     pub correlative_band_m: [f64; 2],
     pub ground_z_m: f64,
+    /// Layers coarser than this are skipped (a prior known to a few
+    /// centimetres needs no 2 m voxels); infinity runs them all.
+    pub coarsest_resolution_m: f64,
     /// A direction is degenerate when its marginal information is below
     /// this fraction of the best direction's (translation and rotation apart).
     pub degenerate_ratio: f64,
@@ -82,6 +85,7 @@ impl Default for NdtAlignConfig {
             correlative_yaw_rad: 35f64.to_radians(),
             correlative_band_m: [0.3, 3.0],
             ground_z_m: 0.0,
+            coarsest_resolution_m: f64::INFINITY,
         }
     }
 }
@@ -196,7 +200,9 @@ impl NdtAligner {
         let mut layer_iterations = Vec::with_capacity(self.scorers.len());
         let mut last = None;
         let layers = self.scorers.len();
-        for (i, scorer) in self.scorers.iter_mut().enumerate() {
+        // The finest layer always runs, whatever the limit says.
+        let first = self.scorers.iter().position(|s| s.resolution_m() <= self.config.coarsest_resolution_m).unwrap_or(layers - 1);
+        for (i, scorer) in self.scorers.iter_mut().enumerate().skip(first) {
             let leaf = self.config.coarse_leaf_fraction * scorer.resolution_m();
             let coarse = if i + 1 < layers && leaf > 0.0 { Some(voxel_grid(&PointCloud::from_points(scan.to_vec()), leaf as f32)?.points) } else { None };
             match coarse {
@@ -206,7 +212,7 @@ impl NdtAligner {
             // Coarse resolutions only have to bring the pose into the fine
             // one's basin: a centimetre / ten milliradians is enough there.
             let epsilon = if i + 1 < layers { self.config.epsilon.max(self.config.coarse_epsilon) } else { self.config.epsilon };
-            if i == 0 {
+            if i == first {
                 pose = match &self.correlative {
                     Some(grid) if coarse_search => correlative_start(grid, scorer.as_mut(), scan, pose, &self.config)?,
                     _ => yaw_search(scorer.as_mut(), pose, &self.config)?,

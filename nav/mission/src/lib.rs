@@ -31,7 +31,7 @@ pub mod voice;
 
 pub use config::RobotConfig;
 pub use control::{drive, ControlLoop, LoopReport, StepOutput};
-pub use ndt_localiser::{NdtLocaliser, NdtLocaliserConfig};
+pub use ndt_localiser::{NdtLocaliser, NdtLocaliserConfig, RelocalisationStats};
 pub use perception_stage::PerceptionStage;
 
 /// Errors of the loop: a stage failed (the robot has been told to stop).

@@ -3,7 +3,9 @@
 //! localisation crate's scan-to-map [`Mapper`] with the odometry's
 //! increment since the previous sweep as its prior. `sheepdog sim
 //! --build-map` and `sheepdog eval localize` feed it from the loop's
-//! observations and write its map as PCD.
+//! observations and write its map as PCD; `sheepdog map --record` feeds it
+//! from a recording ([`map_recording`]: the recorded RS-16 packets through
+//! the same driver, the recorded robot state as the odometry).
 
 use std::path::Path;
 
@@ -63,4 +65,85 @@ impl MapBuilder {
         write_pcd(path, &cloud, PcdEncoding::Binary)?;
         Ok(cloud.len())
     }
+}
+
+/// What mapping a recording did (and, when the recording holds the
+/// simulator's true pose, how far the map's keyframes are from it).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RecordingMapReport {
+    pub sweeps: u64,
+    pub keyframes: usize,
+    pub failed_matches: u64,
+    pub loop_candidates: u64,
+    pub loop_closures: u64,
+    pub points: usize,
+    /// Keyframe distance to the recorded truth (mean, max), before and after loop closure.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub keyframe_error_before_loops_m: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub keyframe_error_after_loops_m: Option<[f64; 2]>,
+}
+
+/// The pose of a recorded `foxglove.PoseInFrame` message (planar).
+fn recorded_pose(data: &[u8]) -> Option<Pose2> {
+    let v: serde_json::Value = serde_json::from_slice(data).ok()?;
+    let p = &v["pose"];
+    let (x, y) = (p["position"]["x"].as_f64()?, p["position"]["y"].as_f64()?);
+    let (qz, qw) = (p["orientation"]["z"].as_f64()?, p["orientation"]["w"].as_f64()?);
+    Some(Pose2 { x, y, yaw: 2.0 * qz.atan2(qw) })
+}
+
+/// Maps a recording from `start_world` (or, when None, the first recorded
+/// true pose, else the origin): every sweep the RS-16 driver rebuilds from
+/// the recorded packets, with the latest recorded robot state as odometry.
+pub fn map_recording(path: &Path, device: &Device, start_world: Option<Pose2>, robot_from_lidar: Isometry3<f64>, config: MappingConfig) -> Result<(MapBuilder, RecordingMapReport), crate::MissionError> {
+    use sheepdog_robot_io::mcap::{LidarReplayer, McapReader, TOPIC_POSE, TOPIC_STATE};
+    let mut reader = McapReader::open(path)?;
+    let mut replayer = LidarReplayer::default();
+    let (mut state, mut truth): (Option<sheepdog_robot_io::types::RobotState>, Option<Pose2>) = (None, None);
+    let mut builder: Option<MapBuilder> = None;
+    let mut keyframe_truth: Vec<Option<Pose2>> = Vec::new();
+    let mut sweeps = Vec::new();
+    let mut bad_states = 0u64;
+    while let Some(m) = reader.next_message()? {
+        let Some(topic) = reader.channels.get(&m.channel_id).map(|c| c.topic.clone()) else { continue };
+        match topic.as_str() {
+            TOPIC_STATE => match serde_json::from_slice::<serde_json::Value>(&m.data).ok().and_then(|v| serde_json::from_value(v["state"].clone()).ok()) {
+                Some(s) => state = Some(s),
+                None => bad_states += 1,
+            },
+            TOPIC_POSE => truth = recorded_pose(&m.data).or(truth),
+            _ => replayer.push(&topic, &m, &mut sweeps),
+        }
+        for sweep in sweeps.drain(..) {
+            let Some(st) = state else { continue };
+            let b = builder.get_or_insert_with(|| MapBuilder::new(device, start_world.or(truth).unwrap_or_default(), robot_from_lidar, config.clone()));
+            let obs = Observations { time_s: m.log_time_ns as f64 * 1e-9, state: Some(st), sweeps: vec![sweep], ..Default::default() };
+            if let Some(step) = b.observe(&obs, &[])? {
+                if step.keyframe {
+                    keyframe_truth.push(truth);
+                }
+            }
+        }
+    }
+    if bad_states > 0 {
+        tracing::warn!(bad_states, "{}: robot state messages that did not parse were skipped", path.display());
+    }
+    let builder = builder.ok_or_else(|| crate::MissionError::Config { path: path.to_path_buf(), what: "no LiDAR sweep with a robot state before it: nothing to map".into() })?;
+    let m = builder.mapper();
+    let errors = |pick: fn(&sheepdog_localization::Keyframe) -> [f64; 6]| -> Option<[f64; 2]> {
+        let e: Vec<f64> = m.keyframes().iter().zip(&keyframe_truth).filter_map(|(k, t)| t.map(|t| (pick(k)[0] - t.x).hypot(pick(k)[1] - t.y))).collect();
+        (!e.is_empty()).then(|| [e.iter().sum::<f64>() / e.len() as f64, e.iter().copied().fold(0.0, f64::max)])
+    };
+    let report = RecordingMapReport {
+        sweeps: m.sweeps,
+        keyframes: m.keyframes().len(),
+        failed_matches: m.failed_matches,
+        loop_candidates: m.loop_candidates,
+        loop_closures: m.loop_closures,
+        points: 0,
+        keyframe_error_before_loops_m: errors(|k| k.pose_before_loops),
+        keyframe_error_after_loops_m: errors(|k| k.pose_world_from_robot),
+    };
+    Ok((builder, report))
 }

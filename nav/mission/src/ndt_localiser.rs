@@ -9,14 +9,20 @@
 //! its NVTL above a floor, and its correction within what the odometry's
 //! uncertainty since the last good match allows. Otherwise the match is
 //! counted as a divergence, the estimate stays on odometry and reports
-//! itself unhealthy until a good match comes.
+//! itself unhealthy until a good match comes. After a few refused matches
+//! in a row the localiser declares itself lost (the robot was carried
+//! away, slipped badly, or the map changed) and re-localises at every
+//! sweep: a correlative search of the 2D obstacle points over a window
+//! around the odometry's estimate, NDT from the best few hypotheses, the
+//! best converged one taken when its NVTL is high.
 
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 use sheepdog_engine::Device;
-use sheepdog_localization::{voxel_grid, NdtAlignConfig, NdtAligner, NdtMap, NdtResult, PointCloud};
+use sheepdog_localization::{voxel_grid, NdtAlignConfig, NdtAligner, NdtMap, NdtResult, PointCloud, SearchWindow};
 use sheepdog_robot_io::robot::Observations;
 use sheepdog_robot_io::types::{LidarSweep, Pose2};
 
@@ -44,7 +50,17 @@ pub struct NdtLocaliserConfig {
     pub odom_yaw_sigma_floor_rad: f64,
     pub odom_yaw_sigma_per_rad: f64,
     pub odom_yaw_sigma_per_m: f64,
-    /// The optimiser's settings (the prior is close: no yaw search).
+    /// This many refused matches in a row and the localiser is lost.
+    pub lost_after: u32,
+    /// Re-localisation: the search window around the odometry's estimate
+    /// (half-widths, metres and radians), hypotheses refined by NDT, and
+    /// the NVTL the best one needs.
+    pub reinit_half_xy_m: f64,
+    pub reinit_half_yaw_rad: f64,
+    pub reinit_yaw_step_rad: f64,
+    pub reinit_hypotheses: usize,
+    pub reinit_min_nvtl: f64,
+    /// The optimiser's settings (the prior is close: no yaw or correlative search, no 2 m layer).
     #[serde(skip)]
     pub align: NdtAlignConfig,
 }
@@ -63,7 +79,13 @@ impl Default for NdtLocaliserConfig {
             odom_yaw_sigma_floor_rad: 0.5f64.to_radians(),
             odom_yaw_sigma_per_rad: 0.05,
             odom_yaw_sigma_per_m: 0.5f64.to_radians(),
-            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, ..Default::default() },
+            lost_after: 3,
+            reinit_half_xy_m: 10.0,
+            reinit_half_yaw_rad: 45f64.to_radians(),
+            reinit_yaw_step_rad: 0.5f64.to_radians(),
+            reinit_hypotheses: 4,
+            reinit_min_nvtl: 0.25,
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 1.0, ..Default::default() },
         }
     }
 }
@@ -74,6 +96,20 @@ pub enum Rejection {
     NotConverged,
     LowNvtl,
     Jump,
+}
+
+/// The localiser's account of losing and finding itself, shared with
+/// whoever holds a handle (the loop owns the localiser itself).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RelocalisationStats {
+    /// Times the localiser declared itself lost.
+    pub lost: u64,
+    /// Re-localisations taken.
+    pub recoveries: u64,
+    /// Sweeps spent searching while lost.
+    pub searches: u64,
+    /// (time lost, time recovered) per episode, seconds.
+    pub episodes: Vec<(f64, Option<f64>)>,
 }
 
 /// The odometry's travel since the last good match: what its uncertainty grows with.
@@ -97,6 +133,9 @@ pub struct NdtLocaliser {
     report: LocaliserReport,
     last_result: Option<NdtResult>,
     last_rejection: Option<Rejection>,
+    refused_in_row: u32,
+    lost: bool,
+    stats: Arc<Mutex<RelocalisationStats>>,
 }
 
 impl NdtLocaliser {
@@ -119,7 +158,27 @@ impl NdtLocaliser {
             report,
             last_result: None,
             last_rejection: None,
+            refused_in_row: 0,
+            lost: false,
+            stats: Arc::default(),
         })
+    }
+
+    /// A handle on the lost / recovered account, readable after the loop took the localiser.
+    pub fn stats(&self) -> Arc<Mutex<RelocalisationStats>> {
+        self.stats.clone()
+    }
+
+    /// Whether the localiser considers itself lost (re-localising at every sweep).
+    pub fn is_lost(&self) -> bool {
+        self.lost
+    }
+
+    fn with_stats(&self, f: impl FnOnce(&mut RelocalisationStats)) {
+        match self.stats.lock() {
+            Ok(mut s) => f(&mut s),
+            Err(poisoned) => f(&mut poisoned.into_inner()),
+        }
     }
 
     /// A localiser on the map of a PCD (its NDT voxels cached beside it).
@@ -150,9 +209,14 @@ impl NdtLocaliser {
     }
 
     /// Aligns one sweep from the propagated estimate; takes the match when healthy.
-    fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]]) {
+    fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
         let started = Instant::now();
         let scan = prepare_scan(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
+        if self.lost {
+            self.relocalise(&scan, time_s);
+            self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+            return;
+        }
         let init = [self.pose_world.x, self.pose_world.y, 0.0, 0.0, 0.0, self.pose_world.yaw];
         let result = match self.aligner.align(&scan, &init) {
             Ok(r) => r,
@@ -170,12 +234,57 @@ impl NdtLocaliser {
                 self.since_fix = DeadReckoning::default();
                 self.healthy = true;
                 self.last_rejection = None;
+                self.refused_in_row = 0;
                 self.report.matched += 1;
             }
-            Some(why) => self.reject(why),
+            Some(why) => {
+                self.reject(why);
+                self.refused_in_row += 1;
+                if self.refused_in_row >= self.config.lost_after {
+                    self.lost = true;
+                    self.with_stats(|s| {
+                        s.lost += 1;
+                        s.episodes.push((time_s, None));
+                    });
+                    tracing::info!(t = time_s, refused = self.refused_in_row, "NDT localiser: lost, re-localising");
+                }
+            }
         }
         self.last_result = Some(result);
         self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+    }
+
+    /// One re-localisation attempt around the odometry's estimate.
+    fn relocalise(&mut self, scan: &[[f32; 3]], time_s: f64) {
+        let c = &self.config;
+        let window = SearchWindow { half_xy_m: c.reinit_half_xy_m, half_yaw_rad: c.reinit_half_yaw_rad, yaw_step_rad: c.reinit_yaw_step_rad };
+        let centre = [self.pose_world.x, self.pose_world.y, 0.0, 0.0, 0.0, self.pose_world.yaw];
+        let (hypotheses, min_nvtl) = (c.reinit_hypotheses, c.reinit_min_nvtl);
+        self.with_stats(|s| s.searches += 1);
+        let found = match self.aligner.relocalise(scan, &centre, &window, hypotheses) {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!("NDT localiser: re-localisation failed: {e}");
+                None
+            }
+        };
+        let Some(r) = found.filter(|r| r.nvtl >= min_nvtl) else { return };
+        let matched = Pose2 { x: r.pose[0], y: r.pose[1], yaw: r.pose[5] };
+        tracing::info!(t = time_s, nvtl = r.nvtl, jump_m = (matched.x - self.pose_world.x).hypot(matched.y - self.pose_world.y), "NDT localiser: re-localised");
+        self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
+        self.since_fix = DeadReckoning::default();
+        self.healthy = true;
+        self.lost = false;
+        self.refused_in_row = 0;
+        self.last_rejection = None;
+        self.report.matched += 1;
+        self.last_result = Some(r);
+        self.with_stats(|s| {
+            s.recoveries += 1;
+            if let Some(e) = s.episodes.last_mut() {
+                e.1 = Some(time_s);
+            }
+        });
     }
 
     fn reject(&mut self, why: Rejection) {
@@ -213,7 +322,7 @@ impl Localiser for NdtLocaliser {
         // Without odometry there is no prior to match from yet.
         if let (Some(sweep), Some(_)) = (obs.sweeps.last(), self.last_odom) {
             self.report.sweeps += 1;
-            self.correct(sweep, people_world);
+            self.correct(sweep, people_world, obs.time_s);
             self.stamp = obs.time_s;
         }
         PoseEstimate { pose_world_from_robot: self.pose_world, stamp: self.stamp, healthy: self.healthy }

@@ -88,3 +88,52 @@ fn the_ndt_localiser_holds_the_true_pose_on_the_gpu_adapter() {
     assert!(e.max_m < 0.05 && e.max_yaw_rad < 0.5f64.to_radians(), "max error {} m, {} deg", e.max_m, e.max_yaw_rad.to_degrees());
     assert_eq!(e.divergences, 0);
 }
+
+/// The simulator carries the robot 5 m away at 6 s (its odometry does not
+/// notice): the localiser refuses the matches from the odometry's prior,
+/// declares itself lost within a second, re-localises by the correlative
+/// search and NDT within five, and holds the true pose afterwards.
+#[test]
+fn a_kidnapped_robot_is_noticed_within_a_second_and_found_again_within_five() {
+    let scn = Scenario { seed: 22, duration_s: 14.0, crowd: CrowdConfig { count: 10, ..Default::default() }, ..Default::default() };
+    let map = campus_map(&scn);
+    let faults = sheepdog_robot_io::sim::parse_faults("kidnap@6+0:5", &[]).unwrap();
+    let mut sim = Sim::with_faults(&scn, faults).unwrap();
+    let cfg = RobotConfig { start_pose: scn.start, patrol: scn.world.patrol.clone(), patrol_speed_mps: scn.patrol_speed_mps, ..Default::default() };
+    let localiser = NdtLocaliser::new(&map, &Device::Cpu, scn.start, cfg.robot_from_lidar(), NdtLocaliserConfig::default()).unwrap();
+    let stats = localiser.stats();
+    let rig = sim.cameras().to_vec();
+    let mut parts = LoopParts::standard(&cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None);
+    parts.localiser = Box::new(localiser);
+    let mut control = ControlLoop::new(parts);
+    let steps = (scn.duration_s / scn.step_s).round() as u64;
+    let (mut k, mut noticed, mut found, mut jumped, mut after_max) = (0u64, None, None, 0.0f64, 0.0f64);
+    let mut last_truth = scn.start;
+    drive(&mut sim, &mut control, |sim, _, obs, out| {
+        k += 1;
+        let truth = sim.truth().pose_world;
+        jumped = jumped.max((truth.x - last_truth.x).hypot(truth.y - last_truth.y));
+        last_truth = truth;
+        let e = out.pose.pose_world_from_robot;
+        let d = (e.x - truth.x).hypot(e.y - truth.y);
+        let t = obs.time_s;
+        if t > 6.0 && noticed.is_none() && !out.pose.healthy {
+            noticed = Some(t - 6.0);
+        }
+        if noticed.is_some() && found.is_none() && out.pose.healthy && d < 0.1 {
+            found = Some(t - 6.0);
+        }
+        if found.is_some() {
+            after_max = after_max.max(d);
+        }
+        k < steps
+    })
+    .unwrap();
+    let s = stats.lock().unwrap().clone();
+    eprintln!("kidnap: jumped {jumped:.2} m, noticed after {noticed:?} s, found after {found:?} s, then at most {after_max:.3} m; {s:?}");
+    assert!(jumped > 4.9, "the simulator moved the robot only {jumped} m in a step");
+    assert!(noticed.is_some_and(|t| t <= 1.0), "noticed after {noticed:?} s");
+    assert!(found.is_some_and(|t| t <= 5.0), "found after {found:?} s");
+    assert!(after_max < 0.08, "after the recovery the estimate strayed {after_max} m");
+    assert!(s.lost >= 1 && s.recoveries >= 1 && s.episodes.iter().all(|e| e.1.is_some()), "{s:?}");
+}
