@@ -139,3 +139,88 @@ fn ndt_align_recovers_a_known_pose_and_occupancy_writes_the_grid() {
     assert!(dir.join("grid.pgm").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+fn shared(rel: &str) -> PathBuf {
+    let base = std::env::var_os("SHEEPDOG_SHARED").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"));
+    let p = base.join(rel);
+    assert!(p.exists(), "test data missing: {} (set SHEEPDOG_SHARED to the shared folder)", p.display());
+    p
+}
+
+/// A small `bench ndt` (one scan, one trial per basin offset, PCL looked
+/// for where it is not): the report's schema, ours converging from PCL's
+/// quoted offset, and PCL named as absent with the places looked at.
+#[test]
+fn bench_ndt_reports_its_schema_and_names_an_absent_peer() {
+    let dir = temp_dir("bench");
+    let out = dir.join("bench-ndt.json");
+    let run = sheepdog()
+        .args(["bench", "ndt", "--scans", "1", "--runs", "1", "--basin-trials", "1", "--map-spacing", "12", "--no-gpu", "--pcl", "/nonexistent/pcl_ndt", "--json", "--out"])
+        .arg(&out)
+        .env_remove("SHEEPDOG_PCL_NDT")
+        .env("CARGO_TARGET_DIR", &dir)
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(r["pcl"].as_str().unwrap().contains("absent") && r["pcl"].as_str().unwrap().contains("/nonexistent/pcl_ndt"), "{r}");
+    assert!(r["map_points"].as_u64().unwrap() > 50_000 && r["scans"] == 1 && r["timing_offset_m"] == 0.94, "{r}");
+    let s = &r["summary"][0];
+    assert_eq!(s["method"], "ours-cpu");
+    assert!(s["median_align_ms"].as_f64().unwrap() > 0.0 && s["runs"] == 1 && s["converged"] == 1, "{r}");
+    assert!(s["median_error_m"].as_f64().unwrap() < 0.05 && s["median_error_deg"].as_f64().unwrap() < 0.5, "{r}");
+    let basin = r["basin"].as_array().unwrap();
+    assert_eq!(basin.len(), 9, "{r}");
+    assert!(basin.iter().all(|b| b["method"] == "ours-cpu" && b["trials"] == 1 && (0.0..=1.0).contains(&b["success"].as_f64().unwrap())), "{r}");
+    assert!(basin.iter().any(|b| b["offset_m"] == 2.0 && b["offset_deg"] == 20.0), "{r}");
+    assert!(r["speedup_cpu_vs_pcl"].is_null(), "{r}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The first 600 scans of the real ACES log: the relations inside them are
+/// scored, the mapper's error is small, and the odometry is scored beside it.
+#[test]
+fn eval_map2d_scores_the_aces_log_with_the_relations_metric() {
+    let out = sheepdog().args(["eval", "map2d", "--scans", "600", "--json", "--clf"]).arg(shared("data/radish/aces.clf.bz2")).arg("--relations").arg(shared("data/radish/aces.relations")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let n = r["relations"].as_u64().unwrap();
+    assert!(n >= 50 && r["unmatched"].as_u64().unwrap() > 0, "{r}");
+    let t = r["translation_error_m"]["mean"].as_f64().unwrap();
+    let d = r["rotation_error_deg"]["mean"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 0.1 && d < 2.0, "{r}");
+    assert!(r["odometry"]["relations"].as_u64().unwrap() == n, "{r}");
+    assert!(r["mapping"]["keyframes"].as_u64().unwrap() > 20, "{r}");
+    // A relations file with a bad line is an error naming the line.
+    let dir = temp_dir("map2d");
+    let bad = dir.join("bad.relations");
+    std::fs::write(&bad, "1.0 2.0 0.5\n").unwrap();
+    let e = sheepdog().args(["eval", "map2d", "--scans", "10", "--clf"]).arg(shared("data/radish/aces.clf.bz2")).arg("--relations").arg(&bad).output().unwrap();
+    assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("line 1"), "{}", String::from_utf8_lossy(&e.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `sim --record` then `map --record`: the recorded packets through the
+/// driver, the recorded state as odometry; the map's keyframes stay near
+/// the recorded truth and the PCD reads back.
+#[test]
+fn map_from_a_recording_writes_a_pcd_near_the_truth() {
+    let dir = temp_dir("map");
+    let rec = dir.join("run.mcap");
+    let sim = sheepdog().args(["sim", "--seed", "6", "--duration", "10", "--perception-range", "0", "--backend", "cpu", "--record"]).arg(&rec).arg("--png").arg(dir.join("s.png")).output().unwrap();
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let pcd = dir.join("map.pcd");
+    let out = sheepdog().args(["map", "--backend", "cpu", "--json", "--record"]).arg(&rec).arg("-o").arg(&pcd).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(r["sweeps"].as_u64().unwrap() >= 90 && r["keyframes"].as_u64().unwrap() >= 3 && r["points"].as_u64().unwrap() > 10_000, "{r}");
+    let after = r["keyframe_error_after_loops_m"].as_array().unwrap();
+    assert!(after[1].as_f64().unwrap() < 0.2, "{r}");
+    let header = String::from_utf8_lossy(&std::fs::read(&pcd).unwrap()[..200]).to_string();
+    assert!(header.contains("DATA binary"), "{header}");
+    // A file that is not a recording is an error naming it.
+    let bad = sheepdog().args(["map", "-o"]).arg(dir.join("x.pcd")).arg("--record").arg(&pcd).output().unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("map.pcd"), "{}", String::from_utf8_lossy(&bad.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}

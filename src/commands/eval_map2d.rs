@@ -25,6 +25,10 @@ pub struct Map2dArgs {
     /// Only the first N scans (0: all).
     #[arg(long, default_value_t = 0)]
     scans: usize,
+    /// Score only the relations that start at or after this log time (s):
+    /// the part of a log not tuned on.
+    #[arg(long, value_name = "T")]
+    score_from: Option<f64>,
     /// Without loop closure (scan-to-map odometry only).
     #[arg(long)]
     no_loops: bool,
@@ -43,6 +47,8 @@ pub struct Map2dArgs {
 #[derive(Serialize)]
 struct Map2dReport {
     log: String,
+    /// Relations scored from this log time on (None: all).
+    score_from_s: Option<f64>,
     #[serde(flatten)]
     score: RelationsScore,
     /// The raw odometry scored the same way, for scale.
@@ -59,7 +65,10 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
     if args.scans > 0 {
         scans.truncate(args.scans);
     }
-    let relations = read_relations(&args.relations)?;
+    let mut relations = read_relations(&args.relations)?;
+    if let Some(t) = args.score_from {
+        relations.retain(|r| r.t1 >= t);
+    }
     let mut config = Slam2dConfig::default();
     if args.no_loops {
         config.loop_min_gap = usize::MAX;
@@ -71,6 +80,7 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
     let odometry: Vec<(f64, [f64; 3])> = scans.iter().map(|s| (s.time_s, s.odom)).collect();
     let report = Map2dReport {
         log: args.clf.display().to_string(),
+        score_from_s: args.score_from,
         score: score_relations(&trajectory, &relations, 1e-3),
         odometry: score_relations(&odometry, &relations, 1e-3),
         mapping,

@@ -41,6 +41,10 @@ pub struct Slam2dConfig {
     pub loop_min_score: f64,
     /// NDT's NVTL a loop closure needs.
     pub loop_min_nvtl: f64,
+    /// A match that corrects the odometry's prior by more than this
+    /// (metres, radians) between two scans is refused (the prior is kept).
+    pub max_correction_m: f64,
+    pub max_correction_rad: f64,
     /// Sigmas of the odometry edges (scan-to-map between keyframes) and the loop edges.
     pub odom_sigma_m: f64,
     pub odom_sigma_rad: f64,
@@ -55,7 +59,8 @@ impl Default for Slam2dConfig {
             keyframe_angle_rad: 10f64.to_radians(),
             local_keyframes: 30,
             max_range_m: 40.0,
-            ndt: NdtMapConfig { resolutions_m: vec![2.0, 1.0, 0.5], min_points_per_voxel: 4, ..Default::default() },
+            // No 2 m layer: a 180-beam scan slides along corridors in voxels that coarse.
+            ndt: NdtMapConfig { resolutions_m: vec![1.0, 0.5], min_points_per_voxel: 4, ..Default::default() },
             align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, min_points: 20, coarse_leaf_fraction: 0.0, ..Default::default() },
             loop_min_gap: 60,
             loop_radius_m: 6.0,
@@ -63,6 +68,10 @@ impl Default for Slam2dConfig {
             loop_window: SearchWindow { half_xy_m: 2.0, half_yaw_rad: 15f64.to_radians(), yaw_step_rad: 0.5f64.to_radians() },
             loop_min_score: 0.55,
             loop_min_nvtl: 0.6,
+            // Tuned on the first 2,000 scans of ACES (0.3 m / 5 degrees let
+            // a scan slide 0.3 m along a corridor in one step).
+            max_correction_m: 0.05,
+            max_correction_rad: 1f64.to_radians(),
             odom_sigma_m: 0.03,
             odom_sigma_rad: 0.5f64.to_radians(),
             loop_sigma_m: 0.05,
@@ -99,6 +108,24 @@ pub struct Slam2d {
     pub report: Slam2dReport,
 }
 
+/// The match as a correction of the prior, with its components along the
+/// directions the scan does not constrain (a corridor's axis) removed: the
+/// odometry knows those better. None when the match did not converge or
+/// corrects by more than the limits.
+fn constrained_correction(r: &NdtResult, prior: [f64; 3], max_m: f64, max_rad: f64) -> Option<[f64; 3]> {
+    if !r.converged {
+        return None;
+    }
+    let mut d = [r.pose[0] - prior[0], r.pose[1] - prior[1], 0.0, 0.0, 0.0, crate::pose_graph::wrap(r.pose[5] - prior[2])];
+    for dir in &r.degenerate_directions {
+        let along: f64 = (0..6).map(|k| d[k] * dir[k]).sum();
+        for k in 0..6 {
+            d[k] -= along * dir[k];
+        }
+    }
+    (d[0].hypot(d[1]) <= max_m && d[5].abs() <= max_rad).then(|| [prior[0] + d[0], prior[1] + d[1], crate::pose_graph::wrap(prior[2] + d[5])])
+}
+
 /// Points of a planar scan as the 3D NDT takes them.
 fn lift(points: &[[f32; 2]], z: f32) -> Vec<[f32; 3]> {
     points.iter().map(|p| [p[0], p[1], z]).collect()
@@ -129,10 +156,9 @@ impl Slam2d {
         let z = self.plane_z();
         if let Some(aligner) = self.aligner.as_mut() {
             let r = aligner.align(&lift(points, z), &[prior[0], prior[1], z as f64, 0.0, 0.0, prior[2]])?;
-            if r.converged {
-                self.pose = [r.pose[0], r.pose[1], r.pose[5]];
-            } else {
-                self.report.failed_matches += 1;
+            match constrained_correction(&r, prior, self.config.max_correction_m, self.config.max_correction_rad) {
+                Some(pose) => self.pose = pose,
+                None => self.report.failed_matches += 1,
             }
         }
         let new_keyframe = match self.keyframes.last() {
