@@ -1,5 +1,9 @@
 //! Backend choice: a GPU adapter through wgpu, or the CPU reference.
-//! `--backend` wins over `SHEEPDOG_BACKEND`; the default is `auto`.
+//! `--backend` wins over `SHEEPDOG_BACKEND`; the default is `auto`, which
+//! takes a hardware GPU when there is one and else the native CPU backend:
+//! a software Vulkan adapter (lavapipe) computes the same results many times
+//! slower than the CPU backend on the same cores, so it runs only when a GPU
+//! is asked for by name.
 
 use std::str::FromStr;
 use std::sync::Arc;
@@ -8,13 +12,14 @@ use crate::cpu::CpuGraph;
 use crate::error::{EngineError, Result};
 use crate::gpu::{GpuContext, GpuGraph};
 use crate::graph::Graph;
+use crate::kernel::ProfileEntry;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackendKind {
-    /// The best GPU adapter, else the CPU with a warning.
+    /// The best hardware GPU adapter, else the CPU backend.
     #[default]
     Auto,
-    /// A GPU adapter or an error.
+    /// A GPU adapter (a software one included) or an error.
     Gpu,
     Cpu,
 }
@@ -55,10 +60,10 @@ impl Device {
         match kind {
             BackendKind::Cpu => Ok(Device::Cpu),
             BackendKind::Gpu => Ok(Device::Gpu(GpuContext::new()?)),
-            BackendKind::Auto => match GpuContext::new() {
+            BackendKind::Auto => match GpuContext::new_hardware() {
                 Ok(ctx) => Ok(Device::Gpu(ctx)),
                 Err(err) => {
-                    tracing::warn!("{err}; falling back to the CPU backend");
+                    tracing::info!("{err}; using the CPU backend");
                     Ok(Device::Cpu)
                 }
             },
@@ -97,7 +102,7 @@ impl Device {
     pub fn compile(&self, graph: &Graph) -> Result<CompiledGraph> {
         Ok(match self {
             Device::Gpu(ctx) => CompiledGraph::Gpu(Box::new(GpuGraph::new(ctx.clone(), graph)?)),
-            Device::Cpu => CompiledGraph::Cpu(CpuGraph::new(graph.clone())),
+            Device::Cpu => CompiledGraph::Cpu(CpuGraph::new(graph.clone())?),
         })
     }
 }
@@ -130,9 +135,9 @@ impl CompiledGraph {
         }
     }
 
-    /// Wall time of every node (label, op, time): on a GPU each dispatch is
+    /// Wall time, kernel and FLOPs of every node: on a GPU each dispatch is
     /// submitted and waited for on its own, so the total exceeds `run`'s.
-    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<ProfileEntry>> {
         match self {
             CompiledGraph::Gpu(g) => g.profile(inputs),
             CompiledGraph::Cpu(g) => g.profile(inputs),

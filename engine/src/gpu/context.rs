@@ -37,9 +37,28 @@ fn rank(info: &wgpu::AdapterInfo) -> u32 {
     kind + api
 }
 
+/// Whether an adapter is a software rasteriser on the CPU (llvmpipe /
+/// lavapipe, SwiftShader, WARP): correct, but slower than the native CPU
+/// backend, so it is used only when a GPU is asked for.
+pub fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    let name = info.name.to_ascii_lowercase();
+    info.device_type == wgpu::DeviceType::Cpu || ["llvmpipe", "lavapipe", "swiftshader", "softpipe", "warp"].iter().any(|s| name.contains(s))
+}
+
 impl GpuContext {
-    /// Opens the best compute-capable adapter, or says what was searched.
+    /// Opens the best compute-capable adapter, software ones included, or
+    /// says what was searched.
     pub fn new() -> Result<Arc<Self>> {
+        Self::open(true)
+    }
+
+    /// Opens the best compute-capable hardware adapter; software adapters
+    /// are listed as seen but never opened.
+    pub fn new_hardware() -> Result<Arc<Self>> {
+        Self::open(false)
+    }
+
+    fn open(allow_software: bool) -> Result<Arc<Self>> {
         // Native compute APIs first; GL (noisy to probe, weaker compute)
         // only when none of them has an adapter. WGPU_BACKEND overrides.
         let tiers = match wgpu::Backends::from_env() {
@@ -52,22 +71,24 @@ impl GpuContext {
             desc.backends = backends;
             let instance = wgpu::Instance::new(desc);
             let adapters = pollster::block_on(instance.enumerate_adapters(backends));
-            if let Some(ctx) = Self::open_best(adapters, &mut seen)? {
+            if let Some(ctx) = Self::open_best(adapters, allow_software, &mut seen)? {
                 return Ok(ctx);
             }
         }
-        let found = if seen.is_empty() { "no adapters at all".to_string() } else { format!("none compute-capable among {}", seen.join(", ")) };
+        let what = if allow_software { "compute-capable" } else { "a compute-capable hardware GPU" };
+        let found = if seen.is_empty() { "no adapters at all".to_string() } else { format!("none {what} among {}", seen.join(", ")) };
         Err(EngineError::NoAdapter(found))
     }
 
-    fn open_best(adapters: Vec<wgpu::Adapter>, seen: &mut Vec<String>) -> Result<Option<Arc<Self>>> {
+    fn open_best(adapters: Vec<wgpu::Adapter>, allow_software: bool, seen: &mut Vec<String>) -> Result<Option<Arc<Self>>> {
         let mut best: Option<(u32, wgpu::Adapter)> = None;
         for adapter in adapters {
             let info = adapter.get_info();
             let caps = adapter.get_downlevel_capabilities();
             let limits = adapter.limits();
             seen.push(format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type));
-            if !caps.flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) || limits.max_storage_buffers_per_shader_stage < 4 {
+            let usable = caps.flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) && limits.max_storage_buffers_per_shader_stage >= 4;
+            if !usable || (!allow_software && is_software(&info)) {
                 continue;
             }
             let r = rank(&info);
@@ -90,9 +111,16 @@ impl GpuContext {
         Ok(Some(Arc::new(Self { device, queue, info, pipelines: Mutex::new(HashMap::new()) })))
     }
 
-    /// A name people recognise: `llvmpipe (LLVM 15.0.6, 256 bits) [Vulkan, Cpu]`.
+    /// A name people recognise, saying when the adapter is a software one:
+    /// `llvmpipe (LLVM 15.0.6, 256 bits) [Vulkan, Cpu, software]`.
     pub fn adapter_name(&self) -> String {
-        format!("{} [{:?}, {:?}]", self.info.name, self.info.backend, self.info.device_type)
+        let software = if self.is_software() { ", software" } else { "" };
+        format!("{} [{:?}, {:?}{software}]", self.info.name, self.info.backend, self.info.device_type)
+    }
+
+    /// Whether this is a software adapter (see [`is_software`]).
+    pub fn is_software(&self) -> bool {
+        is_software(&self.info)
     }
 
     /// The compiled pipeline of `kernel`, created once per context.
