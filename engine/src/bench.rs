@@ -10,6 +10,7 @@ use serde::Serialize;
 use crate::device::Device;
 use crate::error::Result;
 use crate::gpu::gemm::GpuGemm;
+use crate::kernel::ProfileEntry;
 use crate::{DetectConfig, Detector};
 
 #[derive(Clone, Debug, Serialize)]
@@ -110,8 +111,8 @@ fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn
         progress(i + 1);
     }
     let profile = compiled.profile(&[bytes])?;
-    let conv: f64 = profile.iter().filter(|(_, op, _)| *op == "conv2d").map(|(_, _, t)| t.as_secs_f64()).sum();
-    let all: f64 = profile.iter().map(|(_, _, t)| t.as_secs_f64()).sum();
+    let conv: f64 = profile.iter().filter(|e| e.op == "conv2d").map(|e| e.time.as_secs_f64()).sum();
+    let all: f64 = profile.iter().map(|e| e.time.as_secs_f64()).sum();
     log_profile(&profile);
     let t = median(times);
     let conv_time = t.as_secs_f64() * conv / all.max(1e-12);
@@ -120,11 +121,11 @@ fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn
 
 /// The profile in the log (`--log sheepdog_engine=debug` for the time per
 /// op kind, `trace` for every node): where to look before optimising.
-fn log_profile(profile: &[(String, &'static str, Duration)]) {
+fn log_profile(profile: &[ProfileEntry]) {
     let mut per_op: Vec<(&'static str, f64, usize)> = Vec::new();
-    for (label, op, t) in profile {
-        let ms = t.as_secs_f64() * 1e3;
-        tracing::trace!(node = label.as_str(), op, ms, "profiled node");
+    for e in profile {
+        let (op, ms) = (&e.op, e.time.as_secs_f64() * 1e3);
+        tracing::trace!(node = e.label.as_str(), op, kernel = e.kernel, ms, "profiled node");
         match per_op.iter_mut().find(|(o, _, _)| o == op) {
             Some(e) => {
                 e.1 += ms;
@@ -137,6 +138,60 @@ fn log_profile(profile: &[(String, &'static str, Duration)]) {
     for (op, ms, nodes) in per_op {
         tracing::debug!(op, ms, nodes, "profile per op (each dispatch waited for on its own)");
     }
+}
+
+/// One profiled run of a network (after a warm-up): per node the kernel
+/// that ran, its FLOPs and time, and per kernel the totals.
+pub fn profile_graph(device: &Device, graph: &crate::Graph) -> Result<Vec<ProfileEntry>> {
+    let mut compiled = device.compile(graph)?;
+    let n = graph.shape(graph.inputs[0]).numel();
+    let input: Vec<f32> = (0..n).map(|i| (i % 251) as f32 / 251.0).collect();
+    let bytes: &[u8] = bytemuck::cast_slice(&input);
+    compiled.run(&[bytes])?;
+    compiled.profile(&[bytes])
+}
+
+/// The profile of a detector network on a batch of `batch`.
+pub fn profile_detect(device: &Device, model: &Path, size: usize, batch: usize) -> Result<Vec<ProfileEntry>> {
+    let det = Detector::load(device.clone(), model, DetectConfig { size, ..Default::default() })?;
+    profile_graph(device, &det.network_graph(batch)?)
+}
+
+/// The profile of the re-id network on a batch of `batch` crops.
+pub fn profile_embed(device: &Device, model: &Path, batch: usize) -> Result<Vec<ProfileEntry>> {
+    let emb = crate::Embedder::load(device.clone(), model)?;
+    profile_graph(device, &emb.network_graph(batch)?)
+}
+
+/// A profile as text: one line per node (time, kernel, FLOPs, GFLOP/s),
+/// then the totals per (op, kernel), largest first.
+pub fn profile_table(profile: &[ProfileEntry]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(s, "{:<40} {:<15} {:<16} {:>9} {:>9} {:>8}", "node", "op", "kernel", "ms", "MFLOP", "GFLOP/s");
+    for e in profile {
+        let _ = writeln!(s, "{:<40} {:<15} {:<16} {:>9.3} {:>9.2} {:>8.2}", truncate(&e.label, 40), e.op, e.kernel, e.time.as_secs_f64() * 1e3, e.flops / 1e6, e.gflops_per_s());
+    }
+    let mut per: Vec<(&str, &str, f64, f64, usize)> = Vec::new();
+    for e in profile {
+        match per.iter_mut().find(|p| p.0 == e.op && p.1 == e.kernel) {
+            Some(p) => {
+                p.2 += e.time.as_secs_f64();
+                p.3 += e.flops;
+                p.4 += 1;
+            }
+            None => per.push((e.op, e.kernel, e.time.as_secs_f64(), e.flops, 1)),
+        }
+    }
+    per.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let total: f64 = per.iter().map(|p| p.2).sum();
+    let _ = writeln!(s, "\n{:<15} {:<16} {:>6} {:>9} {:>6} {:>9} {:>8}", "op", "kernel", "nodes", "ms", "share", "MFLOP", "GFLOP/s");
+    for (op, kernel, t, f, n) in &per {
+        let gf = if *t > 0.0 { f / t / 1e9 } else { 0.0 };
+        let _ = writeln!(s, "{op:<15} {kernel:<16} {n:>6} {:>9.3} {:>5.1}% {:>9.1} {gf:>8.2}", t * 1e3, 100.0 * t / total.max(1e-12), f / 1e6);
+    }
+    let _ = writeln!(s, "total {:.3} ms over {} nodes (each node timed on its own)", total * 1e3, profile.len());
+    s
 }
 
 /// onnxruntime on the same model and thread count, when the model is ONNX

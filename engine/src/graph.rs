@@ -127,6 +127,33 @@ pub struct Conv2d {
     pub activation: Activation,
 }
 
+/// Inference batch normalisation, `gamma * (x - mean) / sqrt(var + eps) + beta`
+/// per channel. Models record it as they find it; the rewrite pass folds it
+/// into the convolution before it, or else turns it into a per-channel 1x1
+/// depthwise convolution, so no backend runs it as such (the CPU reference
+/// still can, for the rewrite's tests).
+#[derive(Clone, Debug)]
+pub struct BatchNorm {
+    pub gamma: Arc<Vec<f32>>,
+    pub beta: Arc<Vec<f32>>,
+    pub mean: Arc<Vec<f32>>,
+    pub var: Arc<Vec<f32>>,
+    pub eps: f32,
+}
+
+impl BatchNorm {
+    /// The per-channel affine map `x * scale + shift` it amounts to.
+    pub fn scale_shift(&self) -> (Vec<f32>, Vec<f32>) {
+        let scale: Vec<f32> = self.gamma.iter().zip(self.var.iter()).map(|(g, v)| g / (v + self.eps).sqrt()).collect();
+        let shift = self.beta.iter().zip(self.mean.iter()).zip(&scale).map(|((b, m), s)| b - m * s).collect();
+        (scale, shift)
+    }
+
+    pub fn channels(&self) -> usize {
+        self.gamma.len()
+    }
+}
+
 /// One source image of a letterbox batch: its size in pixels. Pixels are
 /// packed RGBA8, images one after another, in the op's single input.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -196,6 +223,8 @@ pub enum Op {
     /// Zero-padded copy; the convolution kernels read pre-padded inputs so
     /// their inner loops carry no bounds checks.
     Pad { top: usize, left: usize, bottom: usize, right: usize, value: f32 },
+    /// Per-channel batch normalisation (folded away by the rewrite pass).
+    BatchNorm(BatchNorm),
     /// `act(conv(x) + bias)`, or with a second input (a residual of the
     /// output's shape, fused from a following Add) `act(conv(x) + bias + r)`.
     Conv2d(Conv2d),
@@ -247,6 +276,7 @@ impl Op {
             Op::Input => "input",
             Op::Pad { .. } => "pad",
             Op::Conv2d(_) => "conv2d",
+            Op::BatchNorm(_) => "batch_norm",
             Op::MaxPool { .. } => "maxpool",
             Op::Upsample { .. } => "upsample",
             Op::Concat => "concat",
@@ -407,6 +437,14 @@ fn infer_shape(op: &Op, ins: &[Shape]) -> Result<Shape, String> {
                 }
             }
             Ok(out)
+        }
+        Op::BatchNorm(bn) => {
+            expect_inputs(ins, 1)?;
+            let n = ins[0].c;
+            if [&bn.gamma, &bn.beta, &bn.mean, &bn.var].iter().any(|p| p.len() != n) {
+                return Err(format!("parameters of {}/{}/{}/{} values for {n} channels", bn.gamma.len(), bn.beta.len(), bn.mean.len(), bn.var.len()));
+            }
+            Ok(ins[0])
         }
         Op::MaxPool { kernel, stride, padding } | Op::AvgPool { kernel, stride, padding, .. } => {
             expect_inputs(ins, 1)?;

@@ -3,7 +3,9 @@
 //! both the reference every kernel is tested against and the fallback where
 //! no GPU adapter exists.
 //!
-//! Layers: [`graph`] (ops and shapes) -> [`planner`] (buffer reuse) ->
+//! Layers: [`graph`] (ops and shapes) -> [`rewrite`] (folding and fusion,
+//! the same pass for every model) -> [`kernel`] (the kernel of each op,
+//! picked from its shape) -> [`planner`] (buffer reuse) ->
 //! backends ([`gpu`], [`cpu`]) behind [`Device`]; models ([`models`]) build
 //! graphs from weights loaded with [`weights::VarBuilder`]; [`detect`] turns
 //! network outputs into detections.
@@ -17,6 +19,7 @@ pub mod embed;
 pub mod error;
 pub mod gpu;
 pub mod graph;
+pub mod kernel;
 pub mod metrics;
 pub mod models;
 pub mod ndt;
@@ -25,6 +28,7 @@ pub mod paths;
 pub mod pipeline;
 pub mod planner;
 pub mod projection;
+pub mod rewrite;
 pub mod shaders;
 pub mod weights;
 

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use safetensors::{Dtype, SafeTensors};
 
 use crate::error::{EngineError, Result};
+use crate::graph::BatchNorm;
 
 /// A tensor as loaded: shape and f32 data.
 #[derive(Clone, Debug)]
@@ -127,37 +128,28 @@ impl VarBuilder {
         Ok(t)
     }
 
-    /// A convolution's weight `[oc, ic, kh, kw]` and bias: either already
-    /// fused (`conv.weight` + `conv.bias`) or Ultralytics' unfused Conv
-    /// (`conv.weight` + `bn.{weight,bias,running_mean,running_var}`), whose
-    /// batch norm is folded here: w' = w * g / sqrt(var + eps),
-    /// b' = beta - mean * g / sqrt(var + eps).
-    pub fn conv_bn(&self, eps: f32) -> Result<(HostTensor, Arc<Vec<f32>>)> {
+    /// A convolution's weight `[oc, ic, kh, kw]`, its bias if any and its
+    /// batch norm if any: either already fused (`conv.weight` + `conv.bias`)
+    /// or Ultralytics' unfused Conv (`conv.weight` +
+    /// `bn.{weight,bias,running_mean,running_var}`). The batch norm is
+    /// recorded in the graph as it is and folded by the rewrite pass.
+    pub fn conv_bn(&self, eps: f32) -> Result<(HostTensor, Option<Arc<Vec<f32>>>, Option<BatchNorm>)> {
         let conv = self.pp("conv");
         let w = conv.get("weight", &[None, None, None, None])?;
         let oc = w.shape[0];
-        if conv.contains("bias") && !self.contains("bn.weight") {
-            let b = conv.get("bias", &[Some(oc)])?;
-            return Ok((w, b.data));
+        let bias = if conv.contains("bias") { Some(conv.get("bias", &[Some(oc)])?.data) } else { None };
+        if !self.contains("bn.weight") && bias.is_some() {
+            return Ok((w, bias, None));
         }
         let bn = self.pp("bn");
-        let gamma = bn.get("weight", &[Some(oc)])?;
-        let beta = bn.get("bias", &[Some(oc)])?;
-        let mean = bn.get("running_mean", &[Some(oc)])?;
-        let var = bn.get("running_var", &[Some(oc)])?;
-        let conv_bias = if conv.contains("bias") { Some(conv.get("bias", &[Some(oc)])?) } else { None };
-        let per = w.data.len() / oc;
-        let mut wf = w.data.as_ref().clone();
-        let mut bf = vec![0.0f32; oc];
-        for o in 0..oc {
-            let scale = gamma.data[o] / (var.data[o] + eps).sqrt();
-            for v in &mut wf[o * per..(o + 1) * per] {
-                *v *= scale;
-            }
-            let b0 = conv_bias.as_ref().map_or(0.0, |b| b.data[o]);
-            bf[o] = beta.data[o] + (b0 - mean.data[o]) * scale;
-        }
-        Ok((HostTensor { shape: w.shape, data: Arc::new(wf) }, Arc::new(bf)))
+        let norm = BatchNorm {
+            gamma: bn.get("weight", &[Some(oc)])?.data,
+            beta: bn.get("bias", &[Some(oc)])?.data,
+            mean: bn.get("running_mean", &[Some(oc)])?.data,
+            var: bn.get("running_var", &[Some(oc)])?.data,
+            eps,
+        };
+        Ok((w, bias, Some(norm)))
     }
 }
 
@@ -209,9 +201,9 @@ mod tests {
         assert!(err.contains("`a.w` has shape [2, 3], expected 3x?"), "{err}");
     }
 
-    /// Folding then convolving equals convolving then normalising.
+    /// An unfused Conv hands out its batch norm as stored.
     #[test]
-    fn batch_norm_folds_into_weight_and_bias() {
+    fn unfused_conv_hands_out_its_batch_norm() {
         let vb = store(&[
             ("m.conv.weight", vec![2, 1, 1, 1], vec![2.0, -1.0]),
             ("m.bn.weight", vec![2], vec![0.5, 3.0]),
@@ -219,16 +211,15 @@ mod tests {
             ("m.bn.running_mean", vec![2], vec![4.0, -2.0]),
             ("m.bn.running_var", vec![2], vec![3.0, 8.0]),
         ]);
-        let eps = 1e-3;
-        let (w, b) = vb.pp("m").conv_bn(eps).unwrap();
-        for x in [-1.5f32, 0.0, 2.0] {
-            for o in 0..2 {
-                let conv = [2.0, -1.0][o] * x;
-                let want = [0.5f32, 3.0][o] * (conv - [4.0f32, -2.0][o]) / ([3.0f32, 8.0][o] + eps).sqrt() + [1.0, 0.0][o];
-                let got = w.data[o] * x + b[o];
-                assert!((got - want).abs() < 1e-5, "x {x} oc {o}: {got} vs {want}");
-            }
-        }
+        let (w, b, bn) = vb.pp("m").conv_bn(1e-3).unwrap();
+        assert_eq!(*w.data, vec![2.0, -1.0]);
+        assert!(b.is_none());
+        let bn = bn.expect("batch norm");
+        assert_eq!((*bn.gamma).clone(), vec![0.5, 3.0]);
+        assert_eq!((*bn.var).clone(), vec![3.0, 8.0]);
+        assert_eq!(bn.eps, 1e-3);
+        let err = vb.pp("m").pp("x").conv_bn(1e-3).unwrap_err().to_string();
+        assert!(err.contains("m.x.conv.weight"), "{err}");
     }
 
     #[test]

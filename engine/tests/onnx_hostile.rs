@@ -409,7 +409,7 @@ fn runtime_ops_reject_out_of_range_attributes() {
 #[test]
 fn the_graph_total_of_computed_tensors_is_capped() {
     // x upsampled 4096 x to 2^28 elements, then activations of it: the
-    // eighth tensor takes the total past 2^31 elements.
+    // sixteenth activation takes the total past 2^32 elements.
     let scales: Vec<u8> = [1f32, 1.0, 4096.0, 4096.0].iter().flat_map(|v| v.to_le_bytes()).collect();
     let mut nodes = vec![node("up", "Resize", &["x", "", "sc"], &["a0"], &[])];
     let names: Vec<String> = (0..=17).map(|i| format!("a{i}")).collect();
@@ -417,8 +417,8 @@ fn the_graph_total_of_computed_tensors_is_capped() {
         let out = if i == 16 { "y" } else { names[i + 1].as_str() };
         nodes.push(node(&format!("act{i}"), "Sigmoid", &[names[i].as_str()], &[out], &[]));
     }
-    let e = expect_err(import_graph("total", &nodes, &[tensor("sc", &[4], FLOAT, &scales, &[])]), &["node `act7` (Sigmoid)", "2147483648 elements in all"]);
-    assert!(!e.contains("act6"), "{e}");
+    let e = expect_err(import_graph("total", &nodes, &[tensor("sc", &[4], FLOAT, &scales, &[])]), &["node `act15` (Sigmoid)", "4294967296 elements in all"]);
+    assert!(!e.contains("act14"), "{e}");
 }
 
 #[test]

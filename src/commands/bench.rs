@@ -53,6 +53,9 @@ pub struct EmbedArgs {
     json: bool,
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also print one profiled run per node and per kernel.
+    #[arg(long)]
+    profile: bool,
 }
 
 #[derive(clap::Args)]
@@ -77,6 +80,10 @@ pub struct DetectArgs {
     /// Also append the JSON row to this file (e.g. benches/results/detect.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also print one profiled run: per node the kernel that ran, its time,
+    /// FLOPs and GFLOP/s, and the totals per kernel.
+    #[arg(long)]
+    profile: bool,
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -113,7 +120,20 @@ fn embed(args: EmbedArgs) -> anyhow::Result<ExitCode> {
     let bar = progress(args.runs, format!("{} batch {}", model.display(), args.batch));
     let row = sheepdog_engine::bench::bench_embed(&device, &model, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
+    if args.profile {
+        print_profile(&sheepdog_engine::bench::profile_embed(&device, &model, args.batch)?, args.json);
+    }
     report(&row, args.json, args.out.as_deref())
+}
+
+/// The profile table on stdout, or on stderr when stdout carries JSON.
+fn print_profile(profile: &[sheepdog_engine::kernel::ProfileEntry], json: bool) {
+    let table = sheepdog_engine::bench::profile_table(profile);
+    if json {
+        eprint!("{table}");
+    } else {
+        print!("{table}");
+    }
 }
 
 fn progress(runs: usize, msg: String) -> ProgressBar {
@@ -148,5 +168,8 @@ fn detect(args: DetectArgs) -> anyhow::Result<ExitCode> {
     let bar = progress(args.runs, format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
     let row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
+    if args.profile {
+        print_profile(&sheepdog_engine::bench::profile_detect(&device, &model, args.size, args.batch)?, args.json);
+    }
     report(&row, args.json, args.out.as_deref())
 }

@@ -5,31 +5,62 @@ use std::time::Instant;
 use crate::cpu::ops;
 use crate::error::{EngineError, Result};
 use crate::graph::{Graph, Op};
+use crate::kernel::{node_flops, ProfileEntry};
 use crate::planner::BufferPlan;
 
 pub struct CpuGraph {
     graph: Graph,
     plan: BufferPlan,
     buffers: Vec<Vec<f32>>,
+    /// The kernel (and packed weights) of every convolution node, prepared
+    /// once at compile time.
+    convs: Vec<Option<ops::ConvPlan>>,
     /// Wall time of every node in the last run (for profiles).
     last_timings: Vec<(usize, std::time::Duration)>,
 }
 
 impl CpuGraph {
-    pub fn new(graph: Graph) -> Self {
+    /// Compiles `graph` after the rewrite pass.
+    pub fn new(graph: Graph) -> Result<Self> {
+        Ok(Self::new_unoptimized(crate::rewrite::optimize(&graph)?))
+    }
+
+    /// Compiles `graph` exactly as it is (the reference the rewrite pass is
+    /// tested against: batch norms and unfused ops run as recorded).
+    pub fn new_unoptimized(graph: Graph) -> Self {
         let plan = BufferPlan::new(&graph);
         let buffers = plan.slot_len.iter().map(|&n| vec![0.0; n]).collect();
-        Self { graph, plan, buffers, last_timings: Vec::new() }
+        let convs = graph
+            .nodes
+            .iter()
+            .map(|n| match &n.op {
+                Op::Conv2d(c) => Some(ops::ConvPlan::new(c, graph.shape(n.inputs[0]))),
+                _ => None,
+            })
+            .collect();
+        Self { graph, plan, buffers, convs, last_timings: Vec::new() }
     }
 
     pub fn graph(&self) -> &Graph {
         &self.graph
     }
 
-    /// Wall time of every node (label, op, time) of one run.
-    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+    /// The kernel of node `i` as profiles print it.
+    pub fn kernel_name(&self, i: usize) -> &'static str {
+        self.convs.get(i).and_then(Option::as_ref).map_or_else(|| self.graph.nodes[i].op.name(), |p| p.kernel.name())
+    }
+
+    /// Wall time, kernel and FLOPs of every node of one run.
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<ProfileEntry>> {
         self.run(inputs)?;
-        Ok(self.last_timings.iter().map(|&(i, t)| (self.graph.nodes[i].label.clone(), self.graph.nodes[i].op.name(), t)).collect())
+        Ok(self
+            .last_timings
+            .iter()
+            .map(|&(i, time)| {
+                let node = &self.graph.nodes[i];
+                ProfileEntry { label: node.label.clone(), op: node.op.name(), kernel: self.kernel_name(i), flops: node_flops(&self.graph, node), time }
+            })
+            .collect())
     }
 
     /// Runs the graph; `inputs[i]` holds the bytes of graph input `i`
@@ -65,11 +96,15 @@ impl CpuGraph {
                 }
                 Op::Conv2d(c) => {
                     let (x, s) = arg(0);
-                    if node.inputs.len() == 2 {
-                        ops::conv2d_residual(x, s, c, arg(1).0, os, o);
-                    } else {
-                        ops::conv2d(x, s, c, os, o);
+                    let residual = (node.inputs.len() == 2).then(|| arg(1).0);
+                    match self.convs.get(ni).and_then(Option::as_ref) {
+                        Some(plan) => ops::conv2d_with(plan, x, s, c, residual, os, o),
+                        None => ops::conv2d_with(&ops::ConvPlan::new(c, s), x, s, c, residual, os, o),
                     }
+                }
+                Op::BatchNorm(bn) => {
+                    let (x, s) = arg(0);
+                    ops::batch_norm(x, s, bn, o);
                 }
                 Op::MaxPool { kernel, stride, padding } => {
                     let (x, s) = arg(0);

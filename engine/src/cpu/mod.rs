@@ -1,9 +1,12 @@
 //! The CPU backend: the reference every WGSL kernel is tested against, and
-//! the fallback where no GPU adapter exists. Convolutions are im2col + a
-//! blocked, multi-threaded SGEMM (matrixmultiply); everything else is plain
-//! loops, parallel over (batch, channel) planes with rayon.
+//! the fallback where no GPU adapter exists. Convolutions take the kernel
+//! [`crate::kernel::choose_cpu`] picks: direct depthwise, or im2col + GEMM
+//! (the packed AVX-512 micro-kernel of [`gemm`] where the CPU has it, else
+//! matrixmultiply); everything else is plain loops, parallel over (batch,
+//! channel) planes with rayon's pool (sized once, one thread per core).
 
 pub mod executor;
+pub mod gemm;
 pub mod ops;
 
 pub use executor::CpuGraph;

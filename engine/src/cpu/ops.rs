@@ -4,6 +4,8 @@
 use rayon::prelude::*;
 
 use crate::graph::{Activation, BinaryOp, Conv2d, ImageSize, LetterboxPlacement, Shape};
+use crate::cpu::gemm::{gemm_packed, pack_b, Epilogue, PackedA};
+use crate::kernel::{choose_cpu, ConvKernel};
 
 /// Output pixels per im2col + GEMM task: the column block (K x chunk
 /// floats) stays around 256 KiB so it lives in L2, and never under 192
@@ -25,61 +27,133 @@ pub fn pad(x: &[f32], s: Shape, (top, left, bottom, right): (usize, usize, usize
     });
 }
 
-/// 2-D convolution with fused bias and activation.
+/// A convolution ready to run: its kernel and, for the packed kernels, the
+/// weights of every group packed once.
+#[derive(Clone, Debug)]
+pub struct ConvPlan {
+    pub kernel: ConvKernel,
+    packed: Vec<PackedA>,
+}
+
+impl ConvPlan {
+    pub fn new(c: &Conv2d, s: Shape) -> Self {
+        let kernel = choose_cpu(c, s);
+        let packed = if matches!(kernel, ConvKernel::PointwiseAvx512 | ConvKernel::Im2colAvx512) {
+            let (g, ocpg) = (c.groups, c.out_channels / c.groups);
+            let k = s.c / g * c.kernel.0 * c.kernel.1;
+            (0..g).map(|gi| PackedA::new(&c.weight[gi * ocpg * k..(gi + 1) * ocpg * k], ocpg, k)).collect()
+        } else {
+            Vec::new()
+        };
+        Self { kernel, packed }
+    }
+}
+
+/// 2-D convolution with fused bias and activation, the kernel chosen from its shape.
 pub fn conv2d(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
+    conv2d_with(&ConvPlan::new(c, s), x, s, c, None, os, out);
+}
+
+/// `act(conv(x) + bias + residual)`: the convolution with a residual add
+/// fused before its activation.
+pub fn conv2d_residual(x: &[f32], s: Shape, c: &Conv2d, residual: &[f32], os: Shape, out: &mut [f32]) {
+    conv2d_with(&ConvPlan::new(c, s), x, s, c, Some(residual), os, out);
+}
+
+/// The convolution on its planned kernel; bias, residual and activation are
+/// applied in one epilogue while the output block is still in cache.
+pub fn conv2d_with(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<&[f32]>, os: Shape, out: &mut [f32]) {
+    match plan.kernel {
+        ConvKernel::Depthwise => depthwise(x, s, c, residual, os, out),
+        _ => conv_gemm(plan, x, s, c, residual, os, out),
+    }
+}
+
+thread_local! {
+    /// Per-thread scratch (an im2col block, a packed right-hand block),
+    /// grown to the largest layer once and reused by every later call.
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Convolution as GEMM per (batch, group, block of output pixels): the
+/// weights `[oc, k]` times the block's columns (the input planes as they lie
+/// for a pointwise conv, else an im2col block).
+fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<&[f32]>, os: Shape, out: &mut [f32]) {
     let g = c.groups;
     let icpg = s.c / g;
     let ocpg = c.out_channels / g;
-    if icpg == 1 && ocpg == 1 {
-        return depthwise(x, s, c, os, out);
-    }
     let (kh, kw) = c.kernel;
     let k = icpg * kh * kw;
     let ohw = os.hw();
-    let pointwise = kh == 1 && kw == 1 && c.stride == (1, 1) && c.padding == (0, 0, 0, 0);
+    let pointwise = matches!(plan.kernel, ConvKernel::PointwiseGemm | ConvKernel::FullyConnected | ConvKernel::PointwiseAvx512);
     // Tasks: (batch, group, pixel chunk). Each writes a disjoint column block
     // of one group's output rows; the raw pointer makes that expressible.
     let chunk_len = conv_chunk(k);
     let chunks = ohw.div_ceil(chunk_len);
     let out_ptr = SendPtr(out.as_mut_ptr());
-    (0..s.n * g * chunks).into_par_iter().for_each_init(Vec::new, |col, task| {
+    (0..s.n * g * chunks).into_par_iter().for_each(|task| {
         let (ng, chunk) = (task / chunks, task % chunks);
         let (n, gi) = (ng / g, ng % g);
         let p0 = chunk * chunk_len;
         let cols = chunk_len.min(ohw - p0);
         let x_g = &x[(n * s.c + gi * icpg) * s.hw()..(n * s.c + (gi + 1) * icpg) * s.hw()];
-        let (b_ptr, rsb) = if pointwise {
-            (x_g[p0..].as_ptr(), s.hw() as isize)
-        } else {
-            col.resize(k * cols, 0.0);
-            im2col(x_g, s, c, os, p0, cols, col);
-            (col.as_ptr(), cols as isize)
-        };
-        let w = &c.weight[gi * ocpg * k..(gi + 1) * ocpg * k];
         let o = out_ptr.get().wrapping_add((n * os.c + gi * ocpg) * ohw + p0);
-        // SAFETY: every task writes rows gi*ocpg..(gi+1)*ocpg, columns
-        // p0..p0+cols of batch n: disjoint between tasks and inside `out`.
-        unsafe {
-            matrixmultiply::sgemm(ocpg, k, cols, 1.0, w.as_ptr(), k as isize, 1, b_ptr, rsb, 1, 0.0, o, ohw as isize, 1);
-        }
-        for oc in 0..ocpg {
-            let bias = c.bias.as_ref().map_or(0.0, |b| b[gi * ocpg + oc]);
-            // SAFETY: as above, this task's own block.
-            let row = unsafe { std::slice::from_raw_parts_mut(o.wrapping_add(oc * ohw), cols) };
-            for v in row {
-                *v = c.activation.apply(*v + bias);
+        let at = (n * os.c + gi * ocpg) * ohw + p0;
+        let bias = c.bias.as_ref().map(|b| &b[gi * ocpg..(gi + 1) * ocpg]);
+        SCRATCH.with_borrow_mut(|(col, packed_b)| {
+            let (b_ptr, rsb) = if pointwise {
+                (x_g[p0..].as_ptr(), s.hw())
+            } else {
+                col.resize(k * cols, 0.0);
+                im2col(x_g, s, c, os, p0, cols, col);
+                (col.as_ptr(), cols)
+            };
+            if let Some(a) = plan.packed.get(gi) {
+                let epi = Epilogue { bias, residual: residual.map(|r| r[at..].as_ptr()), activation: c.activation };
+                // SAFETY: B is k rows of `cols` values at stride rsb inside x_g
+                // or col; this task's output block (rows of its group, columns
+                // p0..p0+cols of batch n) is disjoint from every other task's.
+                unsafe {
+                    pack_b(b_ptr, rsb, k, cols, packed_b);
+                    gemm_packed(a, packed_b, cols, o, ohw, epi);
+                }
+                return;
             }
-        }
+            let w = &c.weight[gi * ocpg * k..(gi + 1) * ocpg * k];
+            // SAFETY: as above, this task's own block.
+            unsafe {
+                matrixmultiply::sgemm(ocpg, k, cols, 1.0, w.as_ptr(), k as isize, 1, b_ptr, rsb as isize, 1, 0.0, o, ohw as isize, 1);
+            }
+            for oc in 0..ocpg {
+                // SAFETY: as above, this task's own block.
+                let row = unsafe { std::slice::from_raw_parts_mut(o.wrapping_add(oc * ohw), cols) };
+                let r_at = at + oc * ohw;
+                epilogue(row, bias.map_or(0.0, |b| b[oc]), residual.map(|r| &r[r_at..r_at + cols]), c.activation);
+            }
+        });
     });
 }
 
-/// `act(conv(x) + bias + residual)`: the convolution with a residual add
-/// fused before its activation (the GPU's pointwise kernel epilogue).
-pub fn conv2d_residual(x: &[f32], s: Shape, c: &Conv2d, residual: &[f32], os: Shape, out: &mut [f32]) {
-    let linear = Conv2d { activation: Activation::None, ..c.clone() };
-    conv2d(x, s, &linear, os, out);
-    let act = c.activation;
-    out.par_iter_mut().zip(residual.par_iter()).for_each(|(o, r)| *o = act.apply(*o + r));
+/// `v = act(v + bias + r)` over one output row segment.
+#[inline]
+fn epilogue(row: &mut [f32], bias: f32, residual: Option<&[f32]>, act: Activation) {
+    match residual {
+        Some(r) => {
+            for (v, r) in row.iter_mut().zip(r) {
+                *v = act.apply(*v + bias + r);
+            }
+        }
+        None if act == Activation::None => {
+            for v in row.iter_mut() {
+                *v += bias;
+            }
+        }
+        None => {
+            for v in row.iter_mut() {
+                *v = act.apply(*v + bias);
+            }
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -141,7 +215,7 @@ fn im2col(x_g: &[f32], s: Shape, c: &Conv2d, os: Shape, p0: usize, cols: usize, 
     }
 }
 
-fn depthwise(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
+fn depthwise(x: &[f32], s: Shape, c: &Conv2d, residual: Option<&[f32]>, os: Shape, out: &mut [f32]) {
     let (kh, kw) = c.kernel;
     let (pt, pl, _, _) = c.padding;
     let (sh, sw) = c.stride;
@@ -185,9 +259,8 @@ fn depthwise(x: &[f32], s: Shape, c: &Conv2d, os: Shape, out: &mut [f32]) {
                     }
                 }
             }
-            for v in row.iter_mut() {
-                *v = c.activation.apply(*v);
-            }
+            let at = plane * os.hw() + oy * os.w;
+            epilogue(row, 0.0, residual.map(|r| &r[at..at + os.w]), c.activation);
         }
     });
 }
@@ -246,6 +319,19 @@ pub fn channel_shuffle(x: &[f32], s: Shape, groups: usize, out: &mut [f32]) {
             out[(n * s.c + co) * hw..(n * s.c + co + 1) * hw].copy_from_slice(&x[(n * s.c + ci) * hw..(n * s.c + ci + 1) * hw]);
         }
     }
+}
+
+/// Batch normalisation as its per-channel affine map (the reference the
+/// rewrite pass's folding is tested against).
+pub fn batch_norm(x: &[f32], s: Shape, bn: &crate::graph::BatchNorm, out: &mut [f32]) {
+    let (scale, shift) = bn.scale_shift();
+    let hw = s.hw().max(1);
+    out.par_chunks_mut(hw).zip(x.par_chunks(hw)).enumerate().for_each(|(plane, (o, x))| {
+        let c = plane % s.c;
+        for (o, x) in o.iter_mut().zip(x) {
+            *o = x * scale[c] + shift[c];
+        }
+    });
 }
 
 /// `x * g + y`, `g` one value per (n, c) plane (mirrors scale_add.wgsl).

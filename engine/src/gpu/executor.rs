@@ -8,12 +8,15 @@ use crate::cpu::executor::check_inputs;
 use crate::error::{EngineError, Result};
 use crate::gpu::context::{flat_workgroups, GpuContext};
 use crate::graph::{Activation, BinaryOp, Conv2d, Graph, LetterboxPlacement, Node, Op, Shape, ValueId};
+use crate::kernel::{choose_gpu, node_flops, ConvKernel, ProfileEntry};
 use crate::planner::BufferPlan;
 use crate::shaders::{self, Kernel};
 
 struct Dispatch {
     /// The graph node this dispatch belongs to (for profiles).
     node: usize,
+    /// The kernel it runs, as profiles print it.
+    kernel: &'static str,
     pipeline: Arc<wgpu::ComputePipeline>,
     bind_group: wgpu::BindGroup,
     workgroups: (u32, u32, u32),
@@ -29,31 +32,23 @@ pub struct GpuGraph {
     _constants: Vec<wgpu::Buffer>,
     /// Index of the node being recorded.
     recording: usize,
+    /// The kernel chosen for the node being recorded.
+    recording_kernel: &'static str,
 }
 
-/// Whether a convolution runs on the depthwise kernel (one input and one
-/// output channel per group), which pads by itself.
 fn is_depthwise(c: &Conv2d, input: Shape) -> bool {
-    c.groups == input.c && c.out_channels == input.c
+    choose_gpu(c, input) == ConvKernel::Depthwise
 }
 
-/// Whether a convolution runs on the pointwise kernel: 1x1, stride 1, no
-/// padding, one group, and planes of a multiple of 4 pixels (its loads are
-/// vec4 along the pixels).
 fn is_pointwise(c: &Conv2d, input: Shape) -> bool {
-    c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1 && input.hw().is_multiple_of(4)
-}
-
-/// Whether a convolution is a fully connected layer for conv2d_fc.wgsl:
-/// 1x1 kernel and stride, no padding, one group, 1x1 planes.
-fn is_fully_connected(c: &Conv2d, input: Shape) -> bool {
-    c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1 && input.hw() == 1
+    choose_gpu(c, input) == ConvKernel::PointwiseGemm
 }
 
 /// GPU lowering: the general convolutions read pre-padded inputs, so a
 /// padded conv becomes pad + conv (depthwise ones pad in their kernel).
 /// Everything else maps one to one.
 pub fn lower(graph: &Graph) -> Result<Graph> {
+    let graph = &crate::rewrite::optimize(graph)?;
     let mut out = Graph::new();
     let mut map = vec![None; graph.shapes.len()];
     let get = |map: &Vec<Option<ValueId>>, v: ValueId| map[v.0].expect("topological order");
@@ -120,10 +115,14 @@ impl GpuGraph {
             }
             buffers[plan.slot_of[v.0]] = buffer.clone();
         }
-        let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new(), recording: 0 };
+        let mut this = Self { ctx, graph, plan, buffers, dispatches: Vec::new(), _constants: Vec::new(), recording: 0, recording_kernel: "" };
         let nodes = this.graph.nodes.clone();
         for (i, node) in nodes.iter().enumerate() {
             this.recording = i;
+            this.recording_kernel = match &node.op {
+                Op::Conv2d(c) => choose_gpu(c, this.graph.shape(node.inputs[0])).name(),
+                op => op.name(),
+            };
             this.record(node).map_err(|e| match e {
                 EngineError::Gpu(reason) => EngineError::Graph { node: node.label.clone(), op: node.op.name(), reason },
                 other => other,
@@ -164,7 +163,7 @@ impl GpuGraph {
         let bind_group = self.ctx.bind_group(&pipeline, label, &all);
         self._constants.push(uniform);
         let node = self.graph.nodes.len().min(self.recording);
-        self.dispatches.push(Dispatch { node, pipeline, bind_group, workgroups });
+        self.dispatches.push(Dispatch { node, kernel: self.recording_kernel, pipeline, bind_group, workgroups });
         Ok(())
     }
 
@@ -208,6 +207,7 @@ impl GpuGraph {
                 let (x, s) = input(0);
                 self.record_conv(label, c, x, s, out, os)
             }
+            Op::BatchNorm(_) => Err(EngineError::Gpu("batch norm left by the rewrite pass (it folds or converts every one)".into())),
             Op::MaxPool { kernel, stride, padding } => {
                 let (x, s) = input(0);
                 let params = [
@@ -475,20 +475,18 @@ impl GpuGraph {
     }
 
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
-        if is_depthwise(c, s) {
-            return self.record_depthwise(label, c, x, s, out, os);
-        }
-        if is_pointwise(c, s) {
-            return self.record_pointwise(label, c, x, s, None, out);
-        }
-        if is_fully_connected(c, s) {
-            return self.record_fc(label, c, x, s, out);
+        let kernel = choose_gpu(c, s);
+        match kernel {
+            ConvKernel::Depthwise => return self.record_depthwise(label, c, x, s, out, os),
+            ConvKernel::PointwiseGemm => return self.record_pointwise(label, c, x, s, None, out),
+            ConvKernel::FullyConnected => return self.record_fc(label, c, x, s, out),
+            _ => {}
         }
         let g = c.groups;
         let icpg = s.c / g;
         let ocpg = c.out_channels / g;
         // Groups of >= 16 channels take the 16-wide kernel, padded to 16.
-        let wide = ocpg >= 16;
+        let wide = kernel == ConvKernel::Tile16;
         let ocb = if wide { ocpg.div_ceil(16) * 4 } else { ocpg.div_ceil(4) };
         let (kh, kw) = c.kernel;
         let taps = icpg * kh * kw;
@@ -571,9 +569,10 @@ impl GpuGraph {
 
     /// Wall time of every node, each submitted and waited for on its own
     /// (slower than `run`; for finding where the time goes).
-    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<(String, &'static str, std::time::Duration)>> {
+    pub fn profile(&mut self, inputs: &[&[u8]]) -> Result<Vec<ProfileEntry>> {
         self.run(inputs)?;
-        let mut out: Vec<(String, &'static str, std::time::Duration)> = Vec::new();
+        let mut out: Vec<ProfileEntry> = Vec::new();
+        let mut last_node = usize::MAX;
         for d in &self.dispatches {
             let start = std::time::Instant::now();
             let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
@@ -587,9 +586,10 @@ impl GpuGraph {
             self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| EngineError::Gpu(format!("poll: {e}")))?;
             let node = &self.graph.nodes[d.node];
             match out.last_mut() {
-                Some(last) if last.0 == node.label => last.2 += start.elapsed(),
-                _ => out.push((node.label.clone(), node.op.name(), start.elapsed())),
+                Some(last) if last_node == d.node => last.time += start.elapsed(),
+                _ => out.push(ProfileEntry { label: node.label.clone(), op: node.op.name(), kernel: d.kernel, flops: node_flops(&self.graph, node), time: start.elapsed() }),
             }
+            last_node = d.node;
         }
         Ok(out)
     }

@@ -4,22 +4,27 @@
 use std::sync::Arc;
 
 use crate::error::{EngineError, Result};
-use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, ValueId};
+use crate::graph::{Activation, BatchNorm, BinaryOp, Conv2d, Graph, Op, ValueId};
 use crate::weights::VarBuilder;
 
 /// Ultralytics' BatchNorm2d epsilon.
 const BN_EPS: f32 = 1e-3;
 
-/// Conv + (folded) BN + SiLU.
+/// Conv + BN (if the checkpoint is unfused) + SiLU, recorded as three ops
+/// that the rewrite pass folds and fuses into one convolution.
 pub struct ConvBlock {
     conv: Conv2d,
+    bn: Option<BatchNorm>,
+    activation: Activation,
     label: String,
 }
 
 impl ConvBlock {
     pub fn load(vb: &VarBuilder, stride: usize) -> Result<Self> {
-        let (w, b) = vb.conv_bn(BN_EPS)?;
-        Ok(Self::from_parts(vb, w.shape.clone(), w.data, Some(b), stride, Activation::Silu))
+        let (w, b, bn) = vb.conv_bn(BN_EPS)?;
+        let mut block = Self::from_parts(vb, w.shape.clone(), w.data, b, stride, Activation::Silu);
+        block.bn = bn;
+        Ok(block)
     }
 
     /// A plain `nn.Conv2d` with bias and no activation (the Detect head's last convs).
@@ -40,9 +45,9 @@ impl ConvBlock {
             padding: (kh / 2, kw / 2, kh / 2, kw / 2),
             dilation: (1, 1),
             groups: 1,
-            activation,
+            activation: Activation::None,
         };
-        Self { conv, label: vb.prefix().to_string() }
+        Self { conv, bn: None, activation, label: vb.prefix().to_string() }
     }
 
     pub fn out_channels(&self) -> usize {
@@ -50,7 +55,14 @@ impl ConvBlock {
     }
 
     pub fn forward(&self, g: &mut Graph, x: ValueId) -> Result<ValueId> {
-        g.push(Op::Conv2d(self.conv.clone()), &[x], self.label.clone())
+        let mut y = g.push(Op::Conv2d(self.conv.clone()), &[x], self.label.clone())?;
+        if let Some(bn) = &self.bn {
+            y = g.push(Op::BatchNorm(bn.clone()), &[y], format!("{}.bn", self.label))?;
+        }
+        if self.activation != Activation::None {
+            y = g.push(Op::Activation(self.activation), &[y], format!("{}.act", self.label))?;
+        }
+        Ok(y)
     }
 }
 

@@ -6,8 +6,9 @@
 //! tensors of any rank are stored row-major; an op that needs a particular
 //! 4-D view gets it through a free `Reshape` alias.
 //!
-//! Fusions: a BatchNormalization or an activation whose input is a conv
-//! used nowhere else is folded into that conv.
+//! Nodes are recorded as they are (a BatchNormalization as a batch-norm op,
+//! an activation as an activation op): folding and fusing is the engine's
+//! rewrite pass, the same for every model.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -15,7 +16,7 @@ use std::sync::Arc;
 use super::model::{checked_numel, ConstTensor, HostData, OnnxModel};
 use super::proto::{AttrValue, NodeProto};
 use crate::error::{EngineError, Result};
-use crate::graph::{Activation, BinaryOp, Conv2d, Graph, Op, Shape, ValueId};
+use crate::graph::{Activation, BatchNorm, BinaryOp, Conv2d, Graph, Op, Shape, ValueId};
 
 /// Largest kernel size, stride, dilation, pad or upsampling factor a node
 /// may ask for: far above any real network, and small enough that shape
@@ -30,9 +31,10 @@ pub const MAX_FOLD_ELEMENTS: usize = 1 << 24;
 pub const MAX_FOLDED_ELEMENTS: usize = 1 << 27;
 
 /// Elements all the tensors a graph computes may hold together, counted
-/// before the planner reuses buffers (2^31): OSNet x0.25 computes 3.5 M
-/// per crop (600 crops fit), Yolo-FastestV2 5.7 M per image.
-pub const MAX_RUNTIME_ELEMENTS: usize = 1 << 31;
+/// before the rewrite pass fuses ops and the planner reuses buffers (2^32):
+/// recorded as the network states them (batch norms and activations apart),
+/// OSNet x0.25 computes 5.9 M per crop (720 crops fit).
+pub const MAX_RUNTIME_ELEMENTS: usize = 1 << 32;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImportOptions {
@@ -72,9 +74,6 @@ struct Importer<'a> {
     model: &'a OnnxModel,
     g: Graph,
     vals: HashMap<String, Val>,
-    uses: HashMap<String, usize>,
-    /// Engine node index that produced a value, for fusing into convs.
-    producer: HashMap<ValueId, usize>,
     opts: ImportOptions,
     exported_batch: Option<usize>,
     /// Elements folded so far, against [`MAX_FOLDED_ELEMENTS`].
@@ -91,16 +90,7 @@ pub fn import(model: &OnnxModel, opts: ImportOptions) -> Result<Imported> {
 /// Imports `model` into `graph`; with `feed`, the model's inputs are those
 /// existing values (e.g. a letterbox op's output) instead of new graph inputs.
 pub fn import_into(model: &OnnxModel, opts: ImportOptions, graph: Graph, feed: Option<&[ValueId]>) -> Result<Imported> {
-    let mut uses: HashMap<String, usize> = HashMap::new();
-    for n in &model.structure.nodes {
-        for i in n.inputs.iter().filter(|i| !i.is_empty()) {
-            *uses.entry(i.clone()).or_default() += 1;
-        }
-    }
-    for o in &model.structure.outputs {
-        *uses.entry(o.name.clone()).or_default() += 1;
-    }
-    let mut imp = Importer { model, g: graph, vals: HashMap::new(), uses, producer: HashMap::new(), opts, exported_batch: None, folded_elements: 0, runtime_elements: 0 };
+    let mut imp = Importer { model, g: graph, vals: HashMap::new(), opts, exported_batch: None, folded_elements: 0, runtime_elements: 0 };
     for (name, t) in &model.initializers {
         imp.vals.insert(name.clone(), Val::Const(t.clone()));
     }
@@ -338,7 +328,6 @@ impl Importer<'_> {
         if self.runtime_elements > MAX_RUNTIME_ELEMENTS {
             return Err(EngineError::Input(format!("output {s} takes the graph's computed tensors past {MAX_RUNTIME_ELEMENTS} elements in all")));
         }
-        self.producer.insert(v, self.g.nodes.len() - 1);
         Ok(v)
     }
 
@@ -597,26 +586,12 @@ impl Importer<'_> {
                     _ => Activation::LeakyRelu(attr_f(n, "alpha", 0.01)),
                 };
                 let (id, dims) = rt(self, 0)?;
-                if let Some(fused) = self.fuse_activation(&n.inputs[0], id, act) {
-                    self.set_rt(&out, fused, dims)?;
-                } else {
-                    let y = self.push(Op::Activation(act), &[id], label)?;
-                    self.set_rt(&out, y, dims)?;
-                }
+                let y = self.push(Op::Activation(act), &[id], label)?;
+                self.set_rt(&out, y, dims)?;
             }
             "Add" | "Sub" | "Mul" | "Div" => {
                 let (a, da) = rt(self, 0)?;
                 let (b, db) = rt(self, 1)?;
-                if n.op_type == "Add" && da == db {
-                    if let Some(y) = self.fuse_residual(&n.inputs[0], a, &n.inputs[1], b) {
-                        self.set_rt(&out, y, da)?;
-                        return Ok(());
-                    }
-                    if let Some(y) = self.fuse_scale_add(&n.inputs[0], a, &n.inputs[1], b) {
-                        self.set_rt(&out, y, da)?;
-                        return Ok(());
-                    }
-                }
                 let dims = broadcast_dims(&da, &db).map_err(e)?;
                 checked_numel(&dims).map_err(e)?;
                 if dims.len() > 4 {
@@ -951,112 +926,22 @@ impl Importer<'_> {
         Ok(())
     }
 
-    /// The conv node that produced `name`, if that conv feeds nothing else.
-    fn sole_conv_producer(&self, name: &str, id: ValueId) -> Option<usize> {
-        if self.uses.get(name).copied().unwrap_or(0) != 1 {
-            return None;
-        }
-        let idx = *self.producer.get(&id)?;
-        matches!(self.g.nodes[idx].op, Op::Conv2d(_)).then_some(idx)
-    }
-
-    fn fuse_activation(&mut self, name: &str, id: ValueId, act: Activation) -> Option<ValueId> {
-        let idx = self.sole_conv_producer(name, id)?;
-        if let Op::Conv2d(c) = &mut self.g.nodes[idx].op {
-            if c.activation == Activation::None {
-                c.activation = act;
-                return Some(id);
-            }
-        }
-        None
-    }
-
-    /// `conv + other` as the conv with `other` as its residual input, when
-    /// the conv is a linear 1x1 (the GPU's pointwise kernel adds it in its
-    /// epilogue), feeds nothing else, and `other` exists before the conv
-    /// runs (nodes are in execution order). Returns the fused value.
-    fn fuse_residual(&mut self, name_a: &str, a: ValueId, name_b: &str, b: ValueId) -> Option<ValueId> {
-        for (name, conv, other) in [(name_a, a, b), (name_b, b, a)] {
-            let Some(idx) = self.sole_conv_producer(name, conv) else { continue };
-            if conv == other || self.g.shape(conv) != self.g.shape(other) {
-                continue;
-            }
-            let node = &self.g.nodes[idx];
-            let Op::Conv2d(c) = &node.op else { continue };
-            let pointwise = c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0) && c.groups == 1;
-            if node.inputs.len() != 1 || c.activation != Activation::None || !pointwise {
-                continue;
-            }
-            if self.g.nodes[..idx].iter().any(|nd| nd.output == other) {
-                self.g.nodes[idx].inputs.push(other);
-                return Some(conv);
-            }
-        }
-        None
-    }
-
-    /// `x * g + other` (g per channel, `[N, C, 1, 1]`) as one ScaleAdd in
-    /// place of the Mul, when the product feeds nothing else and `other`
-    /// exists before the Mul runs. Returns the fused value.
-    fn fuse_scale_add(&mut self, name_a: &str, a: ValueId, name_b: &str, b: ValueId) -> Option<ValueId> {
-        for (name, prod, other) in [(name_a, a, b), (name_b, b, a)] {
-            if self.uses.get(name).copied().unwrap_or(0) != 1 || prod == other {
-                continue;
-            }
-            let Some(&idx) = self.producer.get(&prod) else { continue };
-            let node = &self.g.nodes[idx];
-            if !matches!(node.op, Op::Binary(BinaryOp::Mul)) || node.inputs.len() != 2 {
-                continue;
-            }
-            let out = self.g.shape(prod);
-            let gate = Shape::new(out.n, out.c, 1, 1);
-            let (p, q) = (node.inputs[0], node.inputs[1]);
-            let (x, g) = match (self.g.shape(p), self.g.shape(q)) {
-                (sp, sq) if sp == out && sq == gate => (p, q),
-                (sp, sq) if sq == out && sp == gate => (q, p),
-                _ => continue,
-            };
-            if self.g.shape(other) != out || !self.g.nodes[..idx].iter().any(|nd| nd.output == other) {
-                continue;
-            }
-            let node = &mut self.g.nodes[idx];
-            node.op = Op::ScaleAdd;
-            node.inputs = vec![x, g, other];
-            return Some(prod);
-        }
-        None
-    }
-
-    fn batch_norm(&mut self, n: &NodeProto, _label: &str, out: &str) -> Result<()> {
+    /// Recorded as it is; the rewrite pass folds it into the conv before it.
+    fn batch_norm(&mut self, n: &NodeProto, label: &str, out: &str) -> Result<()> {
         let e = EngineError::Input;
         let (x, dims) = self.runtime(input_name(n, 0).map_err(e)?).map_err(e)?;
-        let eps = attr_f(n, "epsilon", 1e-5);
-        let p: Vec<Vec<f32>> = (1..5).map(|i| self.constant(input_name(n, i)?).map(|c| c.as_f32())).collect::<std::result::Result<_, _>>().map_err(e)?;
-        let idx = self.sole_conv_producer(&n.inputs[0], x).ok_or_else(|| e("BatchNormalization is supported only right after a Conv that feeds nothing else".into()))?;
-        if self.g.nodes[idx].inputs.len() != 1 {
-            return Err(e("BatchNormalization after a conv with a fused residual".into()));
+        let p: Vec<Arc<Vec<f32>>> =
+            (1..5).map(|i| self.constant(input_name(n, i)?).map(|c| Arc::new(c.as_f32()))).collect::<std::result::Result<_, _>>().map_err(e)?;
+        if dims.len() < 2 {
+            return Err(e(format!("BatchNormalization of a rank-{} input: it needs channels", dims.len())));
         }
-        let Op::Conv2d(c) = &mut self.g.nodes[idx].op else { return Err(e("not a conv".into())) };
-        if c.activation != Activation::None {
-            return Err(e("BatchNormalization after an activation".into()));
-        }
-        let oc = c.out_channels;
-        if oc == 0 || p.iter().any(|v| v.len() != oc) {
-            return Err(e(format!("parameters do not have {oc} channels")));
-        }
-        let per = c.weight.len() / oc;
-        let mut w = c.weight.as_ref().clone();
-        let mut b = c.bias.as_ref().map_or(vec![0.0; oc], |b| b.as_ref().clone());
-        for o in 0..oc {
-            let scale = p[0][o] / (p[3][o] + eps).sqrt();
-            for v in &mut w[o * per..(o + 1) * per] {
-                *v *= scale;
-            }
-            b[o] = p[1][o] + (b[o] - p[2][o]) * scale;
-        }
-        c.weight = Arc::new(w);
-        c.bias = Some(Arc::new(b));
-        self.set_rt(out, x, dims)?;
+        let bn = BatchNorm { gamma: p[0].clone(), beta: p[1].clone(), mean: p[2].clone(), var: p[3].clone(), eps: attr_f(n, "epsilon", 1e-5) };
+        // Channels are axis 1 whatever the rank.
+        let planar = Shape::new(dims[0], dims[1], dims[2..].iter().product(), 1);
+        let xv = self.view(x, planar, label)?;
+        let y = self.push(Op::BatchNorm(bn), &[xv], label)?;
+        let y = self.view(y, to_shape(&dims), label)?;
+        self.set_rt(out, y, dims)?;
         Ok(())
     }
 }
