@@ -23,3 +23,9 @@ if ! python3 -c "import mcap, zstandard, lz4" 2>/dev/null; then
     echo "installing the Python mcap, zstandard and lz4 packages" >&2
     python3 -m pip install --quiet mcap zstandard lz4 2>/dev/null || python3 -m pip install --quiet --break-system-packages mcap zstandard lz4
 fi
+# The reference MOT metrics (py-motmetrics for CLEAR MOT and IDF1, TrackEval
+# for HOTA), the peers the tracking metrics are checked against.
+if ! python3 -c "import motmetrics, trackeval" 2>/dev/null; then
+    echo "installing the Python motmetrics and trackeval packages" >&2
+    python3 -m pip install --quiet motmetrics==1.4.0 trackeval==1.3.0 2>/dev/null || python3 -m pip install --quiet --break-system-packages motmetrics==1.4.0 trackeval==1.3.0
+fi

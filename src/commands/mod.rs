@@ -7,6 +7,7 @@ pub mod embed;
 pub mod import_onnx;
 pub mod eval;
 pub mod eval_localize;
+pub mod eval_mot;
 pub mod eval_perception;
 pub mod lidar;
 pub mod ndt;

@@ -63,7 +63,7 @@ pub struct Args {
     summary: Option<PathBuf>,
 }
 
-fn frames(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn frames(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))

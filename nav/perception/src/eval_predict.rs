@@ -130,6 +130,11 @@ pub struct PredictConfig {
     pub group_max_speed_diff_mps: f64,
 }
 
+/// The shipped settings: chosen by [`crate::predict_tuning::tune`] on all five
+/// scenes, for deployment only. Scored on those scenes they are a fit to the
+/// test set; the reported figures come from
+/// [`crate::predict_tuning::leave_one_scene_out`], which tunes every fold from
+/// [`PredictConfig::untuned`] on the other four scenes.
 impl Default for PredictConfig {
     fn default() -> Self {
         Self {
@@ -145,6 +150,52 @@ impl Default for PredictConfig {
 }
 
 impl PredictConfig {
+    /// Physically motivated settings that no data chose, the tuner's starting
+    /// point in every fold: velocity from the last step, preferred velocity
+    /// the plain mean of the last three steps (1.2 s, about two strides),
+    /// standing below 0.2 m/s, average shoulders (0.45 x 0.28 m) with no extra space,
+    /// looking 2 s ahead within 3 m over their frontal half-plane, and
+    /// relaxing to their preferred velocity in 0.5 s (Helbing's social force
+    /// model); every refinement (speed prior, slow-follow, smooth tracks,
+    /// group coherence, accepted closeness) is off.
+    pub fn untuned() -> Self {
+        Self {
+            frvo: FrvoConfig {
+                neighbor_range_m: 3.0,
+                max_neighbors: 10,
+                time_horizon_s: 2.0,
+                max_speed_mps: 3.0,
+                front_half_angle_rad: std::f64::consts::FRAC_PI_2,
+                personal_space_m: 0.0,
+                accepted_closeness: 0.0,
+                min_facing_speed_mps: 0.2,
+                relaxation_time_s: 0.5,
+            },
+            history: HistoryConfig {
+                preferred_window: 3,
+                preferred_decay: 1.0,
+                velocity_window: 1,
+                keep_speed: false,
+                adaptive: false,
+                adaptive_holdout: 3,
+                stand_speed_mps: 0.2,
+                speed_prior_mps: 1.3,
+                speed_prior_weight: 0.0,
+                speed_prior_min_mps: 1.3,
+                slow_follow_mps: 0.0,
+                slow_follow_min_cos: 0.5,
+                smooth_track_roughness: 0.0,
+                velocity_fit_positions: 2,
+                preferred_fit_positions: 0,
+            },
+            substeps: 4,
+            group_weight: 0.0,
+            group_radius_m: 1.5,
+            group_max_angle_rad: 0.5,
+            group_max_speed_diff_mps: 0.3,
+        }
+    }
+
     /// Reads settings from a TOML file; missing keys keep their defaults.
     pub fn from_toml_file(path: &Path) -> Result<Self, NavError> {
         let text = std::fs::read_to_string(path).map_err(|source| NavError::Io { path: path.to_path_buf(), source })?;
@@ -265,81 +316,13 @@ pub struct ModelPair {
     pub cv: Metrics,
 }
 
-/// The whole evaluation, in the JSON shape of issue 5 (plus the settings used).
+/// One configuration scored on every scene (in-sample when the configuration
+/// was tuned on them: never the reported score; see [`crate::predict_tuning`]).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Report {
     pub scenes: BTreeMap<String, SceneReport>,
     pub average: ModelPair,
     pub config: PredictConfig,
-    /// Leave-one-scene-out check of the settings in [`LOO_GRID`] (absent when
-    /// not run).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub leave_one_out: Option<LeaveOneOut>,
-}
-
-/// The held-out figures of one scene in a leave-one-scene-out check.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct HeldOutScene {
-    pub frvo: Metrics,
-    pub cv: Metrics,
-    /// The grid value chosen on the other four scenes.
-    pub chosen: f64,
-}
-
-/// Leave-one-scene-out check of one setting: for every scene, the value of the
-/// grid with the lowest mean F-RVO ADE over the *other four* scenes is chosen
-/// and the scene is scored with it; the average is over the five held-out scores.
-/// The other settings stay at their configured values.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct LeaveOneOut {
-    /// The setting chosen per held-out scene, and its candidate values.
-    pub setting: String,
-    pub grid: Vec<f64>,
-    pub scenes: BTreeMap<String, HeldOutScene>,
-    pub average: ModelPair,
-    /// Average F-RVO ADE over average CV ADE.
-    pub ade_ratio: f64,
-}
-
-/// The setting [`leave_one_out`] re-chooses per held-out scene and its grid:
-/// the roughness below which a track counts as smooth (0 = never).
-pub const LOO_SETTING: &str = "history.smooth_track_roughness";
-pub const LOO_GRID: &[f64] = &[0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5];
-
-/// Leave-one-scene-out over [`LOO_GRID`] (every grid value is scored on every
-/// scene once; the choice per held-out scene is then a look-up).
-pub fn leave_one_out(scenes: &[(String, Vec<Window>)], cfg: &PredictConfig) -> LeaveOneOut {
-    let per_value: Vec<Vec<SceneReport>> = LOO_GRID
-        .iter()
-        .map(|&v| {
-            let mut c = cfg.clone();
-            c.history.smooth_track_roughness = v;
-            scenes.iter().map(|(_, w)| score(w, &c)).collect()
-        })
-        .collect();
-    let mut held = BTreeMap::new();
-    for (i, (name, _)) in scenes.iter().enumerate() {
-        let train_ade = |g: usize| -> f64 {
-            per_value[g].iter().enumerate().filter(|&(j, _)| j != i).map(|(_, r)| r.frvo.ade).sum()
-        };
-        // Lowest training ADE; ties go to the earlier (smaller) value.
-        let best = (0..LOO_GRID.len()).fold(0, |b, g| if train_ade(g) < train_ade(b) - 1e-12 { g } else { b });
-        let r = per_value[best][i];
-        held.insert(name.clone(), HeldOutScene { frvo: r.frvo, cv: r.cv, chosen: LOO_GRID[best] });
-    }
-    let n = held.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&HeldOutScene) -> f64| held.values().map(f).sum::<f64>() / n;
-    let average = ModelPair {
-        frvo: Metrics { ade: mean(&|r| r.frvo.ade), fde: mean(&|r| r.frvo.fde) },
-        cv: Metrics { ade: mean(&|r| r.cv.ade), fde: mean(&|r| r.cv.fde) },
-    };
-    LeaveOneOut {
-        setting: LOO_SETTING.to_string(),
-        grid: LOO_GRID.to_vec(),
-        scenes: held,
-        ade_ratio: average.frvo.ade / average.cv.ade,
-        average,
-    }
 }
 
 /// Scores both models on a set of windows.
@@ -398,16 +381,12 @@ pub fn evaluate_loaded(scenes: &[(String, Vec<Window>)], cfg: &PredictConfig) ->
         frvo: Metrics { ade: mean(&|r| r.frvo.ade), fde: mean(&|r| r.frvo.fde) },
         cv: Metrics { ade: mean(&|r| r.cv.ade), fde: mean(&|r| r.cv.fde) },
     };
-    Report { scenes: reports, average, config: cfg.clone(), leave_one_out: None }
+    Report { scenes: reports, average, config: cfg.clone() }
 }
 
-/// The full evaluation on the ETH/UCY directory `dir`, with the
-/// leave-one-scene-out check.
+/// One configuration scored on every scene of the ETH/UCY directory `dir`.
 pub fn evaluate(dir: &Path, cfg: &PredictConfig) -> Result<Report, NavError> {
-    let scenes = load_scenes(dir)?;
-    let mut report = evaluate_loaded(&scenes, cfg);
-    report.leave_one_out = Some(leave_one_out(&scenes, cfg));
-    Ok(report)
+    Ok(evaluate_loaded(&load_scenes(dir)?, cfg))
 }
 
 #[cfg(test)]

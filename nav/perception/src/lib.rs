@@ -5,8 +5,10 @@
 //! - [`frvo`]: Frontal RVO pedestrian motion model, one- and multi-step prediction.
 //! - [`eth_ucy`]: the ETH/UCY trajectory files, parsed with errors naming file and line.
 //! - [`eval_predict`]: the standard 8-observed / 12-predicted ADE/FDE protocol.
+//! - [`predict_tuning`]: the settings chosen on training scenes, and the leave-one-scene-out score.
 //! - [`hungarian`]: maximum-weight rectangular assignment.
 //! - [`mot`]: ID-switch bookkeeping against ground truth.
+//! - [`mot_metrics`]: CLEAR MOT, IDF1 and HOTA as py-motmetrics and TrackEval compute them.
 //! - [`tracking`]: DensePeds-style tracker (F-RVO prediction, appearance then IoU matching).
 //! - [`social_graph`]: social graph (safe / warning / danger edges) and crowd graph.
 //! - [`draw`]: bird's-eye PNG of people, social edges and crowds.
@@ -23,7 +25,9 @@ pub mod geometry;
 pub mod hungarian;
 pub mod lp;
 pub mod mot;
+pub mod mot_metrics;
 pub mod perception;
+pub mod predict_tuning;
 pub mod person_position;
 pub mod shared;
 pub mod social_graph;

@@ -5,6 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use sheepdog_perception::eval_predict::{evaluate, load_scenes, score, PredictConfig, SCENES};
+use sheepdog_perception::predict_tuning::{leave_one_scene_out, TuneBudget};
 use sheepdog_perception::shared::shared_path;
 
 /// Naive CV ADE/FDE and sample count of one file: for every run of 20
@@ -82,23 +83,14 @@ fn frvo_beats_constant_velocity_on_average() {
     assert_eq!(r.scenes.keys().cloned().collect::<Vec<_>>(), ["eth", "hotel", "univ", "zara1", "zara2"]);
     let ratio = r.average.frvo.ade / r.average.cv.ade;
     eprintln!("F-RVO / CV average ADE = {ratio:.3}");
-    // The issue's target: at most 0.9 x CV on the five-scene average.
+    // The shipped defaults were tuned on these five scenes: an in-sample fit,
+    // checked here so that a change to the model that loses it is noticed.
     assert!(ratio <= 0.9, "F-RVO ADE {} vs CV {}", r.average.frvo.ade, r.average.cv.ade);
     assert!(r.average.frvo.fde < r.average.cv.fde);
     // Smooth tracks keep their latest velocity, so no scene is worse than CV.
     for (name, s) in &r.scenes {
         assert!(s.frvo.ade <= s.cv.ade, "{name}: F-RVO ADE {} vs CV {}", s.frvo.ade, s.cv.ade);
     }
-    // Leave-one-scene-out: each scene scored with the smoothness threshold
-    // chosen on the other four.
-    let loo = r.leave_one_out.as_ref().expect("leave-one-out figures");
-    assert_eq!(loo.scenes.len(), 5);
-    for (name, s) in &loo.scenes {
-        assert!(loo.grid.contains(&s.chosen), "{name}: {}", s.chosen);
-        assert_eq!(s.cv.ade, r.scenes[name].cv.ade);
-    }
-    eprintln!("leave-one-out F-RVO / CV average ADE = {:.3}", loo.ade_ratio);
-    assert!(loo.ade_ratio <= 0.9, "leave-one-out ratio {}", loo.ade_ratio);
     // The JSON has the shape the issue asks for.
     let v = serde_json::to_value(&r).unwrap();
     for scene in ["eth", "hotel", "univ", "zara1", "zara2"] {
@@ -108,5 +100,34 @@ fn frvo_beats_constant_velocity_on_average() {
         assert!(v["scenes"][scene]["samples"].is_u64());
     }
     assert!(v["average"]["frvo"]["ade"].is_f64() && v["average"]["cv"]["fde"].is_f64());
-    assert!(v["leave_one_out"]["average"]["frvo"]["ade"].is_f64());
+}
+
+#[test]
+fn leave_one_scene_out_scores_only_unseen_scenes() {
+    let dir = shared_path("data/eth-ucy");
+    let scenes = load_scenes(&dir).unwrap_or_else(|e| panic!("{e}"));
+    // A small tuning budget keeps the test short; the reported figures use the default one.
+    let budget = TuneBudget { rounds: 1, windows_per_scene: 25 };
+    let r = leave_one_scene_out(&scenes, &PredictConfig::untuned(), &budget, false);
+    for (name, held) in &r.scenes {
+        assert_eq!(held.tuned_on.len(), 4, "{name}");
+        assert!(!held.tuned_on.contains(name), "{name} was tuned on itself");
+        let full = &scenes.iter().find(|s| &s.0 == name).unwrap().1;
+        assert_eq!(held.cv, score(full, &held.config).cv, "{name}: CV on every window");
+        assert_eq!(held.samples, score(full, &held.config).samples);
+    }
+    eprintln!("held-out F-RVO / CV average ADE (small budget) = {:.3}, worse than CV: {:?}", r.ade_ratio, r.scenes_worse_than_cv);
+    assert!(r.ade_ratio < 1.0, "held out, F-RVO does not beat CV: {}", r.ade_ratio);
+    let v = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["protocol"], "leave-one-scene-out");
+    for scene in ["eth", "hotel", "univ", "zara1", "zara2"] {
+        for model in ["frvo", "cv"] {
+            assert!(v["scenes"][scene][model]["ade"].is_f64() && v["scenes"][scene][model]["fde"].is_f64());
+        }
+        for ab in ["no_neighbour_avoidance", "no_group", "no_speed_prior"] {
+            assert!(v["scenes"][scene]["ablations"][ab]["ade"].is_f64(), "{scene} {ab}");
+        }
+        assert!(v["scenes"][scene]["samples"].is_u64());
+    }
+    assert!(v["average"]["frvo"]["ade"].is_f64() && v["average"]["cv"]["ade"].is_f64());
 }
