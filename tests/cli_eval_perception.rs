@@ -1,10 +1,11 @@
 //! `sheepdog eval perception` end to end on both backends: the simulator's
 //! real RS-16 packets decoded, projected on the engine, people located,
-//! tracked and grouped, scored against the simulator's ground truth. The
-//! bounds guard the figures measured over these 30 s (median error within
-//! 10 m 0.078 m, pairs precision 0.96 / recall 0.93, crowd F1 0.94, 0.90 ID
-//! switches per 100 track-frames, 0.20 within 10 m): a regression in any
-//! stage of the chain moves them.
+//! tracked and grouped, the cycle's own graph and tracks scored against the
+//! simulator's ground truth, the robot walking, the cameras with a
+//! detector's errors. The bounds guard the figures measured over these 30 s
+//! of seed 1 (median error 0.146 m, coverage 0.61, MOTA 0.51, IDF1 0.49,
+//! pairs precision 0.67 / recall 0.28, crowd F1 0.53, 6.5 ID switches per
+//! 100 track-frames): a regression in any stage of the chain moves them.
 
 use std::process::Command;
 
@@ -17,20 +18,29 @@ fn run(backend: &str) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("json report")
 }
 
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
 #[test]
 fn perception_chain_against_simulator_truth() {
     let cpu = run("cpu");
-    let near = cpu["position_error_m"]["within_10m_median"].as_f64().expect("median");
-    assert!(near < 0.11, "median position error within 10 m {near}");
-    assert!(cpu["position_error_m"]["by_band"]["0-5m"]["n"].as_u64().unwrap_or(0) > 100);
-    assert!(cpu["pairs"]["recall"].as_f64().unwrap_or(0.0) > 0.88, "{}", cpu["pairs"]);
-    assert!(cpu["pairs"]["precision"].as_f64().unwrap_or(0.0) > 0.93, "{}", cpu["pairs"]);
-    assert!(cpu["crowds"]["f1"].as_f64().unwrap_or(0.0) > 0.9, "{}", cpu["crowds"]);
-    assert!(cpu["id_switches_per_100_within_10m"].as_f64().unwrap_or(99.0) < 0.6, "{}", cpu["id_switches_per_100_within_10m"]);
-    assert!(cpu["id_switches_per_100"].as_f64().unwrap_or(99.0) < 1.3, "{}", cpu["id_switches_per_100"]);
+    let median = f(&cpu["position_error_m"]["median"]);
+    assert!(median < 0.2, "median position error within 10 m {median}");
+    for band in ["0-5m", "5-10m"] {
+        let b = &cpu["by_range"][band];
+        assert!(b["person_frames"].as_u64().unwrap_or(0) > 500, "{band}: {b}");
+        assert!(f(&b["coverage"]) > 0.45 && f(&b["mota"]) > 0.3, "{band}: {b}");
+    }
+    assert!(f(&cpu["coverage"]) > 0.55, "coverage {}", cpu["coverage"]);
+    assert!(f(&cpu["mota"]) > 0.45 && f(&cpu["idf1"]) > 0.43, "MOTA {} IDF1 {}", cpu["mota"], cpu["idf1"]);
+    assert!(f(&cpu["pairs"]["precision"]) > 0.6 && f(&cpu["pairs"]["recall"]) > 0.22, "{}", cpu["pairs"]);
+    assert!(f(&cpu["crowds"]["f1"]) > 0.45, "{}", cpu["crowds"]);
+    assert!(f(&cpu["id_switches_per_100"]) < 8.0, "{}", cpu["id_switches_per_100"]);
+    assert!(f(&cpu["robot_walked_m"]) > 5.0, "the robot walks: {}", cpu["robot_walked_m"]);
     // The GPU projection gives the same per-box depths, so the same scores.
     let gpu = run("gpu");
-    for key in ["pairs", "crowds", "id_switches_per_100"] {
+    for key in ["pairs", "crowds", "coverage", "mota", "idf1", "id_switches_per_100"] {
         assert_eq!(cpu[key], gpu[key], "{key}");
     }
 }

@@ -42,7 +42,7 @@ fn world_rays_hit_parry_shapes_where_geometry_says() {
 
 /// One full revolution from `pose`, decoded by the real driver.
 fn one_sweep(world: &World, peds: &[Pedestrian], pose: Pose2, noise: f64) -> Vec<sheepdog_robot_io::types::LidarPoint> {
-    let mut lidar = SimLidar::new(SimLidarConfig { range_noise_m: noise, ..Default::default() });
+    let mut lidar = SimLidar::new(SimLidarConfig { range_noise_m: noise, dropout: 0.0, ..Default::default() });
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut pkts = Vec::new();
     lidar.emit(0.1, pose, world, peds, &mut rng, &mut pkts);
@@ -126,7 +126,7 @@ fn simulated_laikago_integrates_commands_with_latency_and_limits() {
 
 #[test]
 fn camera_boxes_follow_the_pinhole_model_and_occlusion() {
-    let cfg = SimCameraConfig { noise_px: 0.0, miss_probability: 0.0, ..Default::default() };
+    let cfg = SimCameraConfig::ideal();
     let rig = default_camera_rig();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let frames = render(&cfg, 0.0, Pose2::default(), &rig, &bare_world(vec![]), &[ped(7, 5.0, 0.0)], &mut rng);

@@ -125,7 +125,7 @@ fn bodies_vary_per_seed_within_the_configured_ranges() {
 }
 
 fn sweep(peds: &[Pedestrian]) -> Vec<sheepdog_robot_io::types::LidarPoint> {
-    let mut lidar = SimLidar::new(SimLidarConfig { range_noise_m: 0.0, ..Default::default() });
+    let mut lidar = SimLidar::new(SimLidarConfig { range_noise_m: 0.0, dropout: 0.0, ..Default::default() });
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut pkts = Vec::new();
     lidar.emit(0.1, Pose2::default(), &open_world(50.0), peds, &mut rng, &mut pkts);
@@ -152,7 +152,7 @@ fn the_sensors_see_each_body_at_its_own_size() {
     let thin = on_body(&sweep(&[body(1.7, 0.20)]));
     assert!((near(&wide) - 2.2).abs() < 0.03 && (near(&thin) - 2.3).abs() < 0.03, "{} {}", near(&wide), near(&thin));
     // Camera: the box's top is the head and its width the body.
-    let cfg = SimCameraConfig { noise_px: 0.0, miss_probability: 0.0, ..Default::default() };
+    let cfg = SimCameraConfig::ideal();
     let rig = default_camera_rig();
     let boxed = |p: Pedestrian| {
         let mut rng = ChaCha8Rng::seed_from_u64(1);

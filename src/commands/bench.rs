@@ -34,6 +34,9 @@ pub struct ProjectArgs {
     runs: usize,
     #[arg(long)]
     json: bool,
+    /// Also write the row as JSON to this file (e.g. benches/results/projection-gpu.json).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -93,6 +96,9 @@ fn project(args: ProjectArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
     let row = sheepdog_engine::bench::bench_projection(&device, args.points, args.runs)?;
+    if let Some(out) = &args.out {
+        std::fs::write(out, format!("{}\n", serde_json::to_string_pretty(&row)?))?;
+    }
     if args.json {
         println!("{}", serde_json::to_string(&row)?);
     } else {

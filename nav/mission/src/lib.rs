@@ -17,11 +17,13 @@
 //! - [`voice`]: the keep-your-distance cue, once per crowd within 5 m;
 //! - [`ndt_localiser`]: the pose on a map by NDT at every sweep, odometry between;
 //! - [`map_builder`]: mapping beside the loop (scan-to-map NDT, keyframes);
-//! - [`eval_localize`]: the localiser scored against the simulator's truth.
+//! - [`eval_localize`]: the localiser scored against the simulator's truth;
+//! - [`eval_perception`]: what the robot acts on (its social and crowd graphs, its tracks) scored against the truth.
 
 pub mod config;
 pub mod control;
 pub mod eval_localize;
+pub mod eval_perception;
 pub mod fault_score;
 pub mod map_builder;
 pub mod ndt_localiser;

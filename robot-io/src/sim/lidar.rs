@@ -42,7 +42,10 @@ impl SimLidarConfig {
 
 impl Default for SimLidarConfig {
     fn default() -> Self {
-        Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.01, dropout: 0.0 }
+        // Range noise: the RS-16 datasheet's typical accuracy (about 3 cm).
+        // Lost returns: the datasheet gives none; 1 % of returns, independent
+        // of range, stands for dark and grazing surfaces.
+        Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.03, dropout: 0.01 }
     }
 }
 
