@@ -9,6 +9,7 @@ pub mod import_onnx;
 pub mod eval;
 pub mod eval_localize;
 pub mod eval_map2d;
+pub mod eval_mot;
 pub mod eval_perception;
 pub mod lidar;
 pub mod map;
