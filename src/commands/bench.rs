@@ -20,6 +20,8 @@ pub enum BenchCommand {
     Project(ProjectArgs),
     /// The whole perception cycle on four camera pictures and one sweep, per stage.
     Cycle(super::bench_cycle::CycleArgs),
+    /// Crowd routing (exact, anytime, exhaustive) and lattice planning times on the campus grid.
+    Route(super::bench_route::RouteArgs),
 }
 
 #[derive(clap::Args)]
@@ -85,6 +87,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Embed(args) => embed(args),
         BenchCommand::Project(args) => project(args),
         BenchCommand::Cycle(args) => super::bench_cycle::run(args),
+        BenchCommand::Route(args) => super::bench_route::run(args),
     }
 }
 

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod bench_cycle;
+pub mod bench_route;
 pub mod config;
 pub mod detect;
 pub mod embed;
@@ -15,5 +16,6 @@ pub mod replay;
 pub mod run;
 pub mod sim;
 pub mod sim_mapping;
+pub mod sim_mission;
 pub mod sim_perception;
 pub mod track;

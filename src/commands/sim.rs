@@ -22,6 +22,7 @@ use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
 use sheepdog_safety::OperatorStop;
 
 use super::sim_mapping;
+use super::sim_mission;
 use super::sim_perception::{sim_config, SimPerception};
 
 #[derive(clap::Args)]
@@ -91,6 +92,8 @@ pub struct Args {
     /// The loop's localiser: odometry (the Laikago's, drifting) or ndt (on --map).
     #[arg(long, default_value = "odometry")]
     pub localiser: String,
+    #[command(flatten)]
+    pub mission: sim_mission::MissionArgs,
 }
 
 /// Poses sampled every 0.1 s, written as CSV.
@@ -200,6 +203,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(localiser) = sim_mapping::localiser_of(&args.localiser, args.map.as_ref(), args.backend.as_deref(), &cfg)? {
         parts.localiser = localiser;
     }
+    let mission_setup = sim_mission::install(&args.mission, &mut parts, &scn, &cfg, args.backend.as_deref())?;
+    let mut track = sim_mission::RobotTrack::default();
     let mut control = ControlLoop::new(parts);
     let mut map_builder = sim_mapping::map_builder_of(args.build_map.as_ref(), args.backend.as_deref(), &cfg)?;
     let mut map_error = None;
@@ -215,6 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         k += 1;
         let truth = sim.truth();
         trajectory.sample_with_truth(obs.time_s, out.pose.pose_world_from_robot, Some(truth.pose_world));
+        track.sample(obs.time_s, truth.pose_world);
         scorer.observe(&truth, &out.verdict);
         let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
         recorder.observe(obs, Some((truth.pose_world, &peds)));
@@ -254,6 +260,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None
     };
     print_summary(&report, &loop_report, perception_summary.as_ref(), scorer.outcomes());
+    let mission_json = match &mission_setup {
+        Some(setup) => Some(sim_mission::finish(setup, &control, &track, &[], None, &png)?),
+        None => None,
+    };
+    if let Some(m) = &mission_json {
+        sim_mission::print_summary(m);
+    }
     if let (Some(builder), Some(path)) = (map_builder.as_ref(), args.build_map.as_ref()) {
         sim_mapping::finish_map(builder, path)?;
     }
@@ -284,6 +297,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             obj.insert("localiser".into(), json!({"kind": l.kind, "backend": l.backend, "sweeps": l.sweeps, "matched": l.matched, "divergences": l.divergences, "ms_per_scan": {"median": l.ms_quantile(0.5), "p99": l.ms_quantile(0.99)}}));
             if let Some(p) = perception_summary {
                 obj.insert("perception".into(), p);
+            }
+            if let Some(serde_json::Value::Object(m)) = mission_json {
+                obj.extend(m);
             }
         }
         std::fs::write(j, serde_json::to_string_pretty(&value)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;

@@ -12,7 +12,7 @@ use sheepdog_safety::{Action, Safety, SafetyInputs, SafetyReport, Verdict};
 
 use crate::perception_stage::PerceptionStage;
 use crate::voice::{CueRecord, VoicePolicy};
-use crate::stages::{stand, Directive, GlobalPlanner, LocalPlanner, Localiser, Mission, PoseEstimate};
+use crate::stages::{stand, CrowdView, Directive, GlobalPlanner, GlobalPlannerReport, LocalPlanner, Localiser, Mission, PoseEstimate};
 use crate::MissionError;
 
 /// The stages the loop is assembled from.
@@ -75,6 +75,8 @@ pub struct LoopReport {
     pub cues: Vec<CueRecord>,
     #[serde(default)]
     pub localiser: crate::stages::LocaliserReport,
+    #[serde(default)]
+    pub global_planner: GlobalPlannerReport,
 }
 
 pub struct ControlLoop {
@@ -119,12 +121,16 @@ impl ControlLoop {
         let pose = self.parts.localiser.update(obs, &self.people_world);
         let cycle = self.perceive(obs, pose)?;
         let perceive_s = cycle.as_ref().map_or(0.0, |c| c.timings.total_ms / 1e3);
+        self.tell_mission(cycle.as_ref(), now);
         // One cue at a time: none while the speaker still plays the last.
         let cue = if obs.voice == sheepdog_robot_io::robot::VoiceState::Playing { None } else { self.cue(cycle.as_ref(), &pose, now) };
+        let sweep = (!obs.sweeps.is_empty()).then_some(self.sweep_robot.as_slice());
+        self.parts.global_planner.observe(sweep, pose.pose_world_from_robot, &self.people_world, now);
         let planned = self.plan(&pose, now);
         let operator_stop = self.parts.operator_stop.as_mut().is_some_and(|f| f());
         let verdict = self.guard(&planned, &pose, now, operator_stop);
         self.note_stop(&verdict, &pose);
+        self.parts.mission.on_safety(matches!(verdict.action, Action::Stop), now);
         self.report.steps += 1;
         self.step_wall_s += (wall.elapsed().as_secs_f64() - perceive_s).max(0.0);
         Ok(StepOutput { command: verdict.command, planned, verdict, pose, cycle, cue, operator_stop })
@@ -165,11 +171,31 @@ impl ControlLoop {
         Ok(Some(out))
     }
 
-    /// The voice policy on this cycle's crowds.
+    /// The voice policy on this cycle's crowds; the mission hears of each cue.
     fn cue(&mut self, cycle: Option<&CycleOutput>, pose: &PoseEstimate, now: f64) -> Option<VoiceCue> {
         let (voice, cycle) = (self.parts.voice.as_mut()?, cycle?);
         let p = pose.pose_world_from_robot;
-        voice.decide(now, [p.x, p.y], &cycle.crowds, &cycle.graph.people)
+        let cue = voice.decide(now, [p.x, p.y], &cycle.crowds, &cycle.graph.people)?;
+        if let Some(record) = voice.log.last() {
+            self.parts.mission.on_cue(record, [p.x, p.y]);
+        }
+        Some(cue)
+    }
+
+    /// The crowds, people and their measured velocities of this cycle, to the mission.
+    fn tell_mission(&mut self, cycle: Option<&CycleOutput>, now: f64) {
+        let Some(cycle) = cycle else { return };
+        let velocities: Vec<(u64, [f64; 2])> = self
+            .parts
+            .perception
+            .as_ref()
+            .map(|p| p.cycle().tracker().tracks().iter().map(|t| (t.id, [t.velocity_measured.x, t.velocity_measured.y])).collect())
+            .unwrap_or_default();
+        self.parts.mission.perceive(&CrowdView { now_s: now, crowds: &cycle.crowds, people: &cycle.graph.people, velocities_world: &velocities });
+    }
+
+    pub fn global_planner(&self) -> &dyn GlobalPlanner {
+        self.parts.global_planner.as_ref()
     }
 
     /// Mission -> global planner -> local planner.
@@ -224,6 +250,7 @@ impl ControlLoop {
         r.mission_state = self.parts.mission.state();
         r.cues = self.parts.voice.as_ref().map(|v| v.log.clone()).unwrap_or_default();
         r.localiser = self.parts.localiser.report();
+        r.global_planner = self.parts.global_planner.report();
         r
     }
 }

@@ -13,6 +13,11 @@
 //! - [`perception_stage`]: the perception cycle fed from the observations;
 //! - [`control`]: the loop itself and its report;
 //! - [`config`]: the robot configuration (`robot.toml`);
+//! - [`mission`]: the state machine (patrol, route, approach, cue, wait),
+//!   guarded by the localisation's health and the safety layer;
+//! - [`planners`]: the lattice ARA* on the robot's own, live-updated grid
+//!   as the global planner, pure pursuit as the local planner;
+//! - [`mission_report`]: the mission scored against the simulator's truth;
 //! - [`fault_score`]: how the robot answered the simulator's faults;
 //! - [`voice`]: the keep-your-distance cue, once per crowd within 5 m;
 //! - [`ndt_localiser`]: the pose on a map by NDT at every sweep, odometry between;
@@ -24,8 +29,11 @@ pub mod control;
 pub mod eval_localize;
 pub mod fault_score;
 pub mod map_builder;
+pub mod mission;
+pub mod mission_report;
 pub mod ndt_localiser;
 pub mod perception_stage;
+pub mod planners;
 pub mod stages;
 pub mod voice;
 

@@ -90,11 +90,32 @@ pub enum Directive {
     Hold,
 }
 
+/// What the perception cycle tells the mission: the crowd graph's crowds,
+/// the people (tracks) in the world frame and their measured velocities.
+#[derive(Debug, Clone, Copy)]
+pub struct CrowdView<'a> {
+    pub now_s: f64,
+    pub crowds: &'a [sheepdog_perception::social_graph::Crowd],
+    pub people: &'a [sheepdog_perception::social_graph::Person],
+    /// (track ID, velocity in the world frame, m/s).
+    pub velocities_world: &'a [(u64, [f64; 2])],
+}
+
 /// What the robot is for, one decision per step.
 pub trait Mission {
     fn decide(&mut self, pose: &PoseEstimate, now: f64) -> Directive;
     /// A one-line state for logs and reports.
     fn state(&self) -> String;
+    /// Each perception cycle's crowds and tracks.
+    fn perceive(&mut self, _view: &CrowdView<'_>) {}
+    /// A voice cue was given (robot position at the time, world frame).
+    fn on_cue(&mut self, _cue: &crate::voice::CueRecord, _robot_world: [f64; 2]) {}
+    /// Each step: whether the safety layer holds the robot stopped.
+    fn on_safety(&mut self, _stopped: bool, _now_s: f64) {}
+    /// The mission's account of its run (states, decisions), if it keeps one.
+    fn record(&self) -> Option<crate::mission::MissionRecord> {
+        None
+    }
 }
 
 /// Visit the scenario's waypoints in a loop.
@@ -146,7 +167,34 @@ impl Mission for HoldPosition {
 /// A path through the world from the robot to the mission's target.
 pub trait GlobalPlanner {
     fn plan(&mut self, from: Pose2, target_world: [f64; 2]) -> Vec<[f64; 2]>;
+    /// Every step: the time, the pose estimate, the people the perception
+    /// saw (world frame) and, when one arrived, the sweep in the robot frame
+    /// (a planner that keeps a map updates it here).
+    fn observe(&mut self, _sweep_robot: Option<&[[f32; 3]]>, _pose: Pose2, _people_world: &[[f64; 2]], _now_s: f64) {}
+    /// The latest path planned (for the picture).
+    fn current_path(&self) -> &[[f64; 2]] {
+        &[]
+    }
+    fn report(&self) -> GlobalPlannerReport {
+        GlobalPlannerReport { kind: "straight".into(), ..Default::default() }
+    }
 }
+
+/// What the global planner did over the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GlobalPlannerReport {
+    pub kind: String,
+    pub plans: u64,
+    /// Re-plans because the cost map changed under the path.
+    pub replans_grid: u64,
+    /// Re-plans because the robot strayed from the path.
+    pub replans_stray: u64,
+    pub failures: u64,
+    pub cost_map_rebuilds: u64,
+    /// Wall time of each plan, milliseconds.
+    pub plan_ms: Vec<f64>,
+}
+
 
 /// The segment to the target.
 pub struct StraightLine;

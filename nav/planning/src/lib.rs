@@ -10,7 +10,9 @@
 //! - [`patrol`]: the choice of direction at each node.
 //! - [`follower`]: the pure-pursuit path follower.
 //! - [`test_maps`]: synthetic grids for tests and benchmarks.
+//! - [`bench`]: routing and lattice timings for `sheepdog bench route`.
 
+pub mod bench;
 pub mod costmap;
 pub mod error;
 pub mod follower;

@@ -1,0 +1,680 @@
+//! The mission's state machine: patrol -> route -> approach -> cue ->
+//! wait for dispersal (bounded) -> patrol, guarded by the localisation's
+//! health (an unhealthy pose: hold, wait for it to come back, resume) and
+//! the safety layer (its stops are counted, the watchdogs wait).
+//!
+//! - patrol: along the patrol graph of the robot's own map; at each node
+//!   `choose_next` picks the direction by the heat map (crowds expected)
+//!   and how long ago each node was visited; the heat is learned online
+//!   from the crowds the perception detects;
+//! - route: over the detected crowds (position predicted forward by the
+//!   members' measured velocities, a time window, a weight by size), the
+//!   depth-first branch and bound with grid path lengths; re-planned when a
+//!   crowd appears, moves or disperses;
+//! - approach: to a stand-off point short of the crowd, slower;
+//! - cue: standing within the cue range until the voice policy cues it;
+//! - wait: for the crowd to disperse, at most `dispersal_wait_s`.
+//!
+//! Every state change and decision is logged (tracing) and kept in the
+//! [`MissionRecord`] for the report.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use sheepdog_planning::{choose_next, plan_route, CostMap, HeatMap, LengthMatrix, PatrolGraph, PatrolWeights, RouteStart, RoutingConfig};
+
+use crate::stages::{CrowdView, Directive, Mission, PoseEstimate};
+use crate::voice::CueRecord;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CrowdMissionConfig {
+    pub patrol_speed_mps: f64,
+    pub approach_speed_mps: f64,
+    /// A patrol node is reached within this, metres.
+    pub node_reach_m: f64,
+    /// Passing this close to a node counts as a visit, metres.
+    pub visit_radius_m: f64,
+    /// Crowds that have stood together this long are routed to, seconds.
+    pub min_crowd_age_s: f64,
+    /// Route becomes approach within this of the crowd's nearest member, metres.
+    pub approach_range_m: f64,
+    /// The approach ends (and the robot waits for the cue) this close to the nearest member, metres.
+    pub cue_stand_m: f64,
+    /// The stand-off point lies this far out from the crowd's edge, metres.
+    pub standoff_m: f64,
+    /// Waiting in range for the voice policy's cue at most this long, seconds.
+    pub cue_wait_s: f64,
+    /// Waiting for a cued crowd to disperse at most this long, seconds.
+    pub dispersal_wait_s: f64,
+    /// A crowd not seen for this long while the robot is near its place is gone, seconds.
+    pub gone_after_s: f64,
+    /// ... near: within this of it, metres.
+    pub gone_check_range_m: f64,
+    /// A crowd not seen for this long is forgotten wherever the robot is, seconds.
+    pub forget_after_s: f64,
+    /// A crowd is expected to stand this long after it was last seen (its time window), seconds.
+    pub window_s: f64,
+    /// A crowd whose centroid moved further than this is routed anew, metres.
+    pub moved_m: f64,
+    /// A new crowd this close to one already cued is the same crowd again, metres.
+    pub same_crowd_m: f64,
+    /// No progress of half a metre towards the target for this long: give it up, seconds.
+    pub stuck_s: f64,
+    /// Members' motion is extrapolated at most this far ahead, seconds.
+    pub max_predict_s: f64,
+    pub routing: RoutingConfig,
+    pub patrol: PatrolWeights,
+    /// The heat map's half-life and its prior per node.
+    pub heat_half_life_s: f64,
+    pub heat_prior: f64,
+    /// Junction coverage is counted per window of this length, seconds.
+    pub coverage_window_s: f64,
+}
+
+impl Default for CrowdMissionConfig {
+    fn default() -> Self {
+        Self {
+            patrol_speed_mps: 0.6,
+            approach_speed_mps: 0.45,
+            node_reach_m: 1.5,
+            visit_radius_m: 3.0,
+            min_crowd_age_s: 3.0,
+            approach_range_m: 9.0,
+            cue_stand_m: 4.0,
+            standoff_m: 3.0,
+            cue_wait_s: 8.0,
+            dispersal_wait_s: 30.0,
+            gone_after_s: 3.0,
+            gone_check_range_m: 6.0,
+            forget_after_s: 180.0,
+            window_s: 240.0,
+            moved_m: 2.0,
+            same_crowd_m: 3.0,
+            stuck_s: 45.0,
+            max_predict_s: 10.0,
+            routing: RoutingConfig { speed_m_s: 0.55, dwell_s: 20.0, time_budget_s: 0.01, ..RoutingConfig::default() },
+            patrol: PatrolWeights::default(),
+            heat_half_life_s: 3600.0,
+            heat_prior: 0.5,
+            coverage_window_s: 900.0,
+        }
+    }
+}
+
+/// The states; `Cue` and `Wait` count as `cue` in the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum State {
+    Patrol { to_node: usize, from_node: Option<usize> },
+    Route { crowd: u64 },
+    Approach { crowd: u64 },
+    Cue { crowd: u64 },
+    Wait { crowd: u64 },
+    /// The pose is not healthy: hold until it is.
+    Lost,
+}
+
+impl State {
+    pub fn name(&self) -> &'static str {
+        match self {
+            State::Patrol { .. } => "patrol",
+            State::Route { .. } => "route",
+            State::Approach { .. } => "approach",
+            State::Cue { .. } => "cue",
+            State::Wait { .. } => "wait",
+            State::Lost => "lost",
+        }
+    }
+
+    fn crowd(&self) -> Option<u64> {
+        match *self {
+            State::Route { crowd } | State::Approach { crowd } | State::Cue { crowd } | State::Wait { crowd } => Some(crowd),
+            _ => None,
+        }
+    }
+}
+
+/// Seconds spent per state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateSeconds {
+    pub patrol: f64,
+    pub route: f64,
+    pub approach: f64,
+    /// In range waiting for the cue, and waiting for the crowd to disperse.
+    pub cue: f64,
+    pub lost: f64,
+    /// Of all the above, how long the safety layer held the robot stopped.
+    pub safety_stopped: f64,
+}
+
+/// One decision, as logged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    pub t_s: f64,
+    /// The state after the decision.
+    pub state: String,
+    pub what: String,
+    /// Where it concerns a crowd or a node: its position, world frame.
+    pub at_world: Option<[f64; 2]>,
+}
+
+/// A cue as the mission saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionCue {
+    pub t_s: f64,
+    pub crowd_id: u64,
+    pub size: usize,
+    pub distance_m: f64,
+    pub robot_world: [f64; 2],
+    pub crowd_world: Option<[f64; 2]>,
+}
+
+/// A crowd the perception detected, as the mission kept it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectedCrowd {
+    pub id: u64,
+    pub first_seen_s: f64,
+    pub last_seen_s: f64,
+    pub position_world: [f64; 2],
+    pub size: usize,
+    /// When the robot stood in cue range of it (the approach ended or the cue came first).
+    pub reached_s: Option<f64>,
+    pub cued_s: Option<f64>,
+    /// Seen gone (or below two people) after the cue.
+    pub dispersed_s: Option<f64>,
+}
+
+/// The mission's account of its run, for the report and the picture.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MissionRecord {
+    pub state_seconds: StateSeconds,
+    pub decisions: Vec<Decision>,
+    pub cues: Vec<MissionCue>,
+    pub crowds: Vec<DetectedCrowd>,
+    /// Per patrol-graph node, the times of its visits.
+    pub node_visits_s: Vec<Vec<f64>>,
+    pub junctions: Vec<usize>,
+    /// The route in force at the end (or the last one), world points.
+    pub last_route_world: Vec<[f64; 2]>,
+    pub routes_planned: u64,
+    pub duration_s: f64,
+    /// Localisation lost and regained.
+    pub relocalisations: u64,
+    /// The patrol graph and the heat map at the end.
+    pub graph: Option<PatrolGraph>,
+    pub heat: Option<HeatMap>,
+}
+
+/// What the mission remembers of a crowd.
+#[derive(Debug, Clone)]
+struct Known {
+    id: u64,
+    centroid: [f64; 2],
+    velocity: [f64; 2],
+    members: Vec<[f64; 2]>,
+    radius_m: f64,
+    size: usize,
+    first_seen_s: f64,
+    last_seen_s: f64,
+    /// The centroid when the route was last planned.
+    routed_at: Option<[f64; 2]>,
+    /// Cued, given up, or merged into a cued crowd: not routed to again.
+    done: bool,
+    record: usize,
+}
+
+impl Known {
+    fn nearest_member_m(&self, p: [f64; 2]) -> f64 {
+        self.members.iter().map(|m| (m[0] - p[0]).hypot(m[1] - p[1])).fold(f64::INFINITY, f64::min).min((self.centroid[0] - p[0]).hypot(self.centroid[1] - p[1]))
+    }
+}
+
+/// The patrol graph and the map behind the patrol and the routing.
+pub struct MissionMap {
+    pub graph: PatrolGraph,
+    /// A coarse cost map for routing's path lengths.
+    pub routing_costmap: CostMap,
+}
+
+impl MissionMap {
+    /// From the planning cost map of the robot's own grid.
+    pub fn new(costmap: &CostMap) -> Self {
+        let graph = PatrolGraph::from_costmap(costmap, &Default::default());
+        Self { graph, routing_costmap: costmap.coarsened(4) }
+    }
+}
+
+pub struct CrowdMission {
+    config: CrowdMissionConfig,
+    map: MissionMap,
+    heat: HeatMap,
+    state: State,
+    /// The state to resume after a loss of localisation.
+    resume: Option<State>,
+    known: BTreeMap<u64, Known>,
+    route: Vec<u64>,
+    replan: bool,
+    visit_times_s: Vec<f64>,
+    inside_visit: Vec<bool>,
+    state_since_s: f64,
+    last_now_s: Option<f64>,
+    robot: [f64; 2],
+    safety_stopped: bool,
+    /// Best distance to the current target and when it was achieved.
+    progress: (f64, f64),
+    record: MissionRecord,
+}
+
+impl CrowdMission {
+    pub fn new(map: MissionMap, heat: HeatMap, config: CrowdMissionConfig) -> Self {
+        let n = map.graph.nodes.len();
+        let junctions = (0..n).filter(|&i| map.graph.nodes[i].kind == sheepdog_planning::NodeKind::Junction).collect();
+        Self {
+            config,
+            map,
+            heat,
+            state: State::Lost,
+            resume: None,
+            known: BTreeMap::new(),
+            route: Vec::new(),
+            replan: false,
+            visit_times_s: vec![f64::NEG_INFINITY; n],
+            inside_visit: vec![false; n],
+            state_since_s: 0.0,
+            last_now_s: None,
+            robot: [0.0; 2],
+            safety_stopped: false,
+            progress: (f64::INFINITY, 0.0),
+            record: MissionRecord { node_visits_s: vec![Vec::new(); n], junctions, ..Default::default() },
+        }
+    }
+
+    /// A fresh heat map for the graph (the prior everywhere).
+    pub fn fresh_heat(graph: &PatrolGraph, config: &CrowdMissionConfig) -> Result<HeatMap, sheepdog_planning::PlanningError> {
+        HeatMap::for_graph(graph, vec![config.heat_prior; graph.nodes.len()], config.heat_half_life_s, 0.0)
+    }
+
+    pub fn graph(&self) -> &PatrolGraph {
+        &self.map.graph
+    }
+
+    pub fn heat(&self) -> &HeatMap {
+        &self.heat
+    }
+
+    pub fn current(&self) -> State {
+        self.state
+    }
+
+    fn log(&mut self, now: f64, what: String, at_world: Option<[f64; 2]>) {
+        tracing::info!(t_s = now, state = self.state.name(), "mission: {what}");
+        self.record.decisions.push(Decision { t_s: now, state: self.state.name().into(), what, at_world });
+    }
+
+    fn enter(&mut self, state: State, now: f64, why: String, at: Option<[f64; 2]>) {
+        self.state = state;
+        self.state_since_s = now;
+        self.progress = (f64::INFINITY, now);
+        self.log(now, why, at);
+    }
+
+    fn account(&mut self, now: f64) {
+        let dt = self.last_now_s.map_or(0.0, |t| (now - t).max(0.0));
+        self.last_now_s = Some(now);
+        self.record.duration_s += dt;
+        let s = &mut self.record.state_seconds;
+        match self.state {
+            State::Patrol { .. } => s.patrol += dt,
+            State::Route { .. } => s.route += dt,
+            State::Approach { .. } => s.approach += dt,
+            State::Cue { .. } | State::Wait { .. } => s.cue += dt,
+            State::Lost => s.lost += dt,
+        }
+        if self.safety_stopped {
+            s.safety_stopped += dt;
+        }
+    }
+
+    fn note_visits(&mut self, now: f64) {
+        for (i, n) in self.map.graph.nodes.iter().enumerate() {
+            let inside = (n.position_world[0] - self.robot[0]).hypot(n.position_world[1] - self.robot[1]) <= self.config.visit_radius_m;
+            if inside {
+                self.visit_times_s[i] = now;
+                if !self.inside_visit[i] {
+                    self.record.node_visits_s[i].push(now);
+                }
+            }
+            self.inside_visit[i] = inside;
+        }
+    }
+
+    /// Whether the target is being approached; false once the robot made no
+    /// half-metre of progress for `stuck_s`.
+    fn making_progress(&mut self, distance_m: f64, now: f64) -> bool {
+        if distance_m < self.progress.0 - 0.5 || self.progress.0.is_infinite() {
+            self.progress = (distance_m, now);
+        }
+        now - self.progress.1 < self.config.stuck_s
+    }
+
+    fn start_patrol(&mut self, now: f64, why: &str) {
+        let at = self.map.graph.nearest_node(self.robot);
+        let to = match at {
+            Some(a) if (self.map.graph.nodes[a].position_world[0] - self.robot[0]).hypot(self.map.graph.nodes[a].position_world[1] - self.robot[1]) > self.config.node_reach_m => Some(a),
+            Some(a) => choose_next(&self.map.graph, &self.heat, a, None, &self.visit_times_s, now, &self.config.patrol),
+            None => None,
+        };
+        match to {
+            Some(to) => {
+                let p = self.map.graph.nodes[to].position_world;
+                self.enter(State::Patrol { to_node: to, from_node: at.filter(|&a| a != to) }, now, format!("{why}: patrol to node {to}"), Some(p));
+            }
+            None => {
+                self.enter(State::Lost, now, format!("{why}: no patrol graph to walk"), None);
+            }
+        }
+    }
+
+    fn patrol(&mut self, to: usize, from: Option<usize>, now: f64) -> Directive {
+        let Some(node) = self.map.graph.nodes.get(to) else {
+            self.start_patrol(now, "patrol node out of range");
+            return Directive::Hold;
+        };
+        let p = node.position_world;
+        let d = (p[0] - self.robot[0]).hypot(p[1] - self.robot[1]);
+        if d <= self.config.node_reach_m || !self.making_progress(d, now) {
+            let why = if d <= self.config.node_reach_m { "reached" } else { "no progress towards" };
+            let next = choose_next(&self.map.graph, &self.heat, to, from, &self.visit_times_s, now, &self.config.patrol).unwrap_or(to);
+            let q = self.map.graph.nodes[next].position_world;
+            self.enter(State::Patrol { to_node: next, from_node: Some(to) }, now, format!("{why} node {to}: next node {next} (heat {:.2})", self.heat.expected(next, now)), Some(q));
+            return Directive::GoTo { target_world: q, speed_mps: self.config.patrol_speed_mps };
+        }
+        Directive::GoTo { target_world: p, speed_mps: self.config.patrol_speed_mps }
+    }
+
+    /// Where to stand to cue a crowd: on the line from its centroid to the
+    /// robot, `standoff_m` out from its edge.
+    fn standoff(&self, k: &Known) -> [f64; 2] {
+        let (dx, dy) = (self.robot[0] - k.centroid[0], self.robot[1] - k.centroid[1]);
+        let d = dx.hypot(dy).max(1e-6);
+        let r = (k.radius_m + self.config.standoff_m).min(d);
+        [k.centroid[0] + dx / d * r, k.centroid[1] + dy / d * r]
+    }
+
+    /// The routable crowds: detected, standing long enough, not done.
+    fn routable(&self) -> Vec<&Known> {
+        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s).collect()
+    }
+
+    fn plan(&mut self, now: f64) {
+        self.replan = false;
+        let cands: Vec<Known> = self.routable().into_iter().cloned().collect();
+        if cands.is_empty() {
+            self.route.clear();
+            return;
+        }
+        let speed = self.config.routing.speed_m_s;
+        let crowds: Vec<sheepdog_planning::Crowd> = cands
+            .iter()
+            .map(|k| {
+                let eta = ((k.centroid[0] - self.robot[0]).hypot(k.centroid[1] - self.robot[1]) / speed).min(self.config.max_predict_s);
+                sheepdog_planning::Crowd { id: k.id, position_world: [k.centroid[0] + k.velocity[0] * eta, k.centroid[1] + k.velocity[1] * eta], weight: k.size as f64, window_end_s: k.last_seen_s + self.config.window_s }
+            })
+            .collect();
+        let start = RouteStart { position_world: self.robot, time_s: now };
+        let lengths = match LengthMatrix::on_grid(&self.map.routing_costmap, self.robot, &crowds, 2.0) {
+            Ok(l) => l,
+            Err(e) => {
+                tracing::warn!("routing: {e}; straight-line lengths instead");
+                LengthMatrix::from_fn(crowds.len() + 1, |a, b| {
+                    let p = |i: usize| if i == 0 { self.robot } else { crowds[i - 1].position_world };
+                    (p(a)[0] - p(b)[0]).hypot(p(a)[1] - p(b)[1])
+                })
+            }
+        };
+        match plan_route(&start, &crowds, &lengths, &self.config.routing) {
+            Ok(r) => {
+                self.record.routes_planned += 1;
+                self.route = r.crowd_ids.clone();
+                self.record.last_route_world = std::iter::once(self.robot).chain(r.order.iter().map(|&i| crowds[i].position_world)).collect();
+                for k in self.known.values_mut() {
+                    k.routed_at = Some(k.centroid);
+                }
+                let what = format!("route over {} crowds: {:?} (cost {:.2}, {})", crowds.len(), r.crowd_ids, r.cost, if r.proven_optimal { "exact" } else { "anytime" });
+                self.log(now, what, None);
+            }
+            Err(e) => tracing::warn!("routing: {e}"),
+        }
+    }
+
+    /// The next crowd of the route, or the patrol.
+    fn next_target(&mut self, now: f64, why: &str) {
+        self.route.retain(|id| self.known.get(id).is_some_and(|k| !k.done));
+        match self.route.first().copied() {
+            Some(c) => {
+                let at = self.known.get(&c).map(|k| k.centroid);
+                self.enter(State::Route { crowd: c }, now, format!("{why}: route to crowd {c}"), at);
+            }
+            None => self.start_patrol(now, why),
+        }
+    }
+
+    fn finish_crowd(&mut self, crowd: u64, now: f64, why: &str) {
+        if let Some(k) = self.known.get_mut(&crowd) {
+            k.done = true;
+        }
+        self.next_target(now, why);
+    }
+
+    fn towards_crowd(&mut self, crowd: u64, approach: bool, now: f64) -> Directive {
+        let Some(k) = self.known.get(&crowd).cloned() else {
+            self.next_target(now, &format!("crowd {crowd} gone before it was reached"));
+            return Directive::Hold;
+        };
+        if k.size == 0 {
+            self.finish_crowd(crowd, now, &format!("crowd {crowd} gone before it was reached"));
+            return Directive::Hold;
+        }
+        let d = k.nearest_member_m(self.robot);
+        if d <= self.config.cue_stand_m {
+            if let Some(r) = self.record.crowds.get_mut(k.record) {
+                r.reached_s.get_or_insert(now);
+            }
+            self.enter(State::Cue { crowd }, now, format!("in cue range of crowd {crowd} ({d:.1} m)"), Some(k.centroid));
+            return Directive::Hold;
+        }
+        if !self.making_progress(d, now) {
+            self.finish_crowd(crowd, now, &format!("no progress towards crowd {crowd}: given up"));
+            return Directive::Hold;
+        }
+        if !approach && d <= self.config.approach_range_m {
+            self.enter(State::Approach { crowd }, now, format!("approach crowd {crowd} ({d:.1} m)"), Some(k.centroid));
+        }
+        let speed = if approach || d <= self.config.approach_range_m { self.config.approach_speed_mps } else { self.config.patrol_speed_mps };
+        Directive::GoTo { target_world: self.standoff(&k), speed_mps: speed }
+    }
+
+    fn cue_or_wait(&mut self, crowd: u64, waiting: bool, now: f64) -> Directive {
+        let present = self.known.get(&crowd).filter(|k| k.size >= 2).map(|k| k.centroid);
+        if waiting {
+            match present {
+                None => {
+                    if let Some(r) = self.known.get(&crowd).and_then(|k| self.record.crowds.get_mut(k.record)) {
+                        r.dispersed_s.get_or_insert(now);
+                    }
+                    self.finish_crowd(crowd, now, &format!("crowd {crowd} dispersed after the cue"));
+                }
+                Some(_) if now - self.state_since_s > self.config.dispersal_wait_s => self.finish_crowd(crowd, now, &format!("crowd {crowd} still standing after {:.0} s", self.config.dispersal_wait_s)),
+                Some(_) => {}
+            }
+        } else if present.is_none() {
+            self.finish_crowd(crowd, now, &format!("crowd {crowd} gone before the cue"));
+        } else if now - self.state_since_s > self.config.cue_wait_s {
+            self.finish_crowd(crowd, now, &format!("no cue for crowd {crowd} within {:.0} s: given up", self.config.cue_wait_s));
+        }
+        Directive::Hold
+    }
+
+    /// Takes in one cycle's crowds.
+    fn absorb(&mut self, view: &CrowdView<'_>) {
+        let now = view.now_s;
+        let vel: BTreeMap<u64, [f64; 2]> = view.velocities_world.iter().copied().collect();
+        let pos: BTreeMap<u64, [f64; 2]> = view.people.iter().map(|p| (p.id, [p.position_world.x, p.position_world.y])).collect();
+        for c in view.crowds {
+            let members: Vec<[f64; 2]> = c.members.iter().filter_map(|m| pos.get(m).copied()).collect();
+            let v = c.members.iter().filter_map(|m| vel.get(m)).fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
+            let n = c.members.len().max(1) as f64;
+            let centroid = [c.centroid_world.x, c.centroid_world.y];
+            if let Some(k) = self.known.get_mut(&c.id) {
+                (k.centroid, k.velocity, k.members, k.radius_m, k.size, k.last_seen_s) = (centroid, [v[0] / n, v[1] / n], members, c.radius_m, c.members.len(), now);
+                if let Some(r) = self.record.crowds.get_mut(k.record) {
+                    (r.position_world, r.size, r.last_seen_s) = (centroid, r.size.max(c.members.len()), now);
+                }
+                if !k.done && k.routed_at.is_some_and(|a| (a[0] - centroid[0]).hypot(a[1] - centroid[1]) > self.config.moved_m) {
+                    self.replan = true;
+                }
+                continue;
+            }
+            if c.age_s < self.config.min_crowd_age_s {
+                continue;
+            }
+            // A crowd already dealt with, seen again under a new ID, stays dealt with.
+            let again = self.known.values().any(|k| k.done && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < self.config.same_crowd_m);
+            let record = self.record.crowds.len();
+            self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None });
+            self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, record });
+            self.heat.observe(&self.map.graph, centroid, c.members.len() as f64, now);
+            self.replan |= !again;
+            let what = format!("crowd {} detected: {} people at ({:.1}, {:.1}) m{}", c.id, c.members.len(), centroid[0], centroid[1], if again { ", the one already cued" } else { "" });
+            self.log(now, what, Some(centroid));
+        }
+        self.forget(view, now);
+    }
+
+    /// Crowds not in view where the robot can see their place, or not seen for long, are gone.
+    fn forget(&mut self, view: &CrowdView<'_>, now: f64) {
+        let in_view: Vec<u64> = view.crowds.iter().map(|c| c.id).collect();
+        let (robot, cfg) = (self.robot, self.config);
+        let gone: Vec<u64> = self
+            .known
+            .values()
+            .filter(|k| !in_view.contains(&k.id))
+            .filter(|k| (now - k.last_seen_s > cfg.gone_after_s && (k.centroid[0] - robot[0]).hypot(k.centroid[1] - robot[1]) < cfg.gone_check_range_m) || now - k.last_seen_s > cfg.forget_after_s)
+            .map(|k| k.id)
+            .collect();
+        for id in gone {
+            if let Some(k) = self.known.get_mut(&id) {
+                // Keep what is being waited on until its state handles it (as gone: size 0).
+                if self.state.crowd() == Some(id) {
+                    k.size = 0;
+                    continue;
+                }
+            }
+            if let Some(k) = self.known.remove(&id) {
+                if !k.done {
+                    self.replan = true;
+                }
+                tracing::debug!(crowd = id, "mission: crowd gone");
+            }
+        }
+    }
+}
+
+impl Mission for CrowdMission {
+    fn decide(&mut self, pose: &PoseEstimate, now: f64) -> Directive {
+        self.account(now);
+        let p = pose.pose_world_from_robot;
+        self.robot = [p.x, p.y];
+        if !pose.healthy {
+            if self.state != State::Lost {
+                self.resume = Some(self.state);
+                self.enter(State::Lost, now, "localisation unhealthy: holding until it recovers".into(), Some(self.robot));
+            }
+            return Directive::Hold;
+        }
+        if self.state == State::Lost {
+            self.record.relocalisations += u64::from(self.resume.is_some());
+            match self.resume.take() {
+                Some(s) => self.enter(s, now, "localisation healthy: resuming".into(), Some(self.robot)),
+                None => self.start_patrol(now, "start"),
+            }
+        }
+        self.note_visits(now);
+        if self.replan && matches!(self.state, State::Patrol { .. } | State::Route { .. } | State::Approach { .. }) {
+            self.plan(now);
+            match (self.state, self.route.first().copied()) {
+                (State::Patrol { .. }, Some(_)) => self.next_target(now, "crowds to visit"),
+                (State::Route { crowd } | State::Approach { crowd }, first) if first != Some(crowd) => self.next_target(now, "route changed"),
+                _ => {}
+            }
+        }
+        match self.state {
+            State::Patrol { to_node, from_node } => self.patrol(to_node, from_node, now),
+            State::Route { crowd } => self.towards_crowd(crowd, false, now),
+            State::Approach { crowd } => self.towards_crowd(crowd, true, now),
+            State::Cue { crowd } => self.cue_or_wait(crowd, false, now),
+            State::Wait { crowd } => self.cue_or_wait(crowd, true, now),
+            State::Lost => Directive::Hold,
+        }
+    }
+
+    fn state(&self) -> String {
+        match self.state {
+            State::Patrol { to_node, .. } => format!("patrol: to node {to_node} of {}", self.map.graph.nodes.len()),
+            s => match s.crowd() {
+                Some(c) => format!("{}: crowd {c}", s.name()),
+                None => s.name().into(),
+            },
+        }
+    }
+
+    fn perceive(&mut self, view: &CrowdView<'_>) {
+        self.absorb(view);
+    }
+
+    fn on_cue(&mut self, cue: &CueRecord, robot_world: [f64; 2]) {
+        let crowd_world = self.known.get(&cue.crowd_id).map(|k| k.centroid);
+        self.record.cues.push(MissionCue { t_s: cue.t_s, crowd_id: cue.crowd_id, size: cue.size, distance_m: cue.distance_m, robot_world, crowd_world });
+        if let Some(k) = self.known.get_mut(&cue.crowd_id) {
+            k.done = true;
+            if let Some(r) = self.record.crowds.get_mut(k.record) {
+                r.cued_s.get_or_insert(cue.t_s);
+                r.reached_s.get_or_insert(cue.t_s);
+            }
+        }
+        if self.state.crowd() == Some(cue.crowd_id) && !matches!(self.state, State::Wait { .. }) {
+            self.enter(State::Wait { crowd: cue.crowd_id }, cue.t_s, format!("cued crowd {} ({} people, {:.1} m): waiting for it to disperse", cue.crowd_id, cue.size, cue.distance_m), crowd_world);
+        } else {
+            self.log(cue.t_s, format!("cued crowd {} in passing ({:.1} m)", cue.crowd_id, cue.distance_m), crowd_world);
+        }
+    }
+
+    fn on_safety(&mut self, stopped: bool, _now_s: f64) {
+        self.safety_stopped = stopped;
+    }
+
+    fn record(&self) -> Option<MissionRecord> {
+        let mut heat = self.heat.clone();
+        heat.decay_to(self.last_now_s.unwrap_or(0.0));
+        Some(MissionRecord { graph: Some(self.map.graph.clone()), heat: Some(heat), ..self.record.clone() })
+    }
+}
+
+/// The fraction of junctions visited at least once in every full coverage
+/// window of the run (in the run itself when it is shorter than a window).
+pub fn junction_coverage(record: &MissionRecord, window_s: f64) -> Option<f64> {
+    if record.junctions.is_empty() || !(window_s > 0.0) {
+        return None;
+    }
+    let windows = ((record.duration_s / window_s).floor() as usize).max(1);
+    let span = if record.duration_s < window_s { record.duration_s } else { window_s };
+    let covered = record
+        .junctions
+        .iter()
+        .filter(|&&j| {
+            let visits = record.node_visits_s.get(j).map_or(&[][..], |v| v.as_slice());
+            (0..windows).all(|w| visits.iter().any(|&t| t >= w as f64 * span && t < (w as f64 + 1.0) * span + 1e-9))
+        })
+        .count();
+    Some(covered as f64 / record.junctions.len() as f64)
+}

@@ -1,0 +1,221 @@
+//! `sheepdog sim --planner lattice` and `--mission crowds`: the planners
+//! and the mission put into the loop, on the robot's own map.
+//!
+//! The map: `--planning-map MAP.pcd` names a map the robot built
+//! (`sheepdog sim --build-map MAP.pcd`). When that file does not exist it
+//! is built here first, once, by a mapping walk (the waypoint patrol with
+//! dead reckoning, an empty campus, another seed) and written to that path,
+//! so the next run reads it (the cache). Its occupancy grid is what the
+//! lattice planner searches (updated live from the sweeps) and what the
+//! patrol graph and routing are made from; the simulator's own world is
+//! never read.
+
+use std::path::{Path, PathBuf};
+
+use image::Rgb;
+use serde_json::json;
+use sheepdog_engine::{BackendKind, Device};
+use sheepdog_localization::{read_pcd, OccupancyGrid};
+use sheepdog_mission::control::LoopParts;
+use sheepdog_mission::map_builder::MapBuilder;
+use sheepdog_mission::mission::{CrowdMission, CrowdMissionConfig, MissionMap, MissionRecord};
+use sheepdog_mission::mission_report::{mission_report, ReportConfig, TruthCrowd};
+use sheepdog_mission::planners::{grid_of_map, LatticeGlobalPlanner, LatticePlannerConfig, PurePursuitLocal};
+use sheepdog_mission::stages::WaypointPatrol;
+use sheepdog_mission::{drive, ControlLoop, RobotConfig};
+use sheepdog_planning::{CostMap, HeatMap};
+use sheepdog_robot_io::sim::{Scenario, Sim};
+
+#[derive(clap::Args, Clone)]
+pub struct MissionArgs {
+    /// The mission: waypoints (the scenario's patrol loop) or crowds (patrol
+    /// graph and heat map, routing over detected crowds, approach, cue).
+    #[arg(long, default_value = "waypoints")]
+    pub mission: String,
+    /// The global planner: straight (a segment to the target) or lattice
+    /// (ARA* on the robot's own map, pure pursuit following it). `--mission
+    /// crowds` always plans with the lattice.
+    #[arg(long, default_value = "straight")]
+    pub planner: String,
+    /// The robot's own map (PCD) the planners use; built by a mapping walk
+    /// and written here when the file does not exist yet.
+    #[arg(long, value_name = "MAP.pcd", default_value = "out/planning-map.pcd")]
+    pub planning_map: PathBuf,
+    /// The crowd heat map, read at the start and written at the end (missing
+    /// or damaged: a warning and a fresh map).
+    #[arg(long, value_name = "HEAT.json")]
+    pub heat_map: Option<PathBuf>,
+}
+
+impl MissionArgs {
+    fn wants_lattice(&self) -> anyhow::Result<bool> {
+        anyhow::ensure!(matches!(self.mission.as_str(), "waypoints" | "crowds"), "--mission {}: expected waypoints or crowds", self.mission);
+        anyhow::ensure!(matches!(self.planner.as_str(), "straight" | "lattice"), "--planner {}: expected straight or lattice", self.planner);
+        Ok(self.planner == "lattice" || self.mission == "crowds")
+    }
+}
+
+/// What the run needs at its end.
+pub struct MissionSetup {
+    pub grid: OccupancyGrid,
+    heat_path: Option<PathBuf>,
+    crowds: bool,
+}
+
+/// Puts the planners (and the crowd mission) into the loop's parts.
+pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<Option<MissionSetup>> {
+    if !args.wants_lattice()? {
+        return Ok(None);
+    }
+    let grid = planning_grid(&args.planning_map, scn, cfg, backend)?;
+    let settings = LatticePlannerConfig::default();
+    parts.global_planner = Box::new(LatticeGlobalPlanner::new(&grid, settings));
+    parts.local_planner = Box::new(PurePursuitLocal::default());
+    let crowds = args.mission == "crowds";
+    if crowds {
+        let config = CrowdMissionConfig { patrol_speed_mps: cfg.patrol_speed_mps, ..Default::default() };
+        let map = MissionMap::new(&CostMap::from_grid(&grid, &settings.map.costmap));
+        eprintln!("mission: patrol graph of {} nodes ({} junctions), {} edges", map.graph.nodes.len(), map.graph.count(sheepdog_planning::NodeKind::Junction), map.graph.edges.len());
+        let heat = heat_map_for(args.heat_map.as_deref(), &map, &config)?;
+        parts.mission = Box::new(CrowdMission::new(map, heat, config));
+    }
+    Ok(Some(MissionSetup { grid, heat_path: args.heat_map.clone(), crowds }))
+}
+
+/// The heat map from its file; a missing or damaged one is a warning and a fresh map.
+fn heat_map_for(path: Option<&Path>, map: &MissionMap, config: &CrowdMissionConfig) -> anyhow::Result<HeatMap> {
+    if let Some(p) = path {
+        match HeatMap::load_for(p, &map.graph) {
+            Ok(mut h) => {
+                h.restart_clock(0.0);
+                eprintln!("mission: heat map {}", p.display());
+                return Ok(h);
+            }
+            Err(e) => tracing::warn!("{e}; starting a fresh heat map"),
+        }
+    }
+    Ok(CrowdMission::fresh_heat(&map.graph, config)?)
+}
+
+/// The occupancy grid of the robot's own map: read, or built once and cached.
+pub fn planning_grid(path: &Path, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<OccupancyGrid> {
+    if !path.exists() {
+        build_map(path, scn, cfg, backend)?;
+    }
+    let cloud = read_pcd(path)?;
+    let grid = grid_of_map(&cloud.points)?;
+    anyhow::ensure!(grid.width > 0 && grid.height > 0, "{}: the map has no points to make a grid of", path.display());
+    eprintln!("planning map: {} ({} points, grid {} x {} cells of {} m)", path.display(), cloud.len(), grid.width, grid.height, grid.resolution_m);
+    Ok(grid)
+}
+
+/// The mapping walk: one loop of the scenario's patrol with dead reckoning
+/// on an empty campus (another seed), the map builder fed beside the loop.
+fn build_map(path: &Path, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<()> {
+    let mut walk = scn.clone();
+    walk.seed = scn.seed.wrapping_add(1000);
+    walk.crowd.count = 0;
+    walk.crowd.replay = None;
+    let length: f64 = cfg.patrol.windows(2).chain(std::iter::once(&[*cfg.patrol.last().unwrap_or(&[0.0; 2]), *cfg.patrol.first().unwrap_or(&[0.0; 2])][..])).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let duration = 1.2 * length / cfg.patrol_speed_mps.max(0.1) + 20.0;
+    eprintln!("planning map: {} missing; mapping walk of {duration:.0} s (seed {}) first", path.display(), walk.seed);
+    let mut sim = Sim::new(&walk)?;
+    let rig = sim.cameras().to_vec();
+    let parts = LoopParts::standard(cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None);
+    let mut control = ControlLoop::new(parts);
+    let device = Device::new(BackendKind::resolve(backend)?)?;
+    let mut builder = MapBuilder::new(&device, cfg.start_pose, cfg.robot_from_lidar(), Default::default());
+    let mut error = None;
+    drive(&mut sim, &mut control, |sim, _, obs, _| {
+        if let Err(e) = builder.observe(obs, &[]) {
+            error = Some(e);
+            return false;
+        }
+        sim.truth().time_s < duration
+    })?;
+    if let Some(e) = error {
+        anyhow::bail!("mapping walk: {e}");
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    }
+    let points = builder.write(path)?;
+    eprintln!("planning map: {} written ({points} points)", path.display());
+    Ok(())
+}
+
+/// The robot's true position once a second, for the report.
+#[derive(Default)]
+pub struct RobotTrack {
+    pub samples: Vec<(f64, [f64; 2])>,
+}
+
+impl RobotTrack {
+    pub fn sample(&mut self, t: f64, p: sheepdog_robot_io::types::Pose2) {
+        if self.samples.last().is_none_or(|(t0, _)| t - t0 >= 1.0 - 1e-9) {
+            self.samples.push((t, [p.x, p.y]));
+        }
+    }
+}
+
+/// After the run: the heat map saved, the mission picture, the report's
+/// `mission` and `planner` objects.
+pub fn finish(setup: &MissionSetup, control: &ControlLoop, track: &RobotTrack, truth: &[TruthCrowd], violation_person_seconds: Option<f64>, png: &Path) -> anyhow::Result<serde_json::Value> {
+    let record = control.mission().record();
+    let planner = control.global_planner().report();
+    let mut out = json!({"planner": planner_summary(&planner)});
+    let picture = png.with_file_name(format!("{}-mission.png", png.file_stem().and_then(|s| s.to_str()).unwrap_or("sim")));
+    draw(setup, control, record.as_ref(), &picture)?;
+    out["planner"]["png"] = json!(picture.display().to_string());
+    if let (true, Some(record)) = (setup.crowds, record.as_ref()) {
+        if let (Some(path), Some(heat)) = (&setup.heat_path, &record.heat) {
+            heat.save(path)?;
+        }
+        let report = mission_report(truth, &track.samples, record, violation_person_seconds, &ReportConfig::default());
+        out["mission"] = serde_json::to_value(&report)?;
+        out["mission"]["decisions"] = json!(record.decisions.len());
+        out["mission"]["cues"] = serde_json::to_value(&record.cues)?;
+    }
+    Ok(out)
+}
+
+fn planner_summary(p: &sheepdog_mission::stages::GlobalPlannerReport) -> serde_json::Value {
+    let mut ms = p.plan_ms.clone();
+    ms.sort_by(f64::total_cmp);
+    let q = |f: f64| ms.get(((ms.len().saturating_sub(1)) as f64 * f).round() as usize).copied();
+    json!({"kind": p.kind, "plans": p.plans, "replans_grid": p.replans_grid, "replans_stray": p.replans_stray, "failures": p.failures, "cost_map_rebuilds": p.cost_map_rebuilds, "plan_ms": {"median": q(0.5), "p99": q(0.99), "max": ms.last()}})
+}
+
+/// The robot's grid with the patrol graph, the heat, the last route, the
+/// planned path and the cues.
+fn draw(setup: &MissionSetup, control: &ControlLoop, record: Option<&MissionRecord>, path: &Path) -> anyhow::Result<()> {
+    let grid = &setup.grid;
+    let mut img = match record.and_then(|r| r.graph.as_ref()) {
+        Some(g) => sheepdog_planning::draw(grid, g),
+        None => sheepdog_planning::draw(grid, &sheepdog_planning::PatrolGraph::from_parts(Vec::new(), Vec::new())?),
+    };
+    if let Some(r) = record {
+        if let (Some(g), Some(h)) = (&r.graph, &r.heat) {
+            sheepdog_planning::draw_heat(&mut img, grid, g, h, r.duration_s);
+        }
+        sheepdog_planning::draw_path(&mut img, grid, &r.last_route_world, Rgb([150, 0, 200]));
+        for c in &r.cues {
+            sheepdog_planning::draw_marker(&mut img, grid, c.robot_world, 0.4, Rgb([0, 160, 160]));
+            if let Some(w) = c.crowd_world {
+                sheepdog_planning::draw_path(&mut img, grid, &[c.robot_world, w], Rgb([0, 160, 160]));
+            }
+        }
+    }
+    sheepdog_planning::draw_path(&mut img, grid, control.global_planner().current_path(), Rgb([0, 170, 0]));
+    img.save(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// The planner's and the mission's lines of the summary.
+pub fn print_summary(m: &serde_json::Value) {
+    let p = &m["planner"];
+    eprintln!("  planner           {:>10} plans ({} re-plans on a changed grid, {} on straying, {} failed), median {} ms; picture {}", p["plans"], p["replans_grid"], p["replans_stray"], p["failures"], p["plan_ms"]["median"], p["png"]);
+    if let Some(r) = m.get("mission") {
+        let s = &r["state_seconds"];
+        eprintln!("  mission           {:>10} crowds detected, {} cues, coverage {}, state seconds patrol {} route {} approach {} cue {}", r["detections"], r["cues_played"], r["coverage_fraction"], s["patrol"], s["route"], s["approach"], s["cue"]);
+    }
+}
