@@ -24,6 +24,7 @@ use sheepdog_mission::planners::{grid_of_map, LatticeGlobalPlanner, LatticePlann
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, RobotConfig};
 use sheepdog_planning::{CostMap, HeatMap};
+use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{Scenario, Sim};
 
 #[derive(clap::Args, Clone)]

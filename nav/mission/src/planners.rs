@@ -445,15 +445,15 @@ mod tests {
     fn returns_on_people_stay_out_of_the_grid() {
         let mut map = PlanningMap::new(&room(), PlanningMapConfig::default());
         let pose = Pose2 { x: 5.0, y: 5.0, yaw: 0.0 };
-        let person: Vec<[f32; 3]> = (0..20).map(|k| [3.0, -0.1 + 0.01 * k as f32, 1.0]).collect();
+        let person: Vec<[f32; 3]> = (0..20).map(|k| [3.05, -0.1 + 0.01 * k as f32, 1.0]).collect();
         for k in 0..20 {
             map.observe(&person, pose, &[[8.0, 5.0]], 0.1 * k as f64);
         }
-        assert_eq!(map.grid().at_world([8.0, 5.0]), Cell::Free);
+        assert_eq!(map.grid().at_world([8.05, 5.0]), Cell::Free);
         for k in 0..20 {
             map.observe(&person, pose, &[], 0.1 * k as f64);
         }
-        assert_eq!(map.grid().at_world([8.0, 5.0]), Cell::Occupied);
+        assert_eq!(map.grid().at_world([8.05, 5.0]), Cell::Occupied);
     }
 
     #[test]
