@@ -22,6 +22,8 @@ pub enum BenchCommand {
     Cycle(super::bench_cycle::CycleArgs),
     /// NDT alignment, ours (CPU backend, GPU adapter) beside PCL's: time, iterations, error, basin.
     Ndt(super::bench_ndt::NdtArgs),
+    /// Crowd routing (exact, anytime, exhaustive) and lattice planning times on the campus grid.
+    Route(super::bench_route::RouteArgs),
 }
 
 #[derive(clap::Args)]
@@ -98,6 +100,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Project(args) => project(args),
         BenchCommand::Cycle(args) => super::bench_cycle::run(args),
         BenchCommand::Ndt(args) => super::bench_ndt::run(args),
+        BenchCommand::Route(args) => super::bench_route::run(args),
     }
 }
 

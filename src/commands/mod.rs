@@ -2,6 +2,7 @@
 pub mod bench;
 pub mod bench_cycle;
 pub mod bench_ndt;
+pub mod bench_route;
 pub mod config;
 pub mod detect;
 pub mod embed;
@@ -20,5 +21,6 @@ pub mod run;
 pub mod sim;
 pub mod sim_mapping;
 pub mod sim_no_robot;
+pub mod sim_mission;
 pub mod sim_perception;
 pub mod track;
