@@ -17,9 +17,9 @@ if ((${#missing[@]})); then
     "${sudo_cmd[@]}" apt-get update -qq
     DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-# The official MCAP reader and writer (Python), the peer the recording tests
-# check our files against.
-if ! python3 -c "import mcap, zstandard, lz4" 2>/dev/null; then
-    echo "installing the Python mcap, zstandard and lz4 packages" >&2
-    python3 -m pip install --quiet mcap zstandard lz4 2>/dev/null || python3 -m pip install --quiet --break-system-packages mcap zstandard lz4
+# The official MCAP reader and writer (Python) and its protobuf decoder, the
+# peers the recording tests check our files and Foxglove payloads against.
+if ! python3 -c "import mcap, zstandard, lz4, mcap_protobuf.decoder" 2>/dev/null; then
+    echo "installing the Python mcap, mcap-protobuf-support, zstandard and lz4 packages" >&2
+    python3 -m pip install --quiet mcap mcap-protobuf-support zstandard lz4 2>/dev/null || python3 -m pip install --quiet --break-system-packages mcap mcap-protobuf-support zstandard lz4
 fi

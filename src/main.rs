@@ -55,7 +55,39 @@ enum Command {
     Occupancy(commands::ndt::OccupancyArgs),
 }
 
+/// A write to a closed pipe (`sheepdog detect --json | head`) ends the
+/// process quietly, as it does for every Unix tool, instead of a panic.
+fn quiet_broken_pipes() {
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of one signal at start-up,
+    // before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+/// Mesa's Vulkan loader complains on stderr ("XDG_RUNTIME_DIR is invalid")
+/// when the variable is unset or names no private folder, as in a service
+/// or a container; give it a private one before any adapter is created.
+fn private_runtime_dir() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // SAFETY: getuid has no preconditions.
+    let uid = unsafe { libc::getuid() };
+    let valid = std::env::var_os("XDG_RUNTIME_DIR").map(std::path::PathBuf::from).and_then(|d| std::fs::metadata(d).ok()).is_some_and(|m| m.is_dir() && m.uid() == uid && m.mode() & 0o077 == 0);
+    if valid {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("sheepdog-runtime-{uid}"));
+    let made = std::fs::create_dir_all(&dir).and_then(|_| std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)));
+    if made.is_ok() && std::fs::metadata(&dir).is_ok_and(|m| m.uid() == uid) {
+        // Single-threaded here: nothing reads the environment concurrently.
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    }
+}
+
 fn main() -> ExitCode {
+    quiet_broken_pipes();
+    private_runtime_dir();
     let cli = Cli::parse();
     let filter = std::env::var("RUST_LOG").unwrap_or_else(|_| cli.log.clone());
     tracing_subscriber::fmt()

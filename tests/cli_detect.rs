@@ -54,13 +54,17 @@ fn bad_images_are_named_and_the_rest_still_processed() {
     let bytes = std::fs::read(shared_file("images/zidane.jpg")).expect("read");
     std::fs::write(&truncated, &bytes[..bytes.len() / 3]).expect("write");
     let bus = shared_file("images/bus.jpg");
-    let out = sheepdog().args(["detect", "--json"]).args([&missing, &text, &truncated, &bus]).output().expect("run");
+    let out = sheepdog().args(["detect", "--json"]).args([&bus, &missing, &text, &truncated]).output().expect("run");
     assert_eq!(out.status.code(), Some(1), "exit code says that images failed");
     let stderr = String::from_utf8_lossy(&out.stderr);
     for p in [&missing, &text] {
         assert!(stderr.contains(&p.display().to_string()), "stderr names {}: {stderr}", p.display());
     }
     let objs = json_lines(&out.stdout);
+    // one object per image, in the order they were given (a failure does not jump ahead)
+    let order: Vec<&str> = objs.iter().map(|o| o["image"].as_str().unwrap()).collect();
+    let want: Vec<String> = [&bus, &missing, &text, &truncated].iter().map(|p| p.display().to_string()).collect();
+    assert_eq!(order, want, "results in input order");
     let ok: Vec<_> = objs.iter().filter(|o| o.get("detections").is_some()).collect();
     let failed: Vec<_> = objs.iter().filter(|o| o.get("error").is_some()).collect();
     // The truncated JPEG may decode partially (the decoder fills the rest);

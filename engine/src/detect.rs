@@ -67,8 +67,7 @@ pub fn resolve_model(spec: &str, models_dir: Option<&Path>) -> Result<PathBuf> {
         .map(Path::to_path_buf)
         .into_iter()
         .chain(std::env::var_os("SHEEPDOG_MODELS").map(PathBuf::from))
-        .chain(std::env::var_os("SHEEPDOG_SHARED").map(|s| PathBuf::from(s).join("models")))
-        .chain([PathBuf::from("../shared/models")]);
+        .chain([sheepdog_robot_io::shared_dir().join("models")]);
     for dir in dirs {
         let candidate = dir.join(&file);
         if candidate.is_file() {

@@ -1,17 +1,11 @@
-//! Where the shared, read-only data lives: `$SHEEPDOG_SHARED`, else
-//! `../shared` beside the repository (or the working directory).
+//! Where the shared, read-only data lives (robot-io's one lookup).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
+/// The shared folder: robot-io's one lookup (`$SHEEPDOG_SHARED`, else a
+/// `shared/` beside the working directory or the executable).
 pub fn shared_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("SHEEPDOG_SHARED") {
-        return PathBuf::from(dir);
-    }
-    let beside_repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared");
-    if beside_repo.is_dir() {
-        return beside_repo;
-    }
-    PathBuf::from("../shared")
+    sheepdog_robot_io::shared_dir()
 }
 
 /// A file under the shared folder; panics with the path when it is missing,

@@ -130,43 +130,162 @@ pub fn record_udp(msop_port: u16, difop_port: u16, duration: Duration, mcap: &Pa
     crate::lidar_udp::record_rs16_udp(&config, duration, mcap)
 }
 
+/// What a run recording keeps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordOptions {
+    /// Every n-th sweep as a point cloud (1: every sweep).
+    pub cloud_every: u64,
+    /// Also the raw RS-16 packets, so `replay` runs them through the driver
+    /// (about 25 MB per minute compressed; the decoded clouds are always kept).
+    pub raw_packets: bool,
+    /// How each recorded cloud is thinned.
+    pub cloud: crate::mcap::fox::CloudOptions,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        Self { cloud_every: 1, raw_packets: false, cloud: Default::default() }
+    }
+}
+
 /// Records a run of the control loop (real or simulated) as it goes: raw
-/// LiDAR packets to MCAP and/or pcap, sweeps (every `cloud_every`-th as a
-/// point cloud), camera frames, the Laikago state and, from a simulator,
-/// the true pose and pedestrians. A recording error stops nothing mid-run;
-/// the first one is returned by [`RunRecorder::finish`].
+/// LiDAR packets to pcap and (optionally) MCAP, every sweep as a point
+/// cloud, camera frames and their boxes, the frame transforms, the Laikago
+/// state and, from a simulator, the true pose and pedestrians; the loop's
+/// pose estimate, perception cycles and mission state when they are given.
+/// A recording error stops nothing mid-run; the first one is returned by
+/// [`RunRecorder::finish`].
 pub struct RunRecorder {
     mcap: Option<Recorder>,
     pcap: Option<PcapWriter<std::io::BufWriter<std::fs::File>>>,
+    raw_packets: bool,
+    cloud: crate::mcap::fox::CloudOptions,
     first_err: Option<crate::RobotIoError>,
     next_state_t: f64,
+    rig: Option<(nalgebra::Isometry3<f64>, Vec<crate::types::CameraInfo>)>,
+    next_rig_t: f64,
+    next_tf_t: f64,
+    mission: String,
 }
 
 /// The state and true pose go into the recording at this rate, Hz.
 const STATE_RECORD_HZ: f64 = 2.0;
+/// The fixed frames and calibrations are repeated at this rate, so a
+/// viewer that seeks anywhere has them, Hz.
+const RIG_RECORD_HZ: f64 = 1.0;
+/// world -> robot at this rate, Hz.
+const TF_RECORD_HZ: f64 = 20.0;
 
 impl RunRecorder {
+    /// A recorder keeping every `cloud_every`-th sweep as a cloud and the
+    /// raw packets (as recordings made for `replay` need).
     pub fn create(mcap: Option<&Path>, pcap: Option<&Path>, cloud_every: u64) -> Result<Self> {
+        Self::with_options(mcap, pcap, RecordOptions { cloud_every, raw_packets: true, cloud: crate::mcap::fox::CloudOptions::full() })
+    }
+
+    pub fn with_options(mcap: Option<&Path>, pcap: Option<&Path>, options: RecordOptions) -> Result<Self> {
         let mut mcap = mcap.map(Recorder::create).transpose()?;
         if let Some(r) = mcap.as_mut() {
-            r.cloud_every = cloud_every;
+            r.cloud_every = options.cloud_every;
+            r.cloud = options.cloud;
         }
-        Ok(Self { mcap, pcap: pcap.map(PcapWriter::create).transpose()?, first_err: None, next_state_t: 0.0 })
+        Ok(Self {
+            mcap,
+            pcap: pcap.map(PcapWriter::create).transpose()?,
+            raw_packets: options.raw_packets,
+            cloud: options.cloud,
+            first_err: None,
+            next_state_t: 0.0,
+            rig: None,
+            next_rig_t: 0.0,
+            next_tf_t: 0.0,
+            mission: String::new(),
+        })
+    }
+
+    /// Also sends every recorded message with a schema to a live view (and,
+    /// without an MCAP file, only there).
+    pub fn set_live(&mut self, sink: Box<dyn crate::mcap::LiveSink>) {
+        match self.mcap.as_mut() {
+            Some(r) => r.set_live(sink),
+            None => {
+                let mut r = Recorder::live_only(sink);
+                r.cloud = self.cloud;
+                self.mcap = Some(r);
+            }
+        }
     }
 
     /// Whether the robot must keep its raw packets for this recorder.
     pub fn wants_packets(&self) -> bool {
+        (self.mcap.is_some() && self.raw_packets) || self.pcap.is_some()
+    }
+
+    /// Whether anything is recorded at all.
+    pub fn is_recording(&self) -> bool {
         self.mcap.is_some() || self.pcap.is_some()
+    }
+
+    /// The rig's fixed frames (robot -> lidar, robot -> cameras), recorded
+    /// once a second with the cameras' calibrations.
+    pub fn set_rig(&mut self, robot_from_lidar: nalgebra::Isometry3<f64>, cameras: &[crate::types::CameraInfo]) {
+        self.rig = Some((robot_from_lidar, cameras.to_vec()));
+    }
+
+    fn keep(&mut self, r: Result<()>) {
+        if let Err(e) = r {
+            self.first_err.get_or_insert(e);
+        }
     }
 
     /// Records one step's observations; `truth`: the simulator's true pose
     /// and pedestrian positions, when there is a simulator.
     pub fn observe(&mut self, obs: &Observations, truth: Option<(Pose2, &[[f64; 2]])>) {
-        if !self.wants_packets() {
+        if !self.is_recording() {
             return;
         }
-        if let Err(e) = self.try_observe(obs, truth) {
-            self.first_err.get_or_insert(e);
+        let r = self.try_observe(obs, truth);
+        self.keep(r);
+    }
+
+    /// The loop's pose estimate of this step (world -> robot).
+    pub fn estimate(&mut self, t: f64, pose_world_from_robot: &Pose2) {
+        if t + 1e-9 < self.next_tf_t {
+            return;
+        }
+        self.next_tf_t = t + 1.0 / TF_RECORD_HZ;
+        if let Some(r) = self.mcap.as_mut() {
+            let res = r.robot_transform(t, pose_world_from_robot);
+            self.keep(res);
+        }
+    }
+
+    /// A perception cycle's social result; `cameras`: the rig's camera names
+    /// in the perception's camera order.
+    pub fn social(&mut self, frame: &crate::mcap::SocialFrame, cameras: &[String]) {
+        if let Some(r) = self.mcap.as_mut() {
+            let res = r.social(frame, cameras);
+            self.keep(res);
+        }
+    }
+
+    /// The mission's one-line state; logged when it changes.
+    pub fn mission_state(&mut self, t: f64, state: &str) {
+        if state == self.mission {
+            return;
+        }
+        self.mission = state.to_string();
+        if let Some(r) = self.mcap.as_mut() {
+            let res = r.log_as(t, "mission", state);
+            self.keep(res);
+        }
+    }
+
+    /// An occupancy grid (0 free .. 100 occupied, row-major from `origin`).
+    pub fn occupancy(&mut self, t: f64, origin: &Pose2, cell_m: f64, columns: u32, cells: &[u8]) {
+        if let Some(r) = self.mcap.as_mut() {
+            let res = r.occupancy(t, origin, cell_m, columns, cells);
+            self.keep(res);
         }
     }
 
@@ -178,11 +297,17 @@ impl RunRecorder {
             if let Some(c) = self.pcap.as_mut() {
                 c.write_udp(crate::sim::lidar::SIM_EPOCH_UNIX_S + p.stamp, (lidar_ip, p.port), (host_ip, p.port), &p.bytes)?;
             }
-            if let Some(r) = self.mcap.as_mut() {
+            if let (Some(r), true) = (self.mcap.as_mut(), self.raw_packets) {
                 r.packet(p.stamp, p.port, &p.bytes)?;
             }
         }
         let Some(r) = self.mcap.as_mut() else { return Ok(()) };
+        if let Some((lidar, cams)) = &self.rig {
+            if t + 1e-9 >= self.next_rig_t {
+                self.next_rig_t = t + 1.0 / RIG_RECORD_HZ;
+                r.rig(t, lidar, cams)?;
+            }
+        }
         for s in &obs.sweeps {
             r.sweep(t, s)?;
         }

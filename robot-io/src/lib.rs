@@ -32,12 +32,22 @@ pub mod v4l2;
 
 pub use error::{Result, RobotIoError};
 
-/// Where the shared read-only data lives: `$SHEEPDOG_SHARED`, else
-/// `../shared` beside the repository root.
+/// Where the shared read-only data lives, the one lookup every command,
+/// test and benchmark uses: `$SHEEPDOG_SHARED` when set; else the first
+/// `shared/` folder beside the working directory or one of its parents,
+/// then beside the executable or one of its parents (a binary under
+/// `target/` of a checkout next to `shared/` finds it from anywhere);
+/// else `../shared`. Nothing of the build machine is baked into the binary.
 pub fn shared_dir() -> std::path::PathBuf {
-    if let Some(p) = std::env::var_os("SHEEPDOG_SHARED") {
+    if let Some(p) = std::env::var_os("SHEEPDOG_SHARED").filter(|p| !p.is_empty()) {
         return p.into();
     }
-    // robot-io/ sits in the repository root; shared/ is beside the root.
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+    let cwd = std::env::current_dir().ok();
+    let exe = std::env::current_exe().ok().and_then(|e| e.parent().map(std::path::Path::to_path_buf));
+    for start in [cwd, exe].into_iter().flatten() {
+        if let Some(found) = start.ancestors().map(|a| a.join("shared")).find(|c| c.is_dir()) {
+            return found;
+        }
+    }
+    std::path::PathBuf::from("../shared")
 }

@@ -1,21 +1,29 @@
-//! MCAP recording and replay with Foxglove-compatible schemas.
+//! MCAP recording and replay with Foxglove's protobuf schemas.
 //!
 //! Written through the `mcap` crate: zstd chunks with CRCs, message
 //! indexes, and a summary (schemas, channels, statistics, chunk indexes)
 //! and footer when the recording finishes. Chunks close at 4 MB or one
 //! second of log time and are flushed at once, so a killed process loses
 //! at most the last chunk and the rest reads with any streaming reader.
-//! JSON message encoding with `jsonschema` schemas named after Foxglove's
-//! (`foxglove.PointCloud`, `foxglove.PoseInFrame`, `foxglove.ImageAnnotations`,
-//! `foxglove.Log`), so Foxglove shows them; raw sensor packets go on their
-//! own channels as bytes, so a replay runs them through the same drivers.
-//! Reading streams record by record ([`McapReader`]), checks each chunk's
-//! CRC and skips damaged chunks, reporting them by byte offset.
+//! Messages are Foxglove's protobuf types with their descriptors as schemas
+//! (`foxglove.PointCloud` for every sweep, `foxglove.FrameTransforms`,
+//! `foxglove.CompressedImage`, `foxglove.CameraCalibration`,
+//! `foxglove.ImageAnnotations`, `foxglove.SceneUpdate` for people, edges and
+//! crowds, `foxglove.Grid`, `foxglove.Log`), so Foxglove shows them as they
+//! are; the social result also goes as JSON; raw sensor packets, when kept,
+//! go on their own channels as bytes, so a replay runs them through the
+//! same drivers. Reading streams record by record ([`McapReader`]), checks
+//! each chunk's CRC and skips damaged chunks, reporting them by byte offset.
 
+pub mod fox;
+#[cfg(feature = "live")]
+pub mod live;
 mod read;
+pub mod social;
 mod write;
 
 pub use read::{Damage, McapReader, MAX_RECORD_BYTES};
+pub use social::{CrowdRecord, DistanceLevel, EdgeRecord, PersonRecord, SocialFrame};
 pub use write::{ChunkLimits, McapWriter};
 
 use std::collections::BTreeMap;
@@ -23,6 +31,8 @@ use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
 use serde_json::json;
+
+pub use social::{convex_hull, round_to};
 
 use crate::error::{Result, RobotIoError};
 use crate::types::{CameraFrame, LidarSweep, Pose2};
@@ -107,28 +117,6 @@ pub fn base64(data: &[u8]) -> String {
     s
 }
 
-fn stamp(t: f64) -> serde_json::Value {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
-}
-
-fn pose_json(p: &Pose2, z: f64) -> serde_json::Value {
-    let (s, c) = (p.yaw / 2.0).sin_cos();
-    json!({"position": {"x": p.x, "y": p.y, "z": z}, "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
-}
-
-/// Minimal JSON schemas: the Foxglove type name is what viewers key on.
-fn schema_for(name: &str) -> String {
-    let props = match name {
-        "foxglove.PointCloud" => r#"{"timestamp":{"type":"object"},"frame_id":{"type":"string"},"pose":{"type":"object"},"point_stride":{"type":"integer"},"fields":{"type":"array"},"data":{"type":"string","contentEncoding":"base64"}}"#,
-        "foxglove.PoseInFrame" => r#"{"timestamp":{"type":"object"},"frame_id":{"type":"string"},"pose":{"type":"object"}}"#,
-        "foxglove.ImageAnnotations" => r#"{"circles":{"type":"array"},"points":{"type":"array"},"texts":{"type":"array"}}"#,
-        "foxglove.Log" => r#"{"timestamp":{"type":"object"},"level":{"type":"integer"},"message":{"type":"string"},"name":{"type":"string"},"file":{"type":"string"},"line":{"type":"integer"}}"#,
-        _ => r#"{}"#,
-    };
-    format!(r#"{{"title":"{name}","type":"object","properties":{props}}}"#)
-}
-
 /// Topics a sheepdog recording uses.
 pub const TOPIC_MSOP: &str = "/lidar/msop";
 pub const TOPIC_DIFOP: &str = "/lidar/difop";
@@ -136,150 +124,252 @@ pub const TOPIC_POINTS: &str = "/lidar/points";
 pub const TOPIC_POSE: &str = "/robot/pose";
 pub const TOPIC_STATE: &str = "/robot/state";
 pub const TOPIC_LOG: &str = "/log";
+pub const TOPIC_TF: &str = "/tf";
+pub const TOPIC_SCENE: &str = "/perception/scene";
+pub const TOPIC_SOCIAL: &str = "/perception/social";
+pub const TOPIC_OCCUPANCY: &str = "/map/occupancy";
 
-/// Records a run's sensors and poses into MCAP.
+/// A camera's topics: its image, calibration, the simulator's true boxes
+/// and the perception's boxes.
+pub fn camera_topic(camera: &str, what: &str) -> String {
+    format!("/camera/{camera}/{what}")
+}
+
+/// Message encoding and schema of the JSON channels that have no Foxglove type.
+const JSON_SCHEMAS: &[(&str, &str)] = &[
+    ("sheepdog.RobotState", r#"{"title":"sheepdog.RobotState","type":"object","properties":{"state":{"type":"object"},"pedestrians":{"type":"array"}}}"#),
+    ("sheepdog.SocialFrame", r#"{"title":"sheepdog.SocialFrame","type":"object","properties":{"t_s":{"type":"number"},"robot_xy_yaw":{"type":"array"},"people":{"type":"array"},"edges":{"type":"array"},"crowds":{"type":"array"}}}"#),
+];
+
+/// A channel as a live viewer needs it: topic, schema and encoding.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelInfo {
+    pub topic: String,
+    pub schema_name: String,
+    pub schema_encoding: String,
+    pub schema_data: Vec<u8>,
+    pub message_encoding: String,
+}
+
+/// Where the recorder's messages go besides (or instead of) the file: a
+/// live view. Messages of channels without a schema (raw packets) are not
+/// sent.
+pub trait LiveSink: Send {
+    fn publish(&mut self, channel: &ChannelInfo, log_time_ns: u64, data: &[u8]);
+}
+
+struct RecChannel {
+    mcap_id: Option<u16>,
+    info: ChannelInfo,
+}
+
+/// Records a run's sensors, poses and perception into MCAP with Foxglove's
+/// protobuf schemas, and/or hands the same messages to a live view.
 pub struct Recorder {
-    w: McapWriter<std::io::BufWriter<std::fs::File>>,
+    w: Option<McapWriter<std::io::BufWriter<std::fs::File>>>,
+    live: Option<Box<dyn LiveSink>>,
     path: PathBuf,
-    ch: BTreeMap<String, u16>,
-    schemas: BTreeMap<&'static str, u16>,
-    /// Record every n-th sweep as a point cloud (the raw packets, which a
-    /// replay decodes, are always all recorded). A cloud is ~0.5 MB of JSON,
-    /// so the default keeps 1 Hz of the 10 Hz sensor.
+    ch: BTreeMap<String, usize>,
+    channels: Vec<RecChannel>,
+    schemas: BTreeMap<String, u16>,
+    /// Record every n-th sweep as a point cloud (1: every sweep).
     pub cloud_every: u64,
+    /// How each recorded sweep is thinned.
+    pub cloud: fox::CloudOptions,
     sweeps_seen: u64,
+    grey: fox::GreyFrames,
+    buf: Vec<u8>,
 }
 
 impl Recorder {
     pub fn create(path: &Path) -> Result<Self> {
         let f = std::fs::File::create(path).map_err(|e| RobotIoError::file(path, e))?;
         let w = McapWriter::with_limits(std::io::BufWriter::with_capacity(1 << 16, f), path, ChunkLimits::default())?;
-        Ok(Self { w, path: path.to_path_buf(), ch: BTreeMap::new(), schemas: BTreeMap::new(), cloud_every: 10, sweeps_seen: 0 })
+        Ok(Self::with(Some(w), path))
     }
 
-    fn channel(&mut self, topic: &str, schema: Option<&'static str>) -> Result<u16> {
-        if let Some(id) = self.ch.get(topic) {
-            return Ok(*id);
+    /// A recorder that writes no file, only to `sink` (add one with [`Recorder::set_live`]).
+    pub fn live_only(sink: Box<dyn LiveSink>) -> Self {
+        let mut r = Self::with(None, Path::new("<live view>"));
+        r.live = Some(sink);
+        r
+    }
+
+    fn with(w: Option<McapWriter<std::io::BufWriter<std::fs::File>>>, path: &Path) -> Self {
+        Self { w, live: None, path: path.to_path_buf(), ch: BTreeMap::new(), channels: Vec::new(), schemas: BTreeMap::new(), cloud_every: 1, cloud: fox::CloudOptions::default(), sweeps_seen: 0, grey: fox::GreyFrames::default(), buf: Vec::new() }
+    }
+
+    /// Also sends every message with a schema to a live view.
+    pub fn set_live(&mut self, sink: Box<dyn LiveSink>) {
+        self.live = Some(sink);
+    }
+
+    fn schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> Result<u16> {
+        if let Some(s) = self.schemas.get(name) {
+            return Ok(*s);
         }
-        let (sid, enc) = match schema {
-            Some(name) => {
-                let sid = match self.schemas.get(name) {
-                    Some(s) => *s,
-                    None => {
-                        let s = self.w.add_schema(name, "jsonschema", schema_for(name).as_bytes())?;
-                        self.schemas.insert(name, s);
-                        s
-                    }
-                };
-                (sid, "json")
-            }
-            None => (0, RAW_ENCODING),
+        let Some(w) = self.w.as_mut() else { return Ok(0) };
+        let s = w.add_schema(name, encoding, data)?;
+        self.schemas.insert(name.to_string(), s);
+        Ok(s)
+    }
+
+    fn channel_with(&mut self, topic: &str, schema: Option<(&str, &str, &[u8])>, message_encoding: &str) -> Result<usize> {
+        if let Some(i) = self.ch.get(topic) {
+            return Ok(*i);
+        }
+        let sid = match schema {
+            Some((name, enc, data)) => self.schema(name, enc, data)?,
+            None => 0,
         };
-        let id = self.w.add_channel(sid, topic, enc)?;
-        self.ch.insert(topic.to_string(), id);
-        Ok(id)
+        let mcap_id = match self.w.as_mut() {
+            Some(w) => Some(w.add_channel(sid, topic, message_encoding)?),
+            None => None,
+        };
+        let (schema_name, schema_encoding, schema_data) = schema.map_or((String::new(), String::new(), Vec::new()), |(n, e, d)| (n.to_string(), e.to_string(), d.to_vec()));
+        let info = ChannelInfo { topic: topic.to_string(), schema_name, schema_encoding, schema_data, message_encoding: message_encoding.to_string() };
+        self.channels.push(RecChannel { mcap_id, info });
+        self.ch.insert(topic.to_string(), self.channels.len() - 1);
+        Ok(self.channels.len() - 1)
+    }
+
+    fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<()> {
+        let Some(c) = self.channels.get(channel) else { return Ok(()) };
+        let ns = Self::ns(t);
+        if let Some(live) = self.live.as_mut() {
+            if !c.info.schema_name.is_empty() {
+                live.publish(&c.info, ns, data);
+            }
+        }
+        match (self.w.as_mut(), c.mcap_id) {
+            (Some(w), Some(id)) => w.write_message(id, ns, data),
+            _ => Ok(()),
+        }
     }
 
     fn ns(t: f64) -> u64 {
         (t.max(0.0) * 1e9).round() as u64
     }
 
+    /// A Foxglove message on `topic`, protobuf-encoded with its schema.
+    pub fn proto<M: ::foxglove::Encode>(&mut self, topic: &str, t: f64, msg: &M) -> Result<()> {
+        let id = match self.ch.get(topic) {
+            Some(id) => *id,
+            None => {
+                let schema = M::get_schema().ok_or_else(|| RobotIoError::malformed(&self.path, format!("{topic}: message type without a schema")))?;
+                let enc = M::get_message_encoding();
+                self.channel_with(topic, Some((schema.name.as_str(), schema.encoding.as_str(), schema.data.as_ref())), &enc)?
+            }
+        };
+        self.buf.clear();
+        msg.encode(&mut self.buf).map_err(|e| RobotIoError::malformed(&self.path, format!("{topic}: {e}")))?;
+        let data = std::mem::take(&mut self.buf);
+        let r = self.write(id, t, &data);
+        self.buf = data;
+        r
+    }
+
     /// A raw UDP payload from a sensor port.
     pub fn packet(&mut self, t: f64, port: u16, bytes: &[u8]) -> Result<()> {
         let topic = if port == crate::rs16::DIFOP_PORT { TOPIC_DIFOP } else { TOPIC_MSOP };
-        let id = self.channel(topic, None)?;
-        self.w.write_message(id, Self::ns(t), bytes)
+        let id = self.channel_with(topic, None, RAW_ENCODING)?;
+        self.write(id, t, bytes)
     }
 
-    /// A decoded sweep as a foxglove.PointCloud in the lidar frame.
+    /// A decoded sweep as a foxglove.PointCloud in the lidar frame (thinned
+    /// as [`Recorder::cloud`] says).
     pub fn sweep(&mut self, t: f64, sweep: &LidarSweep) -> Result<()> {
         self.sweeps_seen += 1;
         if !(self.sweeps_seen - 1).is_multiple_of(self.cloud_every.max(1)) {
             return Ok(());
         }
-        let id = self.channel(TOPIC_POINTS, Some("foxglove.PointCloud"))?;
-        let mut data = Vec::with_capacity(sweep.points.len() * 16);
-        for p in &sweep.points {
-            data.extend_from_slice(&p.x.to_le_bytes());
-            data.extend_from_slice(&p.y.to_le_bytes());
-            data.extend_from_slice(&p.z.to_le_bytes());
-            data.push(p.intensity);
-            data.push(p.ring);
-            data.extend_from_slice(&[0, 0]);
-        }
-        let msg = json!({
-            "timestamp": stamp(t),
-            "frame_id": "lidar",
-            "pose": pose_json(&Pose2::default(), 0.0),
-            "point_stride": 16,
-            "fields": [
-                {"name": "x", "offset": 0, "type": 7},
-                {"name": "y", "offset": 4, "type": 7},
-                {"name": "z", "offset": 8, "type": 7},
-                {"name": "intensity", "offset": 12, "type": 1},
-                {"name": "ring", "offset": 13, "type": 1}
-            ],
-            "data": base64(&data),
-        });
-        self.json(id, t, &msg)
+        let cloud = fox::point_cloud(t, sweep, &self.cloud);
+        self.proto(TOPIC_POINTS, t, &cloud)
     }
 
+    /// The robot's pose in the world as a foxglove.PoseInFrame (the
+    /// simulator's true pose, or the loop's estimate on a real robot).
     pub fn pose(&mut self, t: f64, pose_world: &Pose2) -> Result<()> {
-        let id = self.channel(TOPIC_POSE, Some("foxglove.PoseInFrame"))?;
-        self.json(id, t, &json!({"timestamp": stamp(t), "frame_id": "world", "pose": pose_json(pose_world, 0.0)}))
+        let msg = ::foxglove::messages::PoseInFrame { timestamp: Some(fox::timestamp(t)), frame_id: fox::FRAME_WORLD.into(), pose: Some(fox::pose2(pose_world, 0.0)) };
+        self.proto(TOPIC_POSE, t, &msg)
+    }
+
+    /// world -> robot from the loop's pose estimate.
+    pub fn robot_transform(&mut self, t: f64, pose_world_from_robot: &Pose2) -> Result<()> {
+        self.proto(TOPIC_TF, t, &fox::world_to_robot(t, pose_world_from_robot))
+    }
+
+    /// robot -> lidar and robot -> cameras, with the cameras' calibrations.
+    pub fn rig(&mut self, t: f64, robot_from_lidar: &nalgebra::Isometry3<f64>, cameras: &[crate::types::CameraInfo]) -> Result<()> {
+        self.proto(TOPIC_TF, t, &fox::rig_transforms(t, robot_from_lidar, cameras))?;
+        for c in cameras {
+            self.proto(&camera_topic(&c.name, "calibration"), t, &fox::calibration(t, c))?;
+        }
+        Ok(())
+    }
+
+    fn json_value(&mut self, topic: &str, schema: &str, t: f64, bytes: &[u8]) -> Result<()> {
+        let data = JSON_SCHEMAS.iter().find(|(n, _)| *n == schema).map_or("{}", |(_, d)| *d);
+        let id = self.channel_with(topic, Some((schema, "jsonschema", data.as_bytes())), "json")?;
+        self.write(id, t, bytes)
     }
 
     /// Robot state and the pedestrians' true positions, as plain JSON.
     pub fn state(&mut self, t: f64, state: &crate::types::RobotState, pedestrians: &[[f64; 2]]) -> Result<()> {
-        let id = self.channel(TOPIC_STATE, Some("sheepdog.RobotState"))?;
-        self.json(id, t, &json!({"state": state, "pedestrians": pedestrians}))
+        let bytes = serde_json::to_vec(&json!({"state": state, "pedestrians": pedestrians})).map_err(|e| RobotIoError::malformed(&self.path, e.to_string()))?;
+        self.json_value(TOPIC_STATE, "sheepdog.RobotState", t, &bytes)
     }
 
-    /// A camera's boxes as foxglove.ImageAnnotations (line loops).
+    /// A camera frame: its image (JPEG; a grey frame for a simulated box
+    /// camera, which has no pixels) and its true boxes, when it has any.
     pub fn camera(&mut self, t: f64, frame: &CameraFrame) -> Result<()> {
-        let topic = format!("/camera/{}/boxes", frame.camera.name);
-        let id = self.channel(&topic, Some("foxglove.ImageAnnotations"))?;
-        let points: Vec<_> = frame
-            .truth_boxes
-            .iter()
-            .map(|b| {
-                let [x0, y0, x1, y1] = b.bbox_px;
-                json!({
-                    "timestamp": stamp(t), "type": 2,
-                    "points": [{"x": x0, "y": y0}, {"x": x1, "y": y0}, {"x": x1, "y": y1}, {"x": x0, "y": y1}],
-                    "outline_color": {"r": 1.0, "g": 0.2, "b": 0.2, "a": 1.0},
-                    "outline_colors": [], "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}, "thickness": 2.0
-                })
-            })
-            .collect();
-        let texts: Vec<_> = frame
-            .truth_boxes
-            .iter()
-            .map(|b| json!({"timestamp": stamp(t), "position": {"x": b.bbox_px[0], "y": b.bbox_px[1]}, "text": format!("person {}", b.person_id), "font_size": 12.0,
-                "text_color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "background_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.5}}))
-            .collect();
-        self.json(id, t, &json!({"circles": [], "points": points, "texts": texts}))
+        let name = frame.camera.name.clone();
+        if let Some(img) = fox::compressed_image(t, frame, &mut self.grey) {
+            self.proto(&camera_topic(&name, "image"), t, &img)?;
+        }
+        if !frame.truth_boxes.is_empty() || frame.pixels.is_empty() {
+            self.proto(&camera_topic(&name, "boxes"), t, &fox::image_annotations(t, &fox::truth_boxes(&frame.truth_boxes)))?;
+        }
+        Ok(())
+    }
+
+    /// A perception cycle: the social scene in 3D, the boxes on every
+    /// camera's image and the result as JSON.
+    pub fn social(&mut self, frame: &SocialFrame, cameras: &[String]) -> Result<()> {
+        let t = frame.t_s;
+        self.proto(TOPIC_SCENE, t, &fox::scene_update(frame, 0.25))?;
+        for c in cameras {
+            self.proto(&camera_topic(c, "detections"), t, &fox::image_annotations(t, &fox::perception_boxes(frame, c)))?;
+        }
+        let bytes = serde_json::to_vec(frame).map_err(|e| RobotIoError::malformed(&self.path, e.to_string()))?;
+        self.json_value(TOPIC_SOCIAL, "sheepdog.SocialFrame", t, &bytes)
+    }
+
+    /// An occupancy grid (0 free .. 100 occupied) as a foxglove.Grid.
+    pub fn occupancy(&mut self, t: f64, origin: &Pose2, cell_m: f64, columns: u32, cells: &[u8]) -> Result<()> {
+        self.proto(TOPIC_OCCUPANCY, t, &fox::grid(t, origin, cell_m, columns, cells))
     }
 
     pub fn log(&mut self, t: f64, message: &str) -> Result<()> {
-        let id = self.channel(TOPIC_LOG, Some("foxglove.Log"))?;
-        self.json(id, t, &json!({"timestamp": stamp(t), "level": 2, "message": message, "name": "sheepdog", "file": "", "line": 0}))
+        self.log_as(t, "sheepdog", message)
     }
 
-    fn json(&mut self, id: u16, t: f64, v: &serde_json::Value) -> Result<()> {
-        let bytes = serde_json::to_vec(v).map_err(|e| RobotIoError::malformed(&self.path, e.to_string()))?;
-        self.w.write_message(id, Self::ns(t), &bytes)
+    /// An info line from the named part of the robot (`mission`, `safety`, ...).
+    pub fn log_as(&mut self, t: f64, name: &str, message: &str) -> Result<()> {
+        self.proto(TOPIC_LOG, t, &fox::log(t, ::foxglove::messages::log::Level::Info, name, message))
     }
 
+    /// Messages written to the file so far.
     pub fn messages(&self) -> u64 {
-        self.w.messages
+        self.w.as_ref().map_or(0, |w| w.messages)
     }
 
     /// Closes the last chunk and writes the summary and footer; the file
     /// is synced so a power cut after this loses nothing.
     pub fn finish(self) -> Result<()> {
         let path = self.path.clone();
-        let out = self.w.finish()?;
+        let Some(w) = self.w else { return Ok(()) };
+        let out = w.finish()?;
         let f = out.into_inner().map_err(|e| RobotIoError::file(&path, e.into_error()))?;
         f.sync_all().map_err(|e| RobotIoError::file(&path, e))
     }

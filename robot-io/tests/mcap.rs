@@ -7,8 +7,7 @@ use sheepdog_robot_io::mcap::*;
 use sheepdog_robot_io::sim::peds::CrowdConfig;
 use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::testing::record_walk;
-use sheepdog_robot_io::sim::{Scenario, Sim, SimReport};
-use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
+use sheepdog_robot_io::sim::Scenario;
 use sheepdog_robot_io::types::LidarSweep;
 
 #[test]

@@ -9,6 +9,7 @@ use std::process::Command;
 
 use sheepdog_robot_io::capture::RunRecorder;
 use sheepdog_robot_io::mcap::{recover, McapFile};
+use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::peds::CrowdConfig;
 use sheepdog_robot_io::sim::{Scenario, Sim};
 use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
@@ -124,5 +125,133 @@ fn files_of_the_official_python_writer_read_whole() {
         assert_eq!((logs[1234].sequence, logs[1234].log_time_ns), (1234, 1_234_000));
         assert_eq!(f.schemas.values().next().map(|s| s.name.as_str()), Some("foxglove.Log"));
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Reads every message with the official reader and decodes it with its
+/// schema: protobuf through `mcap_protobuf`'s decoder (the descriptors in
+/// the file, no `.proto` files), JSON with `json`. Prints one JSON object:
+/// messages per topic, schema names, and values picked from the payloads.
+const DECODE: &str = r#"
+import sys, json
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+out = {"topics": {}, "schemas": {}, "undecoded": 0, "cloud_points": [], "scene_ids": [], "edge_texts": [], "tf_children": [], "jpeg": 0, "logs": [], "grid": None, "social_people": 0}
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f, validate_crcs=True)
+    factory = DecoderFactory()
+    for schema, channel, message in r.iter_messages():
+        t = channel.topic
+        out["topics"][t] = out["topics"].get(t, 0) + 1
+        if schema is not None:
+            out["schemas"][t] = schema.name
+        # decode every payload against its schema
+        if channel.message_encoding == "protobuf":
+            m = factory.decoder_for(channel.message_encoding, schema)(message.data)
+            if schema.name == "foxglove.PointCloud":
+                assert len(m.data) % m.point_stride == 0
+                out["cloud_points"].append(len(m.data) // m.point_stride)
+            elif schema.name == "foxglove.SceneUpdate":
+                out["scene_ids"].append(sorted(e.id for e in m.entities))
+                for e in m.entities:
+                    if e.id.startswith("edge/"):
+                        out["edge_texts"].extend(tx.text for tx in e.texts)
+            elif schema.name == "foxglove.FrameTransforms":
+                out["tf_children"].extend(tf.child_frame_id for tf in m.transforms)
+            elif schema.name == "foxglove.CompressedImage":
+                assert m.format == "jpeg" and m.data[:2] == b"\xff\xd8", m.format
+                out["jpeg"] += 1
+            elif schema.name == "foxglove.Log":
+                out["logs"].append([m.name, m.message])
+            elif schema.name == "foxglove.Grid":
+                out["grid"] = [m.column_count, len(m.data), m.cell_size.x]
+        elif channel.message_encoding == "json":
+            v = json.loads(message.data)
+            if t == "/perception/social":
+                out["social_people"] += len(v["people"])
+        else:
+            out["undecoded"] += 1
+print(json.dumps(out))
+"#;
+
+fn python_protobuf() -> bool {
+    let there = Command::new("python3").args(["-c", "import mcap, zstandard, mcap_protobuf.decoder"]).output().map(|o| o.status.success()).unwrap_or(false);
+    assert!(there || std::env::var_os("CI").is_none(), "CI: python3 with mcap-protobuf-support must be installed (scripts/install-deps.sh)");
+    there
+}
+
+#[test]
+fn the_official_reader_decodes_every_foxglove_message_against_its_schema() {
+    use sheepdog_robot_io::capture::{RecordOptions, RunRecorder};
+    use sheepdog_robot_io::mcap::{CrowdRecord, DistanceLevel, EdgeRecord, PersonRecord, SocialFrame};
+    if !python_protobuf() {
+        eprintln!("SKIPPED: python3 with `mcap`, `zstandard` and `mcap-protobuf-support` is not installed (scripts/install-deps.sh)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("sheepdog-mcap-proto-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.mcap");
+    let scn = Scenario { seed: 5, duration_s: 2.0, crowd: CrowdConfig { count: 8, ..Default::default() }, ..Default::default() };
+    let mut sim = Sim::new(&scn).unwrap();
+    // every return kept, so the official reader's point counts are the sweeps'
+    let opts = RecordOptions { cloud: sheepdog_robot_io::mcap::fox::CloudOptions::full(), ..Default::default() };
+    let mut rec = RunRecorder::with_options(Some(&path), None, opts).unwrap();
+    rec.set_rig(sheepdog_robot_io::types::robot_from_lidar(), sim.cameras());
+    let names: Vec<String> = sim.cameras().iter().map(|c| c.name.clone()).collect();
+    let (mut sweeps, mut frames, mut cycles) = (Vec::new(), 0u64, 0u64);
+    for _ in 0..(scn.duration_s / scn.step_s).round() as u64 {
+        let cmd = VelocityCommand { stamp: sim.truth().time_s, forward: 0.2, mode: RobotMode::Walk, ..Default::default() };
+        let obs = sim.step(scn.step_s, &cmd).unwrap();
+        let peds: Vec<[f64; 2]> = sim.truth().pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
+        rec.observe(&obs, Some((sim.truth().pose_world, &peds)));
+        rec.estimate(obs.time_s, &sim.truth().pose_world);
+        sweeps.extend(obs.sweeps.iter().map(|s| s.points.len() as u64));
+        frames += obs.frames.len() as u64;
+        if !obs.sweeps.is_empty() {
+            // a social result with two people 1.2 m apart (a danger edge) and their crowd
+            let p = |id: u64, x: f64| PersonRecord { id, world_xy: [x, 1.0], velocity_xy: [0.5, 0.0], box_xyxy: Some([10.0, 20.0, 50.0, 120.0]), camera: Some("front".into()), score: Some(0.9), confirmed: true };
+            let frame = SocialFrame {
+                t_s: obs.time_s,
+                robot_xy_yaw: [0.0, 0.0, 0.0],
+                people: vec![p(1, 0.0), p(2, 1.2)],
+                edges: vec![EdgeRecord { a: 1, b: 2, distance_m: 1.2, level: DistanceLevel::Danger }],
+                crowds: vec![CrowdRecord { id: 7, members: vec![1, 2], centroid_xy: [0.6, 1.0], size: 2, hull_xy: vec![[0.0, 1.0], [1.2, 1.0]] }],
+            };
+            rec.social(&frame, &names);
+            cycles += 1;
+        }
+    }
+    rec.occupancy(0.0, &Default::default(), 0.5, 4, &[0, 100, 255, 0, 0, 0, 100, 100]);
+    rec.mission_state(1.0, "patrol: waypoint 1 of 4");
+    rec.finish().unwrap();
+    let ours = McapFile::read(&path).unwrap();
+    let out = Command::new("python3").args(["-c", DECODE]).arg(&path).output().unwrap();
+    assert!(out.status.success(), "python decode failed: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let topics = v["topics"].as_object().unwrap();
+    assert_eq!(topics.values().map(|n| n.as_u64().unwrap()).sum::<u64>(), ours.messages.len() as u64, "every message read");
+    assert_eq!(v["undecoded"], 0, "no message without a decoder (raw packets are off by default)");
+    // every sweep as a cloud, with every point
+    let clouds: Vec<u64> = v["cloud_points"].as_array().unwrap().iter().map(|n| n.as_u64().unwrap()).collect();
+    assert_eq!(clouds, sweeps);
+    assert!(sweeps.len() >= 18, "{} sweeps in 2 s", sweeps.len());
+    assert_eq!(v["jpeg"].as_u64(), Some(frames), "an image per camera frame");
+    assert_eq!(v["schemas"]["/lidar/points"], "foxglove.PointCloud");
+    assert_eq!(v["schemas"]["/perception/scene"], "foxglove.SceneUpdate");
+    assert_eq!(v["schemas"]["/camera/front/detections"], "foxglove.ImageAnnotations");
+    assert_eq!(v["schemas"]["/camera/back/calibration"], "foxglove.CameraCalibration");
+    assert_eq!(v["schemas"]["/tf"], "foxglove.FrameTransforms");
+    let scenes = v["scene_ids"].as_array().unwrap();
+    assert_eq!(scenes.len() as u64, cycles);
+    assert_eq!(scenes[0], serde_json::json!(["crowd/7", "edge/1-2", "person/1", "person/2"]));
+    assert_eq!(v["edge_texts"][0], "1.2 m");
+    let children: Vec<&str> = v["tf_children"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    for frame in ["robot", "lidar", "camera_front", "camera_left", "camera_back", "camera_right"] {
+        assert!(children.contains(&frame), "{frame} in {children:?}");
+    }
+    assert!(children.iter().filter(|c| **c == "robot").count() >= 30, "world -> robot at 20 Hz");
+    assert_eq!(v["grid"], serde_json::json!([4, 8, 0.5]));
+    assert_eq!(v["logs"], serde_json::json!([["mission", "patrol: waypoint 1 of 4"]]));
+    assert_eq!(v["social_people"].as_u64(), Some(2 * cycles));
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -38,9 +38,10 @@ pub struct CycleArgs {
     reid: String,
     #[arg(long)]
     models: Option<PathBuf>,
-    /// Frames of a video: the first four are the four cameras.
-    #[arg(long, default_value = "../shared/data/vtest")]
-    dir: PathBuf,
+    /// Frames of a video: the first four are the four cameras (default: the
+    /// shared folder's data/vtest).
+    #[arg(long)]
+    dir: Option<PathBuf>,
     #[arg(long)]
     backend: Option<String>,
     #[arg(long, default_value_t = 10)]
@@ -112,19 +113,20 @@ pub fn run(args: CycleArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.runs >= 1, "--runs must be at least 1");
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(&args.dir)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", args.dir.display()))?
+    let dir = args.dir.clone().unwrap_or_else(|| sheepdog_robot_io::shared_dir().join("data/vtest"));
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("jpg") || x.eq_ignore_ascii_case("png")))
         .collect();
     frames.sort();
-    anyhow::ensure!(frames.len() >= 4, "{}: need four pictures, found {}", args.dir.display(), frames.len());
+    anyhow::ensure!(frames.len() >= 4, "{}: need four pictures, found {}", dir.display(), frames.len());
     let images: Vec<image::RgbaImage> = frames[..4]
         .iter()
         .map(|p| image::open(p).map(|i| i.to_rgba8()).map_err(|e| anyhow::anyhow!("{}: {e}", p.display())))
         .collect::<anyhow::Result<_>>()?;
     let (w, h) = images[0].dimensions();
-    anyhow::ensure!(images.iter().all(|i| i.dimensions() == (w, h)), "{}: the four pictures differ in size", args.dir.display());
+    anyhow::ensure!(images.iter().all(|i| i.dimensions() == (w, h)), "{}: the four pictures differ in size", dir.display());
     // The robot's rig, at the pictures' size.
     let intrinsics = CameraIntrinsics::from_hfov(w, h, 80f64.to_radians());
     let cameras: Vec<CameraInfo> = ["front", "left", "back", "right"]

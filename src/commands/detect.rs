@@ -29,10 +29,10 @@ pub struct Args {
     #[arg(long)]
     backend: Option<String>,
     /// Score threshold (default: the model's, 0.25 for YOLOv8, 0.3 for Yolo-FastestV2).
-    #[arg(long)]
+    #[arg(long, value_parser = unit_interval)]
     conf: Option<f32>,
     /// IoU threshold of the class-wise NMS (default: 0.45 for YOLOv8, 0.4 for Yolo-FastestV2).
-    #[arg(long)]
+    #[arg(long, value_parser = unit_interval)]
     iou: Option<f32>,
     /// Network input side (a multiple of 32; ONNX models bring their own).
     #[arg(long, default_value_t = 640)]
@@ -52,6 +52,14 @@ pub struct Args {
     strict: bool,
     #[arg(required = true, value_name = "IMAGE")]
     images: Vec<PathBuf>,
+}
+
+/// A threshold in (0, 1].
+fn unit_interval(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a number in (0, 1]")),
+    }
 }
 
 /// Largest image decoded: 50 megapixels (200 MB as RGBA).
@@ -99,6 +107,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let img = match load_image(path, args.strict) {
             Ok(img) => img,
             Err(err) => {
+                // results come in input order: the images before this one first
+                if !batch.is_empty() {
+                    failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
+                    batch.clear();
+                    batch_pixels = 0;
+                }
                 failures += 1;
                 report_failure(path, &err, args.json);
                 continue;
@@ -152,6 +166,9 @@ fn detect_batch(detector: &mut Detector, batch: &[Loaded], args: &Args, adapter:
         }
         if let Some(out) = &args.draw {
             let target = draw_path(out, path, several);
+            if let Err(err) = super::ensure_parent(&target) {
+                eprintln!("error: {err:#}");
+            }
             let mut canvas = img.clone();
             draw_detections(&mut canvas, &dets);
             if let Err(err) = canvas.save(&target) {

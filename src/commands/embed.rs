@@ -10,9 +10,11 @@ use sheepdog_engine::{BackendKind, CropBox, Device, Embedder};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Re-id model (.onnx or an import-onnx safetensors), or `osnet`.
-    #[arg(long, default_value = "osnet")]
+    /// Re-id network (.onnx or an import-onnx safetensors), or `osnet`;
+    /// `--reid` as in `track` (`--model` is kept as another name for it).
+    #[arg(long = "reid", visible_alias = "model", default_value = "osnet")]
     model: String,
+    /// Directory of model files.
     #[arg(long)]
     models: Option<PathBuf>,
     /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).

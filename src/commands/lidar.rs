@@ -51,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     eprintln!(
-        "{}: {} datagrams ({} MSOP, {} DIFOP, {} other), {} sweeps, {} points; dropped {:?} (last sweep may be partial)",
+        "{}: {} datagrams ({} MSOP, {} DIFOP, {} other), {} sweeps, {} points; dropped {} (last sweep may be partial)",
         args.file.display(),
         stats.datagrams,
         stats.msop,
@@ -59,7 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         stats.other,
         stats.sweeps,
         stats.points,
-        stats.dropped
+        super::counts(&stats.dropped)
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -13,7 +13,35 @@ pub mod ndt;
 pub mod record;
 pub mod replay;
 pub mod run;
+pub mod run_outputs;
 pub mod sim;
 pub mod sim_mapping;
 pub mod sim_perception;
 pub mod track;
+
+use std::path::Path;
+
+/// Creates the parent folders of an output path (so `--out out/x.json`
+/// works on a fresh checkout).
+pub fn ensure_parent(path: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: cannot create the folder: {e}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// Creates an output file, with its parent folders.
+pub fn create_out(path: &Path) -> anyhow::Result<std::fs::File> {
+    ensure_parent(path)?;
+    std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// Counts by kind for people: `none`, or `crc 3, truncated 1`.
+pub fn counts(by_kind: &std::collections::BTreeMap<String, u64>) -> String {
+    let parts: Vec<String> = by_kind.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{k} {n}")).collect();
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}

@@ -36,6 +36,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    super::ensure_parent(&args.out)?;
     let stats = match &args.pcap {
         Some(p) => pcap_to_mcap(p, &args.out)?,
         None => {
@@ -50,13 +51,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     };
     eprintln!(
-        "{}: {} MSOP, {} DIFOP packets, {} sweeps, {} points; dropped {:?}",
+        "{}: {} MSOP, {} DIFOP packets, {} sweeps, {} points; dropped {}",
         args.out.display(),
         stats.msop,
         stats.difop,
         stats.sweeps,
         stats.points,
-        stats.dropped
+        super::counts(&stats.dropped)
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -40,6 +40,9 @@ fn sweep_line(i: usize, s: &LidarSweep, args: &Args) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let Some(dst) = &args.recover {
+        super::ensure_parent(dst)?;
+    }
     let reader = McapReader::open(&args.file)?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());

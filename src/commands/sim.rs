@@ -16,11 +16,13 @@ use sheepdog_mission::fault_score::FaultScorer;
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
 use sheepdog_perception::Vec2;
-use sheepdog_robot_io::capture::RunRecorder;
+use sheepdog_robot_io::capture::{RecordOptions, RunRecorder};
+use sheepdog_robot_io::mcap::fox::CloudOptions;
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
 use sheepdog_safety::OperatorStop;
 
+use super::run_outputs::RunOutputs;
 use super::sim_mapping;
 use super::sim_perception::{sim_config, SimPerception};
 
@@ -50,12 +52,29 @@ pub struct Args {
     /// `lidar-drop@120+5,camera-drop@200+10:front,link-loss@300+2,packet-loss@0+600:0.2,lidar-noise@400+60:0.05`.
     #[arg(long)]
     pub faults: Option<String>,
-    /// Record the run to MCAP.
+    /// Record the run to MCAP (Foxglove's protobuf schemas; open it in Foxglove
+    /// with docs/foxglove-layout.json).
     #[arg(long)]
     pub record: Option<PathBuf>,
-    /// With --record: keep every n-th sweep as a point cloud (raw packets are all kept).
-    #[arg(long, default_value_t = 10)]
+    /// With --record: keep every n-th sweep as a point cloud.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub cloud_every: u64,
+    /// With --record or --live: thin each cloud to one return per voxel of
+    /// this size, metres (0: every return, about 130 MB per simulated minute).
+    #[arg(long, default_value_t = 0.4)]
+    pub cloud_voxel: f64,
+    /// With --record: also keep the raw RS-16 packets (for `sheepdog replay`
+    /// through the driver; about 25 MB more per simulated minute).
+    #[arg(long)]
+    pub raw_packets: bool,
+    /// Serve a live view (Foxglove's WebSocket protocol, the recording's
+    /// channels) on ADDR; the run is paced to real time unless --speed says otherwise.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<std::net::SocketAddr>,
+    /// The social-distancing result of every perception cycle as JSON lines
+    /// (people, edges, crowds) to this file, `-` for stdout.
+    #[arg(long, value_name = "FILE")]
+    pub social: Option<PathBuf>,
     /// Also write the LiDAR's UDP traffic as a pcap capture.
     #[arg(long)]
     pub pcap: Option<PathBuf>,
@@ -169,6 +188,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return serve(&args, &scn, robot_toml);
     }
     let cfg = robot_config_for(&scn, args.robot.as_deref())?;
+    for out in [&args.record, &args.pcap, &args.json, &args.png, &args.trajectory, &args.build_map].into_iter().flatten() {
+        super::ensure_parent(out)?;
+    }
     let png = args.png.clone().unwrap_or_else(|| match &args.json {
         Some(j) => j.with_extension("png"),
         None => PathBuf::from("sim.png"),
@@ -179,9 +201,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => Vec::new(),
     };
     let mut sim = Sim::with_faults(&scn, faults)?;
-    let mut recorder = RunRecorder::create(args.record.as_deref(), args.pcap.as_deref(), args.cloud_every)?;
+    anyhow::ensure!(args.cloud_voxel.is_finite() && args.cloud_voxel >= 0.0, "--cloud-voxel must be a non-negative number of metres");
+    let cloud = if args.cloud_voxel > 0.0 { CloudOptions { voxel_m: args.cloud_voxel, ..Default::default() } } else { CloudOptions::full() };
+    let options = RecordOptions { cloud_every: args.cloud_every, raw_packets: args.raw_packets, cloud };
+    let recorder = RunRecorder::with_options(args.record.as_deref(), args.pcap.as_deref(), options)?;
     sim.keep_packets(recorder.wants_packets());
     let rig = sim.cameras().to_vec();
+    let mut outputs = RunOutputs::new(recorder, cfg.robot_from_lidar(), &rig, args.live, args.social.as_deref())?;
+    let speed = args.speed.or(args.live.map(|_| 1.0));
     let perception = if args.perception_range > 0.0 {
         let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
@@ -211,13 +238,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let wall0 = Instant::now();
     let mut k = 0u64;
     let mut trajectory = Trajectory::default();
-    drive(&mut sim, &mut control, |sim, _, obs, out| {
+    drive(&mut sim, &mut control, |sim, control, obs, out| {
         k += 1;
         let truth = sim.truth();
         trajectory.sample_with_truth(obs.time_s, out.pose.pose_world_from_robot, Some(truth.pose_world));
         scorer.observe(&truth, &out.verdict);
         let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
-        recorder.observe(obs, Some((truth.pose_world, &peds)));
+        outputs.step(control, obs, out, Some((truth.pose_world, &peds)));
         if let Some(cycle) = &out.cycle {
             let live = cycle.graph.people.iter().map(|p| p.id).collect();
             seen.absorb(cycle, Vec2::new(truth.pose_world.x, truth.pose_world.y), &live);
@@ -231,7 +258,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if k.is_multiple_of(100) {
             bar.set_position(k);
         }
-        pace(args.speed, obs.time_s, wall0);
+        pace(speed, obs.time_s, wall0);
         k < steps
     })?;
     if let Some(e) = map_error {
@@ -245,8 +272,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut report = sim.report(wall0.elapsed().as_secs_f64());
     sim.draw(&png, &loop_report.stop_positions_world)?;
     report.png = Some(png.display().to_string());
-    recorder.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions));
-    recorder.finish()?;
+    outputs.recorder.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions));
+    outputs.finish()?;
     let perception_summary = if args.perception_range > 0.0 {
         seen.draw_over(&png)?;
         Some(seen.summary()?)

@@ -26,6 +26,7 @@ pub mod mot;
 pub mod perception;
 pub mod person_position;
 pub mod shared;
+pub mod social_frame;
 pub mod social_graph;
 pub mod tracking;
 
