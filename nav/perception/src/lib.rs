@@ -30,6 +30,7 @@ pub mod perception;
 pub mod predict_tuning;
 pub mod person_position;
 pub mod shared;
+pub mod social_frame;
 pub mod social_graph;
 pub mod tracking;
 
