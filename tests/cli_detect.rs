@@ -105,8 +105,7 @@ fn draw_writes_a_png_of_the_image_size() {
 }
 
 /// With no adapter reachable (WGPU_BACKEND names an API this machine lacks),
-/// `gpu` is an error saying what was searched and `auto` falls back to the
-/// CPU with a warning.
+/// `gpu` is an error saying what was searched and `auto` takes the CPU.
 #[test]
 fn backend_choice_without_an_adapter() {
     let bus = shared_file("images/bus.jpg");
@@ -117,8 +116,29 @@ fn backend_choice_without_an_adapter() {
     let auto = sheepdog().env("WGPU_BACKEND", "dx12").args(["detect", "--json", "--backend", "auto"]).arg(&bus).output().expect("run");
     assert!(auto.status.success(), "{}", String::from_utf8_lossy(&auto.stderr));
     let stderr = String::from_utf8_lossy(&auto.stderr);
-    assert!(stderr.contains("falling back to the CPU backend") && stderr.contains("backend cpu"), "{stderr}");
+    assert!(stderr.contains("backend cpu"), "{stderr}");
     assert_eq!(people(&json_lines(&auto.stdout)[0]), 4);
     let bad = sheepdog().args(["detect", "--backend", "tpu"]).arg(&bus).output().expect("run");
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown backend `tpu`"));
+}
+
+/// On a machine whose only adapter is a software one (lavapipe in CI),
+/// `auto` takes the native CPU backend and `gpu` the software adapter,
+/// named as such; both find the same people.
+#[test]
+fn auto_skips_a_software_adapter_that_gpu_still_takes() {
+    let bus = shared_file("images/bus.jpg");
+    let auto = sheepdog().env_remove("SHEEPDOG_BACKEND").args(["detect", "--json"]).arg(&bus).output().expect("run");
+    assert!(auto.status.success(), "{}", String::from_utf8_lossy(&auto.stderr));
+    let auto_err = String::from_utf8_lossy(&auto.stderr);
+    let gpu = sheepdog().args(["detect", "--json", "--backend", "gpu"]).arg(&bus).output().expect("run");
+    assert!(gpu.status.success(), "{}", String::from_utf8_lossy(&gpu.stderr));
+    let gpu_err = String::from_utf8_lossy(&gpu.stderr);
+    if gpu_err.contains("software") {
+        assert!(auto_err.contains("backend cpu"), "{auto_err}");
+    } else {
+        // A hardware GPU here: auto takes it too.
+        assert!(auto_err.contains("backend gpu"), "{auto_err}");
+    }
+    assert_eq!(people(&json_lines(&auto.stdout)[0]), people(&json_lines(&gpu.stdout)[0]));
 }

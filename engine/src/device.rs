@@ -102,7 +102,7 @@ impl Device {
     pub fn compile(&self, graph: &Graph) -> Result<CompiledGraph> {
         Ok(match self {
             Device::Gpu(ctx) => CompiledGraph::Gpu(Box::new(GpuGraph::new(ctx.clone(), graph)?)),
-            Device::Cpu => CompiledGraph::Cpu(CpuGraph::new(graph.clone())?),
+            Device::Cpu => CompiledGraph::Cpu(Box::new(CpuGraph::new(graph.clone())?)),
         })
     }
 }
@@ -110,7 +110,7 @@ impl Device {
 /// A graph ready to run on one backend.
 pub enum CompiledGraph {
     Gpu(Box<GpuGraph>),
-    Cpu(CpuGraph),
+    Cpu(Box<CpuGraph>),
 }
 
 impl CompiledGraph {

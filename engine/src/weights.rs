@@ -43,6 +43,14 @@ pub fn read_regular_file(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(io)
 }
 
+/// A convolution as a checkpoint stores it: weight, bias if any, batch norm if any.
+#[derive(Clone, Debug)]
+pub struct ConvParts {
+    pub weight: HostTensor,
+    pub bias: Option<Arc<Vec<f32>>>,
+    pub bn: Option<BatchNorm>,
+}
+
 #[derive(Clone, Debug)]
 pub struct VarBuilder {
     store: Arc<Store>,
@@ -133,13 +141,13 @@ impl VarBuilder {
     /// or Ultralytics' unfused Conv (`conv.weight` +
     /// `bn.{weight,bias,running_mean,running_var}`). The batch norm is
     /// recorded in the graph as it is and folded by the rewrite pass.
-    pub fn conv_bn(&self, eps: f32) -> Result<(HostTensor, Option<Arc<Vec<f32>>>, Option<BatchNorm>)> {
+    pub fn conv_bn(&self, eps: f32) -> Result<ConvParts> {
         let conv = self.pp("conv");
         let w = conv.get("weight", &[None, None, None, None])?;
         let oc = w.shape[0];
         let bias = if conv.contains("bias") { Some(conv.get("bias", &[Some(oc)])?.data) } else { None };
         if !self.contains("bn.weight") && bias.is_some() {
-            return Ok((w, bias, None));
+            return Ok(ConvParts { weight: w, bias, bn: None });
         }
         let bn = self.pp("bn");
         let norm = BatchNorm {
@@ -149,7 +157,7 @@ impl VarBuilder {
             var: bn.get("running_var", &[Some(oc)])?.data,
             eps,
         };
-        Ok((w, bias, Some(norm)))
+        Ok(ConvParts { weight: w, bias, bn: Some(norm) })
     }
 }
 
@@ -211,7 +219,7 @@ mod tests {
             ("m.bn.running_mean", vec![2], vec![4.0, -2.0]),
             ("m.bn.running_var", vec![2], vec![3.0, 8.0]),
         ]);
-        let (w, b, bn) = vb.pp("m").conv_bn(1e-3).unwrap();
+        let ConvParts { weight: w, bias: b, bn } = vb.pp("m").conv_bn(1e-3).unwrap();
         assert_eq!(*w.data, vec![2.0, -1.0]);
         assert!(b.is_none());
         let bn = bn.expect("batch norm");

@@ -10,7 +10,7 @@
 // The case tables spell each hostile input out in place.
 #![allow(clippy::type_complexity)]
 
-use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field, varint};
+use sheepdog_engine::onnx::proto::wire::{bytes_field, int_field};
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;

@@ -21,9 +21,9 @@ pub struct ConvBlock {
 
 impl ConvBlock {
     pub fn load(vb: &VarBuilder, stride: usize) -> Result<Self> {
-        let (w, b, bn) = vb.conv_bn(BN_EPS)?;
-        let mut block = Self::from_parts(vb, w.shape.clone(), w.data, b, stride, Activation::Silu);
-        block.bn = bn;
+        let parts = vb.conv_bn(BN_EPS)?;
+        let mut block = Self::from_parts(vb, parts.weight.shape.clone(), parts.weight.data, parts.bias, stride, Activation::Silu);
+        block.bn = parts.bn;
         Ok(block)
     }
 
