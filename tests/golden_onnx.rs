@@ -300,16 +300,17 @@ fn embeddings_independent_of_batch_and_image_changes() {
 }
 
 /// The rewrite pass's fusions fire on OSNet (the golden above checks they
-/// keep the embeddings): every batch norm is folded, every residual Add goes
-/// into its conv and every gated-sum Add (three per block, six blocks) with
-/// its Mul into a ScaleAdd, leaving one Mul per block (the first gate product).
+/// keep the embeddings): its export has its batch norms folded already;
+/// every ReLU after a conv goes into it, every residual Add into its conv and
+/// every gated-sum Add (three per block, six blocks) with its Mul into a
+/// ScaleAdd, leaving one Mul per block (the first gate product).
 #[test]
 fn osnet_rewrite_fuses_residuals_and_gated_sums() {
     use sheepdog_engine::Op;
     let m = OnnxModel::load(&shared_file("models/osnet_x0_25_msmt17.onnx")).expect("load onnx");
     let imported = import(&m, ImportOptions { batch: Some(4) }).expect("import").graph;
     let (g, stats) = sheepdog_engine::rewrite::optimize_with_stats(&imported).expect("rewrite");
-    assert!(stats.batch_norms_folded > 50, "{stats:?}");
+    assert_eq!((stats.batch_norms_folded, stats.activations_fused, stats.residuals_fused, stats.gated_sums_fused), (0, 124, 6, 18), "{stats:?}");
     assert!(!g.nodes.iter().any(|n| matches!(n.op, Op::BatchNorm(_))));
     let count = |f: &dyn Fn(&Op) -> bool| g.nodes.iter().filter(|n| f(&n.op)).count();
     let residual_convs = g.nodes.iter().filter(|n| matches!(n.op, Op::Conv2d(_)) && n.inputs.len() == 2).count();

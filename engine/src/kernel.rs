@@ -56,13 +56,16 @@ pub fn is_unit(c: &Conv2d) -> bool {
 
 /// The CPU backend's choice for a convolution of `input`: the direct
 /// depthwise kernel where GEMM would be one row per channel; a matrix-vector
-/// product for 1x1 planes; otherwise GEMM, on the packed AVX-512 micro-kernel
-/// where the CPU has it and a group has enough output channels to fill most
-/// of its 12-row panels (8 or more), else the portable GEMM.
+/// product for 1x1 planes; otherwise GEMM. The packed AVX-512 micro-kernel
+/// is taken only when asked for (`SHEEPDOG_CPU_GEMM=avx512`), on a CPU that
+/// has it, for groups of 8 or more output channels (most of its 12-row
+/// panels filled): it is still slower than matrixmultiply's AVX2 kernel
+/// (57 against 72 GFLOP/s on one thread, 64 x 576 x 2048), so
+/// matrixmultiply is the default.
 pub fn choose_cpu(c: &Conv2d, input: Shape) -> ConvKernel {
     let groups = c.groups.max(1);
     let one_per_group = input.c / groups == 1 && c.out_channels / groups == 1;
-    let packed = crate::cpu::gemm::available() && c.out_channels / groups >= 8;
+    let packed = crate::cpu::gemm::available() && crate::cpu::gemm::requested() && c.out_channels / groups >= 8;
     let pointwise = c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0);
     match () {
         _ if one_per_group => ConvKernel::Depthwise,

@@ -3,8 +3,10 @@
 //! (k-major, so each step broadcasts consecutive values), the right-hand
 //! block packed per task into panels of [`NR`] columns, an `MR x NR`
 //! AVX-512 micro-kernel chosen at run time, and the epilogue (bias,
-//! residual, activation) applied as each tile is written out. Where
-//! AVX-512 is missing the backend keeps its portable GEMM (matrixmultiply).
+//! residual, activation) applied as each tile is written out. Opt-in
+//! (`SHEEPDOG_CPU_GEMM=avx512`): it does not yet beat matrixmultiply (no
+//! k blocking, so a B panel of a deep layer spills out of L1), which stays
+//! the default.
 
 use std::sync::OnceLock;
 
@@ -29,6 +31,13 @@ pub fn available() -> bool {
             false
         }
     })
+}
+
+/// Whether `SHEEPDOG_CPU_GEMM=avx512` asks convolutions to use this kernel
+/// (read once).
+pub fn requested() -> bool {
+    static REQUESTED: OnceLock<bool> = OnceLock::new();
+    *REQUESTED.get_or_init(|| std::env::var("SHEEPDOG_CPU_GEMM").is_ok_and(|v| v.eq_ignore_ascii_case("avx512")))
 }
 
 /// A row-major `m x k` matrix in panels of [`MR`] rows, each `[k][MR]`,
@@ -231,5 +240,36 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+
+    /// Single-threaded GFLOP/s of the packed kernel and of matrixmultiply
+    /// on a YOLOv8n-sized 3x3 layer (64 x 576 x 2048), best of 20 (the best
+    /// run is the one least disturbed on a shared machine). A measurement,
+    /// not a check: `cargo test -p sheepdog-engine --lib timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn packed_against_matrixmultiply() {
+        let (m, k, n) = (64, 576, 2048);
+        let a: Vec<f32> = (0..m * k).map(|i| (i % 7) as f32 * 0.1).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i % 5) as f32 * 0.1).collect();
+        let mut c = vec![0.0f32; m * n];
+        let packed = PackedA::new(&a, m, k);
+        let mut bp = Vec::new();
+        let best = |f: &mut dyn FnMut()| (0..20).map(|_| { let t = std::time::Instant::now(); f(); t.elapsed().as_secs_f64() }).fold(f64::INFINITY, f64::min);
+        let flop = 2.0 * (m * k * n) as f64;
+        let epi = Epilogue { bias: None, residual: None, activation: Activation::None };
+        let ours = best(&mut || unsafe {
+            pack_b(b.as_ptr(), n, k, n, &mut bp);
+            gemm_packed(&packed, &bp, n, c.as_mut_ptr(), n, epi);
+        });
+        let theirs = best(&mut || unsafe {
+            matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1, 0.0, c.as_mut_ptr(), n as isize, 1);
+        });
+        eprintln!("packed AVX-512 (available: {}): {:.1} GFLOP/s; matrixmultiply: {:.1} GFLOP/s", available(), flop / ours / 1e9, flop / theirs / 1e9);
     }
 }
