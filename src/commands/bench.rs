@@ -12,7 +12,9 @@ use sheepdog_engine::{BackendKind, Device};
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
-    /// Detector latency and GFLOP/s beside the adapter's GEMM ceiling (and onnxruntime for ONNX models).
+    /// Detector network latency and GFLOP/s beside the adapter's GEMM ceiling (the engine's
+    /// own WGSL GEMM on the same adapter) and onnxruntime for ONNX models. Times the network
+    /// alone on an already letterboxed tensor: letterbox and NMS are not in the figure.
     Detect(DetectArgs),
     /// Re-id embedder latency on a batch of crops, beside the ceiling and onnxruntime.
     Embed(EmbedArgs),

@@ -69,8 +69,9 @@ impl Pedestrian {
     }
 }
 
-/// F-RVO parameters. Defaults are the values tuned on ETH/UCY (see
-/// `eval_predict` and the README), with configuration files overriding any of them.
+/// F-RVO parameters. Defaults are the shipped values, tuned on all of ETH/UCY
+/// for deployment (see `predict_tuning`; the reported figures are held out),
+/// with configuration files overriding any of them.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FrvoConfig {
