@@ -3,7 +3,8 @@
 //! the one control loop, the robot walking near the central crossing of the
 //! built-in campus, the simulated RS-16's real MSOP packets decoded, the
 //! simulated cameras' boxes (a detector's errors: size-proportional noise,
-//! visible-part boxes, false boxes, misses, calibration error, stamp jitter)
+//! visible-part boxes, false boxes, misses, calibration error, stamp jitter:
+//! `SimCameraConfig::detector_like`; the LiDAR `SimLidarConfig::rs16_datasheet`)
 //! projected and located by `nav`, tracked in the world frame, grouped; what
 //! the cycle itself builds (its social graph, its crowds, its confirmed
 //! tracks) is scored. This command parses and prints.
@@ -58,6 +59,9 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         duration_s: args.duration,
         start: Pose2 { x: 3.0, y: 3.0, yaw: 0.3 },
         crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() },
+        // The harder sensors: a detector's box errors, the RS-16's datasheet noise.
+        camera: sheepdog_robot_io::sim::camera::SimCameraConfig::detector_like(),
+        lidar: sheepdog_robot_io::sim::lidar::SimLidarConfig::rs16_datasheet(),
         ..defaults
     };
     let robot_cfg = super::sim::robot_config_for(&scn, args.robot.as_deref())?;

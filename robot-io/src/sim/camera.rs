@@ -63,21 +63,22 @@ impl SimCameraConfig {
     }
 }
 
-/// The defaults are a detector's errors, not the truth: 1 px plus 3 % of the
-/// box height per edge, 5 % misses, visible-part boxes, 0.3 false boxes per
-/// frame, a mount 1 degree and 2 cm off its calibration, 5 ms stamp jitter.
+/// The defaults are the simulator's first, forgiving cameras (truth boxes
+/// with 2 px edge noise and 5 % misses) that the control-loop tests were
+/// written against; [`SimCameraConfig::detector_like`] is the harder camera
+/// the perception evaluation reports on.
 impl Default for SimCameraConfig {
     fn default() -> Self {
         Self {
             rate_hz: 10.0,
-            noise_px: 1.0,
-            noise_fraction: 0.03,
-            truncate_occluded: true,
-            false_positives_per_frame: 0.3,
-            extrinsic_rotation_error_rad: 1f64.to_radians(),
-            extrinsic_translation_error_m: 0.02,
+            noise_px: 2.0,
+            noise_fraction: 0.0,
+            truncate_occluded: false,
+            false_positives_per_frame: 0.0,
+            extrinsic_rotation_error_rad: 0.0,
+            extrinsic_translation_error_m: 0.0,
             calibration_seed: 1,
-            stamp_jitter_s: 0.005,
+            stamp_jitter_s: 0.0,
             miss_probability: 0.05,
             min_visible_fraction: 0.4,
             max_range_m: 30.0,
@@ -86,17 +87,27 @@ impl Default for SimCameraConfig {
 }
 
 impl SimCameraConfig {
+    /// A detector's errors, not the truth: 1 px plus 3 % of the box height
+    /// per edge, 5 % misses, visible-part boxes, 0.3 false boxes per frame, a
+    /// mount 1 degree and 2 cm off its calibration, 5 ms stamp jitter.
+    pub fn detector_like() -> Self {
+        Self {
+            noise_px: 1.0,
+            noise_fraction: 0.03,
+            truncate_occluded: true,
+            false_positives_per_frame: 0.3,
+            extrinsic_rotation_error_rad: 1f64.to_radians(),
+            extrinsic_translation_error_m: 0.02,
+            stamp_jitter_s: 0.005,
+            ..Self::default()
+        }
+    }
+
     /// Exact projections of every visible person: no noise, misses, false
     /// boxes, calibration error or jitter (for tests of the geometry).
     pub fn ideal() -> Self {
         Self {
             noise_px: 0.0,
-            noise_fraction: 0.0,
-            truncate_occluded: false,
-            false_positives_per_frame: 0.0,
-            extrinsic_rotation_error_rad: 0.0,
-            extrinsic_translation_error_m: 0.0,
-            stamp_jitter_s: 0.0,
             miss_probability: 0.0,
             ..Self::default()
         }

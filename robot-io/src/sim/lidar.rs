@@ -42,10 +42,19 @@ impl SimLidarConfig {
 
 impl Default for SimLidarConfig {
     fn default() -> Self {
-        // Range noise: the RS-16 datasheet's typical accuracy (about 3 cm).
-        // Lost returns: the datasheet gives none; 1 % of returns, independent
-        // of range, stands for dark and grazing surfaces.
-        Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.03, dropout: 0.01 }
+        // The simulator's first, forgiving sensor (1 cm noise, no lost
+        // returns) that the mapping and localisation tests were written
+        // against; `rs16_datasheet` is the one the perception evaluation uses.
+        Self { height_m: crate::types::LIDAR_HEIGHT_M, rpm: 600.0, range_noise_m: 0.01, dropout: 0.0 }
+    }
+}
+
+impl SimLidarConfig {
+    /// Range noise of the RS-16 datasheet's typical accuracy (about 3 cm);
+    /// lost returns: the datasheet gives none, 1 % of returns (independent
+    /// of range) stands for dark and grazing surfaces.
+    pub fn rs16_datasheet() -> Self {
+        Self { range_noise_m: 0.03, dropout: 0.01, ..Self::default() }
     }
 }
 
