@@ -53,6 +53,9 @@ enum Command {
     Ndt(commands::ndt::NdtCommand),
     /// The occupancy grid of a map (PNG and the ROS map_server PGM/YAML).
     Occupancy(commands::ndt::OccupancyArgs),
+    /// Train a learned policy (CrowdMove) in the 2-D training world.
+    #[command(subcommand)]
+    Train(commands::train::TrainCommand),
 }
 
 fn main() -> ExitCode {
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
         Command::Track(args) => commands::track::run(args),
         Command::Ndt(cmd) => commands::ndt::run(cmd),
         Command::Occupancy(args) => commands::ndt::occupancy(args),
+        Command::Train(cmd) => commands::train::run(cmd),
     };
     match result {
         Ok(code) => code,

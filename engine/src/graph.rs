@@ -45,6 +45,7 @@ pub enum Activation {
     LeakyRelu(f32),
     Silu,
     Sigmoid,
+    Tanh,
 }
 
 impl Activation {
@@ -56,6 +57,7 @@ impl Activation {
             Activation::LeakyRelu(a) => (2, a),
             Activation::Silu => (3, 0.0),
             Activation::Sigmoid => (4, 0.0),
+            Activation::Tanh => (5, 0.0),
         }
     }
     #[inline]
@@ -72,6 +74,7 @@ impl Activation {
             }
             Activation::Silu => x / (1.0 + (-x).exp()),
             Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+            Activation::Tanh => x.tanh(),
         }
     }
 }

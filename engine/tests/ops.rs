@@ -31,6 +31,7 @@ fn act64(a: Activation, x: f64) -> f64 {
         Activation::LeakyRelu(al) => if x >= 0.0 { x } else { al as f64 * x },
         Activation::Silu => x / (1.0 + (-x).exp()),
         Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+        Activation::Tanh => x.tanh(),
     }
 }
 
@@ -204,6 +205,15 @@ macro_rules! backend_suite {
                 check_conv(&dev(), conv_case(16, 128, 1, 1, 512, 1, 1, 0, 1, Activation::None), 61);
                 check_conv(&dev(), conv_case(5, 7, 1, 1, 10, 1, 1, 0, 1, Activation::Relu), 62);
                 check_conv(&dev(), conv_case(3, 16, 1, 1, 1, 1, 1, 0, 1, Activation::Sigmoid), 63);
+                check_conv(&dev(), conv_case(3, 260, 1, 1, 1, 1, 1, 0, 1, Activation::Tanh), 64);
+            }
+            #[test]
+            fn conv1d_as_1xk_strided_rows_tanh() {
+                // A Conv1d over laser beams: one row, a 1x5 kernel, stride 2 along it.
+                let mut c = conv_case(2, 3, 1, 37, 8, 1, 1, 0, 1, Activation::Tanh);
+                c.k = (1, 5);
+                c.stride = (1, 2);
+                check_conv(&dev(), c, 65);
             }
             #[test]
             fn conv_with_fused_residual() {

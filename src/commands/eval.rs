@@ -22,6 +22,10 @@ pub enum EvalCommand {
     Perception(super::eval_perception::PerceptionArgs),
     /// The NDT localiser on a map the robot built itself, against the simulator's true pose.
     Localize(super::eval_localize::LocalizeArgs),
+    /// CrowdNav's circle crossing (and variants, the multi-robot circle): CrowdMove beside ORCA.
+    Crowdnav(super::eval_crowdnav::CrowdNavArgs),
+    /// The 4 m x 4 m room with walking pedestrians: collisions over simulated minutes.
+    Room(super::eval_crowdnav::RoomArgs),
 }
 
 #[derive(clap::Args)]
@@ -45,6 +49,8 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<ExitCode> {
         EvalCommand::Predict(args) => run_predict(args),
         EvalCommand::Perception(args) => super::eval_perception::run(args),
         EvalCommand::Localize(args) => super::eval_localize::run(args),
+        EvalCommand::Crowdnav(args) => super::eval_crowdnav::run_crowdnav(args),
+        EvalCommand::Room(args) => super::eval_crowdnav::run_room(args),
     }
 }
 

@@ -2,5 +2,6 @@
 //! with `load(vb, ...)` and `forward(graph, x)` (candle's layout; `forward`
 //! records ops into the engine's graph).
 
+pub mod crowdmove;
 pub mod fastestv2;
 pub mod yolov8;

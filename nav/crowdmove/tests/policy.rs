@@ -1,0 +1,95 @@
+//! The policy: the engine's graph (both backends) against candle on the
+//! same weights and inputs; training determinism; the planner adapter.
+
+use std::sync::OnceLock;
+
+use rand::{Rng, SeedableRng};
+use sheepdog_crowdmove::inference::EnginePolicy;
+use sheepdog_crowdmove::policy::{Policy, BEAMS, STACK};
+use sheepdog_crowdmove::train::{train, TrainConfig};
+use sheepdog_engine::{BackendKind, Device};
+
+fn device(kind: BackendKind) -> Device {
+    static GPU: OnceLock<Device> = OnceLock::new();
+    match kind {
+        BackendKind::Cpu => Device::Cpu,
+        _ => GPU
+            .get_or_init(|| match Device::new(BackendKind::Gpu) {
+                Ok(d) => d,
+                Err(e) => panic!("GPU backend test needs an adapter (lavapipe in CI): {e}"),
+            })
+            .clone(),
+    }
+}
+
+fn inputs(n: usize, seed: u64) -> (Vec<f32>, Vec<f32>) {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let scans = (0..n * STACK * BEAMS).map(|_| rng.gen_range(-0.5f32..0.5)).collect();
+    let aux = (0..n).flat_map(|_| [rng.gen_range(0.0f32..8.0), rng.gen_range(-3.1f32..3.1), rng.gen_range(0.0f32..1.0), rng.gen_range(-1.0f32..1.0)]).collect();
+    (scans, aux)
+}
+
+fn engine_matches_candle(kind: BackendKind) {
+    let dir = std::env::temp_dir().join(format!("crowdmove-eq-{}-{kind:?}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("policy.safetensors");
+    let policy = Policy::init(&mut sheepdog_crowdmove::rng(3)).unwrap();
+    // Larger heads than at initialisation so both activations leave their linear range.
+    for (name, v) in &policy.vars {
+        if name.starts_with("actor") {
+            v.set(&(v.as_tensor() * 20.0).unwrap()).unwrap();
+        }
+    }
+    policy.save(&path).unwrap();
+    let mut engine = EnginePolicy::load(&path, device(kind)).unwrap();
+    for n in [1, 5] {
+        let (scans, aux) = inputs(n, 11 + n as u64);
+        let (want, ..) = policy.forward_host(&scans, &aux).unwrap();
+        let got = engine.infer(&scans, &aux).unwrap();
+        assert_eq!(got.len(), n);
+        for (g, w) in got.iter().zip(&want) {
+            for d in 0..2 {
+                assert!((g[d] - w[d]).abs() <= 1e-5, "{kind:?} batch {n}: engine {g:?} candle {w:?}");
+            }
+        }
+        assert!(want.iter().any(|w| w[0] > 0.05 && w[0] < 0.95), "inputs exercise the sigmoid: {want:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn engine_cpu_output_equals_candle() {
+    engine_matches_candle(BackendKind::Cpu);
+}
+
+#[test]
+fn engine_gpu_output_equals_candle() {
+    engine_matches_candle(BackendKind::Gpu);
+}
+
+fn tiny() -> TrainConfig {
+    TrainConfig { steps: 200, envs: 2, horizon: 16, epochs: 1, minibatch: 64, imitation_samples: 150, imitation_rounds: 2, imitation_epochs: 2, seed: 5, ..Default::default() }
+}
+
+#[test]
+fn training_is_deterministic_per_seed_and_imitation_fits_the_expert() {
+    let (a, ra) = train(&tiny(), &mut |_, _, _| {}).unwrap();
+    let (b, _) = train(&tiny(), &mut |_, _, _| {}).unwrap();
+    for ((na, va), (_, vb)) in a.vars.iter().zip(&b.vars) {
+        let x: Vec<f32> = va.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        let y: Vec<f32> = vb.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(x, y, "tensor {na} differs between two runs of one seed");
+    }
+    let im: Vec<_> = ra.curve.iter().filter(|p| p.phase == "imitation").collect();
+    assert_eq!(im.len(), 2);
+    assert!(ra.curve.iter().any(|p| p.phase == "ppo"));
+    assert!(ra.ppo_samples >= 200);
+    // The imitation loss (MSE to the expert's commands) falls below the
+    // variance of a constant guess of the labels' range.
+    assert!(im[1].loss < 0.1, "{:?}", im[1]);
+    let mut other = tiny();
+    other.seed = 6;
+    let (c, _) = train(&other, &mut |_, _, _| {}).unwrap();
+    let w = |p: &Policy| -> Vec<f32> { p.vars[0].1.as_tensor().flatten_all().unwrap().to_vec1().unwrap() };
+    assert_ne!(w(&a), w(&c));
+}
