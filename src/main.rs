@@ -55,6 +55,9 @@ enum Command {
     Occupancy(commands::ndt::OccupancyArgs),
     /// Build a map (PCD) from a recording: scan-to-map NDT, keyframes, loop closure.
     Map(commands::map::Args),
+    /// Train a learned policy (CrowdMove) in the 2-D training world.
+    #[command(subcommand)]
+    Train(commands::train::TrainCommand),
 }
 
 /// A write to a closed pipe (`sheepdog detect --json | head`) ends the
@@ -113,6 +116,7 @@ fn main() -> ExitCode {
         Command::Ndt(cmd) => commands::ndt::run(cmd),
         Command::Occupancy(args) => commands::ndt::occupancy(args),
         Command::Map(args) => commands::map::run(args),
+        Command::Train(cmd) => commands::train::run(cmd),
     };
     match result {
         Ok(code) => code,

@@ -8,6 +8,7 @@ pub mod detect;
 pub mod embed;
 pub mod import_onnx;
 pub mod eval;
+pub mod eval_crowdnav;
 pub mod eval_localize;
 pub mod eval_map2d;
 pub mod eval_mot;
@@ -52,3 +53,4 @@ pub fn counts(by_kind: &std::collections::BTreeMap<String, u64>) -> String {
         parts.join(", ")
     }
 }
+pub mod train;
