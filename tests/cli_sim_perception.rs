@@ -41,10 +41,12 @@ fn sim_picture_shows_tracks_graph_and_crowds() {
     let edges = count([235, 190, 0]) + count([220, 0, 0]);
     assert!(range_circle > 300, "working-range circle: {range_circle} px");
     assert!(nodes > 50, "track nodes: {nodes} px");
-    // At 5 s (seed 1) the last cycle has a pair standing too close: a crowd.
+    // At 5 s (seed 1) the last cycle has pairs standing too close: crowds
+    // (two with the simulator's hot-spot crowds, one before them).
     let last = &p["last_cycle"];
     assert!(last["edges_warning_or_danger"].as_u64().unwrap_or(0) >= 1, "{last}");
-    assert_eq!(last["crowds"].as_array().map(|c| c.len()), Some(1), "{last}");
+    let crowds = last["crowds"].as_array().cloned().unwrap_or_default();
+    assert!(!crowds.is_empty() && crowds.iter().all(|c| c["members"].as_array().map_or(0, |m| m.len()) >= 2), "{last}");
     assert!(edges > 5, "edges drawn: {edges} px ({last})");
     assert!(count([150, 60, 170]) > 20, "crowd boxes drawn ({last})");
     std::fs::remove_dir_all(&dir).ok();
