@@ -284,7 +284,7 @@ fn cued_groups_walk_off_apart_at_their_time_and_uncued_ones_stay() {
         }
     }
     let dispersed = dispersed_at.iter().filter(|d| d.is_some()).count();
-    assert!(dispersed >= 3 && dispersed <= 15, "{dispersed} of 18 cued groups dispersed");
+    assert!((3..=15).contains(&dispersed), "{dispersed} of 18 cued groups dispersed");
     assert_eq!(report.crowds_dispersed_after_cue, dispersed);
 }
 
