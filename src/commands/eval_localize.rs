@@ -93,6 +93,7 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
         println!("localisation, seed {} over {:.0} s ({:.1} m walked), map {} points ({})", report.seed, report.duration_s, report.robot_distance_m, report.map_points, report.map_source);
         println!("  RMSE {:.3} m, yaw RMSE {:.3} deg, max {:.3} m (raw odometry max {:.3} m)", report.rmse_m, report.yaw_rmse_deg, report.max_error_m, report.odometry_max_error_m);
         if let Some(b) = &report.map_build {
+            println!("  mapping run: {} loop closures of {} candidates; keyframes {:.3} m mean / {:.3} m max from the truth before loop closure, {:.3} / {:.3} after", b.loop_closures, b.loop_candidates, b.keyframe_error_before_loops_m[0], b.keyframe_error_before_loops_m[1], b.keyframe_error_after_loops_m[0], b.keyframe_error_after_loops_m[1]);
             println!("  mapping run: {} keyframes from {} sweeps, its poses at most {:.3} m / {:.2} deg from the truth (raw odometry {:.3} m at its end)", b.keyframes, b.sweeps, b.max_pose_error_m, b.max_yaw_error_deg, b.final_odometry_error_m);
         }
         for k in &report.kidnaps {
@@ -100,6 +101,9 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
             println!("  kidnap at {:.0} s ({:.1} m): noticed {}, recovered {}", k.at_s, k.distance_m, f(k.detected_after_s), f(k.recovered_after_s));
         }
         println!("  lost {} times, {} re-localisations, {} of {} kidnaps recovered in time", report.lost, report.recoveries, report.kidnaps_recovered, report.kidnaps.len());
+        if let Some(c) = &report.cpu_ms_per_scan {
+            println!("  CPU time per scan (all threads): {:.1} ms median, {:.1} p99", c.median, c.p99);
+        }
         println!("  {} sweeps, {} divergences; {:.1} ms per scan median, {:.1} p99 ({} on {})", report.sweeps, report.divergences, report.ms_per_scan.median, report.ms_per_scan.p99, report.backend, report.adapter);
     }
     Ok(ExitCode::SUCCESS)

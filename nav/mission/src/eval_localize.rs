@@ -63,6 +63,10 @@ pub struct LocalizeReport {
     pub kidnaps_recovered: usize,
     pub sweeps: u64,
     pub ms_per_scan: MsPerScan,
+    /// The same in CPU time over all threads (the share of a shared
+    /// machine's cores the localiser itself used; Linux).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_ms_per_scan: Option<MsPerScan>,
     pub backend: String,
     pub adapter: String,
     pub map_points: usize,
@@ -238,6 +242,7 @@ pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_so
         kidnaps_recovered,
         sweeps: lr.sweeps,
         ms_per_scan: MsPerScan { median: lr.ms_quantile(0.5).unwrap_or(f64::NAN), p99: lr.ms_quantile(0.99).unwrap_or(f64::NAN) },
+        cpu_ms_per_scan: quantiles(&st.cpu_ms_per_scan),
         backend: device.backend_name().into(),
         adapter: device.adapter_name(),
         map_points: map_points.len(),
@@ -265,4 +270,14 @@ fn score_kidnaps(kidnaps: &mut [KidnapReport], t: f64, healthy: bool, error_m: f
         }
     }
     inside
+}
+
+fn quantiles(v: &[f64]) -> Option<MsPerScan> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    Some(MsPerScan { median: at(0.5), p99: at(0.99) })
 }

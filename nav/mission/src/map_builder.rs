@@ -93,37 +93,82 @@ fn recorded_pose(data: &[u8]) -> Option<Pose2> {
     Some(Pose2 { x, y, yaw: 2.0 * qz.atan2(qw) })
 }
 
+fn lerp_pose(a: Pose2, b: Pose2, w: f64) -> Pose2 {
+    Pose2 { x: a.x + w * (b.x - a.x), y: a.y + w * (b.y - a.y), yaw: a.yaw + w * crate::stages::wrap_angle(b.yaw - a.yaw) }
+}
+
+/// A recorded state (and the true pose recorded with it) at a time.
+#[derive(Clone, Copy)]
+struct Recorded {
+    t: f64,
+    state: sheepdog_robot_io::types::RobotState,
+    truth: Option<Pose2>,
+}
+
+/// The odometry (and truth) at `t`, interpolated between two recorded
+/// states: recordings keep the state at a few hertz, far below the sweep rate.
+fn interpolate(a: &Recorded, b: &Recorded, t: f64) -> Recorded {
+    let w = if b.t > a.t { ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0) } else { 1.0 };
+    let mut state = b.state;
+    state.pose_odom_from_robot = lerp_pose(a.state.pose_odom_from_robot, b.state.pose_odom_from_robot, w);
+    let truth = match (a.truth, b.truth) {
+        (Some(p), Some(q)) => Some(lerp_pose(p, q, w)),
+        (p, q) => q.or(p),
+    };
+    Recorded { t, state, truth }
+}
+
 /// Maps a recording from `start_world` (or, when None, the first recorded
 /// true pose, else the origin): every sweep the RS-16 driver rebuilds from
-/// the recorded packets, with the latest recorded robot state as odometry.
+/// the recorded packets, with the odometry interpolated to its time
+/// between the recorded robot states around it.
 pub fn map_recording(path: &Path, device: &Device, start_world: Option<Pose2>, robot_from_lidar: Isometry3<f64>, config: MappingConfig) -> Result<(MapBuilder, RecordingMapReport), crate::MissionError> {
     use sheepdog_robot_io::mcap::{LidarReplayer, McapReader, TOPIC_POSE, TOPIC_STATE};
     let mut reader = McapReader::open(path)?;
     let mut replayer = LidarReplayer::default();
-    let (mut state, mut truth): (Option<sheepdog_robot_io::types::RobotState>, Option<Pose2>) = (None, None);
+    let mut truth: Option<Pose2> = None;
+    let mut prev: Option<Recorded> = None;
+    let mut pending: Vec<(f64, sheepdog_robot_io::types::LidarSweep)> = Vec::new();
     let mut builder: Option<MapBuilder> = None;
     let mut keyframe_truth: Vec<Option<Pose2>> = Vec::new();
     let mut sweeps = Vec::new();
     let mut bad_states = 0u64;
+    let mut feed = |at: &Recorded, sweep: sheepdog_robot_io::types::LidarSweep, builder: &mut Option<MapBuilder>| -> Result<(), crate::MissionError> {
+        let b = builder.get_or_insert_with(|| MapBuilder::new(device, start_world.or(at.truth).unwrap_or_default(), robot_from_lidar, config.clone()));
+        let obs = Observations { time_s: at.t, state: Some(at.state), sweeps: vec![sweep], ..Default::default() };
+        if let Some(step) = b.observe(&obs, &[])? {
+            if step.keyframe {
+                keyframe_truth.push(at.truth);
+            }
+        }
+        Ok(())
+    };
     while let Some(m) = reader.next_message()? {
         let Some(topic) = reader.channels.get(&m.channel_id).map(|c| c.topic.clone()) else { continue };
+        let t = m.log_time_ns as f64 * 1e-9;
         match topic.as_str() {
             TOPIC_STATE => match serde_json::from_slice::<serde_json::Value>(&m.data).ok().and_then(|v| serde_json::from_value(v["state"].clone()).ok()) {
-                Some(s) => state = Some(s),
+                Some(state) => {
+                    let cur = Recorded { t, state, truth };
+                    // Sweeps before the first state have no odometry: dropped.
+                    if let Some(p) = prev {
+                        for (ts, sweep) in pending.drain(..) {
+                            feed(&interpolate(&p, &cur, ts), sweep, &mut builder)?;
+                        }
+                    }
+                    pending.clear();
+                    prev = Some(cur);
+                }
                 None => bad_states += 1,
             },
             TOPIC_POSE => truth = recorded_pose(&m.data).or(truth),
             _ => replayer.push(&topic, &m, &mut sweeps),
         }
-        for sweep in sweeps.drain(..) {
-            let Some(st) = state else { continue };
-            let b = builder.get_or_insert_with(|| MapBuilder::new(device, start_world.or(truth).unwrap_or_default(), robot_from_lidar, config.clone()));
-            let obs = Observations { time_s: m.log_time_ns as f64 * 1e-9, state: Some(st), sweeps: vec![sweep], ..Default::default() };
-            if let Some(step) = b.observe(&obs, &[])? {
-                if step.keyframe {
-                    keyframe_truth.push(truth);
-                }
-            }
+        pending.extend(sweeps.drain(..).map(|s| (t, s)));
+    }
+    if let Some(p) = prev {
+        for (ts, sweep) in pending.drain(..) {
+            feed(&Recorded { t: ts, ..p }, sweep, &mut builder)?;
         }
     }
     if bad_states > 0 {

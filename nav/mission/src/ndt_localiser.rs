@@ -110,6 +110,22 @@ pub struct RelocalisationStats {
     pub searches: u64,
     /// (time lost, time recovered) per episode, seconds.
     pub episodes: Vec<(f64, Option<f64>)>,
+    /// CPU time of each sweep's matching over all the process's threads,
+    /// milliseconds (Linux; empty elsewhere): what a sweep costs without
+    /// the other programs a shared machine runs beside it.
+    pub cpu_ms_per_scan: Vec<f64>,
+}
+
+/// The CPU time all threads of this process have used, nanoseconds
+/// (`/proc/self/task/*/schedstat`, Linux); None where it cannot be read.
+pub fn process_cpu_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = entry.ok()?.path().join("schedstat");
+        let Ok(text) = std::fs::read_to_string(path) else { continue };
+        total += text.split_ascii_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
 }
 
 /// The odometry's travel since the last good match: what its uncertainty grows with.
@@ -210,6 +226,14 @@ impl NdtLocaliser {
 
     /// Aligns one sweep from the propagated estimate; takes the match when healthy.
     fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
+        let cpu0 = process_cpu_ns();
+        self.match_sweep(sweep, people_world, time_s);
+        if let (Some(a), Some(b)) = (cpu0, process_cpu_ns()) {
+            self.with_stats(|s| s.cpu_ms_per_scan.push(b.saturating_sub(a) as f64 * 1e-6));
+        }
+    }
+
+    fn match_sweep(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
         let started = Instant::now();
         let scan = prepare_scan(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
         if self.lost {
