@@ -302,11 +302,11 @@ fn correlative_start(grid: &CorrelativeGrid, scorer: &mut dyn NdtScorer, scan: &
     let window = SearchWindow { half_xy_m: config.correlative_xy_m, half_yaw_rad: config.correlative_yaw_rad, yaw_step_rad: 0.5f64.to_radians() };
     let Some(best) = grid.search(&points, [init[0], init[1], init[5]], &window, 1).first().copied() else { return Ok(init) };
     let cand: Pose6 = [best.pose[0], best.pose[1], init[2], init[3], init[4], best.pose[2]];
-    // Within NDT's own basin the guess is kept: the field is built from
+    // Within NDT's own basin the guess is kept (with the yaw search): the field is built from
     // 0.5 m voxels and its peak can sit a few decimetres off, which NDT
     // recovers from only where the scene constrains every direction.
     if (cand[0] - init[0]).hypot(cand[1] - init[1]) < 1.0 && wrap_angle(cand[5] - init[5]).abs() < 5f64.to_radians() {
-        return Ok(init);
+        return yaw_search(scorer, init, config);
     }
     let (a, b) = (scorer.derivatives(&init, false)?.score, scorer.derivatives(&cand, false)?.score);
     tracing::trace!(score = best.score, ndt_init = a, ndt_candidate = b, "NDT: correlative start");
