@@ -20,7 +20,6 @@ pub struct RunOutputs {
     social: Option<Box<dyn Write>>,
     social_err: Option<std::io::Error>,
     cameras: Vec<String>,
-    live_addr: Option<SocketAddr>,
 }
 
 impl RunOutputs {
@@ -28,10 +27,8 @@ impl RunOutputs {
     /// lines of the social result per cycle to this file (`-`: stdout).
     pub fn new(mut recorder: RunRecorder, robot_from_lidar: nalgebra::Isometry3<f64>, rig: &[CameraInfo], live: Option<SocketAddr>, social: Option<&Path>) -> anyhow::Result<Self> {
         recorder.set_rig(robot_from_lidar, rig);
-        let mut live_addr = None;
         if let Some(addr) = live {
             let server = FoxgloveLive::start(addr)?;
-            live_addr = Some(server.addr());
             eprintln!("live view: Foxglove WebSocket on ws://{} (open it in Foxglove: Open connection -> Foxglove WebSocket)", server.addr());
             recorder.set_live(Box::new(server));
         }
@@ -40,12 +37,7 @@ impl RunOutputs {
             Some(p) if p == Path::new("-") => Some(Box::new(std::io::BufWriter::new(std::io::stdout()))),
             Some(p) => Some(Box::new(std::io::BufWriter::new(super::create_out(p)?))),
         };
-        Ok(Self { recorder, social, social_err: None, cameras: rig.iter().map(|c| c.name.clone()).collect(), live_addr })
-    }
-
-    /// The address of the live view, when serving.
-    pub fn live_addr(&self) -> Option<SocketAddr> {
-        self.live_addr
+        Ok(Self { recorder, social, social_err: None, cameras: rig.iter().map(|c| c.name.clone()).collect() })
     }
 
     /// Records one step of the loop.

@@ -60,8 +60,9 @@ pub struct Args {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub cloud_every: u64,
     /// With --record or --live: thin each cloud to one return per voxel of
-    /// this size, metres (0: every return, about 130 MB per simulated minute).
-    #[arg(long, default_value_t = 0.4)]
+    /// this size, metres, coordinates to 9 mantissa bits (0: every return,
+    /// exact, about 130 MB per simulated minute).
+    #[arg(long, default_value_t = 0.5)]
     pub cloud_voxel: f64,
     /// With --record: also keep the raw RS-16 packets (for `sheepdog replay`
     /// through the driver; about 25 MB more per simulated minute).

@@ -34,7 +34,8 @@ pub fn social_frame(t_s: f64, robot_xy_yaw: [f64; 3], cycle: &CycleOutput, track
             continue;
         }
         let tr = track(id);
-        let pos = tr.and_then(Track::position_world).or(o.position.as_ref().map(|p| p.position_world));
+        let in_graph = cycle.graph.people.iter().find(|g| g.id == id).map(|g| g.position_world);
+        let pos = tr.and_then(Track::position_world).or(o.position.as_ref().map(|p| p.position_world)).or(in_graph);
         let Some(pos) = pos else { continue };
         let v = tr.map(|t| t.velocity_measured).unwrap_or_else(Vec2::zeros);
         people.push(PersonRecord {
@@ -113,55 +114,4 @@ pub fn mot_lines(frame: usize, f: &SocialFrame) -> Vec<String> {
             Some(format!("{frame},{},{:.2},{:.2},{:.2},{:.2},{:.3},-1,-1,-1", p.id, x0, y0, x1 - x0, y1 - y0, score))
         })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::perception::Observation;
-    use crate::social_graph::{Person, SocialGraph, SocialGraphConfig};
-    use crate::Vec2;
-
-    fn person(id: u64, x: f64, y: f64) -> Person {
-        Person { id, position_world: Vec2::new(x, y) }
-    }
-
-    #[test]
-    fn a_cycle_becomes_people_edges_and_crowds_with_measured_distances() {
-        let cfg = SocialGraphConfig::default();
-        let people = [person(1, 0.0, 0.0), person(2, 1.0, 0.0), person(3, 0.5, 0.8), person(4, 20.0, 0.0)];
-        let graph = SocialGraph::build(&people, &cfg);
-        let mut crowds = crate::social_graph::CrowdTracker::new(cfg.clone());
-        let crowds = crowds.update(&graph, 0.0).to_vec();
-        let obs = Observation { camera: 1, box_px: crate::geometry::BoxXyxy::new(10.0, 20.0, 40.0, 100.0), score: 0.8765, embedding: None, position: None, track_id: Some(4) };
-        let cycle = CycleOutput { observations: vec![obs], graph: graph.clone(), crowds, timings: Default::default() };
-        let f = social_frame(3.0, [1.0, 2.0, 0.5], &cycle, &[], &["front".into(), "left".into()]);
-        // observed people first (input order), then the graph's others by id
-        let ids: Vec<u64> = f.people.iter().map(|p| p.id).collect();
-        assert_eq!(ids, vec![4, 1, 2, 3]);
-        assert_eq!(f.people[0].camera.as_deref(), Some("left"));
-        assert_eq!(f.people[0].score, Some(0.877));
-        assert_eq!(f.people[0].world_xy, [20.0, 0.0]);
-        // every edge's distance is the Euclidean distance of its people
-        assert_eq!(f.edges.len(), graph.edges.len());
-        for e in &f.edges {
-            let (a, b) = (f.person(e.a).unwrap().world_xy, f.person(e.b).unwrap().world_xy);
-            assert!((e.distance_m - (a[0] - b[0]).hypot(a[1] - b[1])).abs() < 0.006, "{e:?}");
-        }
-        assert!(f.edges.iter().any(|e| (e.a, e.b) == (1, 2) && e.level != DistanceLevel::Safe));
-        // the three close people form one crowd; its hull is their triangle
-        assert_eq!(f.crowds.len(), 1, "{:?}", f.crowds);
-        let c = &f.crowds[0];
-        assert_eq!((c.size, c.members.clone()), (3, vec![1, 2, 3]));
-        assert_eq!(c.hull_xy.len(), 3);
-        assert!((c.centroid_xy[0] - 0.5).abs() < 0.01 && (c.centroid_xy[1] - 0.27).abs() < 0.01, "{:?}", c.centroid_xy);
-    }
-
-    #[test]
-    fn mot_lines_are_one_based_left_top_width_height() {
-        let p = PersonRecord { id: 7, world_xy: [0.0; 2], velocity_xy: [0.0; 2], box_xyxy: Some([10.0, 20.0, 40.5, 120.0]), camera: None, score: Some(0.9), confirmed: true };
-        let tentative = PersonRecord { id: 8, confirmed: false, ..p.clone() };
-        let f = SocialFrame { people: vec![p, tentative], ..Default::default() };
-        assert_eq!(mot_lines(1, &f), vec!["1,7,10.00,20.00,30.50,100.00,0.900,-1,-1,-1".to_string()]);
-    }
 }

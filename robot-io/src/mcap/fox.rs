@@ -93,14 +93,15 @@ pub struct CloudOptions {
     /// Keep the first return (in firing order) of every voxel this size,
     /// metres, in the lidar frame; 0 keeps every return.
     pub voxel_m: f64,
-    /// Mantissa bits kept of each coordinate (23: exact f32). 10 bits is a
-    /// relative step of 1/1024: 1 cm at 10 m, 4 cm at 40 m.
+    /// Mantissa bits kept of each coordinate (23: exact f32). 9 bits is a
+    /// relative step of 1/512: at most 1.6 cm below 16 m, 3 cm to 32 m, 6 cm
+    /// beyond (the RS-16's own range accuracy is 2 cm).
     pub mantissa_bits: u32,
 }
 
 impl Default for CloudOptions {
     fn default() -> Self {
-        Self { voxel_m: 0.4, mantissa_bits: 10 }
+        Self { voxel_m: 0.5, mantissa_bits: 9 }
     }
 }
 
