@@ -119,3 +119,42 @@ fn mesa_says_nothing_about_the_runtime_dir_when_there_is_none() {
     assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
     let _ = std::fs::remove_file(&png);
 }
+
+#[test]
+fn sim_live_serves_the_run_to_a_foxglove_client_on_loopback() {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::{connect, Message};
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let png = std::env::temp_dir().join(format!("sheepdog-live-{}.png", std::process::id()));
+    let mut child = sheepdog().args(["sim", "--seed", "3", "--duration", "6", "--live", &format!("127.0.0.1:{port}"), "--png"]).arg(&png).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+    req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let mut ws = loop {
+        match connect(req.clone()) {
+            Ok((ws, _)) => break ws,
+            Err(_) if t0.elapsed().as_secs() < 20 => std::thread::sleep(std::time::Duration::from_millis(100)),
+            Err(e) => panic!("no live view on port {port}: {e}"),
+        }
+    };
+    // the run's channels are advertised as they start, with their Foxglove schemas
+    let mut topics = std::collections::BTreeMap::new();
+    while !(topics.contains_key("/lidar/points") && topics.contains_key("/perception/scene")) {
+        assert!(t0.elapsed().as_secs() < 30, "advertised so far: {topics:?}");
+        if let Ok(Message::Text(t)) = ws.read() {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    topics.insert(c["topic"].as_str().unwrap().to_string(), c["schemaName"].as_str().unwrap().to_string());
+                }
+            }
+        }
+    }
+    assert_eq!(topics["/lidar/points"], "foxglove.PointCloud");
+    assert_eq!(topics["/perception/scene"], "foxglove.SceneUpdate");
+    drop(ws);
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("ws://127.0.0.1:{port}")));
+    let _ = std::fs::remove_file(&png);
+}
