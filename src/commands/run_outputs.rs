@@ -25,7 +25,13 @@ pub struct RunOutputs {
 impl RunOutputs {
     /// `live`: serve the Foxglove WebSocket protocol here; `social`: JSON
     /// lines of the social result per cycle to this file (`-`: stdout).
-    pub fn new(mut recorder: RunRecorder, robot_from_lidar: nalgebra::Isometry3<f64>, rig: &[CameraInfo], live: Option<SocketAddr>, social: Option<&Path>) -> anyhow::Result<Self> {
+    pub fn new(
+        mut recorder: RunRecorder,
+        robot_from_lidar: nalgebra::Isometry3<f64>,
+        rig: &[CameraInfo],
+        live: Option<SocketAddr>,
+        social: Option<&Path>,
+    ) -> anyhow::Result<Self> {
         recorder.set_rig(robot_from_lidar, rig);
         if let Some(addr) = live {
             let server = FoxgloveLive::start(addr)?;
@@ -34,24 +40,47 @@ impl RunOutputs {
         }
         let social: Option<Box<dyn Write>> = match social {
             None => None,
-            Some(p) if p == Path::new("-") => Some(Box::new(std::io::BufWriter::new(std::io::stdout()))),
+            Some(p) if p == Path::new("-") => {
+                Some(Box::new(std::io::BufWriter::new(std::io::stdout())))
+            }
             Some(p) => Some(Box::new(std::io::BufWriter::new(super::create_out(p)?))),
         };
-        Ok(Self { recorder, social, social_err: None, cameras: rig.iter().map(|c| c.name.clone()).collect() })
+        Ok(Self {
+            recorder,
+            social,
+            social_err: None,
+            cameras: rig.iter().map(|c| c.name.clone()).collect(),
+        })
     }
 
     /// Records one step of the loop.
-    pub fn step(&mut self, control: &ControlLoop, obs: &Observations, out: &StepOutput, truth: Option<(Pose2, &[[f64; 2]])>) {
+    pub fn step(
+        &mut self,
+        control: &ControlLoop,
+        obs: &Observations,
+        out: &StepOutput,
+        truth: Option<(Pose2, &[[f64; 2]])>,
+    ) {
         self.recorder.observe(obs, truth);
         let pose = out.pose.pose_world_from_robot;
         self.recorder.estimate(obs.time_s, &pose);
-        self.recorder.mission_state(obs.time_s, &control.mission().state());
+        self.recorder
+            .mission_state(obs.time_s, &control.mission().state());
         let Some(cycle) = &out.cycle else { return };
         if !self.recorder.is_recording() && self.social.is_none() {
             return;
         }
-        let tracks = control.perception().map(|p| p.cycle().tracker().tracks()).unwrap_or(&[]);
-        let frame = social_frame(obs.time_s, [pose.x, pose.y, pose.yaw], cycle, tracks, &self.cameras);
+        let tracks = control
+            .perception()
+            .map(|p| p.cycle().tracker().tracks())
+            .unwrap_or(&[]);
+        let frame = social_frame(
+            obs.time_s,
+            [pose.x, pose.y, pose.yaw],
+            cycle,
+            tracks,
+            &self.cameras,
+        );
         self.recorder.social(&frame, &self.cameras);
         if let (Some(w), None) = (self.social.as_mut(), self.social_err.as_ref()) {
             let line = serde_json::to_string(&frame).unwrap_or_default();

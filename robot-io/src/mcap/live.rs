@@ -8,7 +8,9 @@ use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
 
-use ::foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle};
+use ::foxglove::{
+    ChannelBuilder, Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle,
+};
 
 use super::{ChannelInfo, LiveSink};
 use crate::error::{Result, RobotIoError};
@@ -25,11 +27,26 @@ impl FoxgloveLive {
     /// Serves on `addr` (port 0: any free port; see [`FoxgloveLive::addr`]).
     pub fn start(addr: SocketAddr) -> Result<Self> {
         let ctx = Context::new();
-        let err = |e: ::foxglove::FoxgloveError| RobotIoError::malformed(std::path::Path::new(&addr.to_string()), format!("Foxglove WebSocket server: {e}"));
-        let server = WebSocketServer::new().name("sheepdog").bind(addr.ip().to_string(), addr.port()).context(&ctx).start_blocking().map_err(err)?;
+        let err = |e: ::foxglove::FoxgloveError| {
+            RobotIoError::malformed(
+                std::path::Path::new(&addr.to_string()),
+                format!("Foxglove WebSocket server: {e}"),
+            )
+        };
+        let server = WebSocketServer::new()
+            .name("sheepdog")
+            .bind(addr.ip().to_string(), addr.port())
+            .context(&ctx)
+            .start_blocking()
+            .map_err(err)?;
         let addr = SocketAddr::new(addr.ip(), server.port());
         tracing::info!(%addr, "Foxglove live view serving");
-        Ok(Self { ctx, server: Some(server), channels: BTreeMap::new(), addr })
+        Ok(Self {
+            ctx,
+            server: Some(server),
+            channels: BTreeMap::new(),
+            addr,
+        })
     }
 
     /// The address the server listens on.
@@ -46,8 +63,17 @@ impl FoxgloveLive {
         if let Some(ch) = self.channels.get(&c.topic) {
             return Some(ch.clone());
         }
-        let schema = ::foxglove::Schema::new(c.schema_name.clone(), c.schema_encoding.clone(), c.schema_data.clone());
-        match ChannelBuilder::new(c.topic.clone()).context(&self.ctx).message_encoding(c.message_encoding.clone()).schema(schema).build_raw() {
+        let schema = ::foxglove::Schema::new(
+            c.schema_name.clone(),
+            c.schema_encoding.clone(),
+            c.schema_data.clone(),
+        );
+        match ChannelBuilder::new(c.topic.clone())
+            .context(&self.ctx)
+            .message_encoding(c.message_encoding.clone())
+            .schema(schema)
+            .build_raw()
+        {
             Ok(ch) => {
                 self.channels.insert(c.topic.clone(), ch.clone());
                 Some(ch)
@@ -63,7 +89,12 @@ impl FoxgloveLive {
 impl LiveSink for FoxgloveLive {
     fn publish(&mut self, channel: &ChannelInfo, log_time_ns: u64, data: &[u8]) {
         if let Some(ch) = self.channel(channel) {
-            ch.log_with_meta(data, PartialMetadata { log_time: Some(log_time_ns) });
+            ch.log_with_meta(
+                data,
+                PartialMetadata {
+                    log_time: Some(log_time_ns),
+                },
+            );
         }
     }
 }

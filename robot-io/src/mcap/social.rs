@@ -106,7 +106,11 @@ impl SocialFrame {
     pub fn rounded(mut self) -> Self {
         let cm = |v: f64| round_to(v, 0.01);
         self.t_s = round_to(self.t_s, 0.001);
-        self.robot_xy_yaw = [cm(self.robot_xy_yaw[0]), cm(self.robot_xy_yaw[1]), round_to(self.robot_xy_yaw[2], 0.001)];
+        self.robot_xy_yaw = [
+            cm(self.robot_xy_yaw[0]),
+            cm(self.robot_xy_yaw[1]),
+            round_to(self.robot_xy_yaw[2], 0.001),
+        ];
         for p in &mut self.people {
             p.world_xy = p.world_xy.map(cm);
             p.velocity_xy = p.velocity_xy.map(cm);
@@ -135,19 +139,31 @@ impl SocialFrame {
 /// repeated or collinear points; fewer than three distinct points come back
 /// as they are (sorted, deduplicated).
 pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
     p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     p.dedup();
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
         for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(q);
@@ -163,13 +179,27 @@ mod tests {
 
     #[test]
     fn hull_of_a_square_with_inner_and_edge_points() {
-        let pts = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [1.0, 1.0], [1.0, 0.0], [0.5, 1.5]];
+        let pts = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [1.0, 1.0],
+            [1.0, 0.0],
+            [0.5, 1.5],
+        ];
         let h = convex_hull(&pts);
         assert_eq!(h, vec![[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]);
         // counter-clockwise: positive shoelace area equal to the square's
-        let area: f64 = (0..h.len()).map(|i| h[i][0] * h[(i + 1) % h.len()][1] - h[(i + 1) % h.len()][0] * h[i][1]).sum::<f64>() / 2.0;
+        let area: f64 = (0..h.len())
+            .map(|i| h[i][0] * h[(i + 1) % h.len()][1] - h[(i + 1) % h.len()][0] * h[i][1])
+            .sum::<f64>()
+            / 2.0;
         assert!((area - 4.0).abs() < 1e-12);
-        assert_eq!(convex_hull(&[[1.0, 1.0], [1.0, 1.0], [0.0, 3.0]]), vec![[0.0, 3.0], [1.0, 1.0]]);
+        assert_eq!(
+            convex_hull(&[[1.0, 1.0], [1.0, 1.0], [0.0, 3.0]]),
+            vec![[0.0, 3.0], [1.0, 1.0]]
+        );
     }
 
     #[test]
@@ -179,11 +209,22 @@ mod tests {
         assert_eq!(round_to(f64::NAN, 0.01), 0.0);
         let f = SocialFrame {
             t_s: 1.00049,
-            people: vec![PersonRecord { id: 3, world_xy: [1.004, -2.996], velocity_xy: [0.123, 0.0], box_xyxy: Some([10.04, 20.06, 30.0, 40.0]), camera: Some("front".into()), score: Some(0.87654), confirmed: true }],
+            people: vec![PersonRecord {
+                id: 3,
+                world_xy: [1.004, -2.996],
+                velocity_xy: [0.123, 0.0],
+                box_xyxy: Some([10.04, 20.06, 30.0, 40.0]),
+                camera: Some("front".into()),
+                score: Some(0.87654),
+                confirmed: true,
+            }],
             ..Default::default()
         }
         .rounded();
         let json = serde_json::to_string(&f.people[0]).unwrap();
-        assert_eq!(json, r#"{"id":3,"world_xy":[1.0,-3.0],"velocity_xy":[0.12,0.0],"box_xyxy":[10.0,20.1,30.0,40.0],"camera":"front","score":0.877,"confirmed":true}"#);
+        assert_eq!(
+            json,
+            r#"{"id":3,"world_xy":[1.0,-3.0],"velocity_xy":[0.12,0.0],"box_xyxy":[10.0,20.1,30.0,40.0],"camera":"front","score":0.877,"confirmed":true}"#
+        );
     }
 }
