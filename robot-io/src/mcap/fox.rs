@@ -595,7 +595,7 @@ mod tests {
 
     #[test]
     fn mantissa_rounding_is_within_half_a_step_and_exact_at_23_bits() {
-        for v in [0.1f32, 1.0, 3.14159, -12.3456, 47.99, 1e-3] {
+        for v in [0.1f32, 1.0, 2.345_67, -12.3456, 47.99, 1e-3] {
             let r = round_mantissa(v, 10);
             assert!(((r - v) / v).abs() <= 1.0 / 2048.0 + 1e-7, "{v} -> {r}");
             assert_eq!(r.to_bits() & 0x1fff, 0);
