@@ -250,7 +250,7 @@ fn sim_live_serves_the_run_to_a_foxglove_client_on_loopback() {
         .unwrap()
         .port();
     let png = std::env::temp_dir().join(format!("sheepdog-live-{}.png", std::process::id()));
-    let mut child = sheepdog()
+    let child = sheepdog()
         .args([
             "sim",
             "--seed",
