@@ -13,8 +13,8 @@ use sheepdog_planning::{CostMap, LatticeConfig};
 
 #[derive(clap::Args)]
 pub struct RouteArgs {
-    /// The robot's own map (PCD); built by a mapping walk when missing.
-    #[arg(long, value_name = "MAP.pcd", default_value = "out/planning-map.pcd")]
+    /// The robot's own map (PCD or map_server YAML); a missing YAML is built by a mapping walk.
+    #[arg(long, value_name = "MAP.pcd", default_value = "out/planning-map.yaml")]
     planning_map: PathBuf,
     /// Random routing instances per crowd count.
     #[arg(long, default_value_t = 5)]

@@ -1,11 +1,12 @@
 //! `sheepdog sim --planner lattice` and `--mission crowds`: the planners
 //! and the mission put into the loop, on the robot's own map.
 //!
-//! The map: `--planning-map MAP.pcd` names a map the robot built
-//! (`sheepdog sim --build-map MAP.pcd`). When that file does not exist it
-//! is built here first, once, by a mapping walk (the waypoint patrol with
-//! dead reckoning, an empty campus, another seed) and written to that path,
-//! so the next run reads it (the cache). Its occupancy grid is what the
+//! The map: `--planning-map` names a map the robot built: a PCD from
+//! `sheepdog sim --build-map`, or a map_server YAML + PGM. A YAML that
+//! does not exist yet is built here first, once, by a mapping walk (the
+//! waypoint patrol with dead reckoning, an empty campus, another seed,
+//! every sweep's 2D scan into a log-odds grid at the robot's own pose
+//! estimate) and written to that path, so the next run reads it (the cache). Its occupancy grid is what the
 //! lattice planner searches (updated live from the sweeps) and what the
 //! patrol graph and routing are made from; the simulator's own world is
 //! never read.
@@ -14,10 +15,8 @@ use std::path::{Path, PathBuf};
 
 use image::Rgb;
 use serde_json::json;
-use sheepdog_engine::{BackendKind, Device};
-use sheepdog_localization::{read_pcd, OccupancyGrid};
+use sheepdog_localization::{read_map_server, read_pcd, scan2d_from_lidar, write_map_server, Cell, LogOddsConfig, LogOddsGrid, OccupancyGrid, Scan2dConfig};
 use sheepdog_mission::control::LoopParts;
-use sheepdog_mission::map_builder::MapBuilder;
 use sheepdog_mission::mission::{CrowdMission, CrowdMissionConfig, MissionMap, MissionRecord};
 use sheepdog_mission::mission_report::{mission_report, ReportConfig, TruthCrowd};
 use sheepdog_mission::planners::{grid_of_map, LatticeGlobalPlanner, LatticePlannerConfig, PurePursuitLocal};
@@ -38,9 +37,10 @@ pub struct MissionArgs {
     /// crowds` always plans with the lattice.
     #[arg(long, default_value = "straight")]
     pub planner: String,
-    /// The robot's own map (PCD) the planners use; built by a mapping walk
-    /// and written here when the file does not exist yet.
-    #[arg(long, value_name = "MAP.pcd", default_value = "out/planning-map.pcd")]
+    /// The robot's own map the planners use: a PCD it built (`--build-map`)
+    /// or a map_server YAML (+ PGM); a missing YAML is built by a mapping
+    /// walk and written here.
+    #[arg(long, value_name = "MAP.pcd", default_value = "out/planning-map.yaml")]
     pub planning_map: PathBuf,
     /// The crowd heat map, read at the start and written at the end (missing
     /// or damaged: a warning and a fresh map).
@@ -98,50 +98,67 @@ fn heat_map_for(path: Option<&Path>, map: &MissionMap, config: &CrowdMissionConf
     Ok(CrowdMission::fresh_heat(&map.graph, config)?)
 }
 
-/// The occupancy grid of the robot's own map: read, or built once and cached.
+/// The occupancy grid of the robot's own map: a PCD it built
+/// (`sim --build-map`), or a map_server YAML + PGM pair, read; a missing
+/// YAML is built once by a mapping walk and written there (the cache).
 pub fn planning_grid(path: &Path, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<OccupancyGrid> {
-    if !path.exists() {
-        build_map(path, scn, cfg, backend)?;
-    }
-    let cloud = read_pcd(path)?;
-    let grid = grid_of_map(&cloud.points)?;
-    anyhow::ensure!(grid.width > 0 && grid.height > 0, "{}: the map has no points to make a grid of", path.display());
-    eprintln!("planning map: {} ({} points, grid {} x {} cells of {} m)", path.display(), cloud.len(), grid.width, grid.height, grid.resolution_m);
+    let _ = backend;
+    let is_pcd = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+    let grid = if is_pcd {
+        let cloud = read_pcd(path)?;
+        grid_of_map(&cloud.points)?
+    } else {
+        if !path.exists() {
+            mapping_walk(path, scn, cfg)?;
+        }
+        read_map_server(path)?
+    };
+    anyhow::ensure!(grid.width > 0 && grid.height > 0, "{}: the map has no cells", path.display());
+    eprintln!("planning map: {} (grid {} x {} cells of {} m, {} free)", path.display(), grid.width, grid.height, grid.resolution_m, sheepdog_mission::planners::free_cells(&grid));
     Ok(grid)
 }
 
 /// The mapping walk: one loop of the scenario's patrol with dead reckoning
-/// on an empty campus (another seed), the map builder fed beside the loop.
-fn build_map(path: &Path, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<()> {
+/// on an empty campus (another seed); every sweep's 2D scan goes into a
+/// log-odds grid at the loop's own pose estimate; the grid is written as a
+/// map_server pair.
+fn mapping_walk(path: &Path, scn: &Scenario, cfg: &RobotConfig) -> anyhow::Result<()> {
     let mut walk = scn.clone();
     walk.seed = scn.seed.wrapping_add(1000);
     walk.crowd.count = 0;
     walk.crowd.replay = None;
-    let length: f64 = cfg.patrol.windows(2).chain(std::iter::once(&[*cfg.patrol.last().unwrap_or(&[0.0; 2]), *cfg.patrol.first().unwrap_or(&[0.0; 2])][..])).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let closed: Vec<[f64; 2]> = cfg.patrol.iter().chain(cfg.patrol.first()).copied().collect();
+    let length: f64 = closed.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
     let duration = 1.2 * length / cfg.patrol_speed_mps.max(0.1) + 20.0;
     eprintln!("planning map: {} missing; mapping walk of {duration:.0} s (seed {}) first", path.display(), walk.seed);
     let mut sim = Sim::new(&walk)?;
     let rig = sim.cameras().to_vec();
     let parts = LoopParts::standard(cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None);
     let mut control = ControlLoop::new(parts);
-    let device = Device::new(BackendKind::resolve(backend)?)?;
-    let mut builder = MapBuilder::new(&device, cfg.start_pose, cfg.robot_from_lidar(), Default::default());
-    let mut error = None;
-    drive(&mut sim, &mut control, |sim, _, obs, _| {
-        if let Err(e) = builder.observe(obs, &[]) {
-            error = Some(e);
-            return false;
+    // The grid spans the patrol with 30 m (the scan's range) around it.
+    let (mut lo, mut hi) = ([cfg.start_pose.x, cfg.start_pose.y], [cfg.start_pose.x, cfg.start_pose.y]);
+    for p in &cfg.patrol {
+        (lo, hi) = ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]);
+    }
+    let (res, pad) = (0.1, 30.0);
+    let (w, h) = (((hi[0] - lo[0] + 2.0 * pad) / res).ceil() as usize, ((hi[1] - lo[1] + 2.0 * pad) / res).ceil() as usize);
+    let mut live = LogOddsGrid::from_grid(&OccupancyGrid::new(res, [lo[0] - pad, lo[1] - pad], w, h, Cell::Unknown), LogOddsConfig::default());
+    let scan_cfg = Scan2dConfig::default();
+    let robot_from_lidar = cfg.robot_from_lidar();
+    drive(&mut sim, &mut control, |sim, _, obs, out| {
+        if let Some(sweep) = obs.sweeps.last() {
+            let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+            let scan = scan2d_from_lidar(&points, &robot_from_lidar, &scan_cfg);
+            let p = out.pose.pose_world_from_robot;
+            live.update(&scan, [p.x, p.y, p.yaw]);
         }
         sim.truth().time_s < duration
     })?;
-    if let Some(e) = error {
-        anyhow::bail!("mapping walk: {e}");
-    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     }
-    let points = builder.write(path)?;
-    eprintln!("planning map: {} written ({points} points)", path.display());
+    write_map_server(&live.to_grid(), path)?;
+    eprintln!("planning map: {} written (+ .pgm)", path.display());
     Ok(())
 }
 

@@ -57,8 +57,10 @@ pub struct CrowdMissionConfig {
     pub window_s: f64,
     /// A crowd whose centroid moved further than this is routed anew, metres.
     pub moved_m: f64,
-    /// A new crowd this close to one already cued is the same crowd again, metres.
+    /// A new crowd this close to one dealt with (cued, given up) within
+    /// `same_crowd_s` is the same crowd again (seen under a new ID), metres.
     pub same_crowd_m: f64,
+    pub same_crowd_s: f64,
     /// No progress of half a metre towards the target for this long: give it up, seconds.
     pub stuck_s: f64,
     /// Members' motion is extrapolated at most this far ahead, seconds.
@@ -91,6 +93,7 @@ impl Default for CrowdMissionConfig {
             window_s: 240.0,
             moved_m: 2.0,
             same_crowd_m: 3.0,
+            same_crowd_s: 60.0,
             stuck_s: 45.0,
             max_predict_s: 10.0,
             routing: RoutingConfig { speed_m_s: 0.55, dwell_s: 20.0, time_budget_s: 0.01, ..RoutingConfig::default() },
@@ -252,6 +255,8 @@ pub struct CrowdMission {
     /// The state to resume after a loss of localisation.
     resume: Option<State>,
     known: BTreeMap<u64, Known>,
+    /// Where and when crowds were dealt with.
+    dealt_with: Vec<([f64; 2], f64)>,
     route: Vec<u64>,
     replan: bool,
     visit_times_s: Vec<f64>,
@@ -276,6 +281,7 @@ impl CrowdMission {
             state: State::Lost,
             resume: None,
             known: BTreeMap::new(),
+            dealt_with: Vec::new(),
             route: Vec::new(),
             replan: false,
             visit_times_s: vec![f64::NEG_INFINITY; n],
@@ -462,6 +468,7 @@ impl CrowdMission {
     fn finish_crowd(&mut self, crowd: u64, now: f64, why: &str) {
         if let Some(k) = self.known.get_mut(&crowd) {
             k.done = true;
+            self.dealt_with.push((k.centroid, now));
         }
         self.next_target(now, why);
     }
@@ -539,7 +546,10 @@ impl CrowdMission {
                 continue;
             }
             // A crowd already dealt with, seen again under a new ID, stays dealt with.
-            let again = self.known.values().any(|k| k.done && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < self.config.same_crowd_m);
+            let (near, recent) = (self.config.same_crowd_m, self.config.same_crowd_s);
+            self.dealt_with.retain(|(_, t)| now - t <= recent);
+            let again = self.known.values().any(|k| k.done && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < near)
+                || self.dealt_with.iter().any(|(p, _)| (p[0] - centroid[0]).hypot(p[1] - centroid[1]) < near);
             let record = self.record.crowds.len();
             self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None });
             self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, record });
@@ -637,6 +647,7 @@ impl Mission for CrowdMission {
         self.record.cues.push(MissionCue { t_s: cue.t_s, crowd_id: cue.crowd_id, size: cue.size, distance_m: cue.distance_m, robot_world, crowd_world });
         if let Some(k) = self.known.get_mut(&cue.crowd_id) {
             k.done = true;
+            self.dealt_with.push((k.centroid, cue.t_s));
             if let Some(r) = self.record.crowds.get_mut(k.record) {
                 r.cued_s.get_or_insert(cue.t_s);
                 r.reached_s.get_or_insert(cue.t_s);
@@ -677,4 +688,123 @@ pub fn junction_coverage(record: &MissionRecord, window_s: f64) -> Option<f64> {
         })
         .count();
     Some(covered as f64 / record.junctions.len() as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sheepdog_localization::Cell;
+    use sheepdog_perception::social_graph::{Crowd, Person};
+    use sheepdog_perception::Vec2;
+    use sheepdog_planning::test_maps::plus_grid;
+    use sheepdog_planning::CostMapConfig;
+    use sheepdog_robot_io::types::Pose2;
+
+    fn mission() -> CrowdMission {
+        let cm = CostMap::from_grid(&plus_grid(), &CostMapConfig::default());
+        let map = MissionMap::new(&cm);
+        let config = CrowdMissionConfig::default();
+        let heat = CrowdMission::fresh_heat(&map.graph, &config).unwrap();
+        CrowdMission::new(map, heat, config)
+    }
+
+    fn at(x: f64, y: f64, healthy: bool) -> PoseEstimate {
+        PoseEstimate { pose_world_from_robot: Pose2 { x, y, yaw: 0.0 }, stamp: 0.0, healthy }
+    }
+
+    /// A crowd of three people around (x, y), standing for `age_s`.
+    fn sight(m: &mut CrowdMission, now: f64, id: u64, x: f64, y: f64, age_s: f64) {
+        let people: Vec<Person> = (0..3).map(|i| Person { id: 100 + i, position_world: Vec2::new(x + 0.5 * i as f64, y) }).collect();
+        let crowd = Crowd {
+            id,
+            members: vec![100, 101, 102],
+            centroid_world: Vec2::new(x + 0.5, y),
+            extent_min_world: Vec2::new(x, y),
+            extent_max_world: Vec2::new(x + 1.0, y),
+            radius_m: 0.5,
+            weight: 3,
+            age_cycles: 30,
+            age_s,
+            first_seen_s: now - age_s,
+        };
+        m.perceive(&CrowdView { now_s: now, crowds: &[crowd], people: &people, velocities_world: &[] });
+    }
+
+    fn nothing(m: &mut CrowdMission, now: f64) {
+        m.perceive(&CrowdView { now_s: now, crowds: &[], people: &[], velocities_world: &[] });
+    }
+
+    #[test]
+    fn patrol_route_approach_cue_wait_and_back_to_patrol_on_scripted_crowds() {
+        let mut m = mission();
+        assert!(plus_grid().at_world([10.0, 10.0]) == Cell::Free && m.graph().nodes.len() == 5);
+        // Start at the junction: patrol towards an arm's end.
+        assert!(matches!(m.decide(&at(10.0, 10.0, true), 0.0), Directive::GoTo { .. }));
+        assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+        // A crowd seen at the far end of the east arm, 7.5 m away: route, then (within 9 m) approach.
+        sight(&mut m, 1.0, 5, 17.0, 10.0, 5.0);
+        let d = m.decide(&at(10.0, 10.0, true), 1.0);
+        assert!(matches!(m.current(), State::Route { crowd: 5 } | State::Approach { crowd: 5 }), "{:?}", m.current());
+        let Directive::GoTo { target_world, .. } = d else { panic!("{d:?}") };
+        assert!(target_world[0] > 12.0 && (target_world[1] - 10.0).abs() < 0.5, "stand-off point short of the crowd: {target_world:?}");
+        m.decide(&at(10.5, 10.0, true), 1.1);
+        assert_eq!(m.current(), State::Approach { crowd: 5 });
+        // Within 4 m of its nearest member: wait for the cue, holding.
+        sight(&mut m, 2.0, 5, 17.0, 10.0, 6.0);
+        assert_eq!(m.decide(&at(13.5, 10.0, true), 2.0), Directive::Hold);
+        assert_eq!(m.current(), State::Cue { crowd: 5 });
+        // The voice policy cues it: wait for it to disperse.
+        m.on_cue(&CueRecord { t_s: 2.5, crowd_id: 5, size: 3, distance_m: 3.5 }, [13.5, 10.0]);
+        assert_eq!(m.current(), State::Wait { crowd: 5 });
+        assert_eq!(m.decide(&at(13.5, 10.0, true), 3.0), Directive::Hold);
+        // It breaks up (not seen for more than 3 s, the robot next to its place): back to patrol.
+        for k in 0..5 {
+            nothing(&mut m, 4.0 + k as f64);
+            m.decide(&at(13.5, 10.0, true), 4.0 + k as f64);
+        }
+        assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+        let r = m.record().unwrap();
+        assert_eq!(r.cues.len(), 1);
+        assert_eq!((r.crowds.len(), r.crowds[0].reached_s, r.crowds[0].cued_s), (1, Some(2.0), Some(2.5)));
+        assert!(r.crowds[0].dispersed_s.is_some());
+        assert!(r.decisions.iter().any(|d| d.what.contains("dispersed after the cue")), "{:?}", r.decisions);
+        assert!(r.state_seconds.cue > 0.0 && r.state_seconds.approach > 0.0);
+        // The same crowd seen again under a new ID is not routed to again.
+        sight(&mut m, 10.0, 6, 17.0, 10.0, 5.0);
+        m.decide(&at(13.5, 10.0, true), 10.0);
+        assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+    }
+
+    #[test]
+    fn lost_localisation_holds_and_resumes_the_state_it_left() {
+        let mut m = mission();
+        m.decide(&at(10.0, 10.0, true), 0.0);
+        let before = m.current();
+        assert_eq!(m.decide(&at(10.0, 10.0, false), 1.0), Directive::Hold);
+        assert_eq!(m.current(), State::Lost);
+        assert_eq!(m.decide(&at(10.0, 10.0, false), 5.0), Directive::Hold);
+        assert!(matches!(m.decide(&at(10.0, 10.0, true), 6.0), Directive::GoTo { .. }));
+        assert_eq!(m.current(), before);
+        let r = m.record().unwrap();
+        assert_eq!(r.relocalisations, 1);
+        assert!((r.state_seconds.lost - 5.0).abs() < 1e-9, "{:?}", r.state_seconds);
+    }
+
+    #[test]
+    fn a_crowd_that_stays_past_the_wait_is_left_and_the_patrol_resumes() {
+        let mut m = mission();
+        m.decide(&at(10.0, 10.0, true), 0.0);
+        sight(&mut m, 1.0, 5, 13.0, 10.0, 5.0);
+        m.decide(&at(10.0, 10.0, true), 1.0);
+        assert_eq!(m.current(), State::Cue { crowd: 5 });
+        m.on_cue(&CueRecord { t_s: 1.5, crowd_id: 5, size: 3, distance_m: 3.0 }, [10.0, 10.0]);
+        let mut t = 2.0;
+        while t < 40.0 {
+            sight(&mut m, t, 5, 13.0, 10.0, t);
+            m.decide(&at(10.0, 10.0, true), t);
+            t += 1.0;
+        }
+        assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+        assert!(m.record().unwrap().decisions.iter().any(|d| d.what.contains("still standing")));
+    }
 }

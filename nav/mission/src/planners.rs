@@ -467,3 +467,41 @@ mod tests {
         assert_eq!(lp.command(Pose2::default(), &[], 0.5, 3.0).forward, 0.0);
     }
 }
+
+#[cfg(test)]
+mod loop_tests {
+    use super::*;
+    use sheepdog_planning::test_maps::free_rect;
+
+    /// The lattice planner and pure pursuit drive a kinematic robot (100 Hz,
+    /// the commands integrated exactly) across a room with a wall in the
+    /// way: it arrives and never comes within its radius of the wall.
+    #[test]
+    fn the_planners_in_the_loop_drive_round_an_obstacle_without_contact() {
+        let mut g = OccupancyGrid::new(0.1, [0.0, 0.0], 200, 100, Cell::Occupied);
+        free_rect(&mut g, 0.5, 0.5, 19.5, 9.5, Cell::Free);
+        free_rect(&mut g, 9.8, 0.0, 10.2, 6.5, Cell::Occupied);
+        let mut gp = LatticeGlobalPlanner::new(&g, LatticePlannerConfig::default());
+        let mut lp = PurePursuitLocal::default();
+        let (mut pose, goal, dt) = (Pose2 { x: 3.0, y: 3.0, yaw: 0.0 }, [17.0, 3.0], 0.01);
+        let mut min_clearance = f64::INFINITY;
+        for k in 0..12_000 {
+            let now = k as f64 * dt;
+            gp.observe(None, pose, &[], now);
+            let path = gp.plan(pose, goal);
+            let c = lp.command(pose, &path, 0.6, now);
+            let (s, co) = pose.yaw.sin_cos();
+            pose = Pose2 { x: pose.x + (c.forward * co - c.side * s) * dt, y: pose.y + (c.forward * s + c.side * co) * dt, yaw: pose.yaw + c.yaw_rate * dt };
+            // Distance to the wall's box (x 9.8..10.2, y up to 6.5).
+            let dx = (pose.x - pose.x.clamp(9.8, 10.2)).abs();
+            let dy = (pose.y - pose.y.clamp(0.0, 6.5)).abs();
+            min_clearance = min_clearance.min(dx.hypot(dy));
+            if (pose.x - goal[0]).hypot(pose.y - goal[1]) < 0.3 {
+                break;
+            }
+        }
+        assert!((pose.x - goal[0]).hypot(pose.y - goal[1]) < 0.3, "arrived: {pose:?}");
+        assert!(min_clearance > 0.4, "kept clear of the wall: {min_clearance} m");
+        assert_eq!(gp.report().failures, 0);
+    }
+}
