@@ -237,3 +237,19 @@ pub fn print_summary(m: &serde_json::Value) {
         eprintln!("  mission           {:>10} crowds detected, {} cues, coverage {}, state seconds patrol {} route {} approach {} cue {}", r["detections"], r["cues_played"], r["coverage_fraction"], s["patrol"], s["route"], s["approach"], s["cue"]);
     }
 }
+
+/// The simulator's crowd episodes as the mission report takes them.
+pub fn truth_crowds(c: &sheepdog_robot_io::sim::CrowdTruthReport) -> Vec<TruthCrowd> {
+    c.episodes
+        .iter()
+        .map(|e| TruthCrowd {
+            start_s: e.start_s,
+            end_s: e.end_s,
+            // A crowd the cue broke up stood, left alone, until its planned end.
+            stood_until_s: if e.dispersed_after_cue { e.planned_end_s.max(e.end_s) } else { e.end_s },
+            centre_world: e.centroid_world,
+            size: e.size,
+            dispersed_after_cue: e.dispersed_after_cue,
+        })
+        .collect()
+}

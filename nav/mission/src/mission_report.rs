@@ -13,6 +13,8 @@ use crate::mission::{junction_coverage, MissionRecord, StateSeconds};
 pub struct TruthCrowd {
     pub start_s: f64,
     pub end_s: f64,
+    /// Until when it would have stood left alone (its end, or later for a crowd the cue broke up).
+    pub stood_until_s: f64,
     pub centre_world: [f64; 2],
     pub size: usize,
     /// It broke up after the robot's cue (the simulator's compliance model).
@@ -21,7 +23,7 @@ pub struct TruthCrowd {
 
 impl TruthCrowd {
     pub fn standing_s(&self) -> f64 {
-        (self.end_s - self.start_s).max(0.0)
+        (self.stood_until_s.max(self.end_s) - self.start_s).max(0.0)
     }
 }
 
@@ -107,7 +109,7 @@ mod tests {
     use crate::mission::{DetectedCrowd, MissionCue};
 
     fn episode(start_s: f64, end_s: f64, x: f64, dispersed_after_cue: bool) -> TruthCrowd {
-        TruthCrowd { start_s, end_s, centre_world: [x, 0.0], size: 3, dispersed_after_cue }
+        TruthCrowd { start_s, end_s, stood_until_s: end_s, centre_world: [x, 0.0], size: 3, dispersed_after_cue }
     }
 
     #[test]

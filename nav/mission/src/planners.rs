@@ -166,6 +166,8 @@ pub struct LatticePlannerConfig {
     pub retry_s: f64,
     /// A path is checked against the cost map this far ahead, metres.
     pub check_ahead_m: f64,
+    /// A target in an obstacle moves to the nearest free cell within this, metres.
+    pub goal_snap_m: f64,
 }
 
 impl Default for LatticePlannerConfig {
@@ -177,6 +179,7 @@ impl Default for LatticePlannerConfig {
             stray_m: 1.0,
             retry_s: 1.0,
             check_ahead_m: 15.0,
+            goal_snap_m: 3.0,
         }
     }
 }
@@ -261,7 +264,13 @@ impl LatticeGlobalPlanner {
         }
         let t0 = std::time::Instant::now();
         *self.planner.config_mut() = self.config;
-        let result = self.planner.plan(self.map.costmap(), [from.x, from.y, from.yaw], target);
+        // A target in an obstacle or its inflation (a waypoint by a bench, a crowd by a wall) moves to the nearest free cell.
+        let cm = self.map.costmap();
+        let goal = match cm.cell_of(target) {
+            Some((c, r)) if cm.is_lethal(c, r) => cm.nearest_free_cell(target, self.settings.goal_snap_m).map_or(target, |(c, r)| cm.center_of(c, r)),
+            _ => target,
+        };
+        let result = self.planner.plan(cm, [from.x, from.y, from.yaw], goal);
         self.report.plan_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         self.target = Some(target);
         self.path_version = self.map.version();
