@@ -22,8 +22,8 @@ pub mod run;
 pub mod run_outputs;
 pub mod sim;
 pub mod sim_mapping;
-pub mod sim_no_robot;
 pub mod sim_mission;
+pub mod sim_no_robot;
 pub mod sim_perception;
 pub mod track;
 

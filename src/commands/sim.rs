@@ -296,7 +296,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     print_summary(&report, &loop_report, perception_summary.as_ref(), scorer.outcomes());
     let mission_json = match &mission_setup {
-        Some(setup) => Some(sim_mission::finish(setup, &control, &track, &[], None, &png)?),
+        Some(setup) => Some(sim_mission::finish(setup, &control, &track, &sim_mission::truth_crowds(&report.crowds), Some(report.crowds.violation_person_seconds), &png)?),
         None => None,
     };
     if let Some(m) = &mission_json {
