@@ -51,7 +51,19 @@ pub fn run(args: RouteArgs) -> anyhow::Result<ExitCode> {
     let routing = bench_routing(&costmap, &counts, args.instances, args.seed)?;
     // Planning time without a budget cut: the first solution and every improvement until epsilon 1 or the budget.
     let lattice_cfg = LatticeConfig { time_budget_s: settings.lattice.time_budget_s, ..settings.lattice };
-    let lattice = bench_lattice(&costmap, &lattice_cases(), &lattice_cfg, args.runs)?;
+    // The cases' points move to the nearest free cell of the robot's own map (within 3 m).
+    let snap = |p: [f64; 2]| match costmap.cell_of(p) {
+        Some((c, r)) if costmap.is_lethal(c, r) => costmap.nearest_free_cell(p, 3.0).map_or(p, |(c, r)| costmap.center_of(c, r)),
+        _ => p,
+    };
+    let cases: Vec<(String, [f64; 3], [f64; 2])> = lattice_cases()
+        .into_iter()
+        .map(|(n, s, g)| {
+            let q = snap([s[0], s[1]]);
+            (n, [q[0], q[1], s[2]], snap(g))
+        })
+        .collect();
+    let lattice = bench_lattice(&costmap, &cases, &lattice_cfg, args.runs)?;
     eprintln!("bench route: grid {} x {} cells of {} m from {} (a CPU shared with other builds: times inflated)", grid.width, grid.height, grid.resolution_m, args.planning_map.display());
     eprintln!("{:>6} {:>10} {:>10} {:>10} {:>8} {:>11} {:>8} {:>12} {:>6}", "crowds", "lengths ms", "exact ms", "exact max", "proven", "anytime ms", "gap", "exhaust. ms", "match");
     for r in &routing {
