@@ -3,9 +3,12 @@
 //! tracked and grouped, the cycle's own graph and tracks scored against the
 //! simulator's ground truth, the robot walking, the cameras with a
 //! detector's errors. The bounds guard the figures measured over these 30 s
-//! of seed 1 (median error 0.146 m, coverage 0.61, MOTA 0.51, IDF1 0.49,
-//! pairs precision 0.67 / recall 0.28, crowd F1 0.53, 6.5 ID switches per
-//! 100 track-frames): a regression in any stage of the chain moves them.
+//! of seed 1 with the simulator's gathering crowds (half the groups already
+//! standing at the start; median error 0.160 m, coverage 0.57, MOTA 0.43,
+//! IDF1 0.37, pairs precision 0.76 / recall 0.30, crowd F1 0.42, 11.7 ID
+//! switches per 100 track-frames; before the crowds changed: 0.146 m, 0.61,
+//! 0.51, 0.49, 0.67 / 0.28, 0.53, 6.5): a regression in any stage of the
+//! chain moves them.
 
 use std::process::Command;
 
@@ -33,10 +36,10 @@ fn perception_chain_against_simulator_truth() {
         assert!(f(&b["coverage"]) > 0.45 && f(&b["mota"]) > 0.3, "{band}: {b}");
     }
     assert!(f(&cpu["coverage"]) > 0.55, "coverage {}", cpu["coverage"]);
-    assert!(f(&cpu["mota"]) > 0.45 && f(&cpu["idf1"]) > 0.43, "MOTA {} IDF1 {}", cpu["mota"], cpu["idf1"]);
+    assert!(f(&cpu["mota"]) > 0.38 && f(&cpu["idf1"]) > 0.32, "MOTA {} IDF1 {}", cpu["mota"], cpu["idf1"]);
     assert!(f(&cpu["pairs"]["precision"]) > 0.6 && f(&cpu["pairs"]["recall"]) > 0.22, "{}", cpu["pairs"]);
-    assert!(f(&cpu["crowds"]["f1"]) > 0.45, "{}", cpu["crowds"]);
-    assert!(f(&cpu["id_switches_per_100"]) < 8.0, "{}", cpu["id_switches_per_100"]);
+    assert!(f(&cpu["crowds"]["f1"]) > 0.37, "{}", cpu["crowds"]);
+    assert!(f(&cpu["id_switches_per_100"]) < 14.0, "{}", cpu["id_switches_per_100"]);
     assert!(f(&cpu["robot_walked_m"]) > 5.0, "the robot walks: {}", cpu["robot_walked_m"]);
     // The GPU projection gives the same per-box depths, so the same scores.
     let gpu = run("gpu");

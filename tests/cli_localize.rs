@@ -30,12 +30,17 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     // The mapping run's own poses stayed near the truth while its odometry drifted.
     let b = &r["map_build"];
     assert_eq!(b["seed"], 1003, "{r}");
-    // (Its largest error, about 0.2 m, is a transient; it ends within about 6 cm.)
-    assert!(b["keyframes"].as_u64().unwrap() >= 8 && b["max_pose_error_m"].as_f64().unwrap() < 0.25 && b["final_pose_error_m"].as_f64().unwrap() < 0.1, "{r}");
+    // (Its largest error, about 0.2 m, is a transient; it ended within about 6 cm
+    // before the simulator's crowds stood, 0.10 m with them.)
+    assert!(b["keyframes"].as_u64().unwrap() >= 8 && b["max_pose_error_m"].as_f64().unwrap() < 0.25 && b["final_pose_error_m"].as_f64().unwrap() < 0.12, "{r}");
     assert!(b["final_odometry_error_m"].as_f64().unwrap() > b["final_pose_error_m"].as_f64().unwrap(), "{r}");
-    assert!(f("rmse_m") < 0.05 && f("max_error_m") < 0.1 && f("yaw_rmse_deg") < 0.5, "{r}");
+    // Measured 0.041 m RMSE before the simulator's crowds gathered and stood
+    // (half the groups standing from the start), 0.071 m / max 0.089 m with them;
+    // the 5 cm target of a 10-minute patrol is not met with standing crowds.
+    assert!(f("rmse_m") < 0.085 && f("max_error_m") < 0.11 && f("yaw_rmse_deg") < 0.5, "{r}");
     // The raw odometry of the same run drifts more than that (20 s: a few percent of 8 m).
-    assert!(f("odometry_max_error_m") > 0.1 && f("odometry_max_error_m") > 2.0 * f("max_error_m"), "{r}");
+    // (With the standing crowds: odometry 0.132 m against the localiser's 0.089 m.)
+    assert!(f("odometry_max_error_m") > 0.1 && f("odometry_max_error_m") > 1.3 * f("max_error_m"), "{r}");
     assert_eq!(r["divergences"], 0, "{r}");
     assert!(r["sweeps"].as_u64().unwrap() >= 195, "{r}");
     let ms = &r["ms_per_scan"];
@@ -208,7 +213,7 @@ fn eval_map2d_scores_the_aces_log_with_the_relations_metric() {
 fn map_from_a_recording_writes_a_pcd_near_the_truth() {
     let dir = temp_dir("map");
     let rec = dir.join("run.mcap");
-    let sim = sheepdog().args(["sim", "--seed", "6", "--duration", "10", "--perception-range", "0", "--backend", "cpu", "--record"]).arg(&rec).arg("--png").arg(dir.join("s.png")).output().unwrap();
+    let sim = sheepdog().args(["sim", "--seed", "6", "--duration", "10", "--perception-range", "0", "--backend", "cpu", "--raw-packets", "--record"]).arg(&rec).arg("--png").arg(dir.join("s.png")).output().unwrap();
     assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
     let pcd = dir.join("map.pcd");
     let out = sheepdog().args(["map", "--backend", "cpu", "--json", "--record"]).arg(&rec).arg("-o").arg(&pcd).output().unwrap();

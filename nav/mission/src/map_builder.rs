@@ -85,7 +85,13 @@ pub struct RecordingMapReport {
 }
 
 /// The pose of a recorded `foxglove.PoseInFrame` message (planar).
+/// The recorded true pose: a `foxglove.PoseInFrame` (today's recordings) or
+/// the JSON of older ones.
 fn recorded_pose(data: &[u8]) -> Option<Pose2> {
+    sheepdog_robot_io::mcap::fox::decode_pose2(data).or_else(|| recorded_pose_json(data))
+}
+
+fn recorded_pose_json(data: &[u8]) -> Option<Pose2> {
     let v: serde_json::Value = serde_json::from_slice(data).ok()?;
     let p = &v["pose"];
     let (x, y) = (p["position"]["x"].as_f64()?, p["position"]["y"].as_f64()?);
@@ -174,7 +180,7 @@ pub fn map_recording(path: &Path, device: &Device, start_world: Option<Pose2>, r
     if bad_states > 0 {
         tracing::warn!(bad_states, "{}: robot state messages that did not parse were skipped", path.display());
     }
-    let builder = builder.ok_or_else(|| crate::MissionError::Config { path: path.to_path_buf(), what: "no LiDAR sweep with a robot state before it: nothing to map".into() })?;
+    let builder = builder.ok_or_else(|| crate::MissionError::Config { path: path.to_path_buf(), what: "no LiDAR sweep with a robot state before it: nothing to map (record with `sim --record FILE --raw-packets`: the mapper reads the RS-16 packets)".into() })?;
     let m = builder.mapper();
     let errors = |pick: fn(&sheepdog_localization::Keyframe) -> [f64; 6]| -> Option<[f64; 2]> {
         let e: Vec<f64> = m.keyframes().iter().zip(&keyframe_truth).filter_map(|(k, t)| t.map(|t| (pick(k)[0] - t.x).hypot(pick(k)[1] - t.y))).collect();

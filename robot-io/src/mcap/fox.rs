@@ -641,3 +641,13 @@ mod tests {
         );
     }
 }
+
+/// The planar pose of a recorded `foxglove.PoseInFrame` (the `/robot/pose`
+/// channel); None when the payload does not decode or lacks a pose.
+pub fn decode_pose2(data: &[u8]) -> Option<Pose2> {
+    let msg = <fm::PoseInFrame as Decode>::decode(data).ok()?;
+    let pose = msg.pose?;
+    let (p, q) = (pose.position?, pose.orientation?);
+    let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+    Some(Pose2 { x: p.x, y: p.y, yaw })
+}
