@@ -6,7 +6,6 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Context;
 use sheepdog_engine::{BackendKind, Device};
 use sheepdog_localization::bench_ndt::{find_pcl, run_bench, NdtBenchConfig, NdtBenchReport};
 
@@ -78,13 +77,7 @@ pub fn run(args: NdtArgs) -> anyhow::Result<ExitCode> {
     if args.work_dir.is_none() {
         let _ = std::fs::remove_dir_all(&work);
     }
-    let json = serde_json::to_string_pretty(&report)?;
-    if let Some(out) = &args.out {
-        std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
-    }
-    if args.json {
-        println!("{json}");
-    } else {
+    if !super::emit_report(&report, args.out.as_deref(), args.json)? {
         print_table(&report);
     }
     Ok(ExitCode::SUCCESS)

@@ -83,13 +83,7 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
     let faults = args.kidnap.iter().map(|&t| Fault { kind: FaultKind::Kidnap { distance_m: args.kidnap_distance }, start_s: t, duration_s: 0.0 }).collect();
     let mut report = evaluate(&scored, &points, &device, source, faults)?;
     report.map_build = map_build;
-    let json = serde_json::to_string_pretty(&report)?;
-    if let Some(out) = &args.out {
-        std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
-    }
-    if args.json {
-        println!("{json}");
-    } else {
+    if !super::emit_report(&report, args.out.as_deref(), args.json)? {
         println!("localisation, seed {} over {:.0} s ({:.1} m walked), map {} points ({})", report.seed, report.duration_s, report.robot_distance_m, report.map_points, report.map_source);
         println!("  RMSE {:.3} m, yaw RMSE {:.3} deg, max {:.3} m (raw odometry max {:.3} m)", report.rmse_m, report.yaw_rmse_deg, report.max_error_m, report.odometry_max_error_m);
         if let Some(b) = &report.map_build {

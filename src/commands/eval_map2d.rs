@@ -92,13 +92,7 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
         let text: String = trajectory.iter().map(|(t, p)| format!("{t:.6} {:.5} {:.5} {:.6}\n", p[0], p[1], p[2])).collect();
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }
-    let json = serde_json::to_string_pretty(&report)?;
-    if let Some(out) = &args.out {
-        std::fs::write(out, format!("{json}\n")).with_context(|| format!("writing {}", out.display()))?;
-    }
-    if args.json {
-        println!("{json}");
-    } else {
+    if !super::emit_report(&report, args.out.as_deref(), args.json)? {
         let (s, o) = (&report.score, &report.odometry);
         println!("{}: {} relations scored ({} unmatched)", report.log, s.relations, s.unmatched);
         println!("  NDT mapping: translation {:.4} +- {:.4} m, rotation {:.3} +- {:.3} deg", s.translation_error_m.mean, s.translation_error_m.std, s.rotation_error_deg.mean, s.rotation_error_deg.std);

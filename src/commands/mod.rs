@@ -54,3 +54,18 @@ pub fn counts(by_kind: &std::collections::BTreeMap<String, u64>) -> String {
     }
 }
 pub mod train;
+
+/// A report as pretty JSON: written to `out` when given (parent folders
+/// created), printed when `json`; returns whether it was printed, so that
+/// the caller prints its human summary otherwise.
+pub fn emit_report<T: serde::Serialize>(report: &T, out: Option<&Path>, json: bool) -> anyhow::Result<bool> {
+    let text = serde_json::to_string_pretty(report)?;
+    if let Some(out) = out {
+        ensure_parent(out)?;
+        std::fs::write(out, format!("{text}\n")).map_err(|e| anyhow::anyhow!("writing {}: {e}", out.display()))?;
+    }
+    if json {
+        println!("{text}");
+    }
+    Ok(json)
+}
