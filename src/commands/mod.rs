@@ -69,3 +69,21 @@ pub fn emit_report<T: serde::Serialize>(report: &T, out: Option<&Path>, json: bo
     }
     Ok(json)
 }
+
+/// The detector, the re-id network and the backend: the same flags, help
+/// and defaults in every command that runs the camera perception.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PerceptionModels {
+    /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
+    #[arg(long)]
+    pub backend: Option<String>,
+    /// Detector: a model file or a name looked up in --models, $SHEEPDOG_MODELS, the shared folder's models/.
+    #[arg(long, default_value = "yolov8n")]
+    pub model: String,
+    /// Re-id network: a model file or a name, looked up as --model is.
+    #[arg(long, default_value = "osnet")]
+    pub reid: String,
+    /// Directory of model files.
+    #[arg(long)]
+    pub models: Option<std::path::PathBuf>,
+}

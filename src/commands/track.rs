@@ -46,18 +46,8 @@ pub struct Args {
     /// (`frame,id,left,top,width,height,score,-1,-1,-1`, frames from 1).
     #[arg(long, value_name = "FILE")]
     mot: Option<PathBuf>,
-    /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
-    #[arg(long)]
-    backend: Option<String>,
-    /// Detector: a model file or a name looked up in --models, $SHEEPDOG_MODELS, the shared folder's models/.
-    #[arg(long, default_value = "yolov8n")]
-    model: String,
-    /// Re-id network: a model file or a name, looked up as --model is.
-    #[arg(long, default_value = "osnet")]
-    reid: String,
-    /// Directory of model files.
-    #[arg(long)]
-    models: Option<PathBuf>,
+    #[command(flatten)]
+    nets: super::PerceptionModels,
     /// Frame rate of the video.
     #[arg(long, default_value_t = 10.0, value_parser = positive_f64)]
     fps: f64,
@@ -95,11 +85,11 @@ pub(crate) fn frames(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+    let device = Device::new(BackendKind::resolve(args.nets.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
-    let det_path = resolve_model(&args.model, args.models.as_deref())?;
-    let reid_path = resolve_model(&args.reid, args.models.as_deref())?;
+    let det_path = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
+    let reid_path = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
     let mut detector = Detector::load(device.clone(), &det_path, DetectConfig::default())?;
     let mut embedder = Embedder::load(device, &reid_path)?;
     let mut tracker = Tracker::new(TrackerConfig::default());
