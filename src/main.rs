@@ -128,3 +128,78 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// The command line's written-down conventions (README, "Command-line
+/// conventions"), checked over every subcommand so that a new flag cannot
+/// quietly break them.
+#[cfg(test)]
+mod cli_conventions {
+    use clap::{ArgAction, CommandFactory};
+
+    /// Every (sub)command with its full name, e.g. `sheepdog eval localize`.
+    fn all_commands() -> Vec<(String, clap::Command)> {
+        fn walk(prefix: &str, cmd: &clap::Command, out: &mut Vec<(String, clap::Command)>) {
+            let name = format!("{prefix} {}", cmd.get_name()).trim().to_string();
+            out.push((name.clone(), cmd.clone()));
+            for sub in cmd.get_subcommands() {
+                walk(&name, sub, out);
+            }
+        }
+        let mut out = Vec::new();
+        walk("", &super::Cli::command(), &mut out);
+        out
+    }
+
+    fn user_args(cmd: &clap::Command) -> impl Iterator<Item = &clap::Arg> {
+        cmd.get_arguments().filter(|a| !matches!(a.get_id().as_str(), "help" | "version"))
+    }
+
+    #[test]
+    fn the_parser_is_well_formed() {
+        super::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn every_argument_has_help_text() {
+        let missing: Vec<String> = all_commands()
+            .iter()
+            .flat_map(|(name, cmd)| user_args(cmd).filter(|a| a.get_help().is_none() && a.get_long_help().is_none()).map(move |a| format!("{name}: {}", a.get_id())))
+            .collect();
+        assert!(missing.is_empty(), "arguments without help text: {missing:#?}");
+    }
+
+    #[test]
+    fn json_is_always_a_switch_for_json_on_stdout() {
+        let taking_values: Vec<String> = all_commands()
+            .iter()
+            .flat_map(|(name, cmd)| user_args(cmd).filter(|a| a.get_long() == Some("json") && !matches!(a.get_action(), ArgAction::SetTrue)).map(move |_| name.clone()))
+            .collect();
+        assert!(taking_values.is_empty(), "--json takes a value in: {taking_values:?} (name the file with --out)");
+    }
+
+    #[test]
+    fn an_output_file_is_named_by_out() {
+        let odd: Vec<String> = all_commands()
+            .iter()
+            .flat_map(|(name, cmd)| {
+                user_args(cmd)
+                    .filter(|a| matches!(a.get_long(), Some("output" | "dump" | "summary")) || (a.get_short() == Some('o') && a.get_long() != Some("out")))
+                    .map(move |a| format!("{name}: {}", a.get_id()))
+            })
+            .collect();
+        assert!(odd.is_empty(), "output flags not called --out (-o): {odd:?}");
+    }
+
+    #[test]
+    fn the_models_are_model_and_reid_everywhere() {
+        // The re-id network is `--reid` in every command that takes one, the
+        // detector (or the one network a command runs) `--model`.
+        for (name, cmd) in all_commands() {
+            for a in user_args(&cmd) {
+                if let Some(long) = a.get_long() {
+                    assert!(!matches!(long, "reid-model" | "reid_model" | "detector" | "osnet" | "weights"), "{name}: --{long} (use --model / --reid)");
+                }
+            }
+        }
+    }
+}

@@ -18,7 +18,7 @@ fn temp_dir(name: &str) -> PathBuf {
 
 fn sim_report(dir: &Path, name: &str, extra: &[&str]) -> serde_json::Value {
     let json = dir.join(format!("{name}.json"));
-    let out = sheepdog().args(["sim", "--backend", "cpu", "--json"]).arg(&json).args(extra).output().expect("run sheepdog sim");
+    let out = sheepdog().args(["sim", "--backend", "cpu", "--out"]).arg(&json).args(extra).output().expect("run sheepdog sim");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap()
 }
@@ -91,7 +91,7 @@ fn sheepdog_run_drives_a_served_simulator_as_sim_does() {
     let robot_toml = dir.join("robot.toml");
     let served = dir.join("served.json");
     let mut server = sheepdog()
-        .args(["sim", "--seed", "5", "--duration", "12", "--json"])
+        .args(["sim", "--seed", "5", "--duration", "12", "--out"])
         .arg(&served)
         .arg("--serve")
         .arg(&robot_toml)

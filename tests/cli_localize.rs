@@ -49,7 +49,7 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     assert!(f("robot_distance_m") > 8.0, "{r}");
     // The same map drives `sheepdog sim` with the NDT localiser.
     let json = dir.join("sim.json");
-    let sim = sheepdog().args(["sim", "--seed", "4", "--duration", "8", "--perception-range", "0", "--backend", "cpu", "--localiser", "ndt", "--map"]).arg(&map).arg("--json").arg(&json).arg("--png").arg(dir.join("sim.png")).output().unwrap();
+    let sim = sheepdog().args(["sim", "--seed", "4", "--duration", "8", "--perception-range", "0", "--backend", "cpu", "--localiser", "ndt", "--map"]).arg(&map).arg("--out").arg(&json).arg("--png").arg(dir.join("sim.png")).output().unwrap();
     assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(s["localiser"]["kind"], "ndt", "{s}");

@@ -8,7 +8,7 @@ use std::process::Command;
 fn sim(dir: &std::path::Path, name: &str, extra: &[&str]) -> (serde_json::Value, image::RgbImage) {
     let (json, png) = (dir.join(format!("{name}.json")), dir.join(format!("{name}.png")));
     let out = Command::new(env!("CARGO_BIN_EXE_sheepdog"))
-        .args(["sim", "--duration", "5", "--backend", "cpu", "--json"])
+        .args(["sim", "--duration", "5", "--backend", "cpu", "--out"])
         .arg(&json)
         .arg("--png")
         .arg(&png)

@@ -34,6 +34,14 @@ pub struct BenchRow {
     pub peer: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peer_median_ms: Option<f64>,
+    /// The whole detection as `sheepdog detect` runs it, on real camera
+    /// pictures: letterbox, network, decode, readback and NMS (median ms).
+    /// `median_ms` above is the network alone on a letterboxed tensor.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_to_end_ms: Option<f64>,
+    /// What the end-to-end row ran on (picture and size, detections found).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_to_end_input: Option<String>,
 }
 
 impl BenchRow {
@@ -231,6 +239,8 @@ fn row(device: &Device, model: String, size: usize, batch: usize, (t, flops, con
         conv_gflops,
         peer: peer.as_ref().map(|p| p.0.clone()),
         peer_median_ms: peer.map(|p| p.1),
+        end_to_end_ms: None,
+        end_to_end_input: None,
     })
 }
 
@@ -242,6 +252,22 @@ pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, ru
     let size = det.config.size;
     let timing = time_graph(device, &det.network_graph(batch)?, runs, progress)?;
     row(device, det.model_name().to_string(), size, batch, timing, onnxruntime_peer(model, batch, runs))
+}
+
+/// Median milliseconds of the whole detection on `images` (one batch), as
+/// `sheepdog detect` runs it: letterbox and network on the device, decode,
+/// readback and NMS; and the detections found (a check that the pictures
+/// held something to suppress). One warm-up run first.
+pub fn time_detect_end_to_end(device: &Device, model: &Path, size: usize, images: &[&image::RgbaImage], runs: usize) -> Result<(f64, usize)> {
+    let mut det = Detector::load(device.clone(), model, DetectConfig { size, ..Default::default() })?;
+    let found: usize = det.detect(images)?.iter().map(Vec::len).sum();
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let start = Instant::now();
+        det.detect(images)?;
+        times.push(start.elapsed());
+    }
+    Ok((median(times).as_secs_f64() * 1e3, found))
 }
 
 /// Times the re-id network on a batch of `batch` crops (`size` is the crop

@@ -36,8 +36,10 @@ pub struct ProjectArgs {
     /// Points per sweep (an RS-16 sweep at 10 Hz has about 30,000).
     #[arg(long, default_value_t = 30_000)]
     points: usize,
+    /// Timed runs after one warm-up (the median is reported).
     #[arg(long, default_value_t = 20)]
     runs: usize,
+    /// Print the row as JSON instead of a table.
     #[arg(long)]
     json: bool,
     /// Also write the row as JSON to this file (e.g. benches/results/projection-gpu.json).
@@ -47,19 +49,25 @@ pub struct ProjectArgs {
 
 #[derive(clap::Args)]
 pub struct EmbedArgs {
+    /// Re-id network: a model file or a name looked up in --models, $SHEEPDOG_MODELS, the shared folder's models/.
     #[arg(long, default_value = "osnet")]
     model: String,
+    /// Directory of model files.
     #[arg(long)]
     models: Option<PathBuf>,
     /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
     #[arg(long)]
     backend: Option<String>,
+    /// Crops per submission (256x128 each).
     #[arg(long, default_value_t = 16)]
     batch: usize,
+    /// Timed runs after one warm-up (the median is reported).
     #[arg(long, default_value_t = 10)]
     runs: usize,
+    /// Print the row as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also append the JSON row to this file (e.g. benches/results/embed.json).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Also print one profiled run per node and per kernel.
@@ -69,15 +77,19 @@ pub struct EmbedArgs {
 
 #[derive(clap::Args)]
 pub struct DetectArgs {
+    /// Detector: a model file or a name (yolov8n, yolo-fastestv2) looked up in --models, $SHEEPDOG_MODELS, the shared folder's models/.
     #[arg(long, default_value = "yolov8n")]
     model: String,
+    /// Directory of model files.
     #[arg(long)]
     models: Option<PathBuf>,
     /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
     #[arg(long)]
     backend: Option<String>,
+    /// Network input side (a multiple of 32; ONNX models bring their own).
     #[arg(long, default_value_t = 640)]
     size: usize,
+    /// Images per submission.
     #[arg(long, default_value_t = 1)]
     batch: usize,
     /// Timed runs after one warm-up (the median is reported).
@@ -93,6 +105,11 @@ pub struct DetectArgs {
     /// FLOPs and GFLOP/s, and the totals per kernel.
     #[arg(long)]
     profile: bool,
+    /// The picture of the end-to-end row (letterbox + network + NMS), given
+    /// to every image of the batch (default: the first frame of the shared
+    /// folder's campus video, data/vtest; without it the row is left out).
+    #[arg(long, value_name = "IMAGE")]
+    image: Option<PathBuf>,
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -166,6 +183,9 @@ fn report(row: &BenchRow, json: bool, out: Option<&std::path::Path>) -> anyhow::
         if let Some(peer) = &row.peer {
             println!("peer: {peer}");
         }
+        if let (Some(ms), Some(input)) = (row.end_to_end_ms, &row.end_to_end_input) {
+            println!("end to end (letterbox + network + decode + NMS): {ms:.1} ms on {input}");
+        }
     }
     if let Some(out) = out {
         let mut f = std::fs::OpenOptions::new().create(true).append(true).open(out)?;
@@ -180,10 +200,25 @@ fn detect(args: DetectArgs) -> anyhow::Result<ExitCode> {
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
     let model = resolve_model(&args.model, args.models.as_deref())?;
     let bar = progress(args.runs, format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
-    let row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
+    let mut row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
+    if let Some(path) = args.image.clone().or_else(default_bench_picture) {
+        let img = image::open(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.to_rgba8();
+        let images = vec![&img; args.batch];
+        let (ms, found) = sheepdog_engine::bench::time_detect_end_to_end(&device, &model, args.size, &images, args.runs)?;
+        row.end_to_end_ms = Some(ms);
+        row.end_to_end_input = Some(format!("{} ({}x{}) x{}, {found} detections", path.display(), img.width(), img.height(), args.batch));
+    }
     if args.profile {
         print_profile(&sheepdog_engine::bench::profile_detect(&device, &model, args.size, args.batch)?, args.json);
     }
     report(&row, args.json, args.out.as_deref())
+}
+
+/// The first frame of the campus video in the shared folder, if it is there.
+fn default_bench_picture() -> Option<PathBuf> {
+    let dir = sheepdog_robot_io::shared_dir().join("data/vtest");
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(dir).ok()?.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("jpg"))).collect();
+    frames.sort();
+    frames.into_iter().next()
 }

@@ -32,22 +32,29 @@ const BUDGET_MS: f64 = 250.0;
 
 #[derive(clap::Args)]
 pub struct CycleArgs {
+    /// Detector run on the four cameras (a model file or a name).
     #[arg(long, default_value = "yolo-fastestv2")]
     model: String,
+    /// Re-id network run on every person box (a model file or a name).
     #[arg(long, default_value = "osnet")]
     reid: String,
+    /// Directory of model files.
     #[arg(long)]
     models: Option<PathBuf>,
     /// Frames of a video: the first four are the four cameras (default: the
     /// shared folder's data/vtest).
     #[arg(long)]
     dir: Option<PathBuf>,
+    /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
     #[arg(long)]
     backend: Option<String>,
+    /// Timed cycles after one warm-up (the median of each stage is reported).
     #[arg(long, default_value_t = 10)]
     runs: usize,
+    /// Print the report as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also write the JSON report here (e.g. benches/results/cycle-cpu.json).
     #[arg(long)]
     out: Option<PathBuf>,
 }

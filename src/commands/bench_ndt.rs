@@ -14,6 +14,7 @@ pub struct NdtArgs {
     /// Draws the held-out scan poses (the optimiser was tuned on other scenes).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Held-out scans aligned (each from its own initial guess).
     #[arg(long, default_value_t = 4)]
     scans: usize,
     /// Timed runs per scan (median).
@@ -37,11 +38,13 @@ pub struct NdtArgs {
     /// Leave the GPU adapter out (or: also run the basin on it with --gpu-basin).
     #[arg(long)]
     no_gpu: bool,
+    /// Also measure the convergence basin on the GPU adapter (slow on a software adapter).
     #[arg(long)]
     gpu_basin: bool,
     /// Where the PCD files for PCL go (default: a temporary directory).
     #[arg(long, value_name = "DIR")]
     work_dir: Option<PathBuf>,
+    /// Print the report as JSON instead of a table.
     #[arg(long)]
     json: bool,
     /// Write the report as JSON here (e.g. benches/results/bench-ndt.json).

@@ -22,6 +22,7 @@ pub struct RouteArgs {
     /// Timed runs per lattice case (the median is reported).
     #[arg(long, default_value_t = 5)]
     runs: usize,
+    /// Seed of the random routing instances.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Write the JSON here (e.g. benches/results/bench-route.json).

@@ -50,6 +50,7 @@ pub struct Args {
     /// could be decoded is processed).
     #[arg(long)]
     strict: bool,
+    /// Images to detect in (JPEG or PNG), reported in this order.
     #[arg(required = true, value_name = "IMAGE")]
     images: Vec<PathBuf>,
 }
@@ -103,24 +104,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut batch: Vec<Loaded> = Vec::new();
     let mut batch_pixels = 0u64;
     let several = args.images.len() > 1;
+    // Cleared before each batch prints, so the bar never interleaves with results.
+    let bar = super::progress(args.images.len(), "images");
     for path in &args.images {
+        bar.inc(1);
         let img = match load_image(path, args.strict) {
             Ok(img) => img,
             Err(err) => {
                 // results come in input order: the images before this one first
                 if !batch.is_empty() {
-                    failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
+                    failures += bar.suspend(|| detect_batch(&mut detector, &batch, &args, &adapter, several));
                     batch.clear();
                     batch_pixels = 0;
                 }
                 failures += 1;
-                report_failure(path, &err, args.json);
+                bar.suspend(|| report_failure(path, &err, args.json));
                 continue;
             }
         };
         let pixels = img.image.width() as u64 * img.image.height() as u64;
         if !batch.is_empty() && (batch.len() >= args.batch.max(1) || batch_pixels + pixels > BATCH_PIXEL_BUDGET) {
-            failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
+            failures += bar.suspend(|| detect_batch(&mut detector, &batch, &args, &adapter, several));
             batch.clear();
             batch_pixels = 0;
         }
@@ -128,8 +132,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         batch_pixels += pixels;
     }
     if !batch.is_empty() {
-        failures += detect_batch(&mut detector, &batch, &args, &adapter, several);
+        failures += bar.suspend(|| detect_batch(&mut detector, &batch, &args, &adapter, several));
     }
+    bar.finish_and_clear();
     Ok(if failures == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 

@@ -23,6 +23,7 @@ pub struct Args {
     /// Print `{"image", "adapter", "embeddings": [[...], ...]}` in box order.
     #[arg(long)]
     json: bool,
+    /// The image the boxes are cut from.
     image: PathBuf,
     /// Person boxes in image pixels, each `x1,y1,x2,y2`.
     #[arg(long, required = true, num_args = 1.., value_name = "X1,Y1,X2,Y2")]

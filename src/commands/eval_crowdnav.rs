@@ -17,6 +17,7 @@ use sheepdog_engine::{BackendKind, Device};
 
 #[derive(clap::Args)]
 pub struct CrowdNavArgs {
+    /// Episodes per policy and scenario.
     #[arg(long, default_value_t = 500)]
     episodes: usize,
     /// Evaluation seed (its scenes are drawn from a stream training never uses).
@@ -28,10 +29,13 @@ pub struct CrowdNavArgs {
 
 #[derive(clap::Args)]
 pub struct RoomArgs {
+    /// Simulated minutes in the room.
     #[arg(long, default_value_t = 30.0)]
     minutes: f64,
+    /// Seed of the room's pedestrians and targets (a stream training never uses).
     #[arg(long, default_value_t = 1000)]
     seed: u64,
+    /// Pedestrians walking in the room.
     #[arg(long, default_value_t = 6)]
     pedestrians: usize,
     #[command(flatten)]

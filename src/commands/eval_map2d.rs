@@ -35,8 +35,10 @@ pub struct Map2dArgs {
     /// auto | gpu | cpu (the NDT scorer's backend; default cpu: 2D scans are small).
     #[arg(long, default_value = "cpu")]
     backend: String,
+    /// Print the report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
+    /// Also write the JSON report here (e.g. benches/results/eval-map2d-aces-cpu.json).
     #[arg(long, value_name = "FILE.json")]
     out: Option<PathBuf>,
     /// Write the trajectory (time x y yaw per line) here.

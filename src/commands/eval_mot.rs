@@ -33,6 +33,7 @@ pub struct MotArgs {
     /// Only the first N frames.
     #[arg(long)]
     limit: Option<usize>,
+    /// Frame rate of the video, for the trackers' motion models.
     #[arg(long, default_value_t = 10.0)]
     fps: f64,
     #[command(flatten)]
@@ -113,7 +114,9 @@ fn detect_all(args: &MotArgs, device: Device, files: &[PathBuf]) -> anyhow::Resu
     let mut detector = Detector::load(device.clone(), &det_path, DetectConfig::default())?;
     let mut embedder = Embedder::load(device, &reid_path)?;
     let mut out = Vec::with_capacity(files.len());
+    let bar = super::progress(files.len(), "frames");
     for (i, path) in files.iter().enumerate() {
+        bar.inc(1);
         // A frame that cannot be read is an error here: a missing frame would
         // be scored as misses and bias the comparison.
         let img = image::open(path).with_context(|| format!("{}: cannot read", path.display()))?.to_rgba8();
@@ -124,6 +127,7 @@ fn detect_all(args: &MotArgs, device: Device, files: &[PathBuf]) -> anyhow::Resu
             embeddings: people.into_iter().map(|p| p.embedding).collect(),
         });
     }
+    bar.finish_and_clear();
     Ok(out)
 }
 

@@ -22,11 +22,13 @@ use sheepdog_robot_io::types::Pose2;
 
 #[derive(clap::Args)]
 pub struct PerceptionArgs {
+    /// Seed of the simulated world.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Simulated seconds.
     #[arg(long, default_value_t = 60.0)]
     duration: f64,
+    /// Simulated pedestrians.
     #[arg(long, default_value_t = 40)]
     pedestrians: usize,
     /// The robot stands instead of walking 4 m back and forth.
@@ -35,8 +37,10 @@ pub struct PerceptionArgs {
     /// auto | gpu | cpu (the projection's backend).
     #[arg(long)]
     backend: Option<String>,
+    /// Print the report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
+    /// Also write the JSON report here (e.g. benches/results/eval-perception-seed1.json).
     #[arg(long)]
     out: Option<std::path::PathBuf>,
     /// Robot configuration (safety and social distances; see `sheepdog config`).

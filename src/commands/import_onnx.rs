@@ -9,22 +9,24 @@ use sheepdog_engine::onnx::{import, ImportOptions, OnnxModel};
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// The ONNX model (its external data files beside it).
     model: PathBuf,
-    /// Output safetensors file.
-    #[arg(short, long)]
-    output: PathBuf,
+    /// The safetensors file to write (parent folders created).
+    #[arg(short, long, visible_alias = "output", value_name = "FILE.safetensors")]
+    out: PathBuf,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let model = OnnxModel::load(&args.model)?;
     // Import once so that an unsupported operator fails here, not at load time.
     let imported = import(&model, ImportOptions::default()).with_context(|| format!("{} cannot run on the engine", args.model.display()))?;
-    model.save_safetensors(&args.output)?;
+    super::ensure_parent(&args.out)?;
+    model.save_safetensors(&args.out)?;
     let params: usize = model.initializers.values().map(|t| t.numel()).sum();
     println!(
         "{} -> {}: opset {}, {} nodes, {} tensors ({params} values), engine graph of {} ops; inputs {:?}, outputs {:?}",
         args.model.display(),
-        args.output.display(),
+        args.out.display(),
         model.structure.opset,
         model.structure.nodes.len(),
         model.initializers.len(),

@@ -30,6 +30,7 @@ pub struct Args {
     /// auto | gpu | cpu (the NDT scorer's backend).
     #[arg(long)]
     backend: Option<String>,
+    /// Print the mapping report as JSON.
     #[arg(long)]
     json: bool,
 }

@@ -44,6 +44,16 @@ pub fn create_out(path: &Path) -> anyhow::Result<std::fs::File> {
     std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
+/// A progress bar on stderr for a command that takes more than a second:
+/// drawn only on a terminal (indicatif hides it when stderr is piped, so
+/// logs and CI output stay clean); `what` names the unit counted.
+pub fn progress(len: usize, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len as u64);
+    let template = format!("{{spinner}} {{bar:30}} {{pos}}/{{len}} {what} {{elapsed_precise}} eta {{eta}}");
+    bar.set_style(indicatif::ProgressStyle::with_template(&template).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    bar
+}
+
 /// Counts by kind for people: `none`, or `crc 3, truncated 1`.
 pub fn counts(by_kind: &std::collections::BTreeMap<String, u64>) -> String {
     let parts: Vec<String> = by_kind.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{k} {n}")).collect();
@@ -59,7 +69,7 @@ pub mod train;
 /// created), printed when `json`; returns whether it was printed, so that
 /// the caller prints its human summary otherwise.
 pub fn emit_report<T: serde::Serialize>(report: &T, out: Option<&Path>, json: bool) -> anyhow::Result<bool> {
-    let text = serde_json::to_string_pretty(report)?;
+    let text = serde_json::to_string_pretty(&rounded(serde_json::to_value(report)?))?;
     if let Some(out) = out {
         ensure_parent(out)?;
         std::fs::write(out, format!("{text}\n")).map_err(|e| anyhow::anyhow!("writing {}: {e}", out.display()))?;
@@ -86,4 +96,49 @@ pub struct PerceptionModels {
     /// Directory of model files.
     #[arg(long)]
     pub models: Option<std::path::PathBuf>,
+}
+
+/// Significant digits kept in a JSON report: no measurement here is known
+/// to better than one part in a million, and f64 noise such as
+/// `1.1100000000097054` only hides the figure.
+pub const JSON_SIGNIFICANT_DIGITS: i32 = 6;
+
+/// The value with every float rounded to [`JSON_SIGNIFICANT_DIGITS`]
+/// significant digits (integers and everything else unchanged).
+pub fn rounded(value: serde_json::Value) -> serde_json::Value {
+    use serde_json::Value;
+    match value {
+        Value::Number(n) if n.is_f64() => {
+            let x = n.as_f64().unwrap_or(0.0);
+            if x == 0.0 || !x.is_finite() {
+                return Value::Number(n);
+            }
+            // Dividing by an exact power of ten (never by 0.01, which is not
+            // exact) keeps the rounded figure's shortest decimal form.
+            let e = JSON_SIGNIFICANT_DIGITS - 1 - x.abs().log10().floor() as i32;
+            let r = if e >= 0 {
+                let p = 10f64.powi(e);
+                (x * p).round() / p
+            } else {
+                let p = 10f64.powi(-e);
+                (x / p).round() * p
+            };
+            serde_json::Number::from_f64(r).map_or(Value::Number(n), Value::Number)
+        }
+        Value::Array(items) => Value::Array(items.into_iter().map(rounded).collect()),
+        Value::Object(map) => Value::Object(map.into_iter().map(|(k, v)| (k, rounded(v))).collect()),
+        other => other,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rounded;
+    use serde_json::json;
+
+    #[test]
+    fn reports_keep_six_significant_digits() {
+        let v = rounded(json!({"a": 1.1100000000097054, "b": [0.07503884251202367, 289.52353, 12345678.9], "n": 7, "z": 0.0, "s": "x"}));
+        assert_eq!(v, json!({"a": 1.11, "b": [0.0750388, 289.524, 12345700.0], "n": 7, "z": 0.0, "s": "x"}));
+    }
 }

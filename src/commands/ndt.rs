@@ -20,8 +20,10 @@ pub enum NdtCommand {
 
 #[derive(clap::Args)]
 pub struct AlignArgs {
+    /// The map (PCD) to align against.
     #[arg(long, value_name = "MAP.pcd")]
     map: PathBuf,
+    /// The scan (PCD) to align.
     #[arg(long, value_name = "SCAN.pcd")]
     scan: PathBuf,
     /// The initial `world_from_scan`: x,y,z (m),roll,pitch,yaw (rad).
@@ -33,6 +35,7 @@ pub struct AlignArgs {
     /// auto | gpu | cpu.
     #[arg(long)]
     backend: Option<String>,
+    /// Print the result as JSON.
     #[arg(long)]
     json: bool,
 }
@@ -75,6 +78,7 @@ pub fn run(cmd: NdtCommand) -> anyhow::Result<ExitCode> {
 
 #[derive(clap::Args)]
 pub struct OccupancyArgs {
+    /// The map (PCD) whose occupancy grid is drawn.
     #[arg(long, value_name = "MAP.pcd")]
     map: PathBuf,
     /// The PNG; the map_server pair (.pgm + .yaml) is written beside it.

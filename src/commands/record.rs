@@ -21,8 +21,10 @@ pub struct Args {
     /// Seconds to listen on UDP.
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
+    /// UDP port of the RS-16's point packets (MSOP).
     #[arg(long, default_value_t = MSOP_PORT)]
     pub msop_port: u16,
+    /// UDP port of the RS-16's device packets (DIFOP).
     #[arg(long, default_value_t = DIFOP_PORT)]
     pub difop_port: u16,
     /// Local address to listen on: the interface facing the sensor

@@ -13,6 +13,7 @@ use sheepdog_robot_io::types::LidarSweep;
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// The MCAP recording to replay.
     pub file: PathBuf,
     /// One JSON object per sweep (as `sheepdog lidar --json`).
     #[arg(long)]

@@ -38,9 +38,12 @@ pub struct Args {
     /// auto | gpu | cpu (the perception's LiDAR projection).
     #[arg(long)]
     pub backend: Option<String>,
-    /// Write the JSON report here.
+    /// Print the JSON report on stdout.
     #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub json: bool,
+    /// Write the JSON report here (parent folders created).
+    #[arg(long, short, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
     /// Write the loop's pose estimate (t, x, y, yaw every 0.1 s) as CSV.
     #[arg(long)]
     pub trajectory: Option<PathBuf>,
@@ -94,9 +97,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.trajectory {
         trajectory.write(path)?;
     }
-    if let Some(j) = &args.json {
+    if args.out.is_some() || args.json {
         let value = json!({ "seconds": robot.time_s() - t0, "link": stats, "loop": report });
-        std::fs::write(j, serde_json::to_string_pretty(&value)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
+        super::emit_report(&value, args.out.as_deref(), args.json)?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -35,6 +35,7 @@ pub struct Args {
     /// Robot configuration (safety distances, social distances, ...; see `sheepdog config`).
     #[arg(long)]
     pub robot: Option<PathBuf>,
+    /// Seed of the world: pedestrians, hot spots, sensor noise, odometry drift (default: the scenario's, 1).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Simulated seconds.
@@ -80,10 +81,13 @@ pub struct Args {
     /// Also write the LiDAR's UDP traffic as a pcap capture.
     #[arg(long)]
     pub pcap: Option<PathBuf>,
-    /// Write the JSON report here.
+    /// Print the JSON report on stdout (the summary stays on stderr).
     #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Bird's-eye PNG (default: next to the JSON report, else sim.png).
+    pub json: bool,
+    /// Write the JSON report here (parent folders created).
+    #[arg(long, short, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
+    /// Bird's-eye PNG (default: next to the --out report, else sim.png).
     #[arg(long)]
     pub png: Option<PathBuf>,
     /// Perception cycle: people within this range of the robot enter the
@@ -191,6 +195,7 @@ pub fn robot_config_for(scn: &Scenario, path: Option<&std::path::Path>) -> anyho
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(!(args.json && args.social.as_deref() == Some(std::path::Path::new("-"))), "--json and --social - would both write stdout: send one of them to a file (--out FILE.json, --social FILE)");
     let scn = scenario_of(&args)?;
     if args.no_robot {
         return super::sim_no_robot::run(&args, &scn);
@@ -199,10 +204,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return serve(&args, &scn, robot_toml);
     }
     let cfg = robot_config_for(&scn, args.robot.as_deref())?;
-    for out in [&args.record, &args.pcap, &args.json, &args.png, &args.trajectory, &args.build_map].into_iter().flatten() {
+    for out in [&args.record, &args.pcap, &args.out, &args.png, &args.trajectory, &args.build_map].into_iter().flatten() {
         super::ensure_parent(out)?;
     }
-    let png = args.png.clone().unwrap_or_else(|| match &args.json {
+    let png = args.png.clone().unwrap_or_else(|| match &args.out {
         Some(j) => j.with_extension("png"),
         None => PathBuf::from("sim.png"),
     });
@@ -309,7 +314,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(r) = &args.record {
         eprintln!("  recording         {}", r.display());
     }
-    if let Some(j) = &args.json {
+    if args.out.is_some() || args.json {
         let mut value = serde_json::to_value(&report)?;
         if let Some(obj) = value.as_object_mut() {
             let s = &loop_report.safety;
@@ -337,8 +342,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 obj.extend(m);
             }
         }
-        std::fs::write(j, serde_json::to_string_pretty(&value)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
-        eprintln!("  report            {}", j.display());
+        super::emit_report(&value, args.out.as_deref(), args.json)?;
+        if let Some(j) = &args.out {
+            eprintln!("  report            {}", j.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -379,9 +386,7 @@ fn serve(args: &Args, scn: &Scenario, robot_toml: &std::path::Path) -> anyhow::R
     }
     let report = sim.report(wall0.elapsed().as_secs_f64());
     eprintln!("sheepdog sim --serve: {:.0} s, {} commands received, {} collisions, robot walked {:.1} m", report.sim_seconds, report.commands_sent, report.collisions, report.robot_distance_m);
-    if let Some(j) = &args.json {
-        std::fs::write(j, serde_json::to_string_pretty(&report)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
-    }
+    super::emit_report(&report, args.out.as_deref(), args.json)?;
     Ok(ExitCode::SUCCESS)
 }
 

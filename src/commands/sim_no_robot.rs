@@ -17,8 +17,8 @@ pub fn run(args: &Args, scn: &Scenario) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     let report = world.report(wall0.elapsed().as_secs_f64());
     print_summary(&report);
-    if let Some(j) = &args.json {
-        std::fs::write(j, serde_json::to_string_pretty(&report)?).map_err(|e| anyhow::anyhow!("{}: {e}", j.display()))?;
+    super::emit_report(&report, args.out.as_deref(), args.json)?;
+    if let Some(j) = &args.out {
         eprintln!("  report            {}", j.display());
     }
     Ok(ExitCode::SUCCESS)

@@ -32,9 +32,9 @@ pub struct Args {
     /// Directory of frames (sorted by name; JPEG or PNG).
     #[arg(long)]
     dir: PathBuf,
-    /// Write annotated frames (IDs, social graph) here.
-    #[arg(long)]
-    out: Option<PathBuf>,
+    /// Write the annotated frames (IDs, social graph) into this folder.
+    #[arg(long, value_name = "DIR")]
+    draw: Option<PathBuf>,
     /// Print one JSON object per frame: {"frame", "t_s", "people": [{"id",
     /// "world_xy", "velocity_xy", "box_xyxy", "camera", "score", "confirmed"}],
     /// "edges": [{"a", "b", "distance_m", "level"}], "crowds": [{"id",
@@ -58,12 +58,12 @@ pub struct Args {
     /// detections and embeddings and print both trackers' figures.
     #[arg(long)]
     peer: bool,
-    /// Write the detections and embeddings per frame (the peer's input) here.
-    #[arg(long)]
-    dump: Option<PathBuf>,
+    /// Write the detections and embeddings per frame (the peer's input) here, as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    detections: Option<PathBuf>,
     /// Write the summary (timings, both trackers' figures) as JSON here.
-    #[arg(long)]
-    summary: Option<PathBuf>,
+    #[arg(long, short, value_name = "FILE.json")]
+    out: Option<PathBuf>,
 }
 
 fn positive_f64(s: &str) -> Result<f64, String> {
@@ -94,7 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut embedder = Embedder::load(device, &reid_path)?;
     let mut tracker = Tracker::new(TrackerConfig::default());
     let graph_cfg = SocialGraphConfig::default();
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.draw {
         std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     }
     let mut files = frames(&args.dir)?;
@@ -166,11 +166,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        if args.dump.is_some() || args.peer {
+        if args.detections.is_some() || args.peer {
             let d: Vec<_> = people.iter().map(|p| json!({ "box_xyxy": p.detection.box_xyxy, "score": p.detection.score, "embedding": p.embedding })).collect();
             dump.push(json!({ "frame": name, "detections": d }));
         }
-        if let Some(out) = &args.out {
+        if let Some(out) = &args.draw {
             let confirmed: Vec<(u64, BoxXyxy)> = tracks.iter().filter(|t| t.2).map(|t| (t.0, t.1)).collect();
             let mut canvas = image::DynamicImage::ImageRgba8(img).to_rgb8();
             draw_camera_overlay(&mut canvas, &confirmed, &monocular_graph(&confirmed, &graph_cfg));
@@ -200,7 +200,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ours_long,
         LONG_TRACK_FRAMES
     );
-    if let Some(path) = &args.dump {
+    if let Some(path) = &args.detections {
         let mut f = super::create_out(path)?;
         writeln!(f, "{}", serde_json::Value::Array(dump.clone()))?;
     }
@@ -210,7 +210,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("{:<25} {ours_ids:>3}   {ours_long:>3}", "sheepdog (DensePeds)");
         eprintln!("{:<25} {:>3}   {:>3}", peer.0, peer.1, peer.2);
     }
-    if let Some(path) = &args.summary {
+    if let Some(path) = &args.out {
         let s = json!({
             "adapter": adapter,
             "frames": files.len(),

@@ -25,6 +25,7 @@ pub struct CrowdMoveArgs {
     /// PPO samples (robot steps).
     #[arg(long, default_value_t = 100_000)]
     steps: usize,
+    /// Seed: training is deterministic per seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Imitation samples per DAgger round (0: no imitation; ignored with --init).
