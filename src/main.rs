@@ -203,3 +203,80 @@ mod cli_conventions {
         }
     }
 }
+
+/// Every `cargo run ... -- COMMAND ...` line of the README's shell blocks
+/// parses with today's flags, so the README cannot drift from the command
+/// line (placeholder lines with `[optional]` parts are left out).
+#[cfg(test)]
+mod readme_commands {
+    use clap::Parser;
+
+    /// The sheepdog arguments of each complete example line (continuations
+    /// joined; comments, pipes, redirections and `&&` tails cut).
+    fn examples(readme: &str) -> Vec<(usize, Vec<String>)> {
+        let mut out = Vec::new();
+        let mut in_sh = false;
+        let mut pending: Option<(usize, String)> = None;
+        for (i, line) in readme.lines().enumerate() {
+            if line.starts_with("```") {
+                in_sh = line.trim() == "```sh" || line.trim() == "```bash";
+                continue;
+            }
+            if !in_sh {
+                continue;
+            }
+            let text = match pending.take() {
+                Some((start, mut acc)) => {
+                    acc.push(' ');
+                    acc.push_str(line.trim());
+                    (start, acc)
+                }
+                None => (i + 1, line.trim().trim_start_matches("$ ").to_string()),
+            };
+            if text.1.ends_with('\\') {
+                pending = Some((text.0, text.1.trim_end_matches('\\').to_string()));
+                continue;
+            }
+            let (start, cmd) = text;
+            // The sheepdog part: after `cargo run [--release] [-p ...] -- `, up to a comment, pipe, redirection or `&&`.
+            for part in cmd.split("&&") {
+                let Some(pos) = part.find("cargo run") else { continue };
+                let Some(dash) = part[pos..].find(" -- ") else { continue };
+                if part[pos..pos + dash].contains(" -p ") || part[pos..pos + dash].contains("--example") {
+                    continue;
+                }
+                let tail = &part[pos + dash + 4..];
+                let tail = tail.split(['#', '|', '>', '&']).next().unwrap_or("").trim();
+                if tail.contains('[') || tail.contains("...") {
+                    continue;
+                }
+                out.push((start, tail.split_whitespace().map(str::to_string).collect()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_check_catches_a_stale_example() {
+        let stale = "```sh\ncargo run --release -- sim --seed 7 \\\n    --json out/sim.json   # old form\ncargo run -- detect --json a.jpg | head\n```\n";
+        let found = examples(stale);
+        assert_eq!(found, vec![(2, ["sim", "--seed", "7", "--json", "out/sim.json"].map(String::from).to_vec()), (4, ["detect", "--json", "a.jpg"].map(String::from).to_vec())]);
+        assert!(super::Cli::try_parse_from(std::iter::once("sheepdog".to_string()).chain(found[0].1.iter().cloned())).is_err());
+        assert!(super::Cli::try_parse_from(std::iter::once("sheepdog".to_string()).chain(found[1].1.iter().cloned())).is_ok());
+    }
+
+    #[test]
+    fn every_readme_example_parses() {
+        let readme = include_str!("../README.md");
+        let found = examples(readme);
+        assert!(found.len() >= 30, "only {} examples found: is the extraction broken?", found.len());
+        let failures: Vec<String> = found
+            .iter()
+            .filter_map(|(line, args)| {
+                let argv = std::iter::once("sheepdog".to_string()).chain(args.iter().cloned());
+                super::Cli::try_parse_from(argv).err().map(|e| format!("README.md:{line}: sheepdog {}\n{}", args.join(" "), e.render()))
+            })
+            .collect();
+        assert!(failures.is_empty(), "README examples that do not parse:\n{}", failures.join("\n"));
+    }
+}
