@@ -4,8 +4,10 @@
 #   mesa-vulkan-drivers libvulkan1  Mesa's lavapipe, the software Vulkan adapter
 #                                   the GPU kernels run on where no GPU exists
 #   espeak-ng                       speaks the neutral-voice distancing cue
+#   ffmpeg                          decodes video files and streams (track --video,
+#                                   video: camera sources) and makes the video tests' mp4
 set -euo pipefail
-packages=(mesa-vulkan-drivers libvulkan1 espeak-ng)
+packages=(mesa-vulkan-drivers libvulkan1 espeak-ng ffmpeg)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -32,7 +32,7 @@ enum Command {
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
     // -- robot-io commands (lidar, sim, record, replay) are added below this line --
-    /// Decode an RS-16 pcap capture and print each sweep's points.
+    /// Decode an RS-16 pcap or pcapng capture and print each sweep's points.
     Lidar(commands::lidar::Args),
     /// Run the control loop on the simulated robot (campus or a scene) and report.
     Sim(commands::sim::Args),
@@ -40,15 +40,15 @@ enum Command {
     Run(commands::run::Args),
     /// The robot configuration (robot.toml): print the defaults or check a file.
     Config(commands::config::Args),
-    /// Record the RS-16's traffic (UDP or a pcap) to MCAP.
+    /// Record the RS-16's traffic (UDP, or a pcap / pcapng capture) to MCAP.
     Record(commands::record::Args),
-    /// Replay an MCAP recording through the drivers.
+    /// Replay an MCAP recording through the drivers, or through the whole control loop (--out NEW.mcap).
     Replay(commands::replay::Args),
     // -- nav commands (eval, track) are added below this line --
     /// Evaluations against ground truth (trajectory prediction on ETH/UCY, ...).
     #[command(subcommand)]
     Eval(commands::eval::EvalCommand),
-    /// Track people through a video (frames in a directory): YOLOv8n + OSNet + DensePeds.
+    /// Track people through a video (frames in a directory, or a video file or stream): YOLOv8n + OSNet + DensePeds.
     Track(commands::track::Args),
     /// NDT scan matching: align a scan against a map.
     #[command(subcommand)]

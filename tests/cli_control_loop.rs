@@ -104,14 +104,19 @@ fn sheepdog_run_drives_a_served_simulator_as_sim_does() {
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    let run_csv = dir.join("run.csv");
-    let out = sheepdog().args(["run", "--backend", "cpu", "--duration", "8", "--robot"]).arg(&robot_toml).arg("--trajectory").arg(&run_csv).output().expect("sheepdog run");
+    let (run_csv, run_json) = (dir.join("run.csv"), dir.join("run.json"));
+    let out = sheepdog().args(["run", "--backend", "cpu", "--duration", "8", "--robot"]).arg(&robot_toml).arg("--trajectory").arg(&run_csv).arg("--json").arg(&run_json).output().expect("sheepdog run");
     let server_done = server.wait().expect("sim --serve");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(server_done.success());
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&served).unwrap()).unwrap();
     assert!(report["commands_sent"].as_u64().unwrap() > 700, "{report}");
     assert_eq!(report["collisions"], 0);
+    // The live RS-16 (its UDP packets through the driver) drives the
+    // perception: one cycle per sweep, 10 Hz over the 8 s.
+    let ran: serde_json::Value = serde_json::from_slice(&std::fs::read(&run_json).unwrap()).unwrap();
+    let cycles = ran["loop"]["perception_cycles"].as_u64().unwrap();
+    assert!((70..=82).contains(&cycles), "{cycles} perception cycles in 8 s of live sweeps");
     // The same patrol in `sheepdog sim`: the path the outside loop walked
     // lies on the path the in-process loop walked.
     let sim_csv = dir.join("sim.csv");
@@ -141,6 +146,13 @@ fn run_refuses_to_start_naming_what_is_silent() {
         .replace("192.168.123.162:8008", "127.0.0.1:0")
         .replace("192.168.123.10:8007", "127.0.0.1:9")
         .replace("startup_timeout_s = 5.0", "startup_timeout_s = 0.5");
+    // V4L2 is in the binary: a camera device that is not there is named as such.
+    let no_device = loopback.replace("v4l2:/dev/video0", "v4l2:/dev/sheepdog-no-such-video0");
+    std::fs::write(&robot_toml, &no_device).unwrap();
+    let out = sheepdog().args(["run", "--backend", "cpu", "--robot"]).arg(&robot_toml).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/dev/sheepdog-no-such-video0") && err.contains("no such V4L2 camera device"), "{err}");
     let loopback = (0..4).fold(loopback, |t, i| t.replace(&format!("v4l2:/dev/video{i}"), "udp:127.0.0.1:0"));
     std::fs::write(&robot_toml, loopback).unwrap();
     let out = sheepdog().args(["run", "--backend", "cpu", "--robot"]).arg(&robot_toml).output().unwrap();

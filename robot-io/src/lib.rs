@@ -7,7 +7,9 @@
 //! - [`laikago`]: Unitree legged SDK high-level UDP link (HighCmd/HighState);
 //! - [`packets`]: bad-packet accounting shared by every decoder;
 //! - [`robot`]: the `Robot` interface the control loop talks to (real or simulated);
+//! - [`replay`]: a recording as a `Robot`, so the control loop runs on recorded data;
 //! - [`lidar_rx`]: the RS-16 on UDP, drained into the driver;
+//! - [`video`]: video files and streams through the ffmpeg binary, as camera frames;
 //! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback.
 
 pub mod audio;
@@ -23,12 +25,14 @@ pub mod packets;
 pub mod pcap;
 pub mod robot;
 pub mod real;
+pub mod replay;
 pub mod rs16;
 pub mod sim;
 pub mod types;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod v4l2;
+pub mod video;
 
 pub use error::{Result, RobotIoError};
 

@@ -1,7 +1,8 @@
 //! The real robot behind the `Robot` interface: the Laikago's high-level
 //! UDP link, the RS-16 on UDP (MSOP and DIFOP ports, packets only from the
-//! sensor's address), the cameras (image directories, box cameras on UDP,
-//! V4L2 with the `v4l2` feature), paced by the wall clock.
+//! sensor's address), the cameras (image directories, video files and
+//! streams through ffmpeg, box cameras on UDP, V4L2 with the `v4l2`
+//! feature), paced by the wall clock.
 
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
@@ -24,18 +25,27 @@ pub enum CameraSource {
     Dir { path: PathBuf, fps: f64 },
     /// A Video4Linux2 device.
     V4l2(PathBuf),
+    /// A video file or stream (mp4, webm, rtsp://...), decoded by ffmpeg at its own rate.
+    Video(String),
 }
 
 impl CameraSource {
-    /// `udp:HOST:PORT`, `dir:PATH`, `v4l2:/dev/videoN`.
+    /// `udp:HOST:PORT`, `dir:PATH`, `v4l2:/dev/videoN`, `video:FILE|URL`.
     pub fn parse(spec: &str) -> std::result::Result<Self, String> {
-        let (kind, rest) = spec.split_once(':').ok_or_else(|| format!("camera source `{spec}`: expected udp:HOST:PORT, dir:PATH or v4l2:DEVICE"))?;
+        let (kind, rest) = spec.split_once(':').ok_or_else(|| format!("camera source `{spec}`: expected udp:HOST:PORT, dir:PATH, v4l2:DEVICE or video:FILE|URL"))?;
         match kind {
             "udp" => rest.parse().map(Self::Udp).map_err(|_| format!("camera source `{spec}`: `{rest}` is not HOST:PORT")),
             "dir" => Ok(Self::Dir { path: rest.into(), fps: 10.0 }),
             "v4l2" => Ok(Self::V4l2(rest.into())),
-            other => Err(format!("camera source `{spec}`: unknown kind `{other}` (udp, dir, v4l2)")),
+            "video" if !rest.is_empty() => Ok(Self::Video(rest.into())),
+            "video" => Err(format!("camera source `{spec}`: video: needs a file or URL")),
+            other => Err(format!("camera source `{spec}`: unknown kind `{other}` (udp, dir, v4l2, video)")),
         }
+    }
+
+    /// Whether the camera delivers pictures (for the detector) rather than boxes.
+    pub fn gives_pictures(&self) -> bool {
+        !matches!(self, Self::Udp(_))
     }
 }
 
@@ -58,6 +68,7 @@ pub struct RealRobotSetup {
 enum CameraDriver {
     Udp(BoxCameraReceiver),
     Dir { source: ImageDirSource, next_t: f64 },
+    Video { source: crate::video::VideoSource, next_t: f64 },
     #[cfg(feature = "v4l2")]
     V4l2(crate::v4l2::V4l2Camera),
 }
@@ -94,6 +105,7 @@ impl RealRobot {
             cameras.push(match source {
                 CameraSource::Udp(addr) => CameraDriver::Udp(BoxCameraReceiver::bind(*addr, vec![info.clone()], None)?),
                 CameraSource::Dir { path, fps } => CameraDriver::Dir { source: ImageDirSource::open(path, info.clone(), *fps)?, next_t: 0.0 },
+                CameraSource::Video(src) => CameraDriver::Video { source: crate::video::VideoSource::open(src, info.clone(), None)?, next_t: 0.0 },
                 #[cfg(feature = "v4l2")]
                 CameraSource::V4l2(dev) => CameraDriver::V4l2(crate::v4l2::V4l2Camera::open(dev, info.intrinsics.width, info.intrinsics.height, info.clone())?),
                 #[cfg(not(feature = "v4l2"))]
@@ -160,6 +172,16 @@ impl RealRobot {
                     if now >= *next_t {
                         *next_t = now + 1.0 / source.fps;
                         if let Some(mut f) = source.next_frame() {
+                            f.stamp = now;
+                            out.push(f);
+                        }
+                    }
+                }
+                // A video plays at its own rate on the wall clock and ends with its last frame.
+                CameraDriver::Video { source, next_t } => {
+                    if now >= *next_t {
+                        *next_t = now + 1.0 / source.fps;
+                        if let Some(mut f) = source.next_frame()? {
                             f.stamp = now;
                             out.push(f);
                         }
@@ -257,6 +279,10 @@ mod tests {
         assert_eq!(CameraSource::parse("dir:/data/cam0").unwrap(), CameraSource::Dir { path: "/data/cam0".into(), fps: 10.0 });
         assert!(CameraSource::parse("udp:7600").unwrap_err().contains("HOST:PORT"));
         assert!(CameraSource::parse("rtsp:x").unwrap_err().contains("unknown kind"));
+        assert_eq!(CameraSource::parse("video:rtsp://10.0.0.5/cam").unwrap(), CameraSource::Video("rtsp://10.0.0.5/cam".into()));
+        assert!(CameraSource::parse("video:").unwrap_err().contains("needs a file"));
+        assert!(!CameraSource::parse("udp:127.0.0.1:7600").unwrap().gives_pictures());
+        assert!(CameraSource::parse("dir:/x").unwrap().gives_pictures());
         assert!(CameraSource::parse("/dev/video0").unwrap_err().contains("expected"));
     }
 }

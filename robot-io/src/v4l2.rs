@@ -119,7 +119,11 @@ mod device {
             // SAFETY: a valid C string; the descriptor is owned by the returned value.
             let fd = unsafe { libc::open(c.as_ptr(), libc::O_RDWR) };
             if fd < 0 {
-                return Err(RobotIoError::file(path, std::io::Error::last_os_error()));
+                let e = std::io::Error::last_os_error();
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    return Err(RobotIoError::malformed(path, format!("no such V4L2 camera device ({e}): is the camera connected? `ls /dev/video*` lists the devices there are")));
+                }
+                return Err(RobotIoError::file(path, e));
             }
             let mut cam = Self { fd, path: path.to_path_buf(), bufs: Vec::new(), width, height, pixel_format: PIX_YUYV, stride: 0, camera, start: std::time::Instant::now() };
             let mut cap = [0u8; SIZEOF_CAPABILITY];

@@ -9,7 +9,7 @@ use sheepdog_robot_io::capture::decode_pcap;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A classic pcap capture of the sensor's UDP traffic (MSOP 6699, DIFOP 7788).
+    /// A pcap or pcapng capture (Wireshark's default; told by the magic) of the sensor's UDP traffic (MSOP 6699, DIFOP 7788).
     pub file: PathBuf,
     /// One JSON object per sweep: {"sweep", "points", "first": [[x, y, z, intensity, ring], ...]}.
     #[arg(long)]

@@ -18,6 +18,7 @@ pub mod map;
 pub mod ndt;
 pub mod record;
 pub mod replay;
+pub mod replay_loop;
 pub mod run;
 pub mod run_outputs;
 pub mod sim;

@@ -15,7 +15,7 @@ pub struct Args {
     /// Output MCAP file.
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Convert this pcap capture instead of listening on UDP.
+    /// Convert this pcap or pcapng capture instead of listening on UDP.
     #[arg(long)]
     pub pcap: Option<PathBuf>,
     /// Seconds to listen on UDP.

@@ -3,13 +3,18 @@
 //! cameras. Refuses to start, naming what is silent, when a sensor or the
 //! link does not answer within the configured timeout. Stops cleanly on
 //! SIGINT / SIGTERM or when the stop file appears: zero velocity, then exit.
+//! The live RS-16's sweeps (its UDP packets through the driver) drive the
+//! perception, one cycle per sweep; cameras that give pictures (image
+//! folders, videos, V4L2) go through the detector and re-id network, box
+//! cameras (`sim --serve`) give their boxes.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use serde_json::json;
-use sheepdog_engine::{BackendKind, Device};
+use sheepdog_engine::detect::resolve_model;
+use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
 use sheepdog_mission::control::LoopParts;
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
@@ -35,9 +40,9 @@ pub struct Args {
     /// People within this range enter the social graph, metres; 0 turns the perception off.
     #[arg(long, default_value_t = 10.0)]
     pub perception_range: f64,
-    /// auto | gpu | cpu (the perception's LiDAR projection).
-    #[arg(long)]
-    pub backend: Option<String>,
+    /// The perception's backend and, for cameras that give pictures, its detector and re-id network.
+    #[command(flatten)]
+    pub nets: super::PerceptionModels,
     /// Write the JSON report here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -59,10 +64,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     eprintln!("sheepdog run: link, LiDAR and {} cameras answering", cfg.cameras.len());
     let rig = robot.cameras().to_vec();
     let perception = if args.perception_range > 0.0 {
-        let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
+        let device = Device::new(BackendKind::resolve(args.nets.backend.as_deref())?)?;
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
         let pcfg = PerceptionConfig { graph: cfg.social.clone(), working_range_m: args.perception_range, ..PerceptionConfig::default() };
-        Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), None, None, pcfg)?)
+        // Pictures need the networks; a rig of box cameras does without them.
+        let (detector, embedder) = if setup.cameras.iter().any(|(_, s)| s.gives_pictures()) {
+            let det = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
+            let reid = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
+            eprintln!("perception: detector {}, re-id {}", det.display(), reid.display());
+            (Some(Detector::load(device.clone(), &det, DetectConfig::default())?), Some(Embedder::load(device.clone(), &reid)?))
+        } else {
+            (None, None)
+        };
+        Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), detector, embedder, pcfg)?)
     } else {
         None
     };

@@ -37,8 +37,9 @@ pub struct CameraConfig {
     /// Viewing direction, degrees counter-clockwise from forward.
     pub yaw_deg: f64,
     /// Where frames come from on the real robot: `v4l2:/dev/videoN`,
-    /// `dir:PATH` (an image directory), or `udp:HOST:PORT` (box frames, as
-    /// the simulator's server sends them).
+    /// `dir:PATH` (an image directory), `video:FILE|URL` (a video file or
+    /// RTSP stream through ffmpeg), or `udp:HOST:PORT` (box frames, as the
+    /// simulator's server sends them).
     pub source: String,
 }
 
