@@ -133,14 +133,21 @@ fn ndt_align_recovers_a_known_pose_and_occupancy_writes_the_grid() {
     assert!(occ.status.success(), "{}", String::from_utf8_lossy(&occ.stderr));
     let yaml = std::fs::read_to_string(dir.join("grid.yaml")).unwrap();
     assert!(yaml.contains("image: grid.pgm") && yaml.contains("resolution: 0.1"), "{yaml}");
-    let img = image::open(&png).unwrap().to_luma8();
-    let (w, h) = img.dimensions();
+    // The map is the map_server pair; the PNG is its picture, one pixel a cell.
+    let grid = sheepdog_localization::read_map_server(&dir.join("grid.yaml")).unwrap();
+    let (w, h) = (grid.width as u32, grid.height as u32);
     assert!(w > 190 && h > 190, "{w} x {h}");
-    let occupied = img.pixels().filter(|p| p.0[0] < 50).count();
-    let free = img.pixels().filter(|p| p.0[0] > 200).count();
+    assert_eq!(image::open(&png).unwrap().to_rgb8().dimensions(), (w, h), "the picture has a pixel per cell");
+    let occupied = grid.cells.iter().filter(|c| **c == sheepdog_localization::Cell::Occupied).count();
+    let free = grid.cells.iter().filter(|c| **c == sheepdog_localization::Cell::Free).count();
     // Box perimeters: 6 + 8 + 9 m of wall at 0.1 m cells, about 230 cells (one or two cells thick).
     assert!(occupied > 150 && occupied < 1200, "{occupied} occupied cells");
-    assert!(free > 30_000, "{free} free cells");
+    // Cells the scans crossed (20,327 when this was written; the PNG count
+    // this replaced took map_server's unknown grey, 205, for free as well).
+    let unknown = grid.cells.iter().filter(|c| **c == sheepdog_localization::Cell::Unknown).count();
+    assert!(free > 15_000, "{free} free cells");
+    assert_eq!(occupied + free + unknown, (w * h) as usize);
+    assert!(unknown > 0, "the corners the scans never reached are unknown");
     assert!(dir.join("grid.pgm").exists());
     std::fs::remove_dir_all(&dir).ok();
 }

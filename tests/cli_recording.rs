@@ -309,3 +309,82 @@ fn sim_live_serves_the_run_to_a_foxglove_client_on_loopback() {
     assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("ws://127.0.0.1:{port}")));
     let _ = std::fs::remove_file(&png);
 }
+
+/// The official Python reader (CRCs validated, every message decoded
+/// against its schema by `mcap-protobuf-support`) on the grids of a
+/// recording: `[columns, cells, cell size, occupied cells]` per message.
+const GRID_DECODE: &str = r#"
+import sys, json
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+grids, n = [], 0
+with open(sys.argv[1], "rb") as f:
+    factory = DecoderFactory()
+    for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+        n += 1
+        if schema is not None and schema.name == "foxglove.Grid":
+            m = factory.decoder_for(channel.message_encoding, schema)(message.data)
+            grids.append([m.column_count, len(m.data), m.cell_size.x, sum(1 for b in m.data if b == 100)])
+print(json.dumps({"messages": n, "grids": grids}))
+"#;
+
+#[test]
+fn the_planning_map_is_recorded_as_a_foxglove_grid_when_it_changes() {
+    use sheepdog_localization::{write_map_server, Cell, OccupancyGrid};
+    let dir = std::env::temp_dir().join(format!("sheepdog-cli-grid-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // The robot's map: the whole 100 m campus free, at 0.25 m (the
+    // simulator's world is never read by the planner: what the sweeps
+    // show it marks occupied as the run goes).
+    let map = OccupancyGrid::new(0.25, [-50.0, -50.0], 400, 400, Cell::Free);
+    let yaml = dir.join("map.yaml");
+    write_map_server(&map, &yaml).unwrap();
+    let mcap = dir.join("run.mcap");
+    let out = sheepdog()
+        .args(["sim", "--seed", "4", "--duration", "11", "--pedestrians", "5", "--perception-range", "0", "--planner", "lattice", "--planning-map"])
+        .arg(&yaml)
+        .arg("--record")
+        .arg(&mcap)
+        .arg("--png")
+        .arg(dir.join("sim.png"))
+        .output()
+        .expect("run sheepdog sim");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = McapFile::read(&mcap).expect("the recording");
+    let channel = file.channels.values().find(|c| c.topic == "/map/occupancy").expect("a /map/occupancy channel");
+    assert_eq!(file.schemas.get(&channel.schema_id).map(|s| s.name.as_str()), Some("foxglove.Grid"));
+    let grids: Vec<(f64, messages::Grid)> = file.topic("/map/occupancy").map(|m| (m.log_time_ns as f64 * 1e-9, messages::Grid::decode(&m.data[..]).unwrap())).collect();
+    // Written at the start (the map is known) and when it changed, never
+    // closer than 5 s: in 11 s, two or three copies.
+    assert!((2..=3).contains(&grids.len()), "{} grids", grids.len());
+    for w in grids.windows(2) {
+        assert!(w[1].0 - w[0].0 >= 5.0 - 1e-6, "grids {:.2} s apart", w[1].0 - w[0].0);
+    }
+    let occupied = |g: &messages::Grid| g.data.iter().filter(|&&b| b == 100).count();
+    let (_, first) = &grids[0];
+    assert_eq!((first.column_count, first.row_stride, first.cell_stride), (400, 400, 1));
+    assert_eq!(first.cell_size.as_ref().map(|c| (c.x, c.y)), Some((0.25, 0.25)));
+    let origin = first.pose.as_ref().and_then(|p| p.position.as_ref()).map(|p| (p.x, p.y));
+    assert_eq!(origin, Some((-50.0, -50.0)), "the grid's lower-left corner");
+    assert_eq!(first.data.len(), 400 * 400);
+    // The first copy is the map as read (all free) ...
+    assert!(first.data.iter().all(|&b| b == 0), "{} cells not free in the map as read", first.data.iter().filter(|&&b| b != 0).count());
+    // ... the last has the walls the sweeps saw marked occupied.
+    let (_, last) = grids.last().unwrap();
+    assert!(occupied(last) > 100, "{} occupied cells after 11 s of sweeps", occupied(last));
+    // The official reader reads the file whole and decodes the same grids.
+    let python = Command::new("python3").args(["-c", "import mcap, zstandard, mcap_protobuf.decoder"]).output().map(|o| o.status.success()).unwrap_or(false);
+    assert!(python || std::env::var_os("CI").is_none(), "CI: python3 with mcap and mcap-protobuf-support must be installed (scripts/install-deps.sh)");
+    if python {
+        let out = Command::new("python3").args(["-c", GRID_DECODE]).arg(&mcap).output().unwrap();
+        assert!(out.status.success(), "python reader: {}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["messages"].as_u64(), Some(file.messages.len() as u64), "every message read");
+        let want: Vec<serde_json::Value> = grids.iter().map(|(_, g)| serde_json::json!([400, 160000, 0.25, occupied(g)])).collect();
+        assert_eq!(v["grids"], serde_json::Value::Array(want));
+    } else {
+        eprintln!("SKIPPED the Python half: python3 with `mcap`, `zstandard` and `mcap-protobuf-support` is not installed (scripts/install-deps.sh)");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -5,6 +5,10 @@
 
 use std::process::Command;
 
+use sheepdog_perception::draw::{CROWD, DANGER, WARNING};
+/// The working range's circle (as `sheepdog sim` draws it).
+const RANGE: image::Rgb<u8> = image::Rgb([90, 90, 200]);
+
 fn sim(dir: &std::path::Path, name: &str, extra: &[&str]) -> (serde_json::Value, image::RgbImage) {
     let (json, png) = (dir.join(format!("{name}.json")), dir.join(format!("{name}.png")));
     let out = Command::new(env!("CARGO_BIN_EXE_sheepdog"))
@@ -33,14 +37,20 @@ fn sim_picture_shows_tracks_graph_and_crowds() {
     assert!(p["crowds_seen"].as_u64().unwrap_or(0) >= 2, "{p}");
     assert!(without.get("perception").is_none());
     // The same run (same seed) without perception gives the same world
-    // picture; the differences are the overlay, in its colours.
+    // picture; the differences are the overlay, in its colours. Counted in
+    // the middle of the map, around the robot (at 5 s it is within 15 m of
+    // the centre), so that the legend's samples of the same colours in the
+    // corners do not count.
     assert_eq!(img.dimensions(), plain.dimensions());
-    let count = |c: [u8; 3]| img.pixels().zip(plain.pixels()).filter(|(a, b)| a != b && a.0 == c).count();
-    let range_circle = count([90, 90, 200]);
-    let nodes = count([30, 60, 200]);
-    let edges = count([235, 190, 0]) + count([220, 0, 0]);
+    let middle = |x: u32, y: u32| (250..750).contains(&x) && (330..750).contains(&y);
+    let count_if = |f: &dyn Fn([u8; 3]) -> bool| img.enumerate_pixels().zip(plain.pixels()).filter(|((x, y, a), b)| middle(*x, *y) && a != b && f(a.0)).count();
+    let count = |c: image::Rgb<u8>| count_if(&|p| p == c.0);
+    let range_circle = count(RANGE);
+    let palette: Vec<[u8; 3]> = sheepdog_viz::palette::ULTRALYTICS.to_vec();
+    let nodes = count_if(&|p| palette.contains(&p));
+    let edges = count(WARNING) + count(DANGER);
     assert!(range_circle > 300, "working-range circle: {range_circle} px");
-    assert!(nodes > 50, "track nodes: {nodes} px");
+    assert!(nodes > 50, "track nodes and their ID labels: {nodes} px");
     // At 5 s (seed 1) the last cycle has pairs standing too close: crowds
     // (two with the simulator's hot-spot crowds, one before them).
     let last = &p["last_cycle"];
@@ -48,6 +58,6 @@ fn sim_picture_shows_tracks_graph_and_crowds() {
     let crowds = last["crowds"].as_array().cloned().unwrap_or_default();
     assert!(!crowds.is_empty() && crowds.iter().all(|c| c["members"].as_array().map_or(0, |m| m.len()) >= 2), "{last}");
     assert!(edges > 5, "edges drawn: {edges} px ({last})");
-    assert!(count([150, 60, 170]) > 20, "crowd boxes drawn ({last})");
+    assert!(count(CROWD) > 20, "crowd hulls drawn ({last})");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -169,7 +169,7 @@ fn detect_batch(detector: &mut Detector, batch: &[Loaded], args: &Args, adapter:
             if let Err(err) = super::ensure_parent(&target) {
                 eprintln!("error: {err:#}");
             }
-            let mut canvas = img.clone();
+            let mut canvas = image::DynamicImage::ImageRgba8(img.clone()).to_rgb8();
             draw_detections(&mut canvas, &dets);
             if let Err(err) = canvas.save(&target) {
                 failures += 1;

@@ -25,6 +25,7 @@ pub mod sim_mapping;
 pub mod sim_mission;
 pub mod sim_no_robot;
 pub mod sim_perception;
+pub mod sim_picture;
 pub mod track;
 
 use std::path::Path;

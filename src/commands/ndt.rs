@@ -3,14 +3,15 @@
 //! printed with its health; and `sheepdog occupancy --map MAP.pcd -o grid.png`:
 //! the map's occupancy grid as PNG and as the ROS map_server pair.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
 use serde_json::json;
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_localization::{occupancy_from_map, read_pcd, write_map_server, write_png, NdtAlignConfig, NdtAligner, NdtMap, NdtMapConfig, OccupancyConfig, Pose6};
+use sheepdog_localization::{occupancy_from_map, read_pcd, write_map_server, NdtAlignConfig, NdtAligner, NdtMap, NdtMapConfig, OccupancyConfig, OccupancyGrid, Pose6};
+use sheepdog_planning::{CostMap, CostMapConfig, PatrolGraph, PatrolGraphConfig};
 
 #[derive(clap::Subcommand)]
 pub enum NdtCommand {
@@ -77,7 +78,8 @@ pub fn run(cmd: NdtCommand) -> anyhow::Result<ExitCode> {
 pub struct OccupancyArgs {
     #[arg(long, value_name = "MAP.pcd")]
     map: PathBuf,
-    /// The PNG; the map_server pair (.pgm + .yaml) is written beside it.
+    /// The picture (grid, patrol graph, legend, scale bar); the map itself
+    /// is the map_server pair (.pgm + .yaml) written beside it.
     #[arg(short, long, value_name = "grid.png")]
     out: PathBuf,
     /// Cell size, metres.
@@ -88,8 +90,34 @@ pub struct OccupancyArgs {
 pub fn occupancy(args: OccupancyArgs) -> anyhow::Result<ExitCode> {
     let cloud = read_pcd(&args.map)?;
     let grid = occupancy_from_map(&cloud.points, &OccupancyConfig { resolution_m: args.resolution, ..Default::default() })?;
-    write_png(&grid, &args.out)?;
+    super::ensure_parent(&args.out)?;
     let yaml = write_map_server(&grid, &args.out.with_extension("yaml"))?;
-    eprintln!("occupancy: {} x {} cells of {} m from {} points: {}, {} (+ .pgm)", grid.width, grid.height, grid.resolution_m, cloud.len(), args.out.display(), yaml.display());
+    let graph = occupancy_picture(&grid, &args.map, &args.out)?;
+    eprintln!(
+        "occupancy: {} x {} cells of {} m from {} points: {} (+ .pgm), picture {} (patrol graph: {} nodes, {} edges)",
+        grid.width,
+        grid.height,
+        grid.resolution_m,
+        cloud.len(),
+        yaml.display(),
+        args.out.display(),
+        graph.nodes.len(),
+        graph.edges.len()
+    );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The picture a person reads: the grid, the patrol graph the mission
+/// would derive from it (cost map with the planner's defaults), a title,
+/// a legend and a metre scale bar.
+pub fn occupancy_picture(grid: &OccupancyGrid, source: &Path, png: &Path) -> anyhow::Result<PatrolGraph> {
+    let costmap = CostMap::from_grid(grid, &CostMapConfig::default());
+    let graph = PatrolGraph::from_costmap(&costmap, &PatrolGraphConfig::default());
+    let mut img = sheepdog_planning::draw(grid, &graph);
+    let name = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let head = format!("occupancy grid of {name}");
+    let sub = format!("{} x {} cells of {} m ({:.0} x {:.0} m)", grid.width, grid.height, grid.resolution_m, grid.width as f64 * grid.resolution_m, grid.height as f64 * grid.resolution_m);
+    sheepdog_planning::annotate(&mut img, grid, &[&head, &sub], &sheepdog_planning::grid_legend(&graph));
+    img.save(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
+    Ok(graph)
 }

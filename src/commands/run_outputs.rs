@@ -1,11 +1,14 @@
 //! What a run of the control loop writes besides its report: the MCAP
-//! recording, the live Foxglove view and the social-distancing result of
-//! every perception cycle as JSON lines. One call per loop step.
+//! recording (with the planning map as a `foxglove.Grid` whenever it
+//! changed, at most every `MAP_EVERY_S`), the live Foxglove view and the
+//! social-distancing result of every perception cycle as JSON lines. One
+//! call per loop step.
 
 use std::io::Write;
 use std::net::SocketAddr;
 use std::path::Path;
 
+use sheepdog_localization::{Cell, OccupancyGrid};
 use sheepdog_mission::control::StepOutput;
 use sheepdog_mission::ControlLoop;
 use sheepdog_perception::social_frame::social_frame;
@@ -14,9 +17,29 @@ use sheepdog_robot_io::mcap::live::FoxgloveLive;
 use sheepdog_robot_io::robot::Observations;
 use sheepdog_robot_io::types::{CameraInfo, Pose2};
 
+/// The planning map goes into the recording at most this often, seconds
+/// (the planner rebuilds it every few seconds as the sweeps come in; each
+/// copy is the whole grid).
+pub const MAP_EVERY_S: f64 = 5.0;
+
+/// A grid's cells as `foxglove.Grid` wants them: 0 free, 100 occupied, 255
+/// unknown (ROS's -1), rows from the lowest y as the grid keeps them.
+pub fn grid_cells(grid: &OccupancyGrid) -> Vec<u8> {
+    grid.cells
+        .iter()
+        .map(|c| match c {
+            Cell::Free => 0,
+            Cell::Occupied => 100,
+            Cell::Unknown => 255,
+        })
+        .collect()
+}
+
 /// The run's recording, live view and JSON lines.
 pub struct RunOutputs {
     pub recorder: RunRecorder,
+    /// When the planning map was last recorded, and its version then.
+    last_map: Option<(f64, u64)>,
     social: Option<Box<dyn Write>>,
     social_err: Option<std::io::Error>,
     cameras: Vec<String>,
@@ -47,6 +70,7 @@ impl RunOutputs {
         };
         Ok(Self {
             recorder,
+            last_map: None,
             social,
             social_err: None,
             cameras: rig.iter().map(|c| c.name.clone()).collect(),
@@ -66,6 +90,7 @@ impl RunOutputs {
         self.recorder.estimate(obs.time_s, &pose);
         self.recorder
             .mission_state(obs.time_s, &control.mission().state());
+        self.record_map(control, obs.time_s);
         let Some(cycle) = &out.cycle else { return };
         if !self.recorder.is_recording() && self.social.is_none() {
             return;
@@ -87,6 +112,25 @@ impl RunOutputs {
             if let Err(e) = writeln!(w, "{line}") {
                 self.social_err = Some(e);
             }
+        }
+    }
+
+    /// The planner's map, when it has one, it changed since it was last
+    /// recorded and `MAP_EVERY_S` have passed.
+    fn record_map(&mut self, control: &ControlLoop, t: f64) {
+        if !self.recorder.is_recording() {
+            return;
+        }
+        let planner = control.global_planner();
+        let Some(version) = planner.map_version() else { return };
+        let due = self.last_map.is_none_or(|(t0, v0)| v0 != version && t - t0 >= MAP_EVERY_S);
+        if !due {
+            return;
+        }
+        if let Some(grid) = planner.map_grid() {
+            let origin = Pose2 { x: grid.origin_world[0], y: grid.origin_world[1], ..Default::default() };
+            self.recorder.occupancy(t, &origin, grid.resolution_m, grid.width as u32, &grid_cells(&grid));
+            self.last_map = Some((t, version));
         }
     }
 

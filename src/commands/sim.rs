@@ -251,6 +251,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let wall0 = Instant::now();
     let mut k = 0u64;
     let mut trajectory = Trajectory::default();
+    let mut cues: Vec<(f64, [f64; 2])> = Vec::new();
     drive(&mut sim, &mut control, |sim, control, obs, out| {
         k += 1;
         let truth = sim.truth();
@@ -259,6 +260,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         scorer.observe(&truth, &out.verdict);
         let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
         outputs.step(control, obs, out, Some((truth.pose_world, &peds)));
+        if out.cue.is_some() {
+            let p = out.pose.pose_world_from_robot;
+            cues.push((obs.time_s, [p.x, p.y]));
+        }
         if let Some(cycle) = &out.cycle {
             let live = cycle.graph.people.iter().map(|p| p.id).collect();
             seen.absorb(cycle, Vec2::new(truth.pose_world.x, truth.pose_world.y), &live);
@@ -284,12 +289,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let loop_report = control.report();
     let mut report = sim.report(wall0.elapsed().as_secs_f64());
-    sim.draw(&png, &loop_report.stop_positions_world)?;
+    let planning_map = control.global_planner().map_grid();
+    let picture = super::sim_picture::compose(
+        sim.picture(&[]),
+        &super::sim_picture::Overlay {
+            title: vec![
+                format!("sheepdog sim   t = {:.1} s", report.sim_seconds),
+                format!("seed {}, {} pedestrians, {} sweeps, {} safety stops, {} voice cues", report.seed, report.pedestrians, report.lidar_sweeps, loop_report.stop_positions_world.len(), cues.len()),
+            ],
+            grid: planning_map.as_ref(),
+            route: control.global_planner().current_path(),
+            stops: &loop_report.stop_positions_world,
+            cues: &cues,
+            perception: (args.perception_range > 0.0).then_some(&seen),
+            distances_m: (cfg.social.danger_m, cfg.social.warning_m),
+        },
+    );
+    picture.save(&png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
     report.png = Some(png.display().to_string());
     outputs.recorder.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions));
     outputs.finish()?;
     let perception_summary = if args.perception_range > 0.0 {
-        seen.draw_over(&png)?;
         Some(seen.summary()?)
     } else {
         None

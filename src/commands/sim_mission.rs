@@ -14,6 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use image::Rgb;
+use sheepdog_viz::{LegendEntry, Mark};
 use serde_json::json;
 use sheepdog_localization::{read_map_server, read_pcd, scan2d_from_lidar, write_map_server, Cell, LogOddsConfig, LogOddsGrid, OccupancyGrid, Scan2dConfig};
 use sheepdog_mission::control::LoopParts;
@@ -205,26 +206,36 @@ fn planner_summary(p: &sheepdog_mission::stages::GlobalPlannerReport) -> serde_j
 }
 
 /// The robot's grid with the patrol graph, the heat, the last route, the
-/// planned path and the cues.
+/// planned path and the cues, with a title, a legend and a scale bar.
 fn draw(setup: &MissionSetup, control: &ControlLoop, record: Option<&MissionRecord>, path: &Path) -> anyhow::Result<()> {
     let grid = &setup.grid;
-    let mut img = match record.and_then(|r| r.graph.as_ref()) {
-        Some(g) => sheepdog_planning::draw(grid, g),
-        None => sheepdog_planning::draw(grid, &sheepdog_planning::PatrolGraph::from_parts(Vec::new(), Vec::new())?),
-    };
+    let empty = sheepdog_planning::PatrolGraph::from_parts(Vec::new(), Vec::new())?;
+    let graph = record.and_then(|r| r.graph.as_ref()).unwrap_or(&empty);
+    let mut img = sheepdog_planning::draw(grid, graph);
+    let mut entries = sheepdog_planning::grid_legend(graph);
+    let (route, cue, planned) = (Rgb([150, 0, 200]), Rgb([0, 160, 160]), Rgb([0, 170, 0]));
     if let Some(r) = record {
         if let (Some(g), Some(h)) = (&r.graph, &r.heat) {
             sheepdog_planning::draw_heat(&mut img, grid, g, h, r.duration_s);
+            entries.push(LegendEntry::new(Mark::Disc(Rgb([255, 110, 0])), "crowd heat (larger: more)"));
         }
-        sheepdog_planning::draw_path(&mut img, grid, &r.last_route_world, Rgb([150, 0, 200]));
+        sheepdog_planning::draw_path(&mut img, grid, &r.last_route_world, route);
         for c in &r.cues {
-            sheepdog_planning::draw_marker(&mut img, grid, c.robot_world, 0.4, Rgb([0, 160, 160]));
+            sheepdog_planning::draw_marker(&mut img, grid, c.robot_world, 0.4, cue);
             if let Some(w) = c.crowd_world {
-                sheepdog_planning::draw_path(&mut img, grid, &[c.robot_world, w], Rgb([0, 160, 160]));
+                sheepdog_planning::draw_path(&mut img, grid, &[c.robot_world, w], cue);
             }
         }
+        if !r.last_route_world.is_empty() {
+            entries.push(LegendEntry::new(Mark::Line(route, 3.0), "last route over the crowds"));
+        }
+        entries.push(LegendEntry::new(Mark::Disc(cue), format!("voice cue, line to its crowd ({})", r.cues.len())));
     }
-    sheepdog_planning::draw_path(&mut img, grid, control.global_planner().current_path(), Rgb([0, 170, 0]));
+    sheepdog_planning::draw_path(&mut img, grid, control.global_planner().current_path(), planned);
+    entries.push(LegendEntry::new(Mark::Line(planned, 3.0), "planned path"));
+    let head = "the robot's map: patrol graph, heat, route";
+    let sub = format!("mission at t = {:.1} s", record.map_or(0.0, |r| r.duration_s));
+    sheepdog_planning::annotate(&mut img, grid, &[head, &sub], &entries);
     img.save(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 

@@ -1,17 +1,24 @@
 //! The control loop's perception in a simulator run (`sheepdog sim`): at the
 //! end the tracks (with their trails and IDs), the social graph's edges and
-//! the crowds of the last cycle are drawn over the run's bird's-eye PNG.
+//! the crowds of the last cycle are drawn into the run's bird's-eye picture
+//! (`sim_picture`), over the map and in an inset around the robot.
 //! Also the simulator's perception settings that `eval perception` shares.
 
 use std::collections::BTreeMap;
-use std::path::Path;
-
+use image::{Rgb, RgbImage};
 use serde_json::json;
-use sheepdog_perception::draw::{disc, draw_birds_eye, draw_graph, line, BirdsEyeView};
+use sheepdog_perception::draw::{draw_graph, draw_metre_grid, BirdsEyeView};
 use sheepdog_perception::perception::{CycleOutput, PerceptionConfig, StageTimings};
 use sheepdog_perception::person_position::PositionConfig;
-use sheepdog_perception::social_graph::SocialGraph;
 use sheepdog_perception::Vec2;
+use sheepdog_robot_io::sim::render::ROBOT;
+use sheepdog_viz::palette::mix;
+use sheepdog_viz::shapes::{outlined_disc, polyline, ring};
+use sheepdog_viz::{id_colour, scale_bar, title, Corner, LabelPlacer, PxRect};
+
+/// The working range's circle.
+pub const RANGE: Rgb<u8> = Rgb([90, 90, 200]);
+
 /// Trail length drawn behind each track, cycles.
 const TRAIL_CYCLES: usize = 30;
 
@@ -88,74 +95,50 @@ impl SimPerception {
         }))
     }
 
-    /// Draws the last cycle over the run's picture: the working range around
-    /// the robot, track trails and IDs, warning and danger edges, crowd
-    /// boxes; and, in the top-right corner, the same at three times the
-    /// scale (the map's 10 px per metre leave a person a few pixels wide).
-    pub fn draw_over(&self, png: &Path) -> anyhow::Result<()> {
-        let Some((out, robot)) = &self.last else { return Ok(()) };
-        let mut img = image::open(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?.to_rgb8();
-        // The simulator's picture: the world origin at the centre, PX_PER_M.
-        let map = BirdsEyeView {
-            width_px: img.width(),
-            height_px: img.height(),
-            center_world: Vec2::zeros(),
-            px_per_m: sheepdog_robot_io::sim::render::PX_PER_M,
-            draw_safe_edges: false,
-        };
-        self.draw_view(&mut img, out, *robot, &map);
-        let side = (img.width().min(img.height()) * 3 / 10).max(120);
-        let range = self.working_range_m;
-        let across_m = if range > 0.0 { 2.4 * range } else { 24.0 };
-        let zoom = BirdsEyeView { width_px: side, height_px: side, center_world: *robot, px_per_m: side as f64 / across_m, draw_safe_edges: false };
-        let mut inset = draw_birds_eye(&SocialGraph::default(), &[], &zoom);
-        self.draw_view(&mut inset, out, *robot, &zoom);
-        let x0 = img.width().saturating_sub(side + 12);
-        for (x, y, p) in inset.enumerate_pixels() {
-            if x0 + x < img.width() && 12 + y < img.height() {
-                img.put_pixel(x0 + x, 12 + y, *p);
-            }
-        }
-        for k in 0..=side + 1 {
-            for (x, y) in [(x0 + k, 11), (x0 + k, 12 + side), (x0 - 1, 11 + k), (x0 + side, 11 + k)] {
-                if x < img.width() && y < img.height() {
-                    img.put_pixel(x, y, image::Rgb([40, 40, 40]));
-                }
-            }
-        }
-        let mut rgba = image::DynamicImage::ImageRgb8(img).to_rgba8();
-        let labels = |rgba: &mut image::RgbaImage, view: &BirdsEyeView, dx: u32, dy: u32| {
-            for p in &out.graph.people {
-                let q = view.to_pixel(p.position_world);
-                if q.x >= 0.0 && q.y >= 4.0 && q.x < view.width_px as f64 - 16.0 && q.y < view.height_px as f64 {
-                    sheepdog_engine::draw::draw_text(rgba, dx + (q.x + 4.0) as u32, dy + (q.y - 4.0) as u32, &p.id.to_string(), 1, image::Rgba([20, 20, 20, 255]));
-                }
-            }
-        };
-        labels(&mut rgba, &map, 0, 0);
-        labels(&mut rgba, &zoom, x0, 12);
-        rgba.save(png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))
+    /// The last cycle and where the robot was then.
+    pub fn last(&self) -> Option<&(CycleOutput, Vec2)> {
+        self.last.as_ref()
     }
 
-    /// The last cycle in one view: working-range circle, trails, graph, robot.
-    fn draw_view(&self, img: &mut image::RgbImage, out: &CycleOutput, robot: Vec2, view: &BirdsEyeView) {
+    /// Draws the last cycle in a view of the run's picture: the working
+    /// range around the robot, track trails, the graph (IDs, warning and
+    /// danger edges with their distances, crowd hulls) and the robot; labels
+    /// go where `placer` has room.
+    pub fn draw_view(&self, img: &mut RgbImage, view: &BirdsEyeView, placer: &mut LabelPlacer, text_px: f32) {
+        let Some((out, robot)) = &self.last else { return };
+        let p = |w: Vec2| {
+            let q = view.to_pixel(w);
+            (q.x as f32, q.y as f32)
+        };
         let range = self.working_range_m;
         if range > 0.0 {
-            let n = 180;
-            for k in 0..n {
-                let (a, b) = (k as f64 / n as f64 * std::f64::consts::TAU, (k + 1) as f64 / n as f64 * std::f64::consts::TAU);
-                let p = |a: f64| view.to_pixel(robot + Vec2::new(a.cos(), a.sin()) * range);
-                line(img, p(a), p(b), 1.0, image::Rgb([90, 90, 200]));
-            }
+            ring(img, p(*robot), (range * view.px_per_m) as f32, 1.5, RANGE);
         }
         for (id, trail) in &self.trails {
-            if out.graph.people.iter().any(|p| p.id == *id) {
-                for w in trail.windows(2) {
-                    line(img, view.to_pixel(w[0]), view.to_pixel(w[1]), 1.0, image::Rgb([60, 90, 200]));
-                }
+            if out.graph.people.iter().any(|q| q.id == *id) {
+                let pts: Vec<(f32, f32)> = trail.iter().map(|w| p(*w)).collect();
+                polyline(img, &pts, 1.5, mix(id_colour(*id), Rgb([255, 255, 255]), 0.3));
             }
         }
-        draw_graph(img, &out.graph, &out.crowds, view);
-        disc(img, view.to_pixel(robot), (0.3 * view.px_per_m).clamp(4.0, 8.0), image::Rgb([220, 30, 30]));
+        draw_graph(img, &out.graph, &out.crowds, view, placer, text_px);
+        let r = (0.3 * view.px_per_m as f32).clamp(5.0, 9.0);
+        outlined_disc(img, p(*robot), r, ROBOT, 1.5, Rgb([25, 25, 25]));
+        placer.reserve(PxRect::around(p(*robot), r + 1.0));
+    }
+
+    /// The last cycle around the robot at `side` pixels square, the working
+    /// range filling most of it (the map's 10 px per metre leave a person a
+    /// few pixels wide): a metre grid, the graph with its labels, a scale bar.
+    pub fn inset(&self, side: u32, text_px: f32) -> Option<RgbImage> {
+        let (_, robot) = self.last.as_ref()?;
+        let across_m = if self.working_range_m > 0.0 { 2.4 * self.working_range_m } else { 24.0 };
+        let view = BirdsEyeView { width_px: side, height_px: side, center_world: *robot, px_per_m: side as f64 / across_m, draw_safe_edges: false };
+        let mut img = RgbImage::from_pixel(side, side, Rgb([255, 255, 255]));
+        draw_metre_grid(&mut img, &view);
+        let mut placer = LabelPlacer::new(side, side);
+        placer.reserve(title(&mut img, Corner::TopLeft, &["around the robot"], text_px));
+        placer.reserve(scale_bar(&mut img, Corner::BottomLeft, view.px_per_m, text_px));
+        self.draw_view(&mut img, &view, &mut placer, text_px);
+        Some(img)
     }
 }

@@ -12,10 +12,9 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 use sheepdog_engine::detect::resolve_model;
-use sheepdog_engine::draw::draw_text;
 use sheepdog_engine::pipeline::detect_people;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
-use sheepdog_perception::draw::draw_camera_overlay;
+use sheepdog_perception::draw::{draw_camera_overlay, OverlayBox};
 use sheepdog_perception::geometry::BoxXyxy;
 use sheepdog_perception::social_frame::{camera_only_frame, mot_lines};
 use sheepdog_perception::social_graph::{CrowdTracker, Person, SocialGraph, SocialGraphConfig};
@@ -172,14 +171,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         if let Some(out) = &args.out {
             let confirmed: Vec<(u64, BoxXyxy)> = tracks.iter().filter(|t| t.2).map(|t| (t.0, t.1)).collect();
+            let scores: BTreeMap<u64, f32> = report.assignment.iter().zip(&people).filter_map(|(id, p)| id.map(|id| (id, p.detection.score))).collect();
+            let boxes: Vec<OverlayBox> = confirmed.iter().map(|&(id, box_px)| OverlayBox { id, box_px, score: scores.get(&id).copied() }).collect();
+            let graph = monocular_graph(&confirmed, &graph_cfg);
             let mut canvas = image::DynamicImage::ImageRgba8(img).to_rgb8();
-            draw_camera_overlay(&mut canvas, &confirmed, &monocular_graph(&confirmed, &graph_cfg));
-            let mut rgba = image::DynamicImage::ImageRgb8(canvas).to_rgba8();
-            for (id, b) in &confirmed {
-                draw_text(&mut rgba, b.x0.max(0.0) as u32 + 2, b.y0.max(0.0) as u32 + 2, &id.to_string(), 1, image::Rgba([255, 255, 255, 255]));
-            }
+            let too_close = graph.edges.iter().filter(|e| e.label == sheepdog_perception::social_graph::EdgeLabel::Danger).count();
+            let head = format!("{name}   t = {:.1} s", i as f64 / args.fps);
+            let sub = format!("{} tracked, {too_close} pairs too close (monocular, 1.7 m person)", boxes.len());
+            draw_camera_overlay(&mut canvas, &boxes, &graph, &[&head, &sub], graph_cfg.danger_m, graph_cfg.warning_m);
             let target = out.join(Path::new(&name).with_extension("png"));
-            rgba.save(&target).with_context(|| format!("{}: cannot write", target.display()))?;
+            canvas.save(&target).with_context(|| format!("{}: cannot write", target.display()))?;
         }
     }
     if let Err(e) = json_out.flush() {

@@ -317,6 +317,14 @@ impl GlobalPlanner for LatticeGlobalPlanner {
         &self.path
     }
 
+    fn map_version(&self) -> Option<u64> {
+        Some(self.map.version())
+    }
+
+    fn map_grid(&self) -> Option<OccupancyGrid> {
+        Some(self.map.grid())
+    }
+
     fn report(&self) -> GlobalPlannerReport {
         self.report.clone()
     }

@@ -175,6 +175,16 @@ pub trait GlobalPlanner {
     fn current_path(&self) -> &[[f64; 2]] {
         &[]
     }
+    /// The version of the map this planner plans on (None: it keeps no
+    /// map); it changes whenever the map does, so that a recorder writes the
+    /// map only then.
+    fn map_version(&self) -> Option<u64> {
+        None
+    }
+    /// The map this planner plans on, as it stands now.
+    fn map_grid(&self) -> Option<sheepdog_localization::OccupancyGrid> {
+        None
+    }
     fn report(&self) -> GlobalPlannerReport {
         GlobalPlannerReport { kind: "straight".into(), ..Default::default() }
     }

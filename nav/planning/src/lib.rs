@@ -27,7 +27,7 @@ pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, D
 pub use routing::{evaluate_route, exhaustive_route, plan_route, Crowd, LengthMatrix, Route, RouteStart, RoutingConfig};
 pub use error::PlanningError;
 pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
-pub use patrol_graph::{draw, draw_marker, draw_path, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
+pub use patrol_graph::{annotate, draw, draw_marker, draw_path, grid_legend, grid_px, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
 pub use heat_map::{draw_heat, HeatMap};
 pub use patrol::{choose_next, PatrolWeights};
 pub use follower::{FollowCommand, PurePursuit, PurePursuitConfig};

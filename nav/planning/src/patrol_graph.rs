@@ -7,6 +7,7 @@
 use image::{Rgb, RgbImage};
 use serde::{Deserialize, Serialize};
 use sheepdog_localization::{Cell, OccupancyGrid};
+use sheepdog_viz::{legend, scale_bar, title, Corner, LegendEntry, Mark};
 
 use crate::costmap::{dist2, CostMap};
 use crate::PlanningError;
@@ -471,45 +472,87 @@ fn douglas_peucker(pts: &[[f64; 2]], tol: f64) -> Vec<usize> {
     out
 }
 
+/// Colours of a grid picture's cells and of the patrol graph.
+pub const FREE: Rgb<u8> = Rgb([255, 255, 255]);
+pub const OCCUPIED: Rgb<u8> = Rgb([0, 0, 0]);
+pub const UNKNOWN: Rgb<u8> = Rgb([160, 160, 160]);
+pub const EDGE: Rgb<u8> = Rgb([40, 90, 230]);
+pub const JUNCTION: Rgb<u8> = Rgb([220, 30, 30]);
+pub const END: Rgb<u8> = Rgb([20, 170, 40]);
+pub const CORNER: Rgb<u8> = Rgb([240, 150, 20]);
+
+/// A world point in a grid picture's pixels (the cell's centre; image row 0
+/// is the top, the highest y).
+pub fn grid_px(grid: &OccupancyGrid, world: [f64; 2]) -> (f32, f32) {
+    let x = (world[0] - grid.origin_world[0]) / grid.resolution_m;
+    let y = grid.height as f64 - (world[1] - grid.origin_world[1]) / grid.resolution_m;
+    (x as f32 - 0.5, y as f32 - 0.5)
+}
+
+/// Line widths for a grid picture: about 0.2 m, at least 2 px.
+fn stroke_px(grid: &OccupancyGrid) -> f32 {
+    ((0.2 / grid.resolution_m) as f32).clamp(2.0, 6.0)
+}
+
 /// The grid (free white, occupied black, unknown grey; image row 0 is the
-/// top, the highest y) with the graph's edges in blue and its nodes:
-/// junctions red, ends green, corners orange.
+/// top, the highest y) with the graph's edges in blue and its nodes (over
+/// an ink outline): junctions red, ends green, corners orange.
 pub fn draw(grid: &OccupancyGrid, graph: &PatrolGraph) -> RgbImage {
     let cell = |c: usize, r: usize| grid.cells.get(r * grid.width + c).copied().unwrap_or(Cell::Unknown);
     let mut img = RgbImage::from_fn(grid.width as u32, grid.height as u32, |x, y| match cell(x as usize, grid.height - 1 - y as usize) {
-        Cell::Free => Rgb([255, 255, 255]),
-        Cell::Occupied => Rgb([0, 0, 0]),
-        Cell::Unknown => Rgb([160, 160, 160]),
+        Cell::Free => FREE,
+        Cell::Occupied => OCCUPIED,
+        Cell::Unknown => UNKNOWN,
     });
+    let w = stroke_px(grid);
     for e in &graph.edges {
-        for p in &e.polyline_world {
-            plot_disc(&mut img, grid, *p, 0.0, Rgb([40, 90, 230]));
-        }
+        let pts: Vec<(f32, f32)> = e.polyline_world.iter().map(|p| grid_px(grid, *p)).collect();
+        sheepdog_viz::shapes::polyline(&mut img, &pts, w, EDGE);
     }
+    let r = ((0.3 / grid.resolution_m) as f32).max(3.0);
     for n in &graph.nodes {
         let colour = match n.kind {
-            NodeKind::Junction => Rgb([220, 30, 30]),
-            NodeKind::End => Rgb([20, 170, 40]),
-            NodeKind::Corner => Rgb([240, 150, 20]),
+            NodeKind::Junction => JUNCTION,
+            NodeKind::End => END,
+            NodeKind::Corner => CORNER,
         };
-        plot_disc(&mut img, grid, n.position_world, 0.3, colour);
+        sheepdog_viz::shapes::outlined_disc(&mut img, grid_px(grid, n.position_world), r, colour, 1.5, Rgb([25, 25, 25]));
     }
     img
 }
 
+/// The legend of [`draw`]'s marks (cells, and the graph when it has nodes).
+pub fn grid_legend(graph: &PatrolGraph) -> Vec<LegendEntry> {
+    let mut e = vec![
+        LegendEntry::new(Mark::Square(FREE), "free"),
+        LegendEntry::new(Mark::Square(OCCUPIED), "occupied"),
+        LegendEntry::new(Mark::Square(UNKNOWN), "unknown"),
+    ];
+    if !graph.nodes.is_empty() {
+        e.push(LegendEntry::new(Mark::Line(EDGE, 3.0), format!("patrol graph ({} edges)", graph.edges.len())));
+        e.push(LegendEntry::new(Mark::Disc(JUNCTION), format!("junction ({})", graph.count(NodeKind::Junction))));
+        e.push(LegendEntry::new(Mark::Disc(END), format!("end ({})", graph.count(NodeKind::End))));
+        e.push(LegendEntry::new(Mark::Disc(CORNER), format!("corner ({})", graph.count(NodeKind::Corner))));
+    }
+    e
+}
+
+/// Adds the title lines (top left), the legend (bottom right) and a metre
+/// scale bar (bottom left) to a grid picture; text grows with the picture.
+pub fn annotate(img: &mut RgbImage, grid: &OccupancyGrid, title_lines: &[&str], entries: &[LegendEntry]) {
+    let px = sheepdog_viz::text_px_for(img.width(), img.height()).min(16.0);
+    if !title_lines.is_empty() {
+        title(img, Corner::TopLeft, title_lines, 1.2 * px);
+    }
+    legend(img, Corner::BottomRight, entries, px);
+    scale_bar(img, Corner::BottomLeft, 1.0 / grid.resolution_m, px);
+}
+
 /// Draws a polyline (a planned path, a route between crowds) over a grid
-/// picture from [`draw`], one pixel wide.
+/// picture from [`draw`], about 0.2 m wide.
 pub fn draw_path(img: &mut RgbImage, grid: &OccupancyGrid, points_world: &[[f64; 2]], colour: Rgb<u8>) {
-    for w in points_world.windows(2) {
-        let n = (dist2(w[0], w[1]) / (0.5 * grid.resolution_m)).ceil().max(1.0) as usize;
-        for k in 0..=n {
-            let s = k as f64 / n as f64;
-            plot_disc(img, grid, [w[0][0] + s * (w[1][0] - w[0][0]), w[0][1] + s * (w[1][1] - w[0][1])], 0.0, colour);
-        }
-    }
-    if let [p] = points_world {
-        plot_disc(img, grid, *p, 0.0, colour);
-    }
+    let pts: Vec<(f32, f32)> = points_world.iter().map(|p| grid_px(grid, *p)).collect();
+    sheepdog_viz::shapes::polyline(img, &pts, stroke_px(grid), colour);
 }
 
 /// Marks a world point (a crowd, a cue, the robot) with a filled disc.

@@ -74,9 +74,15 @@ impl Canvas {
     }
 }
 
-/// Writes the picture.
-/// `marks` (safety stops) are drawn as magenta crosses over the robot's path.
+/// Writes the picture of [`birds_eye_image`].
 pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 2]>], peds: &[Pedestrian], marks: &[[f64; 2]], path: &Path) -> Result<()> {
+    birds_eye_image(world, robot_path, ped_paths, peds, marks).save(path).map_err(|source| RobotIoError::Image { path: path.to_path_buf(), source })
+}
+
+/// The picture: walkways, obstacles, pedestrian paths and positions, the
+/// robot's path, patrol waypoints; `marks` (safety stops) as magenta
+/// crosses over an ink outline, so that they read on the red path.
+pub fn birds_eye_image(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 2]>], peds: &[Pedestrian], marks: &[[f64; 2]]) -> RgbImage {
     let half = world.spec.half_extent_m;
     let size = (2.0 * half * PX_PER_M) as u32;
     let mut cv = Canvas { img: RgbImage::from_pixel(size, size, Rgb([236, 240, 228])), half };
@@ -108,24 +114,34 @@ pub fn birds_eye(world: &World, robot_path: &[[f64; 2]], ped_paths: &[Vec<[f64; 
         }
     }
     for p in peds.iter().filter(|p| p.active) {
-        cv.dot(p.pos, 3, Rgb([20, 60, 200]));
+        cv.dot(p.pos, 3, PEDESTRIAN);
     }
     for w in robot_path.windows(2) {
-        cv.line(w[0], w[1], 3, Rgb([220, 30, 30]));
+        cv.line(w[0], w[1], 3, ROBOT);
     }
     for wp in &world.spec.patrol {
-        cv.dot(*wp, 5, Rgb([250, 160, 0]));
+        cv.dot(*wp, 5, WAYPOINT);
     }
     if let Some(last) = robot_path.last() {
-        cv.dot(*last, 6, Rgb([220, 30, 30]));
+        cv.dot(*last, 6, ROBOT);
     }
     for m in marks {
-        let d = 0.6;
-        cv.line([m[0] - d, m[1] - d], [m[0] + d, m[1] + d], 2, Rgb([200, 0, 200]));
-        cv.line([m[0] - d, m[1] + d], [m[0] + d, m[1] - d], 2, Rgb([200, 0, 200]));
+        let (x, y) = cv.to_px(*m);
+        let c = (x as f32, y as f32);
+        sheepdog_viz::shapes::cross(&mut cv.img, c, 7.0, 5.0, Rgb([25, 25, 25]));
+        sheepdog_viz::shapes::cross(&mut cv.img, c, 7.0, 2.5, STOP);
     }
-    cv.img.save(path).map_err(|source| RobotIoError::Image { path: path.to_path_buf(), source })
+    cv.img
 }
+
+/// The colour of a safety stop's cross.
+pub const STOP: Rgb<u8> = Rgb([220, 0, 220]);
+/// Pedestrians' true positions.
+pub const PEDESTRIAN: Rgb<u8> = Rgb([20, 60, 200]);
+/// The robot and its path.
+pub const ROBOT: Rgb<u8> = Rgb([220, 30, 30]);
+/// Patrol waypoints.
+pub const WAYPOINT: Rgb<u8> = Rgb([250, 160, 0]);
 
 fn hsv(h: f64, s: f64, v: f64) -> Rgb<u8> {
     let c = v * s;

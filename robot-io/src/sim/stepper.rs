@@ -447,6 +447,13 @@ impl Sim {
         path.push([self.laikago.pose_world.x, self.laikago.pose_world.y]);
         super::render::birds_eye(&self.world, &path, &self.ped_paths, &self.people.crowd.peds, marks, png)
     }
+
+    /// The bird's-eye picture in memory (for drawing more over it).
+    pub fn picture(&self, marks: &[[f64; 2]]) -> image::RgbImage {
+        let mut path = self.robot_path.clone();
+        path.push([self.laikago.pose_world.x, self.laikago.pose_world.y]);
+        super::render::birds_eye_image(&self.world, &path, &self.ped_paths, &self.people.crowd.peds, marks)
+    }
 }
 
 impl Robot for Sim {
