@@ -217,6 +217,16 @@ fn draw(setup: &MissionSetup, control: &ControlLoop, record: Option<&MissionReco
     if let Some(r) = record {
         if let (Some(g), Some(h)) = (&r.graph, &r.heat) {
             sheepdog_planning::draw_heat(&mut img, grid, g, h, r.duration_s);
+            // The nodes again, smaller, so that their kind shows inside the heat.
+            for n in &g.nodes {
+                let colour = match n.kind {
+                    sheepdog_planning::NodeKind::Junction => sheepdog_planning::patrol_graph::JUNCTION,
+                    sheepdog_planning::NodeKind::End => sheepdog_planning::patrol_graph::END,
+                    sheepdog_planning::NodeKind::Corner => sheepdog_planning::patrol_graph::CORNER,
+                };
+                let r_px = (0.2 / grid.resolution_m) as f32;
+                sheepdog_viz::shapes::outlined_disc(&mut img, sheepdog_planning::grid_px(grid, n.position_world), r_px.max(2.0), colour, 1.0, Rgb([25, 25, 25]));
+            }
             entries.push(LegendEntry::new(Mark::Disc(Rgb([255, 110, 0])), "crowd heat (larger: more)"));
         }
         sheepdog_planning::draw_path(&mut img, grid, &r.last_route_world, route);

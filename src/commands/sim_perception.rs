@@ -120,10 +120,11 @@ impl SimPerception {
                 polyline(img, &pts, 1.5, mix(id_colour(*id), Rgb([255, 255, 255]), 0.3));
             }
         }
-        draw_graph(img, &out.graph, &out.crowds, view, placer, text_px);
+        // The robot before the graph, so that no label is placed over it.
         let r = (0.3 * view.px_per_m as f32).clamp(5.0, 9.0);
         outlined_disc(img, p(*robot), r, ROBOT, 1.5, Rgb([25, 25, 25]));
         placer.reserve(PxRect::around(p(*robot), r + 1.0));
+        draw_graph(img, &out.graph, &out.crowds, view, placer, text_px);
     }
 
     /// The last cycle around the robot at `side` pixels square, the working
