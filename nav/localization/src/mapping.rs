@@ -192,6 +192,21 @@ impl Mapper {
         Ok(true)
     }
 
+    /// One sweep at a pose known from elsewhere (the simulator's truth: the
+    /// perfect map that separates the map's error from the matcher's); no
+    /// matching, no loop closure, keyframes on the same rule.
+    pub fn add_scan_at(&mut self, scan_robot: &[[f32; 3]], pose: &Pose6) -> Result<MappingStep> {
+        self.sweeps += 1;
+        self.pose = *pose;
+        let keyframe = self.keyframes.last().is_none_or(|k| self.moved_enough(&k.pose_world_from_robot));
+        if keyframe {
+            let cloud = voxel_grid(&PointCloud::from_points(scan_robot.to_vec()), self.config.keyframe_leaf_m)?.points;
+            self.keyframes.push(Keyframe { pose_world_from_robot: self.pose, pose_before_loops: self.pose, cloud_robot: cloud });
+            self.graph.add_pose([pose[0], pose[1], pose[5]]);
+        }
+        Ok(MappingStep { pose_world_from_robot: self.pose, matched: false, keyframe, loop_closed: false })
+    }
+
     /// An old keyframe near keyframe `k` and the pose NDT gives `k` against
     /// the old keyframe's neighbourhood, when the match is healthy.
     fn find_loop(&mut self, k: usize) -> Result<Option<(usize, Pose6)>> {

@@ -50,6 +50,18 @@ impl MapBuilder {
         self.mapper.add_scan(&scan, &[inc.x, inc.y, 0.0, 0.0, 0.0, inc.yaw]).map(Some)
     }
 
+    /// One loop step's observations with the robot's pose known (the
+    /// simulator's truth at the sweep): the sweep placed there, unmatched.
+    pub fn observe_at(&mut self, obs: &Observations, people_world: &[[f64; 2]], pose_world: Pose2) -> sheepdog_localization::Result<Option<MappingStep>> {
+        if let Some(s) = &obs.state {
+            self.last_odom = Some(s.pose_odom_from_robot);
+            self.velocity = [s.forward, s.side, s.yaw_rate];
+        }
+        let (Some(sweep), Some(_)) = (obs.sweeps.last(), self.last_odom) else { return Ok(None) };
+        let scan = prepare_scan(sweep, &self.robot_from_lidar, self.velocity, pose_world, people_world, &self.scan);
+        self.mapper.add_scan_at(&scan, &[pose_world.x, pose_world.y, 0.0, 0.0, 0.0, pose_world.yaw]).map(Some)
+    }
+
     pub fn mapper(&self) -> &Mapper {
         &self.mapper
     }

@@ -50,6 +50,12 @@ pub struct NdtLocaliserConfig {
     pub odom_yaw_sigma_floor_rad: f64,
     pub odom_yaw_sigma_per_rad: f64,
     pub odom_yaw_sigma_per_m: f64,
+    /// A match whose NVTL falls below this share of the recent matches'
+    /// (an average over about `nvtl_memory` sweeps) is refused: the scene
+    /// stopped fitting the map where the estimate is (the robot was carried
+    /// away); 0 turns the test off.
+    pub nvtl_drop_ratio: f64,
+    pub nvtl_memory: f64,
     /// This many refused matches in a row and the localiser is lost.
     pub lost_after: u32,
     /// Re-localisation: the search window around the odometry's estimate
@@ -60,9 +66,24 @@ pub struct NdtLocaliserConfig {
     pub reinit_yaw_step_rad: f64,
     pub reinit_hypotheses: usize,
     pub reinit_min_nvtl: f64,
-    /// The optimiser's settings (the prior is close: no yaw or correlative search, no 2 m layer).
+    /// The optimiser's settings (the prior is close: no yaw or correlative
+    /// search, no 2 m layer); the three fields below are copied into it by
+    /// [`NdtLocaliserConfig::apply_align_settings`] (settings read from text).
     #[serde(skip)]
     pub align: NdtAlignConfig,
+    pub align_coarsest_m: f64,
+    pub align_max_iterations: u32,
+    /// DIRECT1 (the point's voxel only) instead of DIRECT7.
+    pub align_direct1: bool,
+}
+
+impl NdtLocaliserConfig {
+    /// Copies the `align_*` fields into `align`.
+    pub fn apply_align_settings(&mut self) {
+        self.align.coarsest_resolution_m = self.align_coarsest_m;
+        self.align.max_iterations = self.align_max_iterations;
+        self.align.neighbours = if self.align_direct1 { sheepdog_engine::ndt::NdtNeighbours::Direct1 } else { sheepdog_engine::ndt::NdtNeighbours::Direct7 };
+    }
 }
 
 impl Default for NdtLocaliserConfig {
@@ -79,6 +100,8 @@ impl Default for NdtLocaliserConfig {
             odom_yaw_sigma_floor_rad: 0.5f64.to_radians(),
             odom_yaw_sigma_per_rad: 0.05,
             odom_yaw_sigma_per_m: 0.5f64.to_radians(),
+            nvtl_drop_ratio: 0.0,
+            nvtl_memory: 20.0,
             lost_after: 3,
             reinit_half_xy_m: 10.0,
             reinit_half_yaw_rad: 45f64.to_radians(),
@@ -86,6 +109,9 @@ impl Default for NdtLocaliserConfig {
             reinit_hypotheses: 4,
             reinit_min_nvtl: 0.25,
             align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 1.0, ..Default::default() },
+            align_coarsest_m: 1.0,
+            align_max_iterations: 20,
+            align_direct1: false,
         }
     }
 }
@@ -95,6 +121,8 @@ impl Default for NdtLocaliserConfig {
 pub enum Rejection {
     NotConverged,
     LowNvtl,
+    /// NVTL well below the recent matches'.
+    NvtlDrop,
     Jump,
 }
 
@@ -114,6 +142,30 @@ pub struct RelocalisationStats {
     /// milliseconds (Linux; empty elsewhere): what a sweep costs without
     /// the other programs a shared machine runs beside it.
     pub cpu_ms_per_scan: Vec<f64>,
+    /// One record per sweep: what the match saw and what it cost.
+    pub trace: Vec<SweepTrace>,
+}
+
+/// One sweep's match as the localiser saw it (for the evaluation's
+/// break-down of the error, the detection signal and the time per stage).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SweepTrace {
+    pub time_s: f64,
+    /// Returns in range, returns dropped as on people, points matched (after the voxel filter).
+    pub in_range: usize,
+    pub on_people: usize,
+    pub matched_points: usize,
+    /// Finest-layer NVTL of the match (0 when none ran) and Newton iterations.
+    pub nvtl: f64,
+    pub iterations: u32,
+    /// Wall time of the scan preparation and of the alignment, milliseconds.
+    pub prepare_ms: f64,
+    pub align_ms: f64,
+    pub rejected: Option<Rejection>,
+    /// The correction the match asked for against the propagated estimate (metres, radians).
+    pub correction_m: f64,
+    pub correction_rad: f64,
+    pub lost: bool,
 }
 
 /// The CPU time all threads of this process have used, nanoseconds
@@ -151,6 +203,8 @@ pub struct NdtLocaliser {
     last_rejection: Option<Rejection>,
     refused_in_row: u32,
     lost: bool,
+    /// The NVTL of recent taken matches (running mean), once there is one.
+    nvtl_recent: Option<f64>,
     stats: Arc<Mutex<RelocalisationStats>>,
 }
 
@@ -176,6 +230,7 @@ impl NdtLocaliser {
             last_rejection: None,
             refused_in_row: 0,
             lost: false,
+            nvtl_recent: None,
             stats: Arc::default(),
         })
     }
@@ -235,26 +290,38 @@ impl NdtLocaliser {
 
     fn match_sweep(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
         let started = Instant::now();
-        let scan = prepare_scan(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
+        let scan = prepare_scan_counted(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
+        let mut trace = SweepTrace { time_s, in_range: scan.in_range, on_people: scan.on_people, matched_points: scan.points.len(), prepare_ms: started.elapsed().as_secs_f64() * 1e3, ..Default::default() };
+        let aligned = Instant::now();
         if self.lost {
-            self.relocalise(&scan, time_s);
-            self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+            self.relocalise(&scan.points, time_s);
+            trace.lost = true;
+            trace.nvtl = self.last_result.as_ref().map_or(0.0, |r| r.nvtl);
+            self.finish_sweep(trace, started, aligned);
             return;
         }
         let init = [self.pose_world.x, self.pose_world.y, 0.0, 0.0, 0.0, self.pose_world.yaw];
-        let result = match self.aligner.align(&scan, &init) {
+        let result = match self.aligner.align(&scan.points, &init) {
             Ok(r) => r,
             Err(e) => {
                 tracing::warn!("NDT localiser: alignment failed: {e}");
                 self.reject(Rejection::NotConverged);
-                self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+                trace.rejected = Some(Rejection::NotConverged);
+                self.finish_sweep(trace, started, aligned);
                 return;
             }
         };
         let matched = Pose2 { x: result.pose[0], y: result.pose[1], yaw: result.pose[5] };
-        match self.judge(&result, matched) {
+        (trace.nvtl, trace.iterations) = (result.nvtl, result.iterations);
+        trace.correction_m = (matched.x - self.pose_world.x).hypot(matched.y - self.pose_world.y);
+        trace.correction_rad = wrap_angle(matched.yaw - self.pose_world.yaw);
+        let verdict = self.judge(&result, matched);
+        trace.rejected = verdict;
+        match verdict {
             None => {
                 self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
+                let w = 1.0 / self.config.nvtl_memory.max(1.0);
+                self.nvtl_recent = Some(self.nvtl_recent.map_or(result.nvtl, |m| m + w * (result.nvtl - m)));
                 self.since_fix = DeadReckoning::default();
                 self.healthy = true;
                 self.last_rejection = None;
@@ -275,7 +342,14 @@ impl NdtLocaliser {
             }
         }
         self.last_result = Some(result);
+        self.finish_sweep(trace, started, aligned);
+    }
+
+    /// The sweep's wall time into the report, its trace into the stats.
+    fn finish_sweep(&mut self, mut trace: SweepTrace, started: Instant, aligned: Instant) {
+        trace.align_ms = aligned.elapsed().as_secs_f64() * 1e3;
         self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
+        self.with_stats(|s| s.trace.push(trace));
     }
 
     /// One re-localisation attempt around the odometry's estimate.
@@ -327,6 +401,9 @@ impl NdtLocaliser {
         if r.nvtl < c.min_nvtl {
             return Some(Rejection::LowNvtl);
         }
+        if self.nvtl_recent.is_some_and(|m| r.nvtl < c.nvtl_drop_ratio * m) {
+            return Some(Rejection::NvtlDrop);
+        }
         let d = self.since_fix;
         let sigma_t = c.odom_sigma_floor_m + c.odom_sigma_per_m * d.distance_m;
         let sigma_r = c.odom_yaw_sigma_floor_rad + c.odom_yaw_sigma_per_rad * d.rotation_rad + c.odom_yaw_sigma_per_m * d.distance_m;
@@ -369,6 +446,20 @@ pub fn relative(a: Pose2, b: Pose2) -> Pose2 {
 /// (constant measured velocity), through the LiDAR mount, cropped by range,
 /// the returns near people dropped (`pose_world` places them), voxel-filtered.
 pub fn prepare_scan(sweep: &LidarSweep, robot_from_lidar: &Isometry3<f64>, velocity: [f64; 3], pose_world: Pose2, people_world: &[[f64; 2]], config: &NdtLocaliserConfig) -> Vec<[f32; 3]> {
+    prepare_scan_counted(sweep, robot_from_lidar, velocity, pose_world, people_world, config).points
+}
+
+/// A prepared sweep and what was taken out of it.
+#[derive(Debug, Clone, Default)]
+pub struct PreparedScan {
+    pub points: Vec<[f32; 3]>,
+    /// Returns within the range crop, and of those the ones dropped as on a person.
+    pub in_range: usize,
+    pub on_people: usize,
+}
+
+/// [`prepare_scan`], counting the returns in range and on people.
+pub fn prepare_scan_counted(sweep: &LidarSweep, robot_from_lidar: &Isometry3<f64>, velocity: [f64; 3], pose_world: Pose2, people_world: &[[f64; 2]], config: &NdtLocaliserConfig) -> PreparedScan {
     let t_end = sweep.points.iter().map(|p| p.time).fold(f64::NEG_INFINITY, f64::max);
     let (s, c) = pose_world.yaw.sin_cos();
     let people_robot: Vec<[f64; 2]> = people_world
@@ -380,32 +471,36 @@ pub fn prepare_scan(sweep: &LidarSweep, robot_from_lidar: &Isometry3<f64>, veloc
         .collect();
     let clear2 = config.people_clearance_m * config.people_clearance_m;
     let (r0, r1) = (config.min_range_m, config.max_range_m);
-    let points: Vec<[f32; 3]> = sweep
-        .points
-        .iter()
-        .filter(|p| {
-            let r = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
-            r.is_finite() && r >= r0 && r <= r1
-        })
-        .filter_map(|p| {
-            let q = robot_from_lidar * Point3::new(p.x as f64, p.y as f64, p.z as f64);
-            // The body at the last firing is ahead of the body at this
-            // firing by the velocity times the time between them.
-            let dt = if t_end.is_finite() && p.time.is_finite() { (t_end - p.time).clamp(0.0, 0.2) } else { 0.0 };
-            let (sy, cy) = (velocity[2] * dt).sin_cos();
-            let (x, y) = (q.x - velocity[0] * dt, q.y - velocity[1] * dt);
-            let (x, y) = (cy * x + sy * y, -sy * x + cy * y);
-            let near_person = people_robot.iter().any(|h| (h[0] - x).powi(2) + (h[1] - y).powi(2) < clear2);
-            (!near_person).then_some([x as f32, y as f32, q.z as f32])
-        })
-        .collect();
-    match voxel_grid(&PointCloud::from_points(points.clone()), config.scan_leaf_m) {
+    let (mut in_range, mut on_people) = (0usize, 0usize);
+    let mut points: Vec<[f32; 3]> = Vec::with_capacity(sweep.points.len());
+    for p in &sweep.points {
+        let r = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
+        if !(r.is_finite() && r >= r0 && r <= r1) {
+            continue;
+        }
+        in_range += 1;
+        let q = robot_from_lidar * Point3::new(p.x as f64, p.y as f64, p.z as f64);
+        // The body at the last firing is ahead of the body at this
+        // firing by the velocity times the time between them.
+        let dt = if t_end.is_finite() && p.time.is_finite() { (t_end - p.time).clamp(0.0, 0.2) } else { 0.0 };
+        let (sy, cy) = (velocity[2] * dt).sin_cos();
+        let (x, y) = (q.x - velocity[0] * dt, q.y - velocity[1] * dt);
+        let (x, y) = (cy * x + sy * y, -sy * x + cy * y);
+        if people_robot.iter().any(|h| (h[0] - x).powi(2) + (h[1] - y).powi(2) < clear2) {
+            on_people += 1;
+            continue;
+        }
+        points.push([x as f32, y as f32, q.z as f32]);
+    }
+    let cloud = PointCloud::from_points(points);
+    let points = match voxel_grid(&cloud, config.scan_leaf_m) {
         Ok(c) => c.points,
         Err(e) => {
             tracing::warn!("NDT localiser: voxel filter: {e}; matching the unfiltered sweep");
-            points
+            cloud.points
         }
-    }
+    };
+    PreparedScan { points, in_range, on_people }
 }
 
 #[cfg(test)]
