@@ -9,12 +9,15 @@
 //! its NVTL above a floor, and its correction within what the odometry's
 //! uncertainty since the last good match allows. Otherwise the match is
 //! counted as a divergence, the estimate stays on odometry and reports
-//! itself unhealthy until a good match comes. After a few refused matches
-//! in a row the localiser declares itself lost (the robot was carried
-//! away, slipped badly, or the map changed) and re-localises at every
-//! sweep: a correlative search of the 2D obstacle points over a window
-//! around the odometry's estimate, NDT from the best few hypotheses, the
-//! best converged one taken when its NVTL is high.
+//! itself unhealthy. Besides each match's own correction, the corrections
+//! of the last second are summed: a matcher that keeps pulling one way
+//! (the robot carried along a corridor, where every sweep fits nearly as
+//! well 5 m on) is refused too. A refused match makes the localiser lost
+//! (the robot was carried away, slipped badly, or the map changed) and the
+//! next sweep confirms or clears it by re-localising: a correlative search
+//! of the 2D obstacle points over a window around the odometry's estimate,
+//! NDT from the best few hypotheses, the best converged one taken when its
+//! NVTL is high (the estimate itself again, after a false alarm).
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -56,7 +59,16 @@ pub struct NdtLocaliserConfig {
     /// away); 0 turns the test off.
     pub nvtl_drop_ratio: f64,
     pub nvtl_memory: f64,
-    /// This many refused matches in a row and the localiser is lost.
+    /// The taken corrections of the last `drift_window` sweeps, summed as
+    /// world-frame vectors: beyond `drift_max_m` the matcher keeps pulling
+    /// the estimate one way against the odometry (the robot was carried
+    /// along a corridor, where each sweep's correction alone looks small)
+    /// and the match is refused. 0 sweeps turns the test off.
+    pub drift_window: usize,
+    pub drift_max_m: f64,
+    /// This many refused matches in a row and the localiser is lost (the
+    /// next sweep re-localises: a search around the estimate that finds the
+    /// estimate itself again when the refusal was a false alarm).
     pub lost_after: u32,
     /// Re-localisation: the search window around the odometry's estimate
     /// (half-widths, metres and radians), hypotheses refined by NDT, and
@@ -89,7 +101,11 @@ impl NdtLocaliserConfig {
 impl Default for NdtLocaliserConfig {
     fn default() -> Self {
         Self {
-            scan_leaf_m: 0.25,
+            // 0.4 m and no 1 m layer: on seed 3 (20 s) the same RMSE as
+            // 0.25 m with the 1 m layer (0.0953 against 0.0952 m), 5,700
+            // points instead of 8,200, 3 Newton iterations instead of 5,
+            // CPU time per sweep 24 ms instead of 55 (loaded machine).
+            scan_leaf_m: 0.4,
             min_range_m: 0.8,
             max_range_m: 60.0,
             people_clearance_m: 0.5,
@@ -102,14 +118,16 @@ impl Default for NdtLocaliserConfig {
             odom_yaw_sigma_per_m: 0.5f64.to_radians(),
             nvtl_drop_ratio: 0.0,
             nvtl_memory: 20.0,
-            lost_after: 3,
+            drift_window: 10,
+            drift_max_m: 0.25,
+            lost_after: 1,
             reinit_half_xy_m: 10.0,
             reinit_half_yaw_rad: 45f64.to_radians(),
             reinit_yaw_step_rad: 0.5f64.to_radians(),
             reinit_hypotheses: 4,
             reinit_min_nvtl: 0.25,
-            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 1.0, ..Default::default() },
-            align_coarsest_m: 1.0,
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 0.5, ..Default::default() },
+            align_coarsest_m: 0.5,
             align_max_iterations: 20,
             align_direct1: false,
         }
@@ -123,6 +141,8 @@ pub enum Rejection {
     LowNvtl,
     /// NVTL well below the recent matches'.
     NvtlDrop,
+    /// The recent corrections add up beyond `drift_max_m`.
+    Drift,
     Jump,
 }
 
@@ -205,6 +225,8 @@ pub struct NdtLocaliser {
     lost: bool,
     /// The NVTL of recent taken matches (running mean), once there is one.
     nvtl_recent: Option<f64>,
+    /// World-frame corrections of the last taken matches (newest last).
+    corrections: std::collections::VecDeque<[f64; 2]>,
     stats: Arc<Mutex<RelocalisationStats>>,
 }
 
@@ -231,6 +253,7 @@ impl NdtLocaliser {
             refused_in_row: 0,
             lost: false,
             nvtl_recent: None,
+            corrections: std::collections::VecDeque::new(),
             stats: Arc::default(),
         })
     }
@@ -319,6 +342,10 @@ impl NdtLocaliser {
         trace.rejected = verdict;
         match verdict {
             None => {
+                self.corrections.push_back([matched.x - self.pose_world.x, matched.y - self.pose_world.y]);
+                while self.corrections.len() > self.config.drift_window.max(1) {
+                    self.corrections.pop_front();
+                }
                 self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
                 let w = 1.0 / self.config.nvtl_memory.max(1.0);
                 self.nvtl_recent = Some(self.nvtl_recent.map_or(result.nvtl, |m| m + w * (result.nvtl - m)));
@@ -371,6 +398,7 @@ impl NdtLocaliser {
         tracing::info!(t = time_s, nvtl = r.nvtl, jump_m = (matched.x - self.pose_world.x).hypot(matched.y - self.pose_world.y), "NDT localiser: re-localised");
         self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
         self.since_fix = DeadReckoning::default();
+        self.corrections.clear();
         self.healthy = true;
         self.lost = false;
         self.refused_in_row = 0;
@@ -403,6 +431,14 @@ impl NdtLocaliser {
         }
         if self.nvtl_recent.is_some_and(|m| r.nvtl < c.nvtl_drop_ratio * m) {
             return Some(Rejection::NvtlDrop);
+        }
+        if c.drift_window > 0 {
+            // This match's correction with those of the window's other sweeps.
+            let skip = self.corrections.len().saturating_sub(c.drift_window - 1);
+            let sum = self.corrections.iter().skip(skip).fold([matched.x - self.pose_world.x, matched.y - self.pose_world.y], |a, d| [a[0] + d[0], a[1] + d[1]]);
+            if sum[0].hypot(sum[1]) > c.drift_max_m {
+                return Some(Rejection::Drift);
+            }
         }
         let d = self.since_fix;
         let sigma_t = c.odom_sigma_floor_m + c.odom_sigma_per_m * d.distance_m;
