@@ -420,8 +420,10 @@ impl Breakdown {
         };
         let outside: Vec<&SweepTrace> = trace.iter().filter(|s| !inside(s.time_s)).collect();
         let refused_outside = outside.iter().filter(|s| s.rejected.is_some()).count() as u64;
-        // A lost episode starts at a sweep that is lost while the previous one was not.
-        let lost_outside = trace.windows(2).filter(|w| w[1].lost && !w[0].lost && !inside(w[1].time_s)).count() as u64;
+        // A lost episode starts at a sweep that is lost while the previous
+        // one was not; that previous one's refusal caused it (the lost
+        // sweep itself may be the one that recovers from a kidnap).
+        let lost_outside = trace.windows(2).filter(|w| w[1].lost && !w[0].lost && !inside(w[0].time_s)).count() as u64;
         let col = |f: &dyn Fn(&SweepTrace) -> f64| -> Vec<f64> { trace.iter().map(f).collect() };
         let stage_ms = quantiles(&col(&|s| s.prepare_ms)).zip(quantiles(&col(&|s| s.align_ms))).map(|(prepare, align)| StageMs { prepare, align });
         let shares: Vec<f64> = trace.iter().filter(|s| s.in_range > 0).map(|s| s.on_people as f64 / s.in_range as f64).collect();
