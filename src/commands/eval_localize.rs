@@ -86,6 +86,8 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let people = if args.people == "none" { PeopleSource::None } else { PeopleSource::SimTruth };
     let poses = if args.map_poses == "truth" { MapPoses::Truth } else { MapPoses::Mapped };
+    // Before the mapping run: a bad --set is refused at once.
+    let localiser = localiser_config(&args.set)?;
     let scored = scenario(args.seed, args.duration, args.pedestrians)?;
     let (points, source, map_build) = match &args.map {
         Some(path) => {
@@ -124,7 +126,7 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
     eprintln!("eval localize: seed {}, {:.0} s on a map of {} points ({source})", args.seed, args.duration, points.len());
     anyhow::ensure!(args.kidnap.iter().all(|t| t.is_finite() && *t >= 0.0) && args.kidnap_distance.is_finite() && args.kidnap_distance > 0.0, "--kidnap times must be non-negative and --kidnap-distance positive");
     let faults = args.kidnap.iter().map(|&t| Fault { kind: FaultKind::Kidnap { distance_m: args.kidnap_distance }, start_s: t, duration_s: 0.0 }).collect();
-    let options = EvalOptions { people, localiser: localiser_config(&args.set)? };
+    let options = EvalOptions { people, localiser };
     let mut report = evaluate(&scored, &points, &device, source, faults, &options)?;
     report.map_build = map_build;
     if let Some(path) = &args.trace {
