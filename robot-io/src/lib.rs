@@ -8,7 +8,8 @@
 //! - [`packets`]: bad-packet accounting shared by every decoder;
 //! - [`robot`]: the `Robot` interface the control loop talks to (real or simulated);
 //! - [`lidar_rx`]: the RS-16 on UDP, drained into the driver;
-//! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback.
+//! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback;
+//! - [`ros2`] (feature `ros2`): the robot's topics over Zenoh as rmw_zenoh publishes them, Twist in for teleoperation.
 
 pub mod audio;
 pub mod box_camera;
@@ -23,6 +24,8 @@ pub mod packets;
 pub mod pcap;
 pub mod robot;
 pub mod real;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod rs16;
 pub mod sim;
 pub mod types;
