@@ -10,7 +10,8 @@
 //! - [`replay`]: a recording as a `Robot`, so the control loop runs on recorded data;
 //! - [`lidar_rx`]: the RS-16 on UDP, drained into the driver;
 //! - [`video`]: video files and streams through the ffmpeg binary, as camera frames;
-//! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback.
+//! - [`sim`]: the campus simulator as a stepped world, speaking the real protocols on loopback;
+//! - [`ros2`] (feature `ros2`): the robot's topics over Zenoh as rmw_zenoh publishes them, Twist in for teleoperation.
 
 pub mod audio;
 pub mod box_camera;
@@ -26,6 +27,8 @@ pub mod pcap;
 pub mod robot;
 pub mod real;
 pub mod replay;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod rs16;
 pub mod sim;
 pub mod types;
