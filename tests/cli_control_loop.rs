@@ -1,7 +1,8 @@
 //! The one control loop through the command line: `sheepdog sim` driving the
 //! simulated robot (deterministic per seed, no collisions), its answer to
 //! injected faults, `sheepdog run` against `sheepdog sim --serve` in another
-//! process, and `sheepdog run` refusing to start when nothing answers.
+//! process (also serving the Foxglove live view), and `sheepdog run`
+//! refusing to start when nothing answers.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -85,8 +86,12 @@ fn load_csv(path: &Path) -> Vec<[f64; 3]> {
     }).collect()
 }
 
+/// A served simulator takes fixed loopback ports: one at a time.
+static SERVED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn sheepdog_run_drives_a_served_simulator_as_sim_does() {
+    let _served = SERVED.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir("serve");
     let robot_toml = dir.join("robot.toml");
     let served = dir.join("served.json");
@@ -165,5 +170,62 @@ fn run_refuses_to_start_naming_what_is_silent() {
     let out = sheepdog().args(["run", "--robot"]).arg(&robot_toml).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("startup_timeout_s"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn run_live_serves_the_robots_channels_to_a_foxglove_client() {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::{connect, Message};
+    let _served = SERVED.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = temp_dir("run-live");
+    let robot_toml = dir.join("robot.toml");
+    let mut server = sheepdog().args(["sim", "--seed", "5", "--duration", "10", "--serve"]).arg(&robot_toml).stderr(Stdio::null()).spawn().expect("start sim --serve");
+    for _ in 0..50 {
+        if robot_toml.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let run = sheepdog()
+        .args(["run", "--backend", "cpu", "--duration", "6", "--live", &format!("127.0.0.1:{port}"), "--robot"])
+        .arg(&robot_toml)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sheepdog run --live");
+    let t0 = std::time::Instant::now();
+    let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+    req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let mut ws = loop {
+        match connect(req.clone()) {
+            Ok((ws, _)) => break ws,
+            Err(_) if t0.elapsed().as_secs() < 30 => std::thread::sleep(std::time::Duration::from_millis(100)),
+            Err(e) => panic!("no live view on port {port}: {e}"),
+        }
+    };
+    // the real robot's channels, advertised with their Foxglove schemas as the run starts them
+    let mut topics = std::collections::BTreeMap::new();
+    while !(topics.contains_key("/lidar/points") && topics.contains_key("/perception/scene") && topics.contains_key("/tf")) {
+        assert!(t0.elapsed().as_secs() < 40, "advertised so far: {topics:?}");
+        if let Ok(Message::Text(t)) = ws.read() {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    topics.insert(c["topic"].as_str().unwrap().to_string(), c["schemaName"].as_str().unwrap().to_string());
+                }
+            }
+        }
+    }
+    assert_eq!(topics["/lidar/points"], "foxglove.PointCloud");
+    assert_eq!(topics["/perception/scene"], "foxglove.SceneUpdate");
+    assert_eq!(topics["/tf"], "foxglove.FrameTransforms");
+    drop(ws);
+    let out = run.wait_with_output().unwrap();
+    let _ = server.wait();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("ws://127.0.0.1:{port}")), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -19,6 +19,7 @@ pub mod ndt;
 pub mod record;
 pub mod replay;
 pub mod replay_loop;
+pub mod ros2;
 pub mod run;
 pub mod run_outputs;
 pub mod sim;

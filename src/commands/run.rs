@@ -7,6 +7,7 @@
 //! perception, one cycle per sweep; cameras that give pictures (image
 //! folders, videos, V4L2) go through the detector and re-id network, box
 //! cameras (`sim --serve`) give their boxes.
+//! Optionally serves the Foxglove live view and the ROS 2 topics, as `sim`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,6 +20,7 @@ use sheepdog_mission::control::LoopParts;
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
 use sheepdog_perception::perception::PerceptionConfig;
+use sheepdog_robot_io::capture::{RecordOptions, RunRecorder};
 use sheepdog_robot_io::real::RealRobot;
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_safety::OperatorStop;
@@ -52,6 +54,12 @@ pub struct Args {
     /// Write the loop's pose estimate (t, x, y, yaw every 0.1 s) as CSV.
     #[arg(long)]
     pub trajectory: Option<PathBuf>,
+    /// Serve a live view (Foxglove's WebSocket protocol: point clouds,
+    /// images, boxes, the social scene, frames) on ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<std::net::SocketAddr>,
+    #[command(flatten)]
+    pub ros2: super::ros2::Ros2Args,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -86,15 +94,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
     let mut parts = LoopParts::standard(&cfg, &rig, Box::new(patrol), perception);
     parts.operator_stop = Some(Box::new(move || operator.requested()));
+    let recorder = RunRecorder::with_options(None, None, RecordOptions::default())?;
+    let mut outputs = super::run_outputs::RunOutputs::new(recorder, cfg.robot_from_lidar(), &rig, args.live, None, &args.ros2)?;
+    parts.teleop = outputs.teleop();
     let mut control = ControlLoop::new(parts);
     let t0 = robot.time_s();
     let mut trajectory = super::sim::Trajectory::default();
-    drive(&mut robot, &mut control, |robot, _, obs, out| {
+    drive(&mut robot, &mut control, |robot, control, obs, out| {
         // The robot clock starts with the first command, as a served world does.
         trajectory.sample(obs.time_s, out.pose.pose_world_from_robot);
+        outputs.step(control, obs, out, None);
         args.duration.is_none_or(|d| robot.time_s() - t0 < d)
     })?;
     let report = control.report();
+    outputs.finish(robot.time_s() - t0)?;
     let stats = robot.link_stats();
     eprintln!(
         "sheepdog run: {:.1} s, {} steps, {} perception cycles; {} commands sent, {} states received, {} packets dropped; safety {} stops, {} slowdowns; {}",

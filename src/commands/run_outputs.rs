@@ -1,6 +1,6 @@
 //! What a run of the control loop writes besides its report: the MCAP
 //! recording (with the planning map as a `foxglove.Grid` whenever it
-//! changed, at most every `MAP_EVERY_S`), the live Foxglove view and the
+//! changed, at most every `MAP_EVERY_S`), the live Foxglove view, the ROS 2 topics and the
 //! social-distancing result of every perception cycle as JSON lines. One
 //! call per loop step.
 
@@ -35,11 +35,12 @@ pub fn grid_cells(grid: &OccupancyGrid) -> Vec<u8> {
         .collect()
 }
 
-/// The run's recording, live view and JSON lines.
+/// The run's recording, live view, ROS 2 topics and JSON lines.
 pub struct RunOutputs {
     pub recorder: RunRecorder,
     /// When the planning map was last recorded, and its version then.
     last_map: Option<(f64, u64)>,
+    ros2: Option<super::ros2::Topics>,
     social: Option<Box<dyn Write>>,
     social_err: Option<std::io::Error>,
     cameras: Vec<String>,
@@ -47,15 +48,23 @@ pub struct RunOutputs {
 
 impl RunOutputs {
     /// `live`: serve the Foxglove WebSocket protocol here; `social`: JSON
-    /// lines of the social result per cycle to this file (`-`: stdout).
+    /// lines of the social result per cycle to this file (`-`: stdout);
+    /// `ros2`: the ROS 2 flags.
     pub fn new(
         mut recorder: RunRecorder,
         robot_from_lidar: nalgebra::Isometry3<f64>,
         rig: &[CameraInfo],
         live: Option<SocketAddr>,
         social: Option<&Path>,
+        ros2: &super::ros2::Ros2Args,
     ) -> anyhow::Result<Self> {
         recorder.set_rig(robot_from_lidar, rig);
+        #[allow(unused_mut)]
+        let mut ros2 = super::ros2::open(ros2)?;
+        #[cfg(feature = "ros2")]
+        if let Some(t) = ros2.as_mut() {
+            t.set_rig(robot_from_lidar, rig);
+        }
         if let Some(addr) = live {
             let server = FoxgloveLive::start(addr)?;
             eprintln!("live view: Foxglove WebSocket on ws://{} (open it in Foxglove: Open connection -> Foxglove WebSocket)", server.addr());
@@ -71,10 +80,17 @@ impl RunOutputs {
         Ok(Self {
             recorder,
             last_map: None,
+            ros2,
             social,
             social_err: None,
             cameras: rig.iter().map(|c| c.name.clone()).collect(),
         })
+    }
+
+    /// The teleoperation source for the control loop, when `--ros2-teleop`
+    /// opened one.
+    pub fn teleop(&self) -> Option<Box<dyn FnMut(f64) -> Option<sheepdog_robot_io::types::VelocityCommand>>> {
+        self.ros2.as_ref().and_then(super::ros2::teleop_source)
     }
 
     /// Records one step of the loop.
@@ -88,11 +104,16 @@ impl RunOutputs {
         self.recorder.observe(obs, truth);
         let pose = out.pose.pose_world_from_robot;
         self.recorder.estimate(obs.time_s, &pose);
+        #[cfg(feature = "ros2")]
+        if let Some(t) = self.ros2.as_mut() {
+            t.observe(obs);
+            t.estimate(obs.time_s, &pose);
+        }
         self.recorder
             .mission_state(obs.time_s, &control.mission().state());
         self.record_map(control, obs.time_s);
         let Some(cycle) = &out.cycle else { return };
-        if !self.recorder.is_recording() && self.social.is_none() {
+        if !self.recorder.is_recording() && self.social.is_none() && self.ros2.is_none() {
             return;
         }
         let tracks = control
@@ -107,6 +128,10 @@ impl RunOutputs {
             &self.cameras,
         );
         self.recorder.social(&frame, &self.cameras);
+        #[cfg(feature = "ros2")]
+        if let Some(t) = self.ros2.as_mut() {
+            t.social(&frame, &self.cameras);
+        }
         if let (Some(w), None) = (self.social.as_mut(), self.social_err.as_ref()) {
             let line = serde_json::to_string(&frame).unwrap_or_default();
             if let Err(e) = writeln!(w, "{line}") {
@@ -135,9 +160,26 @@ impl RunOutputs {
     }
 
     /// Finishes the recording and flushes the JSON lines (a closed pipe
-    /// ends them quietly).
-    pub fn finish(mut self) -> anyhow::Result<()> {
+    /// ends them quietly); prints what went to ROS 2 and returns it as JSON
+    /// (messages and bytes per topic, per second of the run).
+    pub fn finish(mut self, seconds: f64) -> anyhow::Result<Option<serde_json::Value>> {
         self.recorder.finish()?;
+        #[allow(unused_mut)]
+        let mut ros2 = None;
+        #[cfg(feature = "ros2")]
+        if let Some(t) = self.ros2.take() {
+            let stats = t.finish()?;
+            let per_topic: Vec<String> = stats.by_topic.iter().map(|(k, (n, b))| format!("{k} {n} ({:.1} kB each)", *b as f64 / 1e3 / (*n).max(1) as f64)).collect();
+            eprintln!("  ros2              {:>10} messages, {:.1} MB: {}", stats.messages, stats.bytes as f64 / 1e6, per_topic.join(", "));
+            let s = seconds.max(1e-9);
+            let topics: serde_json::Map<String, serde_json::Value> = stats
+                .by_topic
+                .iter()
+                .map(|(k, (n, b))| (k.clone(), serde_json::json!({"messages": n, "bytes": b, "bytes_per_message": (*b as f64 / (*n).max(1) as f64).round(), "messages_per_s": (*n as f64 / s * 100.0).round() / 100.0})))
+                .collect();
+            ros2 = Some(serde_json::json!({"messages": stats.messages, "bytes": stats.bytes, "messages_per_s": (stats.messages as f64 / s * 10.0).round() / 10.0, "mb_per_s": (stats.bytes as f64 / 1e6 / s * 100.0).round() / 100.0, "seconds": seconds, "topics": topics}));
+        }
+        let _ = seconds;
         if let Some(w) = self.social.as_mut() {
             let r = w.flush();
             match self.social_err.take().map_or(r, Err) {
@@ -145,6 +187,6 @@ impl RunOutputs {
                 r => r?,
             }
         }
-        Ok(())
+        Ok(ros2)
     }
 }

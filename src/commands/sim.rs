@@ -74,6 +74,8 @@ pub struct Args {
     /// channels) on ADDR; the run is paced to real time unless --speed says otherwise.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<std::net::SocketAddr>,
+    #[command(flatten)]
+    pub ros2: super::ros2::Ros2Args,
     /// The social-distancing result of every perception cycle as JSON lines
     /// (people, edges, crowds) to this file, `-` for stdout.
     #[arg(long, value_name = "FILE")]
@@ -223,8 +225,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let recorder = RunRecorder::with_options(args.record.as_deref(), args.pcap.as_deref(), options)?;
     sim.keep_packets(recorder.wants_packets());
     let rig = sim.cameras().to_vec();
-    let mut outputs = RunOutputs::new(recorder, cfg.robot_from_lidar(), &rig, args.live, args.social.as_deref())?;
-    let speed = args.speed.or(args.live.map(|_| 1.0));
+    let mut outputs = RunOutputs::new(recorder, cfg.robot_from_lidar(), &rig, args.live, args.social.as_deref(), &args.ros2)?;
+    // a live view or ROS 2 peer sees the run at real time unless --speed says otherwise
+    let speed = args.speed.or((args.live.is_some() || args.ros2.ros2.is_some()).then_some(1.0));
     let perception = if args.perception_range > 0.0 {
         let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
@@ -240,6 +243,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // and the report finished.
     let operator = OperatorStop::install(None)?;
     parts.operator_stop = Some(Box::new(move || operator.requested()));
+    parts.teleop = outputs.teleop();
     if let Some(localiser) = sim_mapping::localiser_of(&args.localiser, args.map.as_ref(), args.backend.as_deref(), &cfg)? {
         parts.localiser = localiser;
     }
@@ -313,7 +317,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     picture.save(&png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
     report.png = Some(png.display().to_string());
     outputs.recorder.log(report.sim_seconds, &format!("sim seed {} finished: {} sweeps, {} collisions", report.seed, report.lidar_sweeps, report.collisions));
-    outputs.finish()?;
+    let ros2_report = outputs.finish(report.sim_seconds)?;
     let perception_summary = if args.perception_range > 0.0 {
         Some(seen.summary()?)
     } else {
@@ -351,7 +355,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }),
             );
             obj.insert("faults".into(), serde_json::to_value(scorer.outcomes())?);
-            obj.insert("loop".into(), json!({"steps": loop_report.steps, "mean_step_ms": loop_report.mean_step_ms, "mission": loop_report.mission_state}));
+            if let Some(r) = ros2_report {
+                obj.insert("ros2".into(), r);
+            }
+            obj.insert("loop".into(), json!({"steps": loop_report.steps, "mean_step_ms": loop_report.mean_step_ms, "mission": loop_report.mission_state, "teleop_steps": loop_report.teleop_steps}));
             obj.insert("voice".into(), json!({"cues_played": loop_report.cues.len(), "cues": loop_report.cues}));
             let l = &loop_report.localiser;
             obj.insert("localiser".into(), json!({"kind": l.kind, "backend": l.backend, "sweeps": l.sweeps, "matched": l.matched, "divergences": l.divergences, "ms_per_scan": {"median": l.ms_quantile(0.5), "p99": l.ms_quantile(0.99)}}));

@@ -32,6 +32,10 @@ pub struct LoopParts {
     pub robot_from_lidar: Isometry3<f64>,
     /// The voice-cue policy (None: the robot stays silent).
     pub voice: Option<VoicePolicy>,
+    /// Asked once a step with the robot's clock: a teleoperation command to
+    /// follow instead of the planner's (None: the planner drives). It is
+    /// filtered by the safety layer exactly as the planner's would be.
+    pub teleop: Option<Box<dyn FnMut(f64) -> Option<VelocityCommand>>>,
 }
 
 /// When each sensor last delivered (the safety layer's watchdogs).
@@ -77,6 +81,9 @@ pub struct LoopReport {
     pub localiser: crate::stages::LocaliserReport,
     #[serde(default)]
     pub global_planner: GlobalPlannerReport,
+    /// Steps whose command came from teleoperation.
+    #[serde(default)]
+    pub teleop_steps: u64,
 }
 
 pub struct ControlLoop {
@@ -127,6 +134,11 @@ impl ControlLoop {
         let sweep = (!obs.sweeps.is_empty()).then_some(self.sweep_robot.as_slice());
         self.parts.global_planner.observe(sweep, pose.pose_world_from_robot, &self.people_world, now);
         let planned = self.plan(&pose, now);
+        // A fresh teleoperation command replaces the planner's (the planner
+        // still runs, so its state follows the robot) and meets the same guard.
+        let teleop = self.parts.teleop.as_mut().and_then(|f| f(now));
+        self.report.teleop_steps += teleop.is_some() as u64;
+        let planned = teleop.unwrap_or(planned);
         let operator_stop = self.parts.operator_stop.as_mut().is_some_and(|f| f());
         let verdict = self.guard(&planned, &pose, now, operator_stop);
         self.note_stop(&verdict, &pose);
@@ -302,6 +314,7 @@ impl LoopParts {
             operator_stop: None,
             robot_from_lidar: config.robot_from_lidar(),
             voice: Some(VoicePolicy::new(config.voice.clone())),
+            teleop: None,
         }
     }
 }
