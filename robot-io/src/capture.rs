@@ -281,6 +281,15 @@ impl RunRecorder {
         }
     }
 
+    /// One decision of the mission (what it decided and why), as it is
+    /// taken: a `foxglove.Log` named `mission.decision`.
+    pub fn mission_decision(&mut self, t: f64, what: &str) {
+        if let Some(r) = self.mcap.as_mut() {
+            let res = r.log_as(t, "mission.decision", what);
+            self.keep(res);
+        }
+    }
+
     /// An occupancy grid (0 free .. 100 occupied, row-major from `origin`).
     pub fn occupancy(&mut self, t: f64, origin: &Pose2, cell_m: f64, columns: u32, cells: &[u8]) {
         if let Some(r) = self.mcap.as_mut() {

@@ -223,6 +223,7 @@ fn the_official_reader_decodes_every_foxglove_message_against_its_schema() {
     }
     rec.occupancy(0.0, &Default::default(), 0.5, 4, &[0, 100, 255, 0, 0, 0, 100, 100]);
     rec.mission_state(1.0, "patrol: waypoint 1 of 4");
+    rec.mission_decision(1.5, "route: crowd 7 detected: 3 people at (4.0, 2.0) m");
     rec.finish().unwrap();
     let ours = McapFile::read(&path).unwrap();
     let out = Command::new("python3").args(["-c", DECODE]).arg(&path).output().unwrap();
@@ -251,7 +252,7 @@ fn the_official_reader_decodes_every_foxglove_message_against_its_schema() {
     }
     assert!(children.iter().filter(|c| **c == "robot").count() >= 30, "world -> robot at 20 Hz");
     assert_eq!(v["grid"], serde_json::json!([4, 8, 0.5]));
-    assert_eq!(v["logs"], serde_json::json!([["mission", "patrol: waypoint 1 of 4"]]));
+    assert_eq!(v["logs"], serde_json::json!([["mission", "patrol: waypoint 1 of 4"], ["mission.decision", "route: crowd 7 detected: 3 people at (4.0, 2.0) m"]]));
     assert_eq!(v["social_people"].as_u64(), Some(2 * cycles));
     std::fs::remove_dir_all(&dir).ok();
 }

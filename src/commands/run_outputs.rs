@@ -20,6 +20,8 @@ pub struct RunOutputs {
     social: Option<Box<dyn Write>>,
     social_err: Option<std::io::Error>,
     cameras: Vec<String>,
+    /// The mission's decisions already recorded.
+    decisions_logged: usize,
 }
 
 impl RunOutputs {
@@ -50,6 +52,7 @@ impl RunOutputs {
             social,
             social_err: None,
             cameras: rig.iter().map(|c| c.name.clone()).collect(),
+            decisions_logged: 0,
         })
     }
 
@@ -66,6 +69,12 @@ impl RunOutputs {
         self.recorder.estimate(obs.time_s, &pose);
         self.recorder
             .mission_state(obs.time_s, &control.mission().state());
+        let decisions = control.mission().decisions();
+        for d in decisions.iter().skip(self.decisions_logged) {
+            self.recorder
+                .mission_decision(d.t_s, &format!("{}: {}", d.state, d.what));
+        }
+        self.decisions_logged = decisions.len();
         let Some(cycle) = &out.cycle else { return };
         if !self.recorder.is_recording() && self.social.is_none() {
             return;

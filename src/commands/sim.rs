@@ -251,11 +251,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let wall0 = Instant::now();
     let mut k = 0u64;
     let mut trajectory = Trajectory::default();
+    let mut cue_truths = Vec::new();
     drive(&mut sim, &mut control, |sim, control, obs, out| {
         k += 1;
         let truth = sim.truth();
         trajectory.sample_with_truth(obs.time_s, out.pose.pose_world_from_robot, Some(truth.pose_world));
         track.sample(obs.time_s, truth.pose_world);
+        if let (Some(_), Some(record)) = (&out.cue, control.last_cue()) {
+            cue_truths.push(sim_mission::cue_truth(&truth, record));
+        }
         scorer.observe(&truth, &out.verdict);
         let peds: Vec<[f64; 2]> = truth.pedestrians.iter().filter(|p| p.active).map(|p| p.pos).collect();
         outputs.step(control, obs, out, Some((truth.pose_world, &peds)));
@@ -296,7 +300,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     print_summary(&report, &loop_report, perception_summary.as_ref(), scorer.outcomes());
     let mission_json = match &mission_setup {
-        Some(setup) => Some(sim_mission::finish(setup, &control, &track, &sim_mission::truth_crowds(&report.crowds), Some(report.crowds.violation_person_seconds), &png)?),
+        Some(setup) => {
+            let alone = sim_mission::without_robot(&scn, report.sim_seconds, setup)?;
+            Some(sim_mission::finish(setup, &control, &track, &sim_mission::truth_crowds(&report.crowds), &cue_truths, (Some(report.crowds.violation_person_seconds), alone), &png)?)
+        }
         None => None,
     };
     if let Some(m) = &mission_json {

@@ -18,7 +18,7 @@ use serde_json::json;
 use sheepdog_localization::{read_map_server, read_pcd, scan2d_from_lidar, write_map_server, Cell, LogOddsConfig, LogOddsGrid, OccupancyGrid, Scan2dConfig};
 use sheepdog_mission::control::LoopParts;
 use sheepdog_mission::mission::{CrowdMission, CrowdMissionConfig, MissionMap, MissionRecord};
-use sheepdog_mission::mission_report::{mission_report, ReportConfig, TruthCrowd};
+use sheepdog_mission::mission_report::{mission_report_with, CueTruth, ReportConfig, TruthCrowd};
 use sheepdog_mission::planners::{grid_of_map, LatticeGlobalPlanner, LatticePlannerConfig, PurePursuitLocal};
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, RobotConfig};
@@ -75,7 +75,7 @@ pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &
     let crowds = args.mission == "crowds";
     if crowds {
         let config = CrowdMissionConfig { patrol_speed_mps: cfg.patrol_speed_mps, ..Default::default() };
-        let map = MissionMap::new(&CostMap::from_grid(&grid, &settings.map.costmap));
+        let map = MissionMap::new(&CostMap::from_grid(&grid, &settings.map.costmap), &config);
         eprintln!("mission: patrol graph of {} nodes ({} junctions), {} edges", map.graph.nodes.len(), map.graph.count(sheepdog_planning::NodeKind::Junction), map.graph.edges.len());
         let heat = heat_map_for(args.heat_map.as_deref(), &map, &config)?;
         parts.mission = Box::new(CrowdMission::new(map, heat, config));
@@ -118,10 +118,12 @@ pub fn planning_grid(path: &Path, scn: &Scenario, cfg: &RobotConfig, backend: Op
     Ok(grid)
 }
 
-/// The mapping walk: one loop of the scenario's patrol with dead reckoning
-/// on an empty campus (another seed); every sweep's 2D scan goes into a
-/// log-odds grid at the loop's own pose estimate; the grid is written as a
-/// map_server pair.
+/// The mapping walk: one full loop of the scenario's patrol (back at its
+/// first waypoint after the last; at most three times the loop's length at
+/// the patrol speed) with the loop's own pose estimate on an empty campus
+/// (another seed); every sweep's 2D scan goes into a log-odds grid at that
+/// estimate; the grid is written as a map_server pair. A walk cut off by a
+/// fixed duration left the last arms of the loop unmapped.
 fn mapping_walk(path: &Path, scn: &Scenario, cfg: &RobotConfig) -> anyhow::Result<()> {
     let mut walk = scn.clone();
     walk.seed = scn.seed.wrapping_add(1000);
@@ -129,11 +131,13 @@ fn mapping_walk(path: &Path, scn: &Scenario, cfg: &RobotConfig) -> anyhow::Resul
     walk.crowd.replay = None;
     let closed: Vec<[f64; 2]> = cfg.patrol.iter().chain(cfg.patrol.first()).copied().collect();
     let length: f64 = closed.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
-    let duration = 1.2 * length / cfg.patrol_speed_mps.max(0.1) + 20.0;
-    eprintln!("planning map: {} missing; mapping walk of {duration:.0} s (seed {}) first", path.display(), walk.seed);
+    let cap_s = 3.0 * length / cfg.patrol_speed_mps.max(0.1) + 60.0;
+    eprintln!("planning map: {} missing; mapping walk of one patrol loop ({length:.0} m, at most {cap_s:.0} s, seed {}) first", path.display(), walk.seed);
     let mut sim = Sim::new(&walk)?;
     let rig = sim.cameras().to_vec();
-    let parts = LoopParts::standard(cfg, &rig, Box::new(WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps)), None);
+    let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
+    let reach_m = patrol.reach_radius_m;
+    let parts = LoopParts::standard(cfg, &rig, Box::new(patrol), None);
     let mut control = ControlLoop::new(parts);
     // The grid spans the patrol with 30 m (the scan's range) around it.
     let (mut lo, mut hi) = ([cfg.start_pose.x, cfg.start_pose.y], [cfg.start_pose.x, cfg.start_pose.y]);
@@ -145,21 +149,42 @@ fn mapping_walk(path: &Path, scn: &Scenario, cfg: &RobotConfig) -> anyhow::Resul
     let mut live = LogOddsGrid::from_grid(&OccupancyGrid::new(res, [lo[0] - pad, lo[1] - pad], w, h, Cell::Unknown), LogOddsConfig::default());
     let scan_cfg = Scan2dConfig::default();
     let robot_from_lidar = cfg.robot_from_lidar();
+    // Waypoints passed so far (as the patrol counts them: within its reach, at the pose estimate).
+    let mut passed = 0usize;
     drive(&mut sim, &mut control, |sim, _, obs, out| {
+        let p = out.pose.pose_world_from_robot;
         if let Some(sweep) = obs.sweeps.last() {
             let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
             let scan = scan2d_from_lidar(&points, &robot_from_lidar, &scan_cfg);
-            let p = out.pose.pose_world_from_robot;
             live.update(&scan, [p.x, p.y, p.yaw]);
         }
-        sim.truth().time_s < duration
+        let next = closed[passed.min(closed.len() - 1)];
+        if out.pose.healthy && (next[0] - p.x).hypot(next[1] - p.y) < reach_m {
+            passed += 1;
+        }
+        passed < closed.len() && sim.truth().time_s < cap_s
     })?;
+    eprintln!("planning map: walked {passed} of {} waypoints of the loop in {:.0} s", closed.len(), sim.truth().time_s);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     }
     write_map_server(&live.to_grid(), path)?;
     eprintln!("planning map: {} written (+ .pgm)", path.display());
     Ok(())
+}
+
+/// The violation person-seconds of the same seed's crowd with no robot in
+/// the world, over the seconds the run simulated (what `sim --no-robot`
+/// reports), for the crowd mission's ratio; None for other runs.
+pub fn without_robot(scn: &Scenario, seconds: f64, setup: &MissionSetup) -> anyhow::Result<Option<f64>> {
+    if !setup.crowds {
+        return Ok(None);
+    }
+    let mut alone = scn.clone();
+    alone.duration_s = seconds;
+    let mut world = sheepdog_robot_io::sim::CrowdOnly::new(&alone)?;
+    world.run(|_| {})?;
+    Ok(Some(world.report(0.0).crowds.violation_person_seconds))
 }
 
 /// The robot's true position once a second, for the report.
@@ -178,7 +203,7 @@ impl RobotTrack {
 
 /// After the run: the heat map saved, the mission picture, the report's
 /// `mission` and `planner` objects.
-pub fn finish(setup: &MissionSetup, control: &ControlLoop, track: &RobotTrack, truth: &[TruthCrowd], violation_person_seconds: Option<f64>, png: &Path) -> anyhow::Result<serde_json::Value> {
+pub fn finish(setup: &MissionSetup, control: &ControlLoop, track: &RobotTrack, truth: &[TruthCrowd], cues: &[CueTruth], violation: (Option<f64>, Option<f64>), png: &Path) -> anyhow::Result<serde_json::Value> {
     let record = control.mission().record();
     let planner = control.global_planner().report();
     let mut out = json!({"planner": planner_summary(&planner)});
@@ -189,10 +214,11 @@ pub fn finish(setup: &MissionSetup, control: &ControlLoop, track: &RobotTrack, t
         if let (Some(path), Some(heat)) = (&setup.heat_path, &record.heat) {
             heat.save(path)?;
         }
-        let report = mission_report(truth, &track.samples, record, violation_person_seconds, &ReportConfig::default());
+        let report = mission_report_with(truth, &track.samples, record, violation.0, violation.1, cues, &ReportConfig::default());
         out["mission"] = serde_json::to_value(&report)?;
         out["mission"]["decisions"] = json!(record.decisions.len());
-        out["mission"]["cues"] = serde_json::to_value(&record.cues)?;
+        out["mission"]["cues"] = serde_json::to_value(cues)?;
+        out["mission"]["decision_log"] = serde_json::to_value(&record.decisions)?;
     }
     Ok(out)
 }
@@ -250,6 +276,33 @@ pub fn truth_crowds(c: &sheepdog_robot_io::sim::CrowdTruthReport) -> Vec<TruthCr
             centre_world: e.centroid_world,
             size: e.size,
             dispersed_after_cue: e.dispersed_after_cue,
+            cued_at_s: e.cued_at_s,
+            group: e.group,
         })
         .collect()
+}
+
+/// A cue as the simulator's truth sees it at the moment it is given: the
+/// robot's true position, the nearest standing group and its nearest
+/// member's true distance.
+pub fn cue_truth(truth: &sheepdog_robot_io::sim::Truth<'_>, cue: &sheepdog_mission::voice::CueRecord) -> CueTruth {
+    let robot = [truth.pose_world.x, truth.pose_world.y];
+    let nearest = truth
+        .groups
+        .iter()
+        .filter(|g| g.is_standing())
+        .filter_map(|g| {
+            let d = g.members.iter().filter_map(|&m| truth.pedestrians.get(m)).map(|p| (p.pos[0] - robot[0]).hypot(p.pos[1] - robot[1])).reduce(f64::min)?;
+            Some((g, d))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    CueTruth {
+        t_s: cue.t_s,
+        crowd_id: cue.crowd_id,
+        measured_m: cue.distance_m,
+        robot_world: robot,
+        true_nearest_m: nearest.map(|(_, d)| d),
+        group: nearest.map(|(g, _)| g.id),
+        episode_start_s: nearest.and_then(|(g, _)| g.standing_since_s),
+    }
 }

@@ -194,6 +194,11 @@ impl ControlLoop {
         self.parts.mission.perceive(&CrowdView { now_s: now, crowds: &cycle.crowds, people: &cycle.graph.people, velocities_world: &velocities });
     }
 
+    /// The last voice cue given, with its crowd, size and distance.
+    pub fn last_cue(&self) -> Option<&CueRecord> {
+        self.parts.voice.as_ref().and_then(|v| v.log.last())
+    }
+
     pub fn global_planner(&self) -> &dyn GlobalPlanner {
         self.parts.global_planner.as_ref()
     }

@@ -21,7 +21,7 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use sheepdog_planning::{choose_next, plan_route, CostMap, HeatMap, LengthMatrix, PatrolGraph, PatrolWeights, RouteStart, RoutingConfig};
+use sheepdog_planning::{choose_next, plan_route, CostMap, HeatMap, LengthMatrix, PatrolGraph, PatrolGraphConfig, PatrolWeights, RouteStart, RoutingConfig};
 
 use crate::stages::{CrowdView, Directive, Mission, PoseEstimate};
 use crate::voice::CueRecord;
@@ -240,9 +240,12 @@ pub struct MissionMap {
 }
 
 impl MissionMap {
-    /// From the planning cost map of the robot's own grid.
-    pub fn new(costmap: &CostMap) -> Self {
-        let graph = PatrolGraph::from_costmap(costmap, &Default::default());
+    /// From the planning cost map of the robot's own grid; no two nodes
+    /// closer than twice the reach radius, so that reaching one never
+    /// reaches the next as well.
+    pub fn new(costmap: &CostMap, config: &CrowdMissionConfig) -> Self {
+        let defaults = PatrolGraphConfig::default();
+        let graph = PatrolGraph::from_costmap(costmap, &PatrolGraphConfig { min_node_spacing_m: defaults.min_node_spacing_m.max(2.0 * config.node_reach_m), ..defaults });
         Self { graph, routing_costmap: costmap.coarsened(4) }
     }
 }
@@ -267,6 +270,8 @@ pub struct CrowdMission {
     safety_stopped: bool,
     /// Best distance to the current target and when it was achieved.
     progress: (f64, f64),
+    /// The stand-off point chosen for a crowd: (crowd, its centroid then, the point).
+    standoff_cache: Option<(u64, [f64; 2], [f64; 2])>,
     record: MissionRecord,
 }
 
@@ -291,6 +296,7 @@ impl CrowdMission {
             robot: [0.0; 2],
             safety_stopped: false,
             progress: (f64::INFINITY, 0.0),
+            standoff_cache: None,
             record: MissionRecord { node_visits_s: vec![Vec::new(); n], junctions, ..Default::default() },
         }
     }
@@ -399,12 +405,21 @@ impl CrowdMission {
     }
 
     /// Where to stand to cue a crowd: on the line from its centroid to the
-    /// robot, `standoff_m` out from its edge.
-    fn standoff(&self, k: &Known) -> [f64; 2] {
+    /// robot, `standoff_m` out from its edge. Kept while the crowd stays
+    /// put (the line turns as the robot walks round obstacles, and every
+    /// new target is a new global plan).
+    fn standoff(&mut self, k: &Known) -> [f64; 2] {
+        if let Some((id, centroid, at)) = self.standoff_cache {
+            if id == k.id && (centroid[0] - k.centroid[0]).hypot(centroid[1] - k.centroid[1]) < self.config.moved_m / 2.0 {
+                return at;
+            }
+        }
         let (dx, dy) = (self.robot[0] - k.centroid[0], self.robot[1] - k.centroid[1]);
         let d = dx.hypot(dy).max(1e-6);
         let r = (k.radius_m + self.config.standoff_m).min(d);
-        [k.centroid[0] + dx / d * r, k.centroid[1] + dy / d * r]
+        let at = [k.centroid[0] + dx / d * r, k.centroid[1] + dy / d * r];
+        self.standoff_cache = Some((k.id, k.centroid, at));
+        at
     }
 
     /// The routable crowds: detected, standing long enough, not done.
@@ -664,6 +679,10 @@ impl Mission for CrowdMission {
         self.safety_stopped = stopped;
     }
 
+    fn decisions(&self) -> &[Decision] {
+        &self.record.decisions
+    }
+
     fn record(&self) -> Option<MissionRecord> {
         let mut heat = self.heat.clone();
         heat.decay_to(self.last_now_s.unwrap_or(0.0));
@@ -702,8 +721,8 @@ mod tests {
 
     fn mission() -> CrowdMission {
         let cm = CostMap::from_grid(&plus_grid(), &CostMapConfig::default());
-        let map = MissionMap::new(&cm);
         let config = CrowdMissionConfig::default();
+        let map = MissionMap::new(&cm, &config);
         let heat = CrowdMission::fresh_heat(&map.graph, &config).unwrap();
         CrowdMission::new(map, heat, config)
     }

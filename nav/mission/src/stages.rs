@@ -116,6 +116,10 @@ pub trait Mission {
     fn record(&self) -> Option<crate::mission::MissionRecord> {
         None
     }
+    /// Every decision taken so far, in order (for the recording; cheap).
+    fn decisions(&self) -> &[crate::mission::Decision] {
+        &[]
+    }
 }
 
 /// Visit the scenario's waypoints in a loop.

@@ -25,11 +25,16 @@ pub struct PatrolGraphConfig {
     /// Obstacles (with their inflation) smaller than this are ignored, so
     /// that a pole or a tree is no loop in the graph, square metres.
     pub min_hole_m2: f64,
+    /// No two nodes are closer than this (straight line or along an edge):
+    /// closer ones are merged into one. At least twice the patrol's reach
+    /// radius, so that standing at one node never also reaches the next;
+    /// metres.
+    pub min_node_spacing_m: f64,
 }
 
 impl Default for PatrolGraphConfig {
     fn default() -> Self {
-        Self { min_spur_m: 1.5, corner_angle_rad: 40f64.to_radians(), corner_tolerance_m: 0.4, merge_junctions_m: 1.5, min_hole_m2: 4.0 }
+        Self { min_spur_m: 1.5, corner_angle_rad: 40f64.to_radians(), corner_tolerance_m: 0.4, merge_junctions_m: 1.5, min_hole_m2: 4.0, min_node_spacing_m: 3.0 }
     }
 }
 
@@ -103,6 +108,7 @@ impl PatrolGraph {
                 }
             }
         }
+        let graph = enforce_spacing(graph, config.min_node_spacing_m);
         tracing::debug!(nodes = graph.nodes.len(), edges = graph.edges.len(), "patrol graph");
         graph
     }
@@ -416,6 +422,92 @@ fn merge_close_junctions(g: PatrolGraph, merge_m: f64) -> PatrolGraph {
     assemble(nodes, edges)
 }
 
+/// Merges nodes closer than `spacing_m` (straight line, or along an edge
+/// between them) until no two are, and names each node by its degree
+/// afterwards (three or more corridors: a junction; one: an end; two: a
+/// corner). A noisy self-built map thins to many short branches and kinks;
+/// without this the patrol reaches several nodes at once and decides again
+/// at every step. A merged node stands where its most important member
+/// stood (a junction before an end before a corner, then the one with more
+/// edges), so that node positions stay on traversable cells.
+fn enforce_spacing(g: PatrolGraph, spacing_m: f64) -> PatrolGraph {
+    if !(spacing_m > 0.0) {
+        return g;
+    }
+    let rank = |k: NodeKind| match k {
+        NodeKind::Junction => 2,
+        NodeKind::End => 1,
+        NodeKind::Corner => 0,
+    };
+    let mut g = g;
+    loop {
+        let n = g.nodes.len();
+        // The closest pair first, so that chains of close nodes collapse towards their middle.
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for e in &g.edges {
+            let d = e.length_m.min(dist2(g.nodes[e.a].position_world, g.nodes[e.b].position_world));
+            if d < spacing_m {
+                pairs.push((d, e.a.min(e.b), e.a.max(e.b)));
+            }
+        }
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = dist2(g.nodes[a].position_world, g.nodes[b].position_world);
+                if d < spacing_m {
+                    pairs.push((d, a, b));
+                }
+            }
+        }
+        if pairs.is_empty() {
+            return g;
+        }
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+        // One merge per node per round: positions move, so distances are measured again.
+        let mut taken = vec![false; n];
+        let mut into: Vec<usize> = (0..n).collect();
+        let mut nodes = g.nodes.clone();
+        for &(_, a, b) in &pairs {
+            if taken[a] || taken[b] {
+                continue;
+            }
+            (taken[a], taken[b]) = (true, true);
+            let (na, nb) = (g.nodes[a], g.nodes[b]);
+            // The survivor keeps a position that already was a node's (on a traversable cell).
+            let key = |i: usize, k: NodeKind| (rank(k), g.adjacency[i].len());
+            let keep_b = key(b, nb.kind) > key(a, na.kind);
+            nodes[a] = if keep_b { nb } else { na };
+            into[b] = a;
+        }
+        // Renumber the survivors; edges follow their ends, those that became loops go.
+        let mut new_id = vec![usize::MAX; n];
+        let mut kept = Vec::new();
+        for i in 0..n {
+            if into[i] == i {
+                new_id[i] = kept.len();
+                kept.push(nodes[i]);
+            }
+        }
+        let edges: Vec<PatrolEdge> = g
+            .edges
+            .into_iter()
+            .filter_map(|e| {
+                let (a, b) = (new_id[into[e.a]], new_id[into[e.b]]);
+                (a != b).then_some(PatrolEdge { a, b, ..e })
+            })
+            .collect();
+        let mut graph = assemble(kept, edges);
+        for i in 0..graph.nodes.len() {
+            let degree = graph.adjacency[i].len();
+            graph.nodes[i].kind = match degree {
+                0 | 1 => NodeKind::End,
+                2 => NodeKind::Corner,
+                _ => NodeKind::Junction,
+            };
+        }
+        g = graph;
+    }
+}
+
 /// Splits edges at the corners Douglas-Peucker finds along them.
 fn split_corners(g: PatrolGraph, config: &PatrolGraphConfig) -> PatrolGraph {
     let mut nodes = g.nodes;
@@ -594,6 +686,57 @@ mod tests {
         // Counted as an obstacle when holes that small are kept: a loop round it.
         let kept = PatrolGraph::from_costmap(&cm, &PatrolGraphConfig { min_hole_m2: 0.0, ..Default::default() });
         assert!(kept.edges.len() > b.edges.len(), "{} vs {}", kept.edges.len(), b.edges.len());
+    }
+
+    /// The smallest distance between two nodes: straight line, and along each edge.
+    fn closest_nodes_m(g: &PatrolGraph) -> f64 {
+        let mut m = f64::INFINITY;
+        for a in 0..g.nodes.len() {
+            for b in a + 1..g.nodes.len() {
+                m = m.min(dist2(g.nodes[a].position_world, g.nodes[b].position_world));
+            }
+        }
+        g.edges.iter().map(|e| e.length_m).fold(m, f64::min)
+    }
+
+    #[test]
+    fn no_two_nodes_are_closer_than_the_spacing_even_on_a_noisy_map() {
+        // The campus-like map with speckle: isolated occupied cells and small
+        // blobs scattered over the corridors and the square (a deterministic
+        // LCG), as a one-walk log-odds map has them; and its free space
+        // ragged along the walls.
+        let mut grid = campus_like_grid();
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as f64 / (1u64 << 31) as f64
+        };
+        for _ in 0..4000 {
+            let (x, y) = (5.0 + 110.0 * next(), 5.0 + 70.0 * next());
+            let s = 0.05 + 0.5 * next();
+            let cell = if next() < 0.8 { Cell::Occupied } else { Cell::Free };
+            free_rect(&mut grid, x - s, y - s, x + s, y + s, cell);
+        }
+        let cm = CostMap::from_grid(&grid, &CostMapConfig::default());
+        let clean = PatrolGraph::from_costmap(&CostMap::from_grid(&campus_like_grid(), &CostMapConfig::default()), &PatrolGraphConfig::default());
+        for spacing in [3.0, 5.0] {
+            let g = PatrolGraph::from_costmap(&cm, &PatrolGraphConfig { min_node_spacing_m: spacing, ..Default::default() });
+            let closest = closest_nodes_m(&g);
+            eprintln!("noisy campus, spacing {spacing} m: {} nodes ({} junctions), closest pair {closest:.2} m", g.nodes.len(), g.count(NodeKind::Junction));
+            assert!(closest >= spacing, "two nodes {closest:.2} m apart with a spacing of {spacing} m");
+            for n in &g.nodes {
+                assert!(cm.cost_at_world(n.position_world) < crate::costmap::LETHAL, "{n:?}");
+            }
+            // Kinds follow the degrees.
+            for (i, n) in g.nodes.iter().enumerate() {
+                let d = g.neighbours(i).len();
+                assert_eq!(n.kind, if d >= 3 { NodeKind::Junction } else if d == 2 { NodeKind::Corner } else { NodeKind::End }, "node {i}: degree {d}");
+            }
+        }
+        // Without the spacing the speckle gives nodes far closer together than the reach radius.
+        let raw = PatrolGraph::from_costmap(&cm, &PatrolGraphConfig { min_node_spacing_m: 0.0, ..Default::default() });
+        assert!(closest_nodes_m(&raw) < 1.5 && raw.nodes.len() > clean.nodes.len(), "{} nodes, closest {:.2} m", raw.nodes.len(), closest_nodes_m(&raw));
+        assert!(closest_nodes_m(&clean) >= 3.0);
     }
 
     #[test]
