@@ -44,6 +44,8 @@ pub struct RunOutputs {
     social: Option<Box<dyn Write>>,
     social_err: Option<std::io::Error>,
     cameras: Vec<String>,
+    /// The mission's decisions already recorded.
+    decisions_logged: usize,
 }
 
 impl RunOutputs {
@@ -84,6 +86,7 @@ impl RunOutputs {
             social,
             social_err: None,
             cameras: rig.iter().map(|c| c.name.clone()).collect(),
+            decisions_logged: 0,
         })
     }
 
@@ -112,6 +115,12 @@ impl RunOutputs {
         self.recorder
             .mission_state(obs.time_s, &control.mission().state());
         self.record_map(control, obs.time_s);
+        let decisions = control.mission().decisions();
+        for d in decisions.iter().skip(self.decisions_logged) {
+            self.recorder
+                .mission_decision(d.t_s, &format!("{}: {}", d.state, d.what));
+        }
+        self.decisions_logged = decisions.len();
         let Some(cycle) = &out.cycle else { return };
         if !self.recorder.is_recording() && self.social.is_none() && self.ros2.is_none() {
             return;
