@@ -38,7 +38,7 @@ fn the_crowd_mission_on_the_plaza_finds_reaches_and_cues_crowds_and_records_its_
         .arg(plaza())
         .arg("--planning-map")
         .arg(&map)
-        .arg("--json")
+        .arg("--out")
         .arg(&json)
         .output()
         .expect("run sheepdog sim");
