@@ -6,14 +6,17 @@
 //! - [`correlative`]: correlative 2D scan matching (branch and bound over x, y, yaw).
 //! - [`carmen`]: CARMEN laser logs (Radish) and relation files.
 //! - [`relations`]: the relations metric of Kuemmerle et al. (2009).
-//! - [`slam2d`]: 2D mapping of a laser log with the same NDT, loop closure, pose graph.
+//! - [`slam2d`]: 2D graph SLAM of a laser log: scan-to-map ICP, keyframes, loop closure, pose graph.
+//! - [`icp2d`]: point-to-line ICP in 2D (the matcher's refinement stage), with a pose prior.
+//! - [`loop_closure2d`]: loop-closure candidates, correlative search and its checks.
+//! - [`map_picture`]: a PNG of a 2D mapping run (map, trajectories, loop edges).
 //! - [`cloud`]: the point cloud, voxel-grid downsampling and cropping.
 //! - [`pcd`]: PCD read (ASCII, binary, binary_compressed) and write.
 //! - [`scan2d`]: the 3D-to-2D scan (closest return per bearing in a height band).
 //! - [`ndt_map`]: the NDT map (voxels at several resolutions), cached beside its PCD.
 //! - [`ndt_score`]: pose parametrisation, the scorer trait, NVTL; sums on the engine.
 //! - [`ndt_optimize`]: Newton with backtracking, coarse to fine; the result and its health.
-//! - [`pose_graph`]: SE(2) pose-graph optimisation (Gauss-Newton, sparse PCG) for loop closure.
+//! - [`pose_graph`]: SE(2) pose-graph optimisation (Gauss-Newton, sparse PCG, DCS robust kernel) for loop closure.
 //! - [`occupancy`]: the grid from the map and live log-odds; PNG and map_server PGM/YAML.
 //! - [`mapping`]: scan-to-map NDT odometry with keyframes; the map as a cloud.
 //! - [`grid`]: the occupancy grid, the map every planner reads.
@@ -25,6 +28,9 @@ pub mod cloud;
 pub mod correlative;
 pub mod error;
 pub mod grid;
+pub mod icp2d;
+pub mod loop_closure2d;
+pub mod map_picture;
 pub mod mapping;
 pub mod ndt_map;
 pub mod ndt_optimize;

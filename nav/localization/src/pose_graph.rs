@@ -23,10 +23,22 @@ pub struct Edge2 {
     pub information: [[f64; 3]; 3],
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct PoseGraph2 {
     pub poses: Vec<[f64; 3]>,
     pub edges: Vec<Edge2>,
+    /// Per edge: the Dynamic Covariance Scaling kernel's Phi (Agarwal et
+    /// al. 2013) for an edge that may be wrong (a loop closure), None for
+    /// a plain least-squares edge.
+    kernels: Vec<Option<f64>>,
+    /// Every kernel's Phi is multiplied by this (1 but during a graduated optimisation).
+    phi_scale: f64,
+}
+
+impl Default for PoseGraph2 {
+    fn default() -> Self {
+        Self { poses: Vec::new(), edges: Vec::new(), kernels: Vec::new(), phi_scale: 1.0 }
+    }
 }
 
 /// How an optimisation went: the weighted squared error before and after.
@@ -68,7 +80,43 @@ impl PoseGraph2 {
             return Err(LocalizationError::Input(format!("pose graph: edge {} -> {} has a non-finite measurement or information", edge.from, edge.to)));
         }
         self.edges.push(edge);
+        self.kernels.push(None);
         Ok(())
+    }
+
+    /// An edge under Dynamic Covariance Scaling: its information is scaled
+    /// by `s^2`, `s = min(1, 2 Phi / (Phi + chi2))`, so an edge that
+    /// disagrees with the rest of the graph (a wrong loop closure) loses its
+    /// pull instead of bending the map. `phi` > 0 (1 is the paper's choice).
+    pub fn add_robust_edge(&mut self, edge: Edge2, phi: f64) -> Result<()> {
+        if !(phi.is_finite() && phi > 0.0) {
+            return Err(LocalizationError::Input(format!("pose graph: DCS Phi {phi} must be finite and > 0")));
+        }
+        self.add_edge(edge)?;
+        if let Some(k) = self.kernels.last_mut() {
+            *k = Some(phi);
+        }
+        Ok(())
+    }
+
+    /// The DCS scale of edge `index` at the current poses (1 for a plain edge).
+    pub fn edge_scale(&self, index: usize) -> f64 {
+        let e = &self.edges[index];
+        match self.kernels.get(index).copied().flatten() {
+            None => 1.0,
+            Some(phi) => {
+                let phi = phi * self.phi_scale;
+                let r = self.error(e);
+                let chi2 = (r.transpose() * info(e) * r)[(0, 0)];
+                (2.0 * phi / (phi + chi2)).min(1.0)
+            }
+        }
+    }
+
+    /// Edge `index`'s information with its kernel's scale applied.
+    fn weighted_info(&self, index: usize) -> Matrix3<f64> {
+        let s = self.edge_scale(index);
+        info(&self.edges[index]) * (s * s)
     }
 
     /// The error of one edge: the measurement's inverse times the poses' relative pose.
@@ -81,10 +129,28 @@ impl PoseGraph2 {
 
     /// The weighted squared error over all edges.
     pub fn chi2(&self) -> f64 {
-        self.edges.iter().map(|e| {
+        self.edges.iter().enumerate().map(|(k, e)| {
             let r = self.error(e);
-            (r.transpose() * info(e) * r)[(0, 0)]
+            (r.transpose() * self.weighted_info(k) * r)[(0, 0)]
         }).sum()
+    }
+
+    /// Gauss-Newton under graduated kernels (graduated non-convexity, Yang
+    /// et al. 2020): the robust edges' Phi starts `phi_scales[0]` times its
+    /// value (nearly plain least squares, so a true closure far from the
+    /// odometry's estimate still pulls) and shrinks phase by phase to its
+    /// own, where an edge that disagrees with the rest is switched off. DCS
+    /// at its final Phi alone, started from a drifted estimate, would switch
+    /// off true closures too. `max_iterations` per phase.
+    pub fn optimize_graduated(&mut self, phi_scales: &[f64], max_iterations: u32, tolerance: f64) -> OptimizeReport {
+        let initial_chi2 = self.chi2();
+        let mut iterations = 0;
+        for &scale in phi_scales.iter().chain(std::iter::once(&1.0)) {
+            self.phi_scale = scale.max(1.0);
+            iterations += self.optimize(max_iterations, tolerance).iterations;
+        }
+        self.phi_scale = 1.0;
+        OptimizeReport { initial_chi2, final_chi2: self.chi2(), iterations }
     }
 
     /// Gauss-Newton until the step is below `tolerance` (metres and
@@ -115,9 +181,9 @@ impl PoseGraph2 {
         let n = self.poses.len();
         let mut blocks: HashMap<(usize, usize), Matrix3<f64>> = HashMap::new();
         let mut b = vec![Vector3::zeros(); n];
-        for e in &self.edges {
+        for (k, e) in self.edges.iter().enumerate() {
             let (a, bj) = self.jacobians(e);
-            let omega = info(e);
+            let omega = self.weighted_info(k);
             let r = self.error(e);
             let (i, j) = (e.from, e.to);
             *blocks.entry((i, i)).or_insert_with(Matrix3::zeros) += a.transpose() * omega * a;
@@ -293,5 +359,56 @@ mod tests {
         }
         assert!(g.chi2() < 1e-12);
         assert!(g.add_edge(Edge2 { from: 0, to: 9, measurement: [0.0; 3], information: information_of(1.0, 1.0) }).is_err());
+    }
+
+    /// The drifting square with its true closure and a false one (the end
+    /// "seen" 3 m and 40 degrees away from the truth): plain least squares
+    /// bends the map towards the false edge; under DCS the false edge's
+    /// scale collapses and the map stays as good as with the true edge alone.
+    #[test]
+    fn a_false_loop_closure_is_switched_off_by_dcs() {
+        let truth: Vec<[f64; 3]> = (0..41)
+            .map(|k| {
+                let side = (k / 10).min(3);
+                let s = (k % 10) as f64 + if k == 40 { 10.0 } else { 0.0 };
+                let yaw = side as f64 * std::f64::consts::FRAC_PI_2;
+                let corner = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]][side];
+                [corner[0] + s * yaw.cos(), corner[1] + s * yaw.sin(), wrap(yaw)]
+            })
+            .collect();
+        let build = |robust: bool| {
+            let mut g = PoseGraph2::default();
+            let mut odo = truth[0];
+            g.add_pose(odo);
+            for k in 1..truth.len() {
+                let mut z = between(truth[k - 1], truth[k]);
+                z[0] *= 1.02;
+                z[2] += 0.5f64.to_radians();
+                odo = compose(odo, z);
+                g.add_pose(odo);
+                g.add_edge(Edge2 { from: k - 1, to: k, measurement: z, information: information_of(0.05, 0.02) }).unwrap();
+            }
+            let good = Edge2 { from: 0, to: 40, measurement: between(truth[0], truth[40]), information: information_of(0.02, 0.01) };
+            let bad = Edge2 { from: 5, to: 35, measurement: compose(between(truth[5], truth[35]), [3.0, 0.0, 40f64.to_radians()]), information: information_of(0.02, 0.01) };
+            if robust {
+                g.add_robust_edge(good, 1.0).unwrap();
+                g.add_robust_edge(bad, 1.0).unwrap();
+            } else {
+                g.add_edge(good).unwrap();
+                g.add_edge(bad).unwrap();
+            }
+            g.optimize_graduated(&[1e4, 1e3, 1e2, 1e1], 20, 1e-9);
+            let worst = g.poses.iter().zip(&truth).map(|(p, t)| (p[0] - t[0]).hypot(p[1] - t[1])).fold(0.0, f64::max);
+            (g, worst)
+        };
+        let (_, plain) = build(false);
+        let (mut g, robust) = build(true);
+        let n = g.edges.len();
+        assert!(g.edge_scale(n - 1) < 0.05, "false edge kept at scale {}", g.edge_scale(n - 1));
+        assert!(g.edge_scale(n - 2) > 0.9, "true edge scaled to {}", g.edge_scale(n - 2));
+        // The drift of the odometry alone is 2 % of 40 m plus the heading error: the true
+        // closure leaves well under a metre; the false edge without DCS pulls metres.
+        assert!(robust < 0.6 && plain > 1.5, "worst with DCS {robust} m, without {plain} m");
+        assert!(g.add_robust_edge(Edge2 { from: 0, to: 1, measurement: [0.0; 3], information: information_of(1.0, 1.0) }, 0.0).is_err());
     }
 }
