@@ -194,7 +194,9 @@ fn eval_map2d_scores_the_aces_log_with_the_relations_metric() {
     assert!(n >= 50 && r["unmatched"].as_u64().unwrap() > 0, "{r}");
     let t = r["translation_error_m"]["mean"].as_f64().unwrap();
     let d = r["rotation_error_deg"]["mean"].as_f64().unwrap();
-    assert!(t > 0.0 && t < 0.1 && d < 2.0, "{r}");
+    // Measured on these 600 scans: 0.0375 m and 0.270 degrees (deterministic); 20-30 % margin.
+    assert!(t > 0.0 && t < 0.045 && d < 0.35, "{r}");
+    assert!(r["short"]["mapping"]["relations"].as_u64().unwrap() == n, "{r}");
     assert!(r["odometry"]["relations"].as_u64().unwrap() == n, "{r}");
     assert!(r["mapping"]["keyframes"].as_u64().unwrap() > 20, "{r}");
     // A relations file with a bad line is an error naming the line.

@@ -14,8 +14,14 @@ fn shared(rel: &str) -> PathBuf {
     p
 }
 
-/// Scans in the slice: the first loop of the building and its return (MEASURED_* below are from it).
-const SCANS: usize = 2000;
+/// Scans in the slice: the first 90 s of the log (103 relations, among them the robot
+/// spinning on the spot, where the odometry's yaw is degrees off per scan).
+const SCANS: usize = 600;
+/// Measured on this slice with the default configuration (deterministic):
+/// 0.0375 m and 0.270 degrees mean error; the bounds leave 20-30 % for
+/// floating-point differences between machines.
+const MEASURED_TRANSLATION_M: f64 = 0.0375;
+const MEASURED_ROTATION_DEG: f64 = 0.270;
 
 #[test]
 fn the_first_part_of_aces_maps_within_the_measured_error() {
@@ -29,6 +35,9 @@ fn the_first_part_of_aces_maps_within_the_measured_error() {
     let o = score_relations(&odo, &relations, 1e-3);
     eprintln!("mapping {s:?}\nodometry {o:?}\n{:?}", slam.report);
     assert_eq!(s.relations, o.relations);
-    assert!(s.relations > 200, "{s:?}");
-    assert!(s.translation_error_m.mean < 1.0, "{s:?}");
+    assert_eq!(s.relations, 103, "{s:?}");
+    assert!(s.translation_error_m.mean < 1.2 * MEASURED_TRANSLATION_M, "{s:?}");
+    assert!(s.rotation_error_deg.mean < 1.3 * MEASURED_ROTATION_DEG, "{s:?}");
+    // The spin at the start comes back to where it began: loops close.
+    assert!(slam.report.loop_closures >= 1, "{:?}", slam.report);
 }
