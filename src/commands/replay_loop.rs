@@ -92,7 +92,9 @@ pub fn run(file: &Path, args: &LoopArgs) -> anyhow::Result<ExitCode> {
     );
     let cloud = if args.cloud_voxel > 0.0 { CloudOptions { voxel_m: args.cloud_voxel, ..Default::default() } } else { CloudOptions::full() };
     let recorder = RunRecorder::with_options(args.out.as_deref(), None, RecordOptions { cloud_every: 1, raw_packets: args.raw_packets, cloud })?;
-    let mut outputs = RunOutputs::new(recorder, robot_from_lidar, &rig, None, args.social.as_deref())?;
+    // No live view or ROS 2 topics for a replay: its outputs are the new recording and the JSON lines.
+    let no_ros2 = super::ros2::Ros2Args { ros2: None, ros2_domain: 0, ros2_teleop: false };
+    let mut outputs = RunOutputs::new(recorder, robot_from_lidar, &rig, None, args.social.as_deref(), &no_ros2)?;
     let perception = perception_of(args, &robot, &cfg, robot_from_lidar)?;
     // The mission and planners run as live; their commands go nowhere.
     let patrol = WaypointPatrol::new(cfg.patrol.clone(), cfg.patrol_speed_mps);
@@ -124,7 +126,7 @@ pub fn run(file: &Path, args: &LoopArgs) -> anyhow::Result<ExitCode> {
     })?;
     let wall = wall0.elapsed().as_secs_f64();
     outputs.recorder.log(robot.time_s(), &format!("replayed {}: {} perception cycles", file.display(), cycles));
-    outputs.finish()?;
+    outputs.finish(robot.time_s() - t0)?;
     if let Some(path) = &args.trajectory {
         trajectory.write(path)?;
     }

@@ -225,7 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let graph = monocular_graph(&confirmed, &graph_cfg);
             let mut canvas = image::DynamicImage::ImageRgba8(img).to_rgb8();
             let too_close = graph.edges.iter().filter(|e| e.label == sheepdog_perception::social_graph::EdgeLabel::Danger).count();
-            let head = format!("{name}   t = {:.1} s", i as f64 / args.fps);
+            let head = format!("{name}   t = {:.1} s", i as f64 / fps);
             let sub = format!("{} tracked, {too_close} pairs too close (monocular, 1.7 m person)", boxes.len());
             draw_camera_overlay(&mut canvas, &boxes, &graph, &[&head, &sub], graph_cfg.danger_m, graph_cfg.warning_m);
             let target = out.join(Path::new(&name).with_extension("png"));

@@ -8,6 +8,7 @@ use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, RobotConfig};
 use sheepdog_robot_io::sim::peds::CrowdConfig;
 use sheepdog_robot_io::sim::{Scenario, Sim};
+use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::types::{RobotMode, VelocityCommand};
 use sheepdog_safety::Action;
 
