@@ -136,6 +136,8 @@ fn sheepdog_run_drives_a_served_simulator_as_sim_does() {
 
 #[test]
 fn run_refuses_to_start_naming_what_is_silent() {
+    // `run` binds the robot's fixed sensor ports, as the served simulator's tests do.
+    let _served = SERVED.lock().unwrap_or_else(|e| e.into_inner());
     let dir = temp_dir("silent");
     let robot_toml = dir.join("robot.toml");
     let defaults = sheepdog().args(["config", "--print-defaults"]).output().unwrap();

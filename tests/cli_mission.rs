@@ -73,7 +73,8 @@ fn the_crowd_mission_on_the_plaza_finds_reaches_and_cues_crowds_and_records_its_
     assert!((10..=200).contains(&decisions), "{decisions} decisions in 120 s");
     // The robot reduced the crowding against the same crowd without it.
     let (with, without) = (f(&m["violation_person_seconds"]), f(&t["violation_person_seconds_no_robot"]));
-    assert!(without > 0.0 && (f(&t["violation_ratio"]) - with / without).abs() < 1e-9, "{t}");
+    // The report keeps six significant digits.
+    assert!(without > 0.0 && (f(&t["violation_ratio"]) - with / without).abs() < 1e-5, "{t}");
     assert!(with / without < 0.95, "violation ratio {:.2}", with / without);
 
     // A short recorded run on the cached map: the decisions are foxglove.Log lines named mission.decision.

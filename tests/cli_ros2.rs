@@ -146,7 +146,7 @@ fn teleop_run(teleop: bool) -> serde_json::Value {
     let endpoint = free_endpoint();
     let report = dir.join("sim.json");
     let mut cmd = sheepdog();
-    cmd.args(["sim", "--seed", "2", "--duration", "5", "--perception-range", "0", "--ros2", &endpoint, "--json"]).arg(&report).arg("--png").arg(dir.join("sim.png"));
+    cmd.args(["sim", "--seed", "2", "--duration", "5", "--perception-range", "0", "--ros2", &endpoint, "--out"]).arg(&report).arg("--png").arg(dir.join("sim.png"));
     if teleop {
         cmd.arg("--ros2-teleop");
     }
