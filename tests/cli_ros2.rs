@@ -9,14 +9,12 @@
 
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use sheepdog_robot_io::mcap::fox::{messages, Decode};
 use sheepdog_robot_io::mcap::McapFile;
-use sheepdog_robot_io::ros2::graph;
-use sheepdog_robot_io::ros2::messages::{dds_type_name, Detection2DArray, PointCloud2, RosMessage, Twist, Vector3};
-use sheepdog_robot_io::ros2::type_hash::rihs01;
+use sheepdog_robot_io::ros2::peer;
+use sheepdog_robot_io::ros2::messages::{Detection2DArray, PointCloud2, RosMessage, Twist, Vector3};
 use zenoh::Wait;
 
 fn sheepdog() -> Command {
@@ -26,36 +24,19 @@ fn sheepdog() -> Command {
 }
 
 fn free_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    format!("tcp/127.0.0.1:{port}")
+    peer::free_loopback_endpoint().unwrap()
 }
 
 fn client(endpoint: &str) -> zenoh::Session {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"client\"").unwrap();
-    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    let t0 = Instant::now();
-    loop {
-        match zenoh::open(c.clone()).wait() {
-            Ok(s) => return s,
-            Err(_) if t0.elapsed() < Duration::from_secs(60) => std::thread::sleep(Duration::from_millis(100)),
-            Err(e) => panic!("no Zenoh router on {endpoint}: {e}"),
-        }
-    }
+    peer::connect_client(endpoint, Duration::from_secs(60)).unwrap()
 }
 
 fn key(topic: &str, type_name: &str) -> String {
-    graph::topic_keyexpr(0, topic, &dds_type_name(type_name), &rihs01(type_name).unwrap())
+    peer::topic_key(0, topic, type_name).unwrap()
 }
 
-type Samples = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
-
-fn collect(session: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, Samples) {
-    let inbox: Samples = Arc::default();
-    let sink = inbox.clone();
-    let sub = session.declare_subscriber(key).callback(move |s| sink.lock().unwrap().push((s.key_expr().to_string(), s.payload().to_bytes().to_vec()))).wait().unwrap();
-    (sub, inbox)
+fn collect(session: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, peer::Inbox) {
+    peer::collect(session, key).unwrap()
 }
 
 fn temp(name: &str) -> std::path::PathBuf {
@@ -83,7 +64,7 @@ fn sim_ros2_publishes_the_recordings_clouds_and_the_social_boxes() {
         .unwrap();
     let peer = client(&endpoint);
     let (_a, clouds) = collect(&peer, &key("/lidar/points", PointCloud2::TYPE_NAME));
-    let det_key = graph::topic_keyexpr(0, "/camera/*/detections", &dds_type_name(Detection2DArray::TYPE_NAME), &rihs01(Detection2DArray::TYPE_NAME).unwrap());
+    let det_key = key("/camera/*/detections", Detection2DArray::TYPE_NAME);
     let (_b, detections) = collect(&peer, &det_key);
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -102,7 +83,7 @@ fn sim_ros2_publishes_the_recordings_clouds_and_the_social_boxes() {
         .collect();
     let clouds = clouds.lock().unwrap();
     assert!(clouds.len() >= 20, "{} clouds received of {} recorded", clouds.len(), recorded.len());
-    for (_, payload) in clouds.iter() {
+    for peer::Received { payload, .. } in clouds.iter() {
         let pc = PointCloud2::from_cdr(payload).unwrap();
         let stamp = (pc.header.stamp.sec as u32, pc.header.stamp.nanosec);
         let r = &recorded[&stamp];
@@ -120,7 +101,7 @@ fn sim_ros2_publishes_the_recordings_clouds_and_the_social_boxes() {
     let detections = detections.lock().unwrap();
     assert!(detections.len() >= 40, "{} detection arrays", detections.len());
     let mut boxes = 0;
-    for (key, payload) in detections.iter() {
+    for peer::Received { key, payload, .. } in detections.iter() {
         let d = Detection2DArray::from_cdr(payload).unwrap();
         let camera = key.split('/').nth(2).unwrap();
         assert_eq!(d.header.frame_id, format!("camera_{camera}"));

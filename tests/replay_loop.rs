@@ -79,11 +79,11 @@ fn a_recorded_sim_replays_through_the_loop_to_the_live_results() {
     }
     eprintln!("replay through the loop: {} cycles, {seen} people, worst {worst:.3} m from a replayed one, the same IDs in {same_ids} cycles", live.len());
     assert!(seen > 200, "only {seen} people seen in 20 s: the test says nothing");
-    // Bounds: the odometry prior is interpolated between states 0.5 s apart
-    // (the live loop had one every step), which moves a person's world
-    // position by the pose difference: at most 3.2 cm measured (seed 4,
-    // positions rounded to the centimetre), while the robot accelerates.
-    assert!(worst < 0.05, "a live person is {worst:.3} m from every replayed one");
+    // Bounds: the recording keeps the odometry of every step, so the pose
+    // prior is the live one; people's positions are rounded to the
+    // centimetre in the JSON lines, and 2.0 cm was measured at worst
+    // (seed 4; 3.2 cm when the recorder kept the state at 2 Hz).
+    assert!(worst < 0.03, "a live person is {worst:.3} m from every replayed one");
     assert!(same_ids * 100 >= live.len() * 98, "the same track IDs in only {same_ids} of {} cycles", live.len());
 
     // Localisation: the replayed estimate is the live one within the
@@ -99,10 +99,10 @@ fn a_recorded_sim_replays_through_the_loop_to_the_live_results() {
         }
     }
     eprintln!("estimate: replayed vs live at most {est_gap:.4} m; mean error to the recorded truth: replayed {:.4} m, live {:.4} m", truth_err(&rc), truth_err(&lc));
-    // The live estimate had the odometry of every step; the replay's is
-    // interpolated from states 0.5 s apart, which is furthest off while the
-    // robot accelerates from rest (2.9 cm measured at the start, seed 4).
-    assert!(est_gap < 0.05, "replayed estimate {est_gap:.4} m from the live one");
+    // Both had the odometry of every step: the same estimate (0.0000 m
+    // measured, seed 4; 2.9 cm when the recorder kept the state at 2 Hz and
+    // the replay interpolated it).
+    assert!(est_gap < 1e-3, "replayed estimate {est_gap:.4} m from the live one");
     assert!((truth_err(&rc) - truth_err(&lc)).abs() < 0.02, "error to truth: replayed {:.3} m, live {:.3} m", truth_err(&rc), truth_err(&lc));
 
     // The new recording carries the simulator's channels with what the loop computed.

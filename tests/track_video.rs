@@ -1,6 +1,7 @@
 //! `sheepdog track --video`: the first 30 campus frames made into an H.264
 //! mp4 with ffmpeg (in a temp dir, never committed) track as the JPEG folder
-//! does; a missing decoder, a missing file and a file that is no video are
+//! does, and `detect --video` finds the JPEGs' people in its frames; a
+//! missing decoder, a missing file and a file that is no video are
 //! clear errors naming what is wrong.
 
 use std::collections::BTreeMap;
@@ -93,6 +94,33 @@ fn an_mp4_of_the_campus_frames_tracks_as_the_jpeg_folder() {
         assert_eq!(to.len(), 1, "JPEG track {id} became video tracks {to:?}");
     }
     assert!(total_b.abs_diff(rows) * 100 <= rows * 5, "video run {total_b} rows, JPEG run {rows}");
+    // `detect --video`: the same people, frame by frame, as detect on the JPEGs.
+    let detections = |out: Output| -> Vec<Vec<[f64; 4]>> {
+        assert!(out.status.success(), "{}", stderr(&out));
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                let people = v["detections"].as_array().unwrap().iter().filter(|d| d["class"] == "person");
+                people.map(|d| std::array::from_fn(|k| d["box_xyxy"][k].as_f64().unwrap())).collect()
+            })
+            .collect()
+    };
+    let jpegs: Vec<_> = (0..30).map(|i| frames.join(format!("{i:04}.jpg"))).collect();
+    let from_jpegs = detections(sheepdog().args(["detect", "--json"]).args(&jpegs).output().unwrap());
+    let from_mp4 = detections(sheepdog().args(["detect", "--json", "--video"]).arg(&mp4).output().unwrap());
+    assert_eq!(from_mp4.len(), 30, "one line per video frame");
+    let xywh = |b: [f64; 4]| [b[0], b[1], b[2] - b[0], b[3] - b[1]];
+    let (mut found, mut total) = (0, 0);
+    for (a, b) in from_jpegs.iter().zip(&from_mp4) {
+        total += a.len();
+        found += a.iter().filter(|&&p| b.iter().any(|&q| iou(xywh(p), xywh(q)) >= 0.8)).count();
+    }
+    eprintln!("detect --video vs JPEGs: {found} of {total} people boxes matched (IoU >= 0.8)");
+    // Same tolerance as the tracks above: H.264 at crf 12 moves a few weak boxes.
+    assert!(total > 100 && found * 100 >= total * 95, "{found} of {total} JPEG boxes found in the video's frames");
+
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -123,6 +151,12 @@ fn video_input_errors_name_what_is_wrong() {
     let out = sheepdog().env("PATH", dir.join("no-bin")).args(["track", "--video"]).arg(&text).output().unwrap();
     assert!(!out.status.success());
     assert!(stderr(&out).contains("ffprobe") && stderr(&out).contains("apt-get install ffmpeg"), "{}", stderr(&out));
+    // detect says the same of a missing video, and refuses images beside one
+    let out = sheepdog().args(["detect", "--video"]).arg(dir.join("missing.mp4")).output().unwrap();
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("missing.mp4") && stderr(&out).contains("no such video file"), "{}", stderr(&out));
+    let out = sheepdog().args(["detect", "--video"]).arg(&text).arg(&text).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
     // --dir and --video together is a usage error
     let out = sheepdog().args(["track", "--dir"]).arg(&dir).arg("--video").arg(&text).output().unwrap();
     assert_eq!(out.status.code(), Some(2));

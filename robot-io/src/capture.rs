@@ -168,7 +168,10 @@ pub struct RunRecorder {
     mission: String,
 }
 
-/// The state and true pose go into the recording at this rate, Hz.
+/// The state and true pose go into the recording at this rate, Hz; a
+/// recording that keeps the raw packets (one made to be replayed) has them
+/// at every step instead, so the replayed loop gets the very odometry the
+/// live one had.
 const STATE_RECORD_HZ: f64 = 2.0;
 /// The fixed frames and calibrations are repeated at this rate, so a
 /// viewer that seeks anywhere has them, Hz.
@@ -323,7 +326,7 @@ impl RunRecorder {
         for f in &obs.frames {
             r.camera(t, f)?;
         }
-        if t + 1e-9 >= self.next_state_t {
+        if self.raw_packets || t + 1e-9 >= self.next_state_t {
             if let Some(st) = &obs.state {
                 self.next_state_t = t + 1.0 / STATE_RECORD_HZ;
                 if let Some((pose, peds)) = truth {

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-pub use social::{convex_hull, round_to};
+pub use social::round_to;
 
 use crate::error::{Result, RobotIoError};
 use crate::types::{CameraFrame, LidarSweep, Pose2};

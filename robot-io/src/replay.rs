@@ -8,9 +8,10 @@
 //! - the camera frames: a box camera's boxes (the simulator's cameras,
 //!   recorded as `/camera/NAME/boxes` annotations) or a real camera's
 //!   JPEG, decoded back to pixels for the detector;
-//! - the Laikago state, whose odometry is the localiser's prior: recorded
-//!   at 2 Hz, it is interpolated to every step (a live robot reports every
-//!   step), as `map --record` interpolates it to every sweep.
+//! - the Laikago state, whose odometry is the localiser's prior: a
+//!   recording with raw packets has it at every step, as the live loop had
+//!   it; one recorded at 2 Hz is interpolated to every step, as
+//!   `map --record` interpolates it to every sweep.
 //!
 //! The rig (calibrations and the robot -> camera / lidar transforms) is
 //! read from the recording's first second. Commands are counted and kept,

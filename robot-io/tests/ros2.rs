@@ -8,56 +8,31 @@
 //! panic.
 
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::ros2::graph::{self, Attachment};
-use sheepdog_robot_io::ros2::messages::{dds_type_name, CompressedImage, PointCloud2, RosMessage, TfMessage, Twist, Vector3};
-use sheepdog_robot_io::ros2::{type_hash, RobotTopics, Ros2Node, Ros2Options};
+use sheepdog_robot_io::ros2::messages::{CompressedImage, PointCloud2, RosMessage, TfMessage, Twist, Vector3};
+use sheepdog_robot_io::ros2::{peer, RobotTopics, Ros2Node, Ros2Options};
 use sheepdog_robot_io::sim::{Scenario, Sim};
 use sheepdog_robot_io::types::{LidarSweep, VelocityCommand};
 use zenoh::Wait;
 
 fn free_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    format!("tcp/127.0.0.1:{port}")
+    peer::free_loopback_endpoint().unwrap()
 }
 
 /// A client session connected to the robot's router (retried while it starts).
 fn client(endpoint: &str) -> zenoh::Session {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"client\"").unwrap();
-    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    let t0 = Instant::now();
-    loop {
-        match zenoh::open(c.clone()).wait() {
-            Ok(s) => return s,
-            Err(e) if t0.elapsed() < Duration::from_secs(20) => {
-                let _ = e;
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            Err(e) => panic!("no Zenoh router on {endpoint}: {e}"),
-        }
-    }
+    peer::connect_client(endpoint, Duration::from_secs(20)).unwrap()
 }
 
 fn key(topic: &str, type_name: &str) -> String {
-    graph::topic_keyexpr(0, topic, &dds_type_name(type_name), &type_hash::rihs01(type_name).unwrap())
+    peer::topic_key(0, topic, type_name).unwrap()
 }
 
-type Inbox = Arc<Mutex<Vec<(Vec<u8>, Option<Vec<u8>>)>>>;
-
-fn collect(session: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, Inbox) {
-    let inbox: Inbox = Arc::default();
-    let sink = inbox.clone();
-    let sub = session
-        .declare_subscriber(key)
-        .callback(move |s| sink.lock().unwrap().push((s.payload().to_bytes().to_vec(), s.attachment().map(|a| a.to_bytes().to_vec()))))
-        .wait()
-        .unwrap();
-    (sub, inbox)
+fn collect(session: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, peer::Inbox) {
+    peer::collect(session, key).unwrap()
 }
 
 #[test]
@@ -111,7 +86,7 @@ fn a_zenoh_peer_decodes_the_simulators_topics_as_ros_2_messages() {
     let clouds = clouds.lock().unwrap();
     assert!(clouds.len() >= sweeps.len() / 2 && clouds.len() >= 10, "{} of {} sweeps received", clouds.len(), sweeps.len());
     let mut last_seq = 0;
-    for (payload, attachment) in clouds.iter() {
+    for peer::Received { payload, attachment, .. } in clouds.iter() {
         let pc = PointCloud2::from_cdr(payload).unwrap();
         let sweep = &sweeps[&(pc.header.stamp.sec, pc.header.stamp.nanosec)];
         assert_eq!(pc.header.frame_id, "lidar");
@@ -132,21 +107,21 @@ fn a_zenoh_peer_decodes_the_simulators_topics_as_ros_2_messages() {
     // camera frames: JPEGs of the camera's size in its optical frame
     let images = images.lock().unwrap();
     assert!(!images.is_empty());
-    let img = CompressedImage::from_cdr(&images[0].0).unwrap();
+    let img = CompressedImage::from_cdr(&images[0].payload).unwrap();
     assert_eq!((img.header.frame_id.as_str(), img.format.as_str()), ("camera_front", "jpeg"));
     let decoded = image::load_from_memory(&img.data).unwrap();
     assert_eq!((decoded.width(), decoded.height()), (rig[0].intrinsics.width, rig[0].intrinsics.height));
 
     // the rig once a second, world -> robot at 20 Hz
     let statics = statics.lock().unwrap();
-    let rig_tf = TfMessage::from_cdr(&statics[0].0).unwrap();
+    let rig_tf = TfMessage::from_cdr(&statics[0].payload).unwrap();
     let children: Vec<&str> = rig_tf.transforms.iter().map(|t| t.child_frame_id.as_str()).collect();
     assert_eq!(children, ["lidar", "camera_front", "camera_left", "camera_back", "camera_right"]);
     assert!(rig_tf.transforms.iter().all(|t| t.header.frame_id == "robot"));
     assert_eq!(rig_tf.transforms[0].translation.z, sheepdog_robot_io::types::LIDAR_HEIGHT_M);
     let tfs = tfs.lock().unwrap();
     assert!(tfs.len() >= 30, "{} world -> robot transforms in 3 s", tfs.len());
-    let last = TfMessage::from_cdr(&tfs.last().unwrap().0).unwrap();
+    let last = TfMessage::from_cdr(&tfs.last().unwrap().payload).unwrap();
     assert_eq!((last.transforms[0].header.frame_id.as_str(), last.transforms[0].child_frame_id.as_str()), ("world", "robot"));
     let stats = topics.finish().unwrap();
     assert!(stats.by_topic["/lidar/points"].0 >= sweeps.len() as u64);

@@ -1,4 +1,5 @@
-//! `sheepdog detect`: objects (people) in images with YOLOv8 on the engine.
+//! `sheepdog detect`: objects (people) in images, or in the frames of a
+//! video file or stream, with YOLOv8 on the engine.
 //!
 //! Images are checked before they are decoded (a regular file, its header's
 //! size within [`MAX_IMAGE_PIXELS`]) and decoded one batch at a time, so
@@ -50,9 +51,45 @@ pub struct Args {
     /// could be decoded is processed).
     #[arg(long)]
     strict: bool,
+    /// A video file or stream to detect in, frame by frame (mp4, webm, avi,
+    /// rtsp://...; decoded by ffmpeg); frames are named `frame_000000` on.
+    #[arg(long, value_name = "FILE|URL", conflicts_with = "images")]
+    video: Option<String>,
     /// Images to detect in (JPEG or PNG), reported in this order.
-    #[arg(required = true, value_name = "IMAGE")]
+    #[arg(required_unless_present = "video", value_name = "IMAGE")]
     images: Vec<PathBuf>,
+}
+
+/// Where the pictures come from: image files checked and decoded one by
+/// one, or the frames of a video.
+enum Pictures<'a> {
+    Files { paths: std::slice::Iter<'a, PathBuf>, strict: bool },
+    Video(sheepdog_robot_io::video::VideoReader),
+}
+
+impl Pictures<'_> {
+    /// How many pictures there will be, when that is known.
+    fn count(&self) -> Option<usize> {
+        match self {
+            Self::Files { paths, .. } => Some(paths.len()),
+            Self::Video(v) => v.info.frames.map(|n| n as usize),
+        }
+    }
+
+    /// The next picture, or why it could not be read (a bad image is
+    /// reported and skipped; a failing video ends the run with its error).
+    fn next(&mut self) -> anyhow::Result<Option<(PathBuf, anyhow::Result<Loaded>)>> {
+        Ok(match self {
+            Self::Files { paths, strict } => paths.next().map(|path| (path.clone(), load_image(path, *strict))),
+            Self::Video(v) => {
+                let name = PathBuf::from(format!("frame_{:06}", v.frames_read));
+                v.next_rgb()?.map(|rgb| {
+                    let image = image::DynamicImage::ImageRgb8(rgb).to_rgba8();
+                    (name.clone(), Ok(Loaded { path: name, image }))
+                })
+            }
+        })
+    }
 }
 
 /// A threshold in (0, 1].
@@ -87,6 +124,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // Both size GPU and host buffers: a typo must not ask for tens of gigabytes.
     anyhow::ensure!(args.size <= MAX_SIZE, "--size {} is more than {MAX_SIZE}", args.size);
     anyhow::ensure!(args.batch <= MAX_BATCH, "--batch {} is more than {MAX_BATCH}", args.batch);
+    // The source first: a missing file or decoder is said before the model loads.
+    let mut pictures = match &args.video {
+        Some(source) => Pictures::Video(sheepdog_robot_io::video::VideoReader::open(source)?),
+        None => Pictures::Files { paths: args.images.iter(), strict: args.strict },
+    };
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
@@ -103,12 +145,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut failures = 0usize;
     let mut batch: Vec<Loaded> = Vec::new();
     let mut batch_pixels = 0u64;
-    let several = args.images.len() > 1;
+    let several = args.video.is_some() || args.images.len() > 1;
     // Cleared before each batch prints, so the bar never interleaves with results.
-    let bar = super::progress(args.images.len(), "images");
-    for path in &args.images {
+    let bar = super::progress(pictures.count().unwrap_or(0), if args.video.is_some() { "frames" } else { "images" });
+    while let Some((path, loaded)) = pictures.next()? {
         bar.inc(1);
-        let img = match load_image(path, args.strict) {
+        let img = match loaded {
             Ok(img) => img,
             Err(err) => {
                 // results come in input order: the images before this one first
@@ -118,7 +160,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     batch_pixels = 0;
                 }
                 failures += 1;
-                bar.suspend(|| report_failure(path, &err, args.json));
+                bar.suspend(|| report_failure(&path, &err, args.json));
                 continue;
             }
         };

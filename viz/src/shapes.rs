@@ -197,19 +197,23 @@ pub fn arrow(img: &mut RgbImage, a: Px, b: Px, width: f32, head: f32, colour: Rg
     }
 }
 
-/// The convex hull of pixel points (Andrew's monotone chain), counter-clockwise.
-pub fn convex_hull(points: &[Px]) -> Vec<Px> {
-    let mut p: Vec<Px> = points.iter().copied().filter(|p| finite(*p)).collect();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+/// The convex hull of plane points (Andrew's monotone chain), counter-clockwise
+/// in a frame with x right and y up, without repeated or collinear points;
+/// non-finite points are skipped, and fewer than three distinct points come
+/// back as they are (sorted, deduplicated). World hulls (crowds) and pixel
+/// hulls ([`convex_hull`]) share it.
+pub fn convex_hull_xy(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     p.dedup();
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: Px, a: Px, b: Px| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
-    let mut hull: Vec<Px> = Vec::with_capacity(2 * p.len());
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Px>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
         for &q in iter {
             while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
                 hull.pop();
@@ -219,6 +223,12 @@ pub fn convex_hull(points: &[Px]) -> Vec<Px> {
         hull.pop();
     }
     hull
+}
+
+/// The convex hull of pixel points: [`convex_hull_xy`] in pixel coordinates.
+pub fn convex_hull(points: &[Px]) -> Vec<Px> {
+    let xy: Vec<[f64; 2]> = points.iter().map(|p| [f64::from(p.0), f64::from(p.1)]).collect();
+    convex_hull_xy(&xy).into_iter().map(|q| (q[0] as f32, q[1] as f32)).collect()
 }
 
 #[cfg(test)]
@@ -270,5 +280,30 @@ mod tests {
         fill_polygon_alpha(&mut img, &hull, Rgb([0, 0, 0]), 0.5);
         assert_eq!(*img.get_pixel(5, 5), Rgb([128, 128, 128]));
         assert_eq!(*img.get_pixel(15, 15), BG);
+    }
+
+    #[test]
+    fn hull_of_a_square_with_inner_and_edge_points() {
+        let pts = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [1.0, 1.0],
+            [1.0, 0.0],
+            [0.5, 1.5],
+        ];
+        let h = convex_hull_xy(&pts);
+        assert_eq!(h, vec![[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]);
+        // counter-clockwise: positive shoelace area equal to the square's
+        let area: f64 = (0..h.len())
+            .map(|i| h[i][0] * h[(i + 1) % h.len()][1] - h[(i + 1) % h.len()][0] * h[i][1])
+            .sum::<f64>()
+            / 2.0;
+        assert!((area - 4.0).abs() < 1e-12);
+        assert_eq!(
+            convex_hull_xy(&[[1.0, 1.0], [1.0, 1.0], [0.0, 3.0]]),
+            vec![[0.0, 3.0], [1.0, 1.0]]
+        );
     }
 }

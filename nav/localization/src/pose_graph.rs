@@ -301,13 +301,9 @@ mod tests {
         assert_eq!(g.poses[0], [0.0, 0.0, 0.0]);
     }
 
-    /// A 40-pose loop around a square; odometry that overestimates distance
-    /// by 4 % and turns 1 degree too far per step, exact loop closures at
-    /// the corner the loop returns to: the optimised poses land near the
-    /// truth, far nearer than the odometry's.
-    #[test]
-    fn loop_closure_pulls_a_drifting_square_back_onto_the_truth() {
-        let truth: Vec<[f64; 3]> = (0..41)
+    /// 41 poses around a 10 m square, one metre apart, the last back at the start.
+    fn square_loop() -> Vec<[f64; 3]> {
+        (0..41)
             .map(|k| {
                 let side = (k / 10).min(3);
                 let s = (k % 10) as f64 + if k == 40 { 10.0 } else { 0.0 };
@@ -315,19 +311,36 @@ mod tests {
                 let corner = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]][side];
                 [corner[0] + s * yaw.cos(), corner[1] + s * yaw.sin(), wrap(yaw)]
             })
-            .collect();
+            .collect()
+    }
+
+    /// The graph of odometry along `truth` that scales every step's distance
+    /// by `distance_scale` and turns `extra_turn_deg` too far per step: poses
+    /// dead-reckoned from the first, one edge per step.
+    fn drifting_odometry(truth: &[[f64; 3]], distance_scale: f64, extra_turn_deg: f64) -> PoseGraph2 {
         let mut g = PoseGraph2::default();
         let mut odo = truth[0];
         g.add_pose(odo);
-        let odo_info = information_of(0.05, 0.02);
         for k in 1..truth.len() {
             let mut z = between(truth[k - 1], truth[k]);
-            z[0] *= 1.04;
-            z[2] += 1f64.to_radians();
+            z[0] *= distance_scale;
+            z[2] += extra_turn_deg.to_radians();
             odo = compose(odo, z);
             g.add_pose(odo);
-            g.add_edge(Edge2 { from: k - 1, to: k, measurement: z, information: odo_info }).unwrap();
+            g.add_edge(Edge2 { from: k - 1, to: k, measurement: z, information: information_of(0.05, 0.02) }).unwrap();
         }
+        g
+    }
+
+    /// A 40-pose loop around a square; odometry that overestimates distance
+    /// by 4 % and turns 1 degree too far per step, exact loop closures at
+    /// the corner the loop returns to: the optimised poses land near the
+    /// truth, far nearer than the odometry's.
+    #[test]
+    fn loop_closure_pulls_a_drifting_square_back_onto_the_truth() {
+        let truth = square_loop();
+        let mut g = drifting_odometry(&truth, 1.04, 1.0);
+        let odo = g.poses[40];
         let drift = (odo[0] - truth[40][0]).hypot(odo[1] - truth[40][1]);
         assert!(drift > 1.0, "odometry only {drift} m off");
         // Back at the start: the last pose seen from the first, exactly.
@@ -367,27 +380,9 @@ mod tests {
     /// scale collapses and the map stays as good as with the true edge alone.
     #[test]
     fn a_false_loop_closure_is_switched_off_by_dcs() {
-        let truth: Vec<[f64; 3]> = (0..41)
-            .map(|k| {
-                let side = (k / 10).min(3);
-                let s = (k % 10) as f64 + if k == 40 { 10.0 } else { 0.0 };
-                let yaw = side as f64 * std::f64::consts::FRAC_PI_2;
-                let corner = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]][side];
-                [corner[0] + s * yaw.cos(), corner[1] + s * yaw.sin(), wrap(yaw)]
-            })
-            .collect();
+        let truth = square_loop();
         let build = |robust: bool| {
-            let mut g = PoseGraph2::default();
-            let mut odo = truth[0];
-            g.add_pose(odo);
-            for k in 1..truth.len() {
-                let mut z = between(truth[k - 1], truth[k]);
-                z[0] *= 1.02;
-                z[2] += 0.5f64.to_radians();
-                odo = compose(odo, z);
-                g.add_pose(odo);
-                g.add_edge(Edge2 { from: k - 1, to: k, measurement: z, information: information_of(0.05, 0.02) }).unwrap();
-            }
+            let mut g = drifting_odometry(&truth, 1.02, 0.5);
             let good = Edge2 { from: 0, to: 40, measurement: between(truth[0], truth[40]), information: information_of(0.02, 0.01) };
             let bad = Edge2 { from: 5, to: 35, measurement: compose(between(truth[5], truth[35]), [3.0, 0.0, 40f64.to_radians()]), information: information_of(0.02, 0.01) };
             if robust {

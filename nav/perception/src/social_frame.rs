@@ -4,9 +4,8 @@
 //! social graph with its distance and level, every crowd with its members,
 //! centroid and hull.
 
-use sheepdog_robot_io::mcap::{
-    convex_hull, CrowdRecord, DistanceLevel, EdgeRecord, PersonRecord, SocialFrame,
-};
+use sheepdog_robot_io::mcap::{CrowdRecord, DistanceLevel, EdgeRecord, PersonRecord, SocialFrame};
+use sheepdog_viz::shapes::convex_hull_xy;
 
 use crate::perception::CycleOutput;
 use crate::social_graph::EdgeLabel;
@@ -123,7 +122,7 @@ pub fn social_frame(
                 members: c.members.clone(),
                 centroid_xy: [c.centroid_world.x, c.centroid_world.y],
                 size: c.members.len(),
-                hull_xy: convex_hull(&pts),
+                hull_xy: convex_hull_xy(&pts),
             }
         })
         .collect();

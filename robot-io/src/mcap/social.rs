@@ -135,72 +135,9 @@ impl SocialFrame {
     }
 }
 
-/// Convex hull (Andrew's monotone chain), counter-clockwise, without
-/// repeated or collinear points; fewer than three distinct points come back
-/// as they are (sorted, deduplicated).
-pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut p: Vec<[f64; 2]> = points
-        .iter()
-        .copied()
-        .filter(|q| q[0].is_finite() && q[1].is_finite())
-        .collect();
-    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
-    }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
-    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
-            Box::new(p.iter())
-        } else {
-            Box::new(p.iter().rev())
-        };
-        for &q in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(q);
-        }
-        hull.pop();
-    }
-    hull
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn hull_of_a_square_with_inner_and_edge_points() {
-        let pts = [
-            [0.0, 0.0],
-            [2.0, 0.0],
-            [2.0, 2.0],
-            [0.0, 2.0],
-            [1.0, 1.0],
-            [1.0, 0.0],
-            [0.5, 1.5],
-        ];
-        let h = convex_hull(&pts);
-        assert_eq!(h, vec![[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]);
-        // counter-clockwise: positive shoelace area equal to the square's
-        let area: f64 = (0..h.len())
-            .map(|i| h[i][0] * h[(i + 1) % h.len()][1] - h[(i + 1) % h.len()][0] * h[i][1])
-            .sum::<f64>()
-            / 2.0;
-        assert!((area - 4.0).abs() < 1e-12);
-        assert_eq!(
-            convex_hull(&[[1.0, 1.0], [1.0, 1.0], [0.0, 3.0]]),
-            vec![[0.0, 3.0], [1.0, 1.0]]
-        );
-    }
 
     #[test]
     fn rounding_keeps_what_the_measurement_supports() {

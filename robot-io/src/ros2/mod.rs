@@ -6,12 +6,14 @@
 //! only). Stages: [`cdr`] (the wire encoding), [`messages`] (the message
 //! types and conversions), [`type_hash`] (RIHS01), [`graph`] (key
 //! expressions, tokens, GIDs, attachments), [`node`] (the Zenoh session),
-//! [`topics`] (what is published when).
+//! [`topics`] (what is published when); [`peer`] is the other side (a
+//! client that subscribes as a ROS 2 node would), for tests and tools.
 
 pub mod cdr;
 pub mod graph;
 pub mod messages;
 pub mod node;
+pub mod peer;
 pub mod topics;
 pub mod type_hash;
 
