@@ -12,6 +12,7 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use sheepdog_crowdmove::controller::OrcaController;
 use sheepdog_crowdmove::eval::{benchmark, benchmark_units, room_run, CrowdNavReport};
+use sheepdog_crowdmove::expert::PrivilegedExpert;
 use sheepdog_crowdmove::inference::{CrowdMoveController, EnginePolicy};
 use sheepdog_engine::{BackendKind, Device};
 
@@ -102,8 +103,12 @@ pub fn run_crowdnav(args: CrowdNavArgs) -> anyhow::Result<ExitCode> {
             }
         }
         for r in &report.multi_robot {
-            println!("  circle {:>2} robots: crowdmove success {:.3} extra {:.2} s | orca success {:.3} extra {:.2} s", r.robots, r.crowdmove.success, r.crowdmove.extra_time_s, r.orca.success, r.orca.extra_time_s);
+            println!(
+                "  circle {:>2} robots: crowdmove success {:.3} extra {:.2} s | orca success {:.3} extra {:.2} s | privileged expert success {:.3} extra {:.2} s",
+                r.robots, r.crowdmove.success, r.crowdmove.extra_time_s, r.orca.success, r.orca.extra_time_s, r.privileged_expert.success, r.privileged_expert.extra_time_s
+            );
         }
+        println!("  privileged_expert sees every agent's true state (a reference the policy imitates, not a competitor)");
         println!("  published: ORCA 0.43 success / 0.57 collision, SARL 1.00 success at 10.55 s (Chen et al. 2019)");
     })?;
     Ok(ExitCode::SUCCESS)
@@ -114,8 +119,10 @@ pub fn run_room(args: RoomArgs) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
     let ours = room_run(args.minutes, args.pedestrians, args.seed, &mut cm);
     let orca = room_run(args.minutes, args.pedestrians, args.seed, &mut OrcaController::baseline());
+    let expert = room_run(args.minutes, args.pedestrians, args.seed, &mut PrivilegedExpert::default());
     let mut value = serde_json::to_value(&ours)?;
     value["orca"] = serde_json::to_value(&orca)?;
+    value["privileged_expert"] = serde_json::to_value(&expert)?;
     value["seed"] = serde_json::json!(args.seed);
     value["pedestrians"] = serde_json::json!(args.pedestrians);
     value["adapter"] = serde_json::json!(adapter);
@@ -123,7 +130,7 @@ pub fn run_room(args: RoomArgs) -> anyhow::Result<ExitCode> {
     value["wall_s"] = serde_json::json!(started.elapsed().as_secs_f64());
     emit(&args.common, &value, || {
         println!("room 4 m x 4 m, {} pedestrians, {} simulated minutes, seed {} ({adapter})", args.pedestrians, args.minutes, args.seed);
-        for (k, r) in [("crowdmove", &ours), ("orca", &orca)] {
+        for (k, r) in [("crowdmove", &ours), ("orca", &orca), ("privileged expert", &expert)] {
             println!("  {k:<10} collisions {} min clearance {:.3} m targets reached {}", r.collisions, r.min_clearance_m, r.target_reached);
         }
     })?;

@@ -40,6 +40,12 @@ pub struct CrowdMoveArgs {
     /// PPO learning rate.
     #[arg(long)]
     lr: Option<f64>,
+    /// Imitation epochs over the aggregated data set per DAgger round.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// CPU threads for candle and rayon (1: the machine is shared).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
     /// Continue from these weights (a stage-1 policy for stage 2); skips imitation.
     #[arg(long, value_name = "FILE.safetensors")]
     init: Option<PathBuf>,
@@ -59,6 +65,11 @@ pub fn run(cmd: TrainCommand) -> anyhow::Result<ExitCode> {
 
 fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(matches!(args.stage, 1 | 2), "--stage must be 1 or 2, not {}", args.stage);
+    anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
+    // candle's CPU kernels size their pool from RAYON_NUM_THREADS, and so
+    // does rayon's global pool (the worlds step on it) when it is first
+    // used, which is after this: both get `--threads`.
+    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     let mut config = TrainConfig { stage: args.stage, steps: args.steps, seed: args.seed, ..Default::default() };
     if let Some(n) = args.imitation {
         config.imitation_samples = n;
@@ -68,6 +79,9 @@ fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(e) = args.envs {
         config.envs = e.max(1);
+    }
+    if let Some(e) = args.epochs {
+        config.imitation_epochs = e.max(1);
     }
     if let Some(lr) = args.lr {
         config.lr = lr;
@@ -95,14 +109,13 @@ fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
     let last = report.curve.iter().rev().take(5).collect::<Vec<_>>();
     let (succ, coll) = (last.iter().map(|p| p.success).sum::<f64>() / last.len().max(1) as f64, last.iter().map(|p| p.collision).sum::<f64>() / last.len().max(1) as f64);
     println!("crowdmove stage {} seed {}", config.stage, config.seed);
-    println!("  imitation: {} samples in {:.1} s", report.imitation_samples, report.imitation_wall_s);
+    println!(
+        "  imitation: {} samples in {:.1} s (collection {:.1} s, {:.0} samples/s; fitting {:.1} s, {:.0} samples/s over {} passes)",
+        report.imitation_samples, report.imitation_wall_s, report.imitation_collect_s, report.imitation_collect_per_s, report.imitation_fit_s, report.imitation_fit_per_s, report.imitation_fit_passes
+    );
     println!("  ppo:       {} samples in {:.1} s ({:.0} samples/s)", report.ppo_samples, report.ppo_wall_s, report.ppo_samples_per_s);
-    println!("  total:     {:.1} s (CPU, {} rayon threads)", report.wall_s, rayon_threads());
+    println!("  total:     {:.1} s (CPU, {} thread(s))", report.wall_s, args.threads);
     println!("  last rounds: success {succ:.3} collision {coll:.3} (training scenes)");
     println!("  weights {}  curve {}  report {}", args.out.display(), curve.display(), json.display());
     Ok(ExitCode::SUCCESS)
-}
-
-fn rayon_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }

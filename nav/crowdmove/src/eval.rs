@@ -7,6 +7,7 @@
 use rand::Rng;
 
 use crate::controller::Controller;
+use crate::expert::PrivilegedExpert;
 use crate::geometry::{norm, sub};
 use crate::scenes::{free_point, multi_robot_circle, room, CircleCrossing};
 use crate::world::{Status, World, WorldConfig};
@@ -206,6 +207,8 @@ pub struct CircleRow {
     pub robots: usize,
     pub crowdmove: CircleReport,
     pub orca: CircleReport,
+    /// The privileged expert (it knows every robot's true state).
+    pub privileged_expert: CircleReport,
 }
 
 /// The whole CrowdNav run: the configuration itself, its unicycle and
@@ -219,13 +222,17 @@ pub struct BenchmarkReport {
     pub multi_robot: Vec<CircleRow>,
 }
 
-/// Runs every scenario for `crowdmove` and the ORCA robot.
+/// Runs every scenario for `crowdmove`, the ORCA robot and the privileged
+/// expert (which sees every agent's true state: a reference, not a
+/// competitor; the policy sees only its scans).
 pub fn benchmark(episodes: usize, seed: u64, crowdmove: &mut dyn Controller, progress: &dyn Fn()) -> BenchmarkReport {
     let mut orca = crate::controller::OrcaController::baseline();
+    let mut expert = PrivilegedExpert::default();
     let mut both = |sc: &CircleCrossing, cm: &mut dyn Controller| {
         let mut p = std::collections::BTreeMap::new();
         p.insert("crowdmove".to_string(), crowdnav(sc, episodes, seed, cm, progress));
         p.insert("orca".to_string(), crowdnav(sc, episodes, seed, &mut orca, progress));
+        p.insert("privileged_expert".to_string(), crowdnav(sc, episodes, seed, &mut expert, progress));
         p
     };
     let base = CircleCrossing::default();
@@ -242,7 +249,12 @@ pub fn benchmark(episodes: usize, seed: u64, crowdmove: &mut dyn Controller, pro
         .into_iter()
         .map(|n| {
             let r = crate::scenes::circle_radius_for(n);
-            let row = CircleRow { robots: n, crowdmove: robot_circle(n, r, 60.0, &mut *crowdmove), orca: robot_circle(n, r, 60.0, &mut crate::controller::OrcaController::keep_right()) };
+            let row = CircleRow {
+                robots: n,
+                crowdmove: robot_circle(n, r, 60.0, &mut *crowdmove),
+                orca: robot_circle(n, r, 60.0, &mut crate::controller::OrcaController::keep_right()),
+                privileged_expert: robot_circle(n, r, 60.0, &mut PrivilegedExpert::default()),
+            };
             progress();
             row
         })
@@ -252,5 +264,5 @@ pub fn benchmark(episodes: usize, seed: u64, crowdmove: &mut dyn Controller, pro
 
 /// Progress units [`benchmark`] reports for `episodes`.
 pub fn benchmark_units(episodes: usize) -> u64 {
-    (6 * episodes + 3) as u64
+    (9 * episodes + 3) as u64
 }

@@ -9,12 +9,14 @@
 //! - [`scan`]: the simulated laser scan in the policy's layout.
 //! - [`scenes`]: circle crossing, multi-robot circle, obstacles, corridors, the room.
 //! - [`controller`]: the [`Controller`](controller::Controller) trait and the ORCA robot.
+//! - [`expert`]: the privileged sampling planner the policy imitates.
 //! - [`eval`]: the CrowdNav benchmark, the multi-robot circle and the room.
 
 pub mod controller;
 pub mod curve;
 pub mod error;
 pub mod eval;
+pub mod expert;
 pub mod geometry;
 pub mod inference;
 pub mod orca;

@@ -98,20 +98,32 @@ pub fn circle_radius_for(n: usize) -> f64 {
 }
 
 /// A random training scene of the given stage: stage 1 has few agents in
-/// open circles; stage 2 adds more robots and pedestrians, obstacles and
+/// open circles (circle crossings with 1-5 blind humans, robot circles of
+/// 2-6 with a few walkers); stage 2 is harder and mixed: crossings with up
+/// to 20 humans, robot circles of up to 20 robots, random obstacles and
 /// corridors.
 pub fn training_scene(stage: u8, rng: &mut ChaCha8Rng, world_config: &WorldConfig) -> World {
-    let kind = if stage <= 1 { rng.gen_range(0..2) } else { rng.gen_range(0..4) };
-    let scale = if stage <= 1 { 1 } else { 2 };
+    let kind = if stage <= 1 {
+        rng.gen_range(0..2)
+    } else {
+        // Crossings 40 %, robot circles 30 %, obstacles 15 %, corridors 15 %.
+        match rng.gen_range(0..20) {
+            0..=7 => 0,
+            8..=13 => 1,
+            14..=16 => 2,
+            _ => 3,
+        }
+    };
     match kind {
         0 => {
-            let cc = CircleCrossing { humans: rng.gen_range(1..=5 * scale), dt: world_config.dt, kinematics: Kinematics::Unicycle, ..Default::default() };
+            let humans = if stage <= 1 || rng.gen_range(0..10) < 7 { rng.gen_range(1..=if stage <= 1 { 5 } else { 6 }) } else { rng.gen_range(7..=20) };
+            let cc = CircleCrossing { humans, dt: world_config.dt, kinematics: Kinematics::Unicycle, ..Default::default() };
             cc.build(rng, world_config)
         }
         1 => {
-            let n = rng.gen_range(2..=4 * scale + 2);
+            let n = if stage <= 1 { rng.gen_range(2..=6) } else { rng.gen_range(2..=20) };
             let mut w = multi_robot_circle(n, circle_radius_for(n) + rng.gen_range(0.0..1.0), world_config, rng.gen());
-            let walkers = rng.gen_range(0..=2 * scale);
+            let walkers = rng.gen_range(0..=if stage <= 1 { 2 } else { 4 });
             add_wanderers(&mut w, rng, walkers, 4.0);
             w.reset_scans();
             w

@@ -1,5 +1,6 @@
-//! Training: imitation of the ORCA expert (DAgger: the student drives more
-//! and more of the steps, the expert labels every one), then PPO on the
+//! Training: imitation of the privileged expert ([`crate::expert`]: it sees
+//! every agent's true state, the student only its scans; DAgger: the student
+//! drives more and more of the steps, the expert labels every one), then PPO on the
 //! published reward with many robots sharing the policy. Everything random
 //! comes from the run's seed, so a seed fixes the result.
 
@@ -11,7 +12,7 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::controller::OrcaController;
+use crate::expert::{predict, PrivilegedExpert, Prediction};
 use crate::error::Result;
 use crate::policy::{log_prob, Policy, AUX, BEAMS, STACK};
 use crate::rollout::{normal, Envs, Slot};
@@ -91,6 +92,17 @@ pub struct TrainReport {
     pub curve: Vec<CurvePoint>,
     pub imitation_samples: usize,
     pub imitation_wall_s: f64,
+    /// Of the imitation's wall time: stepping the worlds and labelling by
+    /// the expert, and fitting the network.
+    pub imitation_collect_s: f64,
+    pub imitation_fit_s: f64,
+    /// Samples passed through the network in the imitation's fitting
+    /// (epochs x the aggregated data set, summed over the rounds).
+    pub imitation_fit_passes: usize,
+    /// Imitation samples collected per second of collection.
+    pub imitation_collect_per_s: f64,
+    /// Fitting throughput, samples (forward + backward) per second.
+    pub imitation_fit_per_s: f64,
     pub ppo_samples: usize,
     pub ppo_wall_s: f64,
     pub wall_s: f64,
@@ -112,8 +124,9 @@ pub fn train_from(init: Option<Policy>, config: &TrainConfig, progress: &mut dyn
     let mut curve = Vec::new();
     let total = config.imitation_samples * config.imitation_rounds + config.steps;
     let mut done = 0;
+    let mut im = ImitationTimes::default();
     if config.imitation_samples > 0 {
-        imitate(&policy, config, &mut rng, &mut curve, &mut done, total, &start, progress)?;
+        im = imitate(&policy, config, &mut rng, &mut curve, &mut done, total, &start, progress)?;
         set_log_std(&policy, config.ppo_log_std)?;
     }
     let imitation_wall_s = start.elapsed().as_secs_f64();
@@ -127,6 +140,11 @@ pub fn train_from(init: Option<Policy>, config: &TrainConfig, progress: &mut dyn
         curve,
         imitation_samples: imitation_done,
         imitation_wall_s,
+        imitation_collect_s: im.collect_s,
+        imitation_fit_s: im.fit_s,
+        imitation_fit_passes: im.fit_passes,
+        imitation_collect_per_s: imitation_done as f64 / im.collect_s.max(1e-9),
+        imitation_fit_per_s: im.fit_passes as f64 / im.fit_s.max(1e-9),
         ppo_samples,
         ppo_wall_s,
         wall_s,
@@ -146,31 +164,49 @@ fn clip_action(a: [f32; 2]) -> Action {
     Action::Unicycle { v: a[0].clamp(0.0, 1.0) as f64, w: a[1].clamp(-1.0, 1.0) as f64 }
 }
 
-/// The expert's (forward speed, yaw rate) for a slot.
-fn expert_label(envs: &Envs, expert: &OrcaController, s: &Slot) -> [f32; 2] {
-    match expert.action(&envs.worlds[s.env], s.robot) {
+/// The expert's (forward speed, yaw rate) for a slot, given its world's prediction.
+fn expert_label(envs: &Envs, expert: &PrivilegedExpert, pred: &Prediction, s: &Slot) -> [f32; 2] {
+    match expert.action_with(&envs.worlds[s.env], s.robot, pred) {
         Action::Unicycle { v, w } => [v.clamp(0.0, 1.0) as f32, w.clamp(-1.0, 1.0) as f32],
         Action::Holonomic { .. } => [0.0, 0.0],
     }
 }
 
+/// Where the imitation's time went.
+#[derive(Default)]
+struct ImitationTimes {
+    collect_s: f64,
+    fit_s: f64,
+    fit_passes: usize,
+}
+
 #[allow(clippy::too_many_arguments)]
-fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &mut Vec<CurvePoint>, done: &mut usize, total: usize, start: &Instant, progress: &mut dyn FnMut(usize, usize, &CurvePoint)) -> Result<()> {
-    let expert = OrcaController::expert();
-    let mut envs = Envs::new(config.envs, config.stage, config.seed, config.time_limit_s);
+fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &mut Vec<CurvePoint>, done: &mut usize, total: usize, start: &Instant, progress: &mut dyn FnMut(usize, usize, &CurvePoint)) -> Result<ImitationTimes> {
+    let mut times = ImitationTimes::default();
+    let expert = PrivilegedExpert::default();
+    // The paper's two stages: with --stage 2 the first half of the rounds
+    // run stage-1 scenes (fewer agents), the rest the harder mixed ones.
+    let stage_of = |round: usize| if config.stage >= 2 && round >= config.imitation_rounds / 2 { 2 } else { 1 };
+    let mut envs = Envs::new(config.envs, stage_of(0), config.seed, config.time_limit_s);
     let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: config.imitation_lr, weight_decay: 0.0, ..Default::default() })?;
     let (mut scans, mut aux, mut labels) = (Vec::new(), Vec::new(), Vec::new());
     for round in 0..config.imitation_rounds {
         // The expert drives everything in the first round, then less and less.
         let beta = 0.5f64.powi(round as i32);
+        if stage_of(round) != envs.stage {
+            envs = Envs::new(config.envs, stage_of(round), config.seed ^ 0x5354_4732, config.time_limit_s);
+        }
         let mut collected = 0;
+        let t_collect = Instant::now();
         while collected < config.imitation_samples {
             let slots = envs.slots();
             let (s, a) = envs.observe(&slots);
             let student = if beta < 1.0 { policy.forward_host(&s, &a)?.0 } else { vec![[0.0; 2]; slots.len()] };
+            // One prediction of the other agents per world, shared by its robots.
+            let preds: Vec<Prediction> = envs.worlds.iter().map(|w| predict(w, expert.horizon_steps)).collect();
             let mut actions = Vec::with_capacity(slots.len());
             for (k, slot) in slots.iter().enumerate() {
-                let label = expert_label(&envs, &expert, slot);
+                let label = expert_label(&envs, &expert, &preds[slot.env], slot);
                 labels.extend_from_slice(&label);
                 actions.push(clip_action(if rng.gen::<f64>() < beta { label } else { student[k] }));
             }
@@ -180,13 +216,17 @@ fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &
             envs.step(&slots, &actions);
         }
         *done += collected;
+        times.collect_s += t_collect.elapsed().as_secs_f64();
+        let t_fit = Instant::now();
         let loss = fit_imitation(policy, &mut opt, &scans, &aux, &labels, config, rng)?;
+        times.fit_s += t_fit.elapsed().as_secs_f64();
+        times.fit_passes += config.imitation_epochs * labels.len() / 2;
         let (arr, col, tout) = envs.take_stats();
         let point = curve_point("imitation", *done, start, arr, col, tout, loss);
         progress(*done, total, &point);
         curve.push(point);
     }
-    Ok(())
+    Ok(times)
 }
 
 /// Epochs of mean-squared error between the policy's mean and the labels.

@@ -220,25 +220,12 @@ impl World {
 
     /// ORCA velocities of every pedestrian toward its goal.
     fn human_velocities(&self) -> Vec<V2> {
-        let dt = self.config.dt;
-        self.humans
-            .iter()
-            .enumerate()
-            .map(|(i, h)| {
-                let mut n: Vec<Neighbor> = self
-                    .humans
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, _)| *j != i)
-                    .map(|(_, o)| Neighbor { pos: o.pos, vel: o.vel, radius: o.radius, responsibility: 0.5 })
-                    .collect();
-                if self.config.humans_see_robots {
-                    n.extend(self.robots.iter().filter(|r| r.status == Status::Active).map(|r| Neighbor { pos: r.pos, vel: r.vel, radius: r.radius, responsibility: 0.5 }));
-                }
-                n.extend(static_neighbors(h.pos, &self.discs, &self.walls));
-                orca_velocity(h.pos, h.vel, h.radius, preferred_velocity(h.pos, h.goal, h.v_pref), h.v_pref, &n, &self.config.orca, dt)
-            })
-            .collect()
+        let robots: Vec<Neighbor> = if self.config.humans_see_robots {
+            self.robots.iter().filter(|r| r.status == Status::Active).map(|r| Neighbor { pos: r.pos, vel: r.vel, radius: r.radius, responsibility: 0.5 }).collect()
+        } else {
+            Vec::new()
+        };
+        pedestrian_velocities(&self.humans, &robots, &self.discs, &self.walls, &self.config)
     }
 
     fn retarget_humans(&mut self) {
@@ -295,6 +282,28 @@ impl World {
             })
             .collect()
     }
+}
+
+/// The ORCA velocity of every pedestrian in `humans` toward its goal, with
+/// the robots it sees (`robots`, already as ORCA neighbours) and the static
+/// obstacles: the world's pedestrian model, also used by the privileged
+/// expert to predict the pedestrians' next steps.
+pub fn pedestrian_velocities(humans: &[Human], robots: &[Neighbor], discs: &[Disc], walls: &[Wall], config: &WorldConfig) -> Vec<V2> {
+    humans
+        .iter()
+        .enumerate()
+        .map(|(i, h)| {
+            let mut n: Vec<Neighbor> = humans
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, o)| Neighbor { pos: o.pos, vel: o.vel, radius: o.radius, responsibility: 0.5 })
+                .collect();
+            n.extend_from_slice(robots);
+            n.extend(static_neighbors(h.pos, discs, walls));
+            orca_velocity(h.pos, h.vel, h.radius, preferred_velocity(h.pos, h.goal, h.v_pref), h.v_pref, &n, &config.orca, config.dt)
+        })
+        .collect()
 }
 
 /// CrowdNav's preferred velocity: straight to the goal at `v_pref`,
