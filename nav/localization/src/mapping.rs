@@ -71,12 +71,13 @@ impl Default for MappingConfig {
             match_min_z_m: 0.3,
             planar: true,
             ndt: NdtMapConfig::default(),
-            // Tight: along a corridor the scan barely fixes the pose, and a
-            // Newton run stopped early there leans toward its prior (the
-            // odometry, which overestimates the distance); the map would
-            // keep that lean (about 0.2 m after 30 s at the default
-            // tolerances, 0.09 m at these).
-            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, ..Default::default() },
+            // Tight: along a corridor the scan barely fixes the pose and a
+            // Newton run stopped early stays near its prior. Planar (set
+            // from `planar` by `Mapper::new`): a free z and pitch fit the
+            // keyframe's ring pattern and pull x along (each keyframe
+            // about 1 cm further along the route: the map's 0.09 m bias,
+            // the same with the true increment as the prior).
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 40, epsilon: 1e-5, coarse_epsilon: 1e-3, planar: true, ..Default::default() },
             loop_min_gap: 40,
             loop_radius_m: 5.0,
             loop_neighbourhood: 10,
@@ -127,7 +128,9 @@ pub struct Mapper {
 
 impl Mapper {
     /// A mapper from a known start pose (`world_from_robot`), scoring on `device`.
-    pub fn new(device: &Device, start: Pose6, config: MappingConfig) -> Self {
+    pub fn new(device: &Device, start: Pose6, mut config: MappingConfig) -> Self {
+        // A planar map is solved planar: see `NdtAlignConfig::planar`.
+        config.align.planar = config.planar;
         Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, graph: PoseGraph2::default(), failed_matches: 0, sweeps: 0, loop_candidates: 0, loop_closures: 0 }
     }
 

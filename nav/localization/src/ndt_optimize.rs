@@ -64,6 +64,14 @@ pub struct NdtAlignConfig {
     /// A direction is degenerate when its marginal information is below
     /// this fraction of the best direction's (translation and rotation apart).
     pub degenerate_ratio: f64,
+    /// Solve for x, y and yaw only; z, roll and pitch stay at the initial
+    /// guess's. For a robot on the ground: left free, they fit the ring
+    /// pattern of a single viewpoint's map (a few tenths of a degree of
+    /// pitch, centimetres of height), and x, which pitch couples to,
+    /// follows them: scan-to-keyframe matching on the simulated patrol
+    /// landed 0.5-2 cm ahead of the truth per keyframe, a drift of about
+    /// 1 % of the distance in the map.
+    pub planar: bool,
 }
 
 impl Default for NdtAlignConfig {
@@ -86,6 +94,7 @@ impl Default for NdtAlignConfig {
             correlative_band_m: [0.3, 3.0],
             ground_z_m: 0.0,
             coarsest_resolution_m: f64::INFINITY,
+            planar: false,
         }
     }
 }
@@ -342,7 +351,14 @@ fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, epsilon: f64, config: &Nd
     let mut sums = scorer.derivatives(&pose, true)?;
     let max_t = config.max_step_resolution_fraction * scorer.resolution_m();
     for it in 0..config.max_iterations {
-        let (step, definite) = newton_step(&sums, max_t, config.max_step_rad);
+        let (step, definite) = if config.planar {
+            let (mut step, definite) = newton_step(&planar_only(&sums), max_t, config.max_step_rad);
+            // Exactly: the eigen-solve leaves round-off in the fixed ones.
+            step[2..5].fill(0.0);
+            (step, definite)
+        } else {
+            newton_step(&sums, max_t, config.max_step_rad)
+        };
         let slope: f64 = (0..6).map(|k| sums.gradient[k] * step[k]).sum();
         let mut alpha = 1.0;
         let mut accepted = None;
@@ -369,6 +385,22 @@ fn newton(scorer: &mut dyn NdtScorer, mut pose: Pose6, epsilon: f64, config: &Nd
         }
     }
     Ok(Run { pose, sums, iterations: config.max_iterations, converged: false })
+}
+
+/// The sums with z, roll and pitch taken out of the step: their gradient
+/// and couplings zeroed, their own curvature made a unit maximum, so the
+/// Newton step leaves them where they are.
+fn planar_only(sums: &NdtSums) -> NdtSums {
+    let mut s = *sums;
+    for k in [2usize, 3, 4] {
+        s.gradient[k] = 0.0;
+        for l in 0..6 {
+            s.hessian[k][l] = 0.0;
+            s.hessian[l][k] = 0.0;
+        }
+        s.hessian[k][k] = -1.0;
+    }
+    s
 }
 
 fn matrix6(m: &[[f64; 6]; 6]) -> Matrix6<f64> {
@@ -474,6 +506,22 @@ mod tests {
         let prod = matrix6(&r.covariance) * (-matrix6(&r.hessian));
         assert!((prod - Matrix6::identity()).abs().max() < 1e-6);
         assert!((0..6).all(|k| r.covariance[k][k] > 0.0));
+    }
+
+    /// Planar: z, roll and pitch stay exactly at the guess's, x, y and yaw
+    /// are recovered (the scan taken at the guess's height and tilt).
+    #[test]
+    fn a_planar_solve_moves_x_y_and_yaw_only() {
+        let map = map();
+        let truth: Pose6 = [0.3, -0.2, 0.0, 0.0, 0.0, 4f64.to_radians()];
+        let scan = scan_of(7, 5000, &truth);
+        let config = NdtAlignConfig { planar: true, yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, ..Default::default() };
+        let mut aligner = NdtAligner::new(&map, &Device::Cpu, scan.len(), config).unwrap();
+        let r = aligner.align(&scan, &[0.0; 6]).unwrap();
+        assert!(r.converged, "{r:?}");
+        assert_eq!([r.pose[2], r.pose[3], r.pose[4]], [0.0; 3], "{:?}", r.pose);
+        let (et, er) = error(&r.pose, &truth);
+        assert!(et < 0.02 && er < 0.2f64.to_radians(), "error {et} m, {} deg: {:?}", er.to_degrees(), r.pose);
     }
 
     #[test]
