@@ -17,7 +17,7 @@ use sheepdog_robot_io::sim::{Fault, FaultKind, Scenario, Sim};
 
 use crate::control::LoopParts;
 use crate::map_builder::MapBuilder;
-use crate::ndt_localiser::{NdtLocaliser, NdtLocaliserConfig, SweepTrace};
+use crate::ndt_localiser::{process_cpu_ns, NdtLocaliser, NdtLocaliserConfig, SweepTrace};
 use crate::stages::{wrap_angle, WaypointPatrol};
 use crate::{drive, ControlLoop, MissionError, RobotConfig};
 
@@ -383,6 +383,11 @@ pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_so
 pub struct StageMs {
     pub prepare: MsPerScan,
     pub align: MsPerScan,
+    /// The same in CPU time over all threads (Linux).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prepare_cpu: Option<MsPerScan>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub align_cpu: Option<MsPerScan>,
 }
 
 /// The share of a sweep's in-range returns that fell on people (and were dropped when masked).
@@ -425,7 +430,10 @@ impl Breakdown {
         // sweep itself may be the one that recovers from a kidnap).
         let lost_outside = trace.windows(2).filter(|w| w[1].lost && !w[0].lost && !inside(w[0].time_s)).count() as u64;
         let col = |f: &dyn Fn(&SweepTrace) -> f64| -> Vec<f64> { trace.iter().map(f).collect() };
-        let stage_ms = quantiles(&col(&|s| s.prepare_ms)).zip(quantiles(&col(&|s| s.align_ms))).map(|(prepare, align)| StageMs { prepare, align });
+        let stage_ms = quantiles(&col(&|s| s.prepare_ms)).zip(quantiles(&col(&|s| s.align_ms))).map(|(prepare, align)| {
+            let cpu = process_cpu_ns().is_some();
+            StageMs { prepare, align, prepare_cpu: quantiles(&col(&|s| s.prepare_cpu_ms)).filter(|_| cpu), align_cpu: quantiles(&col(&|s| s.align_cpu_ms)).filter(|_| cpu) }
+        });
         let shares: Vec<f64> = trace.iter().filter(|s| s.in_range > 0).map(|s| s.on_people as f64 / s.in_range as f64).collect();
         let on_people = (!shares.is_empty()).then(|| PeopleShare { mean: shares.iter().sum::<f64>() / shares.len() as f64, max: shares.iter().copied().fold(0.0, f64::max) });
         let mut nv: Vec<f64> = outside.iter().filter(|s| !s.lost && s.iterations > 0).map(|s| s.nvtl).collect();

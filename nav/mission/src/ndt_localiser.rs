@@ -87,6 +87,10 @@ pub struct NdtLocaliserConfig {
     pub align_max_iterations: u32,
     /// DIRECT1 (the point's voxel only) instead of DIRECT7.
     pub align_direct1: bool,
+    /// Solve for x, y and yaw only (z, roll, pitch stay at the ground's):
+    /// the estimate keeps only those, and a free pitch pulls x along on a
+    /// map taken from a single pass (see `NdtAlignConfig::planar`).
+    pub align_planar: bool,
 }
 
 impl NdtLocaliserConfig {
@@ -94,6 +98,7 @@ impl NdtLocaliserConfig {
     pub fn apply_align_settings(&mut self) {
         self.align.coarsest_resolution_m = self.align_coarsest_m;
         self.align.max_iterations = self.align_max_iterations;
+        self.align.planar = self.align_planar;
         self.align.neighbours = if self.align_direct1 { sheepdog_engine::ndt::NdtNeighbours::Direct1 } else { sheepdog_engine::ndt::NdtNeighbours::Direct7 };
     }
 }
@@ -126,10 +131,11 @@ impl Default for NdtLocaliserConfig {
             reinit_yaw_step_rad: 0.5f64.to_radians(),
             reinit_hypotheses: 4,
             reinit_min_nvtl: 0.25,
-            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 0.5, ..Default::default() },
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 0.5, planar: true, ..Default::default() },
             align_coarsest_m: 0.5,
             align_max_iterations: 20,
             align_direct1: false,
+            align_planar: true,
         }
     }
 }
@@ -181,6 +187,10 @@ pub struct SweepTrace {
     /// Wall time of the scan preparation and of the alignment, milliseconds.
     pub prepare_ms: f64,
     pub align_ms: f64,
+    /// CPU time of the same two stages over all the process's threads,
+    /// milliseconds (Linux; 0 elsewhere): what they cost on a loaded machine.
+    pub prepare_cpu_ms: f64,
+    pub align_cpu_ms: f64,
     pub rejected: Option<Rejection>,
     /// The correction the match asked for against the propagated estimate (metres, radians).
     pub correction_m: f64,
@@ -305,22 +315,26 @@ impl NdtLocaliser {
     /// Aligns one sweep from the propagated estimate; takes the match when healthy.
     fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
         let cpu0 = process_cpu_ns();
-        self.match_sweep(sweep, people_world, time_s);
+        self.match_sweep(sweep, people_world, time_s, cpu0);
         if let (Some(a), Some(b)) = (cpu0, process_cpu_ns()) {
             self.with_stats(|s| s.cpu_ms_per_scan.push(b.saturating_sub(a) as f64 * 1e-6));
         }
     }
 
-    fn match_sweep(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
+    fn match_sweep(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64, cpu0: Option<u64>) {
         let started = Instant::now();
         let scan = prepare_scan_counted(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
         let mut trace = SweepTrace { time_s, in_range: scan.in_range, on_people: scan.on_people, matched_points: scan.points.len(), prepare_ms: started.elapsed().as_secs_f64() * 1e3, ..Default::default() };
+        let cpu_prepared = process_cpu_ns();
+        if let (Some(a), Some(b)) = (cpu0, cpu_prepared) {
+            trace.prepare_cpu_ms = b.saturating_sub(a) as f64 * 1e-6;
+        }
         let aligned = Instant::now();
         if self.lost {
             self.relocalise(&scan.points, time_s);
             trace.lost = true;
             trace.nvtl = self.last_result.as_ref().map_or(0.0, |r| r.nvtl);
-            self.finish_sweep(trace, started, aligned);
+            self.finish_sweep(trace, started, aligned, cpu_prepared);
             return;
         }
         let init = [self.pose_world.x, self.pose_world.y, 0.0, 0.0, 0.0, self.pose_world.yaw];
@@ -330,7 +344,7 @@ impl NdtLocaliser {
                 tracing::warn!("NDT localiser: alignment failed: {e}");
                 self.reject(Rejection::NotConverged);
                 trace.rejected = Some(Rejection::NotConverged);
-                self.finish_sweep(trace, started, aligned);
+                self.finish_sweep(trace, started, aligned, cpu_prepared);
                 return;
             }
         };
@@ -369,12 +383,15 @@ impl NdtLocaliser {
             }
         }
         self.last_result = Some(result);
-        self.finish_sweep(trace, started, aligned);
+        self.finish_sweep(trace, started, aligned, cpu_prepared);
     }
 
     /// The sweep's wall time into the report, its trace into the stats.
-    fn finish_sweep(&mut self, mut trace: SweepTrace, started: Instant, aligned: Instant) {
+    fn finish_sweep(&mut self, mut trace: SweepTrace, started: Instant, aligned: Instant, cpu_prepared: Option<u64>) {
         trace.align_ms = aligned.elapsed().as_secs_f64() * 1e3;
+        if let (Some(a), Some(b)) = (cpu_prepared, process_cpu_ns()) {
+            trace.align_cpu_ms = b.saturating_sub(a) as f64 * 1e-6;
+        }
         self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
         self.with_stats(|s| s.trace.push(trace));
     }
