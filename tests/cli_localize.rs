@@ -32,15 +32,19 @@ fn eval_localize_scores_the_ndt_localiser_on_a_self_built_map() {
     assert_eq!(b["seed"], 1003, "{r}");
     assert_eq!(b["people"], "sim-truth", "{r}");
     // Measured (people masked from the simulator's pedestrians, standing
-    // crowds): keyframes 0.098 m mean / 0.142 m max from the truth, the
-    // mapper's pose 0.145 m at most and 0.144 m at the end of its 30 s.
-    assert!(b["keyframes"].as_u64().unwrap() >= 8 && b["max_pose_error_m"].as_f64().unwrap() < 0.2 && b["final_pose_error_m"].as_f64().unwrap() < 0.18, "{r}");
+    // crowds; the match solved planar): keyframes 0.012 m mean / 0.015 m
+    // max from the truth, the mapper's pose 0.017 m at most and 0.011 m at
+    // the end of its 30 s (with z and pitch free in the match: 0.098 /
+    // 0.142 m, a drift along the route).
+    assert!(b["keyframes"].as_u64().unwrap() >= 8 && b["max_pose_error_m"].as_f64().unwrap() < 0.04 && b["final_pose_error_m"].as_f64().unwrap() < 0.035, "{r}");
     assert!(b["final_odometry_error_m"].as_f64().unwrap() > 2.0 * b["final_pose_error_m"].as_f64().unwrap(), "{r}");
-    // Measured 0.0953 m RMSE / max 0.128 m / yaw 0.041 deg, the error almost
-    // all along the track (+0.090 m mean: the map's own keyframe error, see
-    // the perfect map below); the 5 cm target is not met on a self-built map.
-    assert!(f("rmse_m") < 0.115 && f("max_error_m") < 0.155 && f("yaw_rmse_deg") < 0.2, "{r}");
-    assert!(f("along_track_mean_m").abs() > 0.5 * f("rmse_m") && f("cross_track_mean_m").abs() < 0.02, "{r}");
+    // Measured 0.0132 m RMSE / max 0.023 m / yaw 0.015 deg (before the
+    // planar match: 0.095 m, +0.090 m along the track). What is left is
+    // mostly a lag along the track (-0.013 m): the sweep is deskewed to its
+    // last firing, 0.01 s before the state it is paired with, and the
+    // simulator casts a step's firings from the step's end.
+    assert!(f("rmse_m") < 0.03 && f("max_error_m") < 0.05 && f("yaw_rmse_deg") < 0.1, "{r}");
+    assert!(f("along_track_mean_m").abs() < 0.025 && f("cross_track_mean_m").abs() < 0.01, "{r}");
     // About 16 % of a sweep's returns fell on people (26 % at most) and were masked.
     let people = r["points_on_people"]["mean"].as_f64().unwrap();
     assert!(people > 0.08 && people < 0.3 && r["people"] == "sim-truth", "{r}");
