@@ -185,9 +185,11 @@ impl ControlLoop {
 
     /// The voice policy on this cycle's crowds; the mission hears of each cue.
     fn cue(&mut self, cycle: Option<&CycleOutput>, pose: &PoseEstimate, now: f64) -> Option<VoiceCue> {
-        let (voice, cycle) = (self.parts.voice.as_mut()?, cycle?);
+        let cycle = cycle?;
+        let velocities = self.track_velocities();
+        let voice = self.parts.voice.as_mut()?;
         let p = pose.pose_world_from_robot;
-        let cue = voice.decide(now, [p.x, p.y], &cycle.crowds, &cycle.graph.people)?;
+        let cue = voice.decide(now, [p.x, p.y], &cycle.crowds, &cycle.graph.people, &velocities)?;
         if let Some(record) = voice.log.last() {
             self.parts.mission.on_cue(record, [p.x, p.y]);
         }
@@ -197,13 +199,13 @@ impl ControlLoop {
     /// The crowds, people and their measured velocities of this cycle, to the mission.
     fn tell_mission(&mut self, cycle: Option<&CycleOutput>, now: f64) {
         let Some(cycle) = cycle else { return };
-        let velocities: Vec<(u64, [f64; 2])> = self
-            .parts
-            .perception
-            .as_ref()
-            .map(|p| p.cycle().tracker().tracks().iter().map(|t| (t.id, [t.velocity_measured.x, t.velocity_measured.y])).collect())
-            .unwrap_or_default();
+        let velocities = self.track_velocities();
         self.parts.mission.perceive(&CrowdView { now_s: now, crowds: &cycle.crowds, people: &cycle.graph.people, velocities_world: &velocities });
+    }
+
+    /// The tracks' measured velocities, world frame, by person ID.
+    fn track_velocities(&self) -> Vec<(u64, [f64; 2])> {
+        self.parts.perception.as_ref().map(|p| p.cycle().tracker().tracks().iter().map(|t| (t.id, [t.velocity_measured.x, t.velocity_measured.y])).collect()).unwrap_or_default()
     }
 
     /// The last voice cue given, with its crowd, size and distance.

@@ -37,9 +37,16 @@ pub struct CrowdMissionConfig {
     pub visit_radius_m: f64,
     /// Crowds that have stood together this long are routed to, seconds.
     pub min_crowd_age_s: f64,
+    /// ... and only once they stand: the median of the members' measured
+    /// speeds below `standing_speed_mps` for `min_standing_s` on end (a
+    /// group walking side by side is no crowd to go to).
+    pub standing_speed_mps: f64,
+    pub min_standing_s: f64,
     /// Route becomes approach within this of the crowd's nearest member, metres.
     pub approach_range_m: f64,
-    /// The approach ends (and the robot waits for the cue) this close to the nearest member, metres.
+    /// The approach ends (and the robot waits for the cue) this close to
+    /// the nearest member, metres: well inside the 5 m cue range, so that
+    /// the robot stands within reach of the crowd's centre, not at its rim.
     pub cue_stand_m: f64,
     /// The stand-off point lies this far out from the crowd's edge, metres.
     pub standoff_m: f64,
@@ -61,6 +68,9 @@ pub struct CrowdMissionConfig {
     /// `same_crowd_s` is the same crowd again (seen under a new ID), metres.
     pub same_crowd_m: f64,
     pub same_crowd_s: f64,
+    /// A new crowd ID within `same_crowd_m` of a known crowd last seen at
+    /// most this long ago is that crowd under a new ID, seconds.
+    pub reid_within_s: f64,
     /// No progress of half a metre towards the target for this long: give it up, seconds.
     pub stuck_s: f64,
     /// Members' motion is extrapolated at most this far ahead, seconds.
@@ -77,26 +87,33 @@ pub struct CrowdMissionConfig {
 impl Default for CrowdMissionConfig {
     fn default() -> Self {
         Self {
-            patrol_speed_mps: 0.6,
-            approach_speed_mps: 0.45,
+            // The safety layer's and the follower's cap: crowds stand 1-4 minutes, the hot spots are 40-60 m apart
+            // (`sim` sets the scenario's patrol speed instead, 0.6 m/s on the campus).
+            patrol_speed_mps: 0.8,
+            approach_speed_mps: 0.6,
             node_reach_m: 1.5,
             visit_radius_m: 3.0,
             min_crowd_age_s: 3.0,
+            standing_speed_mps: crate::voice::STANDING_SPEED_MPS,
+            min_standing_s: 3.0,
             approach_range_m: 9.0,
-            cue_stand_m: 4.0,
-            standoff_m: 3.0,
+            cue_stand_m: 2.5,
+            standoff_m: 1.5,
             cue_wait_s: 8.0,
-            dispersal_wait_s: 30.0,
+            // Time for the voice policy's hold-off to repeat the cue twice (a group that declined may give in to a later one).
+            dispersal_wait_s: 32.0,
             gone_after_s: 3.0,
             gone_check_range_m: 6.0,
             forget_after_s: 180.0,
             window_s: 240.0,
             moved_m: 2.0,
             same_crowd_m: 3.0,
-            same_crowd_s: 60.0,
+            // Only a re-identification: a new group at the same hot spot a minute later is a crowd to go to.
+            same_crowd_s: 15.0,
+            reid_within_s: 5.0,
             stuck_s: 45.0,
             max_predict_s: 10.0,
-            routing: RoutingConfig { speed_m_s: 0.55, dwell_s: 20.0, time_budget_s: 0.01, ..RoutingConfig::default() },
+            routing: RoutingConfig { speed_m_s: 0.7, dwell_s: 20.0, time_budget_s: 0.01, ..RoutingConfig::default() },
             patrol: PatrolWeights::default(),
             heat_half_life_s: 3600.0,
             heat_prior: 0.5,
@@ -221,8 +238,13 @@ struct Known {
     last_seen_s: f64,
     /// The centroid when the route was last planned.
     routed_at: Option<[f64; 2]>,
-    /// Cued, given up, or merged into a cued crowd: not routed to again.
+    /// Reached and cued, given up, or merged into a cued crowd: not routed to again.
     done: bool,
+    /// Cued (maybe in passing, from afar): still routed to until reached.
+    cued: bool,
+    /// Since when its members' median speed is below the standing speed.
+    standing_since_s: Option<f64>,
+    last_standing_s: f64,
     record: usize,
 }
 
@@ -262,6 +284,8 @@ pub struct CrowdMission {
     dealt_with: Vec<([f64; 2], f64)>,
     route: Vec<u64>,
     replan: bool,
+    /// The crowds routable at the last decision.
+    routable_ids: Vec<u64>,
     visit_times_s: Vec<f64>,
     inside_visit: Vec<bool>,
     state_since_s: f64,
@@ -289,6 +313,7 @@ impl CrowdMission {
             dealt_with: Vec::new(),
             route: Vec::new(),
             replan: false,
+            routable_ids: Vec::new(),
             visit_times_s: vec![f64::NEG_INFINITY; n],
             inside_visit: vec![false; n],
             state_since_s: 0.0,
@@ -422,9 +447,15 @@ impl CrowdMission {
         at
     }
 
-    /// The routable crowds: detected, standing long enough, not done.
+    /// The routable crowds: detected, together long enough, standing, not done.
     fn routable(&self) -> Vec<&Known> {
-        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s).collect()
+        let now = self.last_now_s.unwrap_or(0.0);
+        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s && self.stands(k, now)).collect()
+    }
+
+    /// Whether the crowd has stood `min_standing_s` on end.
+    fn stands(&self, k: &Known, now: f64) -> bool {
+        k.standing_since_s.is_some_and(|t| now - t >= self.config.min_standing_s)
     }
 
     fn plan(&mut self, now: f64) {
@@ -502,7 +533,11 @@ impl CrowdMission {
             if let Some(r) = self.record.crowds.get_mut(k.record) {
                 r.reached_s.get_or_insert(now);
             }
-            self.enter(State::Cue { crowd }, now, format!("in cue range of crowd {crowd} ({d:.1} m)"), Some(k.centroid));
+            if k.cued {
+                self.enter(State::Wait { crowd }, now, format!("reached crowd {crowd} ({d:.1} m), cued already: waiting for it to disperse"), Some(k.centroid));
+            } else {
+                self.enter(State::Cue { crowd }, now, format!("in cue range of crowd {crowd} ({d:.1} m)"), Some(k.centroid));
+            }
             return Directive::Hold;
         }
         if !self.making_progress(d, now) {
@@ -537,6 +572,49 @@ impl CrowdMission {
         Directive::Hold
     }
 
+    /// Whether these members stand now (median measured speed below the standing speed).
+    fn standing_now(&self, members: &[u64], velocities_world: &[(u64, [f64; 2])]) -> bool {
+        crate::voice::median_member_speed(members, velocities_world).is_some_and(|s| s < self.config.standing_speed_mps)
+    }
+
+    /// A new crowd ID where a known crowd, out of view this cycle, was seen
+    /// moments ago is that crowd re-identified (the social graph's IDs
+    /// flicker as members are occluded): it takes the known one's history
+    /// (first sighting, standing clock, cue, record) and its place in the
+    /// state and the route.
+    fn take_over(&mut self, id: u64, centroid: [f64; 2], view: &CrowdView<'_>, now: f64) {
+        if self.known.contains_key(&id) {
+            return;
+        }
+        let in_view = |k: &Known| view.crowds.iter().any(|c| c.id == k.id);
+        let Some(old) = self
+            .known
+            .values()
+            .filter(|k| !in_view(k) && now - k.last_seen_s <= self.config.reid_within_s && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < self.config.same_crowd_m)
+            .min_by(|a, b| (a.centroid[0] - centroid[0]).hypot(a.centroid[1] - centroid[1]).total_cmp(&(b.centroid[0] - centroid[0]).hypot(b.centroid[1] - centroid[1])))
+            .map(|k| k.id)
+        else {
+            return;
+        };
+        let Some(mut k) = self.known.remove(&old) else { return };
+        k.id = id;
+        self.known.insert(id, k);
+        for r in self.route.iter_mut().filter(|r| **r == old) {
+            *r = id;
+        }
+        self.state = match self.state {
+            State::Route { crowd } if crowd == old => State::Route { crowd: id },
+            State::Approach { crowd } if crowd == old => State::Approach { crowd: id },
+            State::Cue { crowd } if crowd == old => State::Cue { crowd: id },
+            State::Wait { crowd } if crowd == old => State::Wait { crowd: id },
+            s => s,
+        };
+        if let Some((c, ..)) = self.standoff_cache.as_mut().filter(|(c, ..)| *c == old) {
+            *c = id;
+        }
+        tracing::debug!(old, new = id, "mission: crowd re-identified");
+    }
+
     /// Takes in one cycle's crowds.
     fn absorb(&mut self, view: &CrowdView<'_>) {
         let now = view.now_s;
@@ -547,7 +625,15 @@ impl CrowdMission {
             let v = c.members.iter().filter_map(|m| vel.get(m)).fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
             let n = c.members.len().max(1) as f64;
             let centroid = [c.centroid_world.x, c.centroid_world.y];
+            let standing = self.standing_now(&c.members, view.velocities_world);
+            self.take_over(c.id, centroid, view, now);
             if let Some(k) = self.known.get_mut(&c.id) {
+                if standing {
+                    k.standing_since_s = k.standing_since_s.or(Some(now));
+                    k.last_standing_s = now;
+                } else if now - k.last_standing_s > crate::voice::STANDING_GRACE_S {
+                    k.standing_since_s = None;
+                }
                 (k.centroid, k.velocity, k.members, k.radius_m, k.size, k.last_seen_s) = (centroid, [v[0] / n, v[1] / n], members, c.radius_m, c.members.len(), now);
                 if let Some(r) = self.record.crowds.get_mut(k.record) {
                     (r.position_world, r.size, r.last_seen_s) = (centroid, r.size.max(c.members.len()), now);
@@ -563,11 +649,13 @@ impl CrowdMission {
             // A crowd already dealt with, seen again under a new ID, stays dealt with.
             let (near, recent) = (self.config.same_crowd_m, self.config.same_crowd_s);
             self.dealt_with.retain(|(_, t)| now - t <= recent);
-            let again = self.known.values().any(|k| k.done && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < near)
+            // (Seen lately: a crowd cued there minutes ago, still remembered, is not this one.)
+            let again = self.known.values().any(|k| k.done && now - k.last_seen_s <= recent && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < near)
                 || self.dealt_with.iter().any(|(p, _)| (p[0] - centroid[0]).hypot(p[1] - centroid[1]) < near);
             let record = self.record.crowds.len();
             self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None });
-            self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, record });
+            let standing_since_s = self.standing_now(&c.members, view.velocities_world).then_some(now);
+            self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, cued: false, standing_since_s, last_standing_s: if standing_since_s.is_some() { now } else { f64::NEG_INFINITY }, record });
             self.heat.observe(&self.map.graph, centroid, c.members.len() as f64, now);
             self.replan |= !again;
             let what = format!("crowd {} detected: {} people at ({:.1}, {:.1}) m{}", c.id, c.members.len(), centroid[0], centroid[1], if again { ", the one already cued" } else { "" });
@@ -625,6 +713,12 @@ impl Mission for CrowdMission {
             }
         }
         self.note_visits(now);
+        // A crowd that has just stood long enough (or walked off) changes the route.
+        let routable: Vec<u64> = self.routable().iter().map(|k| k.id).collect();
+        if routable != self.routable_ids {
+            self.replan |= routable.iter().any(|id| !self.routable_ids.contains(id)) || self.route.iter().any(|id| !routable.contains(id));
+            self.routable_ids = routable;
+        }
         if self.replan && matches!(self.state, State::Patrol { .. } | State::Route { .. } | State::Approach { .. }) {
             self.plan(now);
             match (self.state, self.route.first().copied()) {
@@ -661,14 +755,22 @@ impl Mission for CrowdMission {
         let crowd_world = self.known.get(&cue.crowd_id).map(|k| k.centroid);
         self.record.cues.push(MissionCue { t_s: cue.t_s, crowd_id: cue.crowd_id, size: cue.size, distance_m: cue.distance_m, robot_world, crowd_world });
         if let Some(k) = self.known.get_mut(&cue.crowd_id) {
-            k.done = true;
-            self.dealt_with.push((k.centroid, cue.t_s));
+            // Cued, but reached only where the robot stands close: a cue in
+            // passing from the cue range's rim leaves the crowd on the route.
+            k.cued = true;
+            let close = k.nearest_member_m(robot_world) <= self.config.cue_stand_m;
+            if close {
+                k.done = true;
+                self.dealt_with.push((k.centroid, cue.t_s));
+            }
             if let Some(r) = self.record.crowds.get_mut(k.record) {
                 r.cued_s.get_or_insert(cue.t_s);
-                r.reached_s.get_or_insert(cue.t_s);
+                if close {
+                    r.reached_s.get_or_insert(cue.t_s);
+                }
             }
         }
-        if self.state.crowd() == Some(cue.crowd_id) && !matches!(self.state, State::Wait { .. }) {
+        if self.state == (State::Cue { crowd: cue.crowd_id }) {
             self.enter(State::Wait { crowd: cue.crowd_id }, cue.t_s, format!("cued crowd {} ({} people, {:.1} m): waiting for it to disperse", cue.crowd_id, cue.size, cue.distance_m), crowd_world);
         } else {
             self.log(cue.t_s, format!("cued crowd {} in passing ({:.1} m)", cue.crowd_id, cue.distance_m), crowd_world);
@@ -731,8 +833,13 @@ mod tests {
         PoseEstimate { pose_world_from_robot: Pose2 { x, y, yaw: 0.0 }, stamp: 0.0, healthy }
     }
 
-    /// A crowd of three people around (x, y), standing for `age_s`.
+    /// A crowd of three people around (x, y), together for `age_s`, standing still.
     fn sight(m: &mut CrowdMission, now: f64, id: u64, x: f64, y: f64, age_s: f64) {
+        sight_moving(m, now, id, x, y, age_s, [0.05, 0.0]);
+    }
+
+    /// The same, its members moving at this velocity.
+    fn sight_moving(m: &mut CrowdMission, now: f64, id: u64, x: f64, y: f64, age_s: f64, v: [f64; 2]) {
         let people: Vec<Person> = (0..3).map(|i| Person { id: 100 + i, position_world: Vec2::new(x + 0.5 * i as f64, y) }).collect();
         let crowd = Crowd {
             id,
@@ -746,7 +853,8 @@ mod tests {
             age_s,
             first_seen_s: now - age_s,
         };
-        m.perceive(&CrowdView { now_s: now, crowds: &[crowd], people: &people, velocities_world: &[] });
+        let velocities: Vec<(u64, [f64; 2])> = (100..103).map(|i| (i, v)).collect();
+        m.perceive(&CrowdView { now_s: now, crowds: &[crowd], people: &people, velocities_world: &velocities });
     }
 
     fn nothing(m: &mut CrowdMission, now: f64) {
@@ -760,38 +868,75 @@ mod tests {
         // Start at the junction: patrol towards an arm's end.
         assert!(matches!(m.decide(&at(10.0, 10.0, true), 0.0), Directive::GoTo { .. }));
         assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
-        // A crowd seen at the far end of the east arm, 7.5 m away: route, then (within 9 m) approach.
+        // A crowd seen at the far end of the east arm, 7.5 m away: not yet
+        // standing for 3 s, the patrol goes on; then route, and (within 9 m) approach.
         sight(&mut m, 1.0, 5, 17.0, 10.0, 5.0);
-        let d = m.decide(&at(10.0, 10.0, true), 1.0);
+        m.decide(&at(10.0, 10.0, true), 1.0);
+        assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+        sight(&mut m, 4.0, 5, 17.0, 10.0, 8.0);
+        let d = m.decide(&at(10.0, 10.0, true), 4.0);
         assert!(matches!(m.current(), State::Route { crowd: 5 } | State::Approach { crowd: 5 }), "{:?}", m.current());
         let Directive::GoTo { target_world, .. } = d else { panic!("{d:?}") };
-        assert!(target_world[0] > 12.0 && (target_world[1] - 10.0).abs() < 0.5, "stand-off point short of the crowd: {target_world:?}");
-        m.decide(&at(10.5, 10.0, true), 1.1);
+        assert!(target_world[0] > 14.0 && target_world[0] < 16.0 && (target_world[1] - 10.0).abs() < 0.5, "stand-off point short of the crowd: {target_world:?}");
+        m.decide(&at(10.5, 10.0, true), 4.1);
         assert_eq!(m.current(), State::Approach { crowd: 5 });
-        // Within 4 m of its nearest member: wait for the cue, holding.
-        sight(&mut m, 2.0, 5, 17.0, 10.0, 6.0);
-        assert_eq!(m.decide(&at(13.5, 10.0, true), 2.0), Directive::Hold);
+        // 3.5 m from its nearest member: still approaching; within 2.5 m: wait for the cue, holding.
+        sight(&mut m, 5.0, 5, 17.0, 10.0, 9.0);
+        assert!(matches!(m.decide(&at(13.5, 10.0, true), 5.0), Directive::GoTo { .. }));
+        assert_eq!(m.current(), State::Approach { crowd: 5 });
+        assert_eq!(m.decide(&at(14.8, 10.0, true), 5.2), Directive::Hold);
         assert_eq!(m.current(), State::Cue { crowd: 5 });
         // The voice policy cues it: wait for it to disperse.
-        m.on_cue(&CueRecord { t_s: 2.5, crowd_id: 5, size: 3, distance_m: 3.5 }, [13.5, 10.0]);
+        m.on_cue(&CueRecord { t_s: 5.5, crowd_id: 5, size: 3, distance_m: 2.2 }, [14.8, 10.0]);
         assert_eq!(m.current(), State::Wait { crowd: 5 });
-        assert_eq!(m.decide(&at(13.5, 10.0, true), 3.0), Directive::Hold);
+        assert_eq!(m.decide(&at(14.8, 10.0, true), 6.0), Directive::Hold);
         // It breaks up (not seen for more than 3 s, the robot next to its place): back to patrol.
         for k in 0..5 {
-            nothing(&mut m, 4.0 + k as f64);
-            m.decide(&at(13.5, 10.0, true), 4.0 + k as f64);
+            nothing(&mut m, 7.0 + k as f64);
+            m.decide(&at(14.8, 10.0, true), 7.0 + k as f64);
         }
         assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
         let r = m.record().unwrap();
         assert_eq!(r.cues.len(), 1);
-        assert_eq!((r.crowds.len(), r.crowds[0].reached_s, r.crowds[0].cued_s), (1, Some(2.0), Some(2.5)));
+        assert_eq!((r.crowds.len(), r.crowds[0].reached_s, r.crowds[0].cued_s), (1, Some(5.2), Some(5.5)));
         assert!(r.crowds[0].dispersed_s.is_some());
         assert!(r.decisions.iter().any(|d| d.what.contains("dispersed after the cue")), "{:?}", r.decisions);
         assert!(r.state_seconds.cue > 0.0 && r.state_seconds.approach > 0.0);
         // The same crowd seen again under a new ID is not routed to again.
-        sight(&mut m, 10.0, 6, 17.0, 10.0, 5.0);
-        m.decide(&at(13.5, 10.0, true), 10.0);
+        sight(&mut m, 13.0, 6, 17.0, 10.0, 5.0);
+        sight(&mut m, 16.5, 6, 17.0, 10.0, 8.5);
+        m.decide(&at(14.8, 10.0, true), 16.5);
         assert!(matches!(m.current(), State::Patrol { .. }), "{:?}", m.current());
+    }
+
+    #[test]
+    fn a_walking_group_is_not_routed_to_and_a_cue_in_passing_leaves_the_crowd_on_the_route() {
+        let mut m = mission();
+        m.decide(&at(10.0, 10.0, true), 0.0);
+        // Three people side by side walking the east arm at 1.2 m/s, seen together for 20 s: the patrol goes on.
+        for k in 0..20 {
+            let t = 1.0 + k as f64;
+            sight_moving(&mut m, t, 7, 17.0, 10.0, t, [-1.2, 0.0]);
+            m.decide(&at(10.0, 10.0, true), t);
+            assert!(matches!(m.current(), State::Patrol { .. }), "{t}: {:?}", m.current());
+        }
+        // They stop: after 3 s standing, a route.
+        for k in 0..4 {
+            let t = 21.0 + k as f64;
+            sight(&mut m, t, 7, 17.0, 10.0, t);
+            m.decide(&at(10.0, 10.0, true), t);
+        }
+        assert!(matches!(m.current(), State::Route { crowd: 7 } | State::Approach { crowd: 7 }), "{:?}", m.current());
+        // A cue heard from 4.5 m on the way: the approach goes on to within 2.5 m, then the wait (no second cue needed).
+        m.on_cue(&CueRecord { t_s: 24.5, crowd_id: 7, size: 3, distance_m: 4.5 }, [12.5, 10.0]);
+        assert_eq!(m.current(), State::Approach { crowd: 7 });
+        assert!(m.record().unwrap().crowds[0].reached_s.is_none());
+        sight(&mut m, 25.0, 7, 17.0, 10.0, 25.0);
+        assert!(matches!(m.decide(&at(12.5, 10.0, true), 25.0), Directive::GoTo { .. }));
+        sight(&mut m, 26.0, 7, 17.0, 10.0, 26.0);
+        assert_eq!(m.decide(&at(14.8, 10.0, true), 26.0), Directive::Hold);
+        assert_eq!(m.current(), State::Wait { crowd: 7 });
+        assert_eq!(m.record().unwrap().crowds[0].reached_s, Some(26.0));
     }
 
     #[test]
@@ -813,12 +958,13 @@ mod tests {
     fn a_crowd_that_stays_past_the_wait_is_left_and_the_patrol_resumes() {
         let mut m = mission();
         m.decide(&at(10.0, 10.0, true), 0.0);
-        sight(&mut m, 1.0, 5, 13.0, 10.0, 5.0);
-        m.decide(&at(10.0, 10.0, true), 1.0);
+        sight(&mut m, 1.0, 5, 12.0, 10.0, 5.0);
+        sight(&mut m, 4.0, 5, 12.0, 10.0, 8.0);
+        m.decide(&at(10.0, 10.0, true), 4.0);
         assert_eq!(m.current(), State::Cue { crowd: 5 });
-        m.on_cue(&CueRecord { t_s: 1.5, crowd_id: 5, size: 3, distance_m: 3.0 }, [10.0, 10.0]);
-        let mut t = 2.0;
-        while t < 40.0 {
+        m.on_cue(&CueRecord { t_s: 4.5, crowd_id: 5, size: 3, distance_m: 2.0 }, [10.0, 10.0]);
+        let mut t = 5.0;
+        while t < 45.0 {
             sight(&mut m, t, 5, 13.0, 10.0, t);
             m.decide(&at(10.0, 10.0, true), t);
             t += 1.0;

@@ -1,8 +1,11 @@
 //! The patrol's choice at a node: which neighbour to walk to next. Each
 //! node is worth its expected crowding (the heat map, scaled to the hottest
-//! node) plus how long ago it was last visited (so that cold corners are
-//! still covered); a direction is worth the best node reached first through
-//! it, discounted by the walk there along the graph. Past a coverage
+//! node) times how much of it can have gathered again since the last visit
+//! (a crowd seen and cued there just now is no reason to turn back; one
+//! that stands 1-4 minutes can have formed again after a few), plus how
+//! long ago it was last visited (so that cold corners are still covered);
+//! a direction is worth the best node reached first through it, discounted
+//! by the walk there along the graph. Past a coverage
 //! deadline a node's staleness grows ten times faster, so that the heat
 //! can pull hard without leaving a junction unvisited for long.
 
@@ -24,6 +27,9 @@ pub struct PatrolWeights {
     pub recency_horizon_s: f64,
     /// Staleness of a node never visited (in horizons).
     pub never_visited: f64,
+    /// The heat of a node counts fully again this long after a visit
+    /// (`1 - exp(-age / heat_refill_s)`): about how long a crowd stands, seconds.
+    pub heat_refill_s: f64,
     /// A node this far along the graph counts half, metres.
     pub distance_scale_m: f64,
     /// Going back the way the robot came is worth this fraction (unless it is the only way).
@@ -36,21 +42,23 @@ pub struct PatrolWeights {
 
 impl Default for PatrolWeights {
     fn default() -> Self {
-        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0 }
+        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, heat_refill_s: 150.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0 }
     }
 }
 
 /// What a node is worth now.
 fn node_value(heat: &HeatMap, max_heat: f64, visit_times_s: &[f64], node: usize, now_s: f64, w: &PatrolWeights) -> f64 {
     let h = if max_heat > 0.0 { heat.expected(node, now_s) / max_heat } else { 0.0 };
-    let stale = match visit_times_s.get(node) {
-        Some(&t) if t.is_finite() => {
-            let age = (now_s - t).max(0.0);
-            (age + (w.overdue_factor - 1.0).max(0.0) * (age - w.coverage_deadline_s).max(0.0)) / w.recency_horizon_s
-        }
-        _ => w.never_visited,
+    let age = visit_times_s.get(node).copied().filter(|t| t.is_finite()).map(|t| (now_s - t).max(0.0));
+    let stale = match age {
+        Some(age) => (age + (w.overdue_factor - 1.0).max(0.0) * (age - w.coverage_deadline_s).max(0.0)) / w.recency_horizon_s,
+        None => w.never_visited,
     };
-    w.heat * h + w.recency * stale
+    let refilled = match age {
+        Some(age) if w.heat_refill_s > 0.0 => 1.0 - (-age / w.heat_refill_s).exp(),
+        _ => 1.0,
+    };
+    w.heat * h * refilled + w.recency * stale
 }
 
 /// The neighbour of `at_node` to walk to next, or `None` for a node without
@@ -184,10 +192,13 @@ mod tests {
         let junction_gap = (0..g.nodes.len()).filter(|&i| g.nodes[i].kind == NodeKind::Junction).map(|i| worst_gap[i]).fold(0.0, f64::max);
         let one_tour_s = total_m / speed;
         eprintln!("campus patrol at {speed} m/s: graph {} nodes, {total_m:.0} m ({:.1} min to walk every edge once); longest wait between visits of a junction {:.1} min, of any node {:.1} min; the hot node visited {} times in 4 h, {} without the heat", g.nodes.len(), one_tour_s / 60.0, junction_gap / 60.0, worst_gap.iter().fold(0.0f64, |a, &b| a.max(b)) / 60.0, with_heat[hot], without[hot]);
-        // Every junction within 15 minutes (the coverage target), every node within 30, the hot one far more often.
+        // Every junction within 15 minutes (the coverage target), every node within 30, the hot one more often.
+        // Measured (heat counted as far as a crowd can have formed again since the last visit, 150 s):
+        // 86 visits in 4 h against 75 without the heat, junctions at most 14.1 min apart; 1.3x before the
+        // refill, when the heat pulled the robot straight back to the node it had just left.
         assert!(junction_gap <= 15.0 * 60.0, "{junction_gap} s");
         assert!(worst_gap.iter().all(|&g| g <= 30.0 * 60.0));
-        assert!(with_heat[hot] as f64 > 1.3 * without[hot] as f64);
+        assert!(with_heat[hot] as f64 > 1.1 * without[hot] as f64, "{} visits with the heat, {} without", with_heat[hot], without[hot]);
     }
 
     /// Four hours of patrol at `speed` from the (10, 10) m crossing, crowds
@@ -241,5 +252,13 @@ mod tests {
         assert_eq!(choose_next(&g_pos, &heat, 0, None, &times, 100.0, &w), Some(1));
         // A dead end: back the only way.
         assert_eq!(choose_next(&g_pos, &heat, 3, Some(0), &times, 100.0, &w), Some(0));
+        // Two equally hot arms: the one whose crowd was seen (and cued) just now loses to the one left for ten minutes.
+        let mut heat = HeatMap::uniform(4, 0.0, 1e9, 0.0).unwrap();
+        heat.observe(&g_pos, [20.0, 0.0], 3.0, 0.0);
+        heat.observe(&g_pos, [30.0, 0.0], 3.0, 0.0);
+        let times = vec![700.0, 650.0, 690.0, 100.0];
+        assert_eq!(choose_next(&g_pos, &heat, 0, None, &times, 700.0, &w), Some(3));
+        let times = vec![700.0, 650.0, 100.0, 690.0];
+        assert_eq!(choose_next(&g_pos, &heat, 0, None, &times, 700.0, &w), Some(2));
     }
 }
