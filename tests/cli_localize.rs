@@ -207,18 +207,22 @@ fn bench_ndt_reports_its_schema_and_names_an_absent_peer() {
 /// scored, the mapper's error is small, and the odometry is scored beside it.
 #[test]
 fn eval_map2d_scores_the_aces_log_with_the_relations_metric() {
-    let out = sheepdog().args(["eval", "map2d", "--scans", "600", "--json", "--clf"]).arg(shared("data/radish/aces.clf.bz2")).arg("--relations").arg(shared("data/radish/aces.relations")).output().unwrap();
+    let out = sheepdog().args(["eval", "map2d", "--scans", "600", "--score-from", "120", "--json", "--clf"]).arg(shared("data/radish/aces.clf.bz2")).arg("--relations").arg(shared("data/radish/aces.relations")).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let n = r["relations"].as_u64().unwrap();
     assert!(n >= 50 && r["unmatched"].as_u64().unwrap() > 0, "{r}");
     let t = r["translation_error_m"]["mean"].as_f64().unwrap();
     let d = r["rotation_error_deg"]["mean"].as_f64().unwrap();
-    // Measured on these 600 scans: 0.0375 m and 0.270 degrees (deterministic); 20-30 % margin.
-    assert!(t > 0.0 && t < 0.045 && d < 0.35, "{r}");
+    // Measured on these 600 scans: 0.0381 m and 0.327 degrees (deterministic); 20-30 % margin.
+    assert!(t > 0.0 && t < 1.2 * 0.0381 && d < 1.3 * 0.327, "{r}");
     assert!(r["short"]["mapping"]["relations"].as_u64().unwrap() == n, "{r}");
     assert!(r["odometry"]["relations"].as_u64().unwrap() == n, "{r}");
     assert!(r["mapping"]["keyframes"].as_u64().unwrap() > 20, "{r}");
+    // The held-out part: the relations from 120 s on, a part of all of them, scored apart.
+    let held = r["held_out"]["relations"]["mapping"]["relations"].as_u64().unwrap();
+    assert!(held > 0 && held < n, "{r}");
+    assert_eq!(r["held_out"]["short"]["mapping"]["relations"].as_u64().unwrap() + r["held_out"]["long"]["mapping"]["relations"].as_u64().unwrap(), held, "{r}");
     // A relations file with a bad line is an error naming the line.
     let dir = temp_dir("map2d");
     let bad = dir.join("bad.relations");

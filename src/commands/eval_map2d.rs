@@ -33,8 +33,8 @@ pub struct Map2dArgs {
     /// Only the first N scans (0: all).
     #[arg(long, default_value_t = 0)]
     scans: usize,
-    /// Score only the relations that start at or after this log time (s):
-    /// the part of a log not tuned on.
+    /// Also score, apart, the relations that start at or after this log time
+    /// (s): the part of a log not tuned on (`held_out` in the report).
     #[arg(long, value_name = "T")]
     score_from: Option<f64>,
     /// Without loop closure (scan-to-map odometry only).
@@ -64,11 +64,19 @@ struct Scored {
     odometry: RelationsScore,
 }
 
+/// All relations of a set, and its short and long ones apart.
+#[derive(Serialize)]
+struct Split {
+    relations: Scored,
+    short: Scored,
+    long: Scored,
+}
+
 #[derive(Serialize)]
 struct Map2dReport {
     log: String,
     scans: usize,
-    /// Relations scored from this log time on (None: all).
+    /// The held-out part starts at this log time (None: no held-out part).
     score_from_s: Option<f64>,
     /// Over all the relations (absent without a relations file).
     #[serde(flatten)]
@@ -79,6 +87,8 @@ struct Map2dReport {
     short_span_s: f64,
     short: Option<Scored>,
     long: Option<Scored>,
+    /// The same scores over the relations from `score_from_s` on only.
+    held_out: Option<Split>,
     mapping: Slam2dReport,
     /// Loop candidates by the check that decided them.
     loop_outcomes: std::collections::BTreeMap<String, usize>,
@@ -99,11 +109,7 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
     }
     let relations = match &args.relations {
         Some(path) => {
-            let mut r = read_relations(path)?;
-            if let Some(t) = args.score_from {
-                r.retain(|r| r.t1 >= t);
-            }
-            Some(r)
+            Some(read_relations(path)?)
         }
         None => None,
     };
@@ -123,6 +129,14 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
         Some(score(&rels))
     };
     let all = relations.as_deref().map(score);
+    let held_out = match (&relations, args.score_from) {
+        (Some(rels), Some(t)) => {
+            let held: Vec<Relation> = rels.iter().copied().filter(|r| r.t1 >= t).collect();
+            let part = |short: bool| -> Vec<Relation> { held.iter().copied().filter(|r| (r.t2 - r.t1 <= SHORT_SPAN_S) == short).collect() };
+            Some(Split { relations: score(&held), short: score(&part(true)), long: score(&part(false)) })
+        }
+        _ => None,
+    };
     let mut loop_outcomes = std::collections::BTreeMap::new();
     for c in &slam.loop_checks {
         *loop_outcomes.entry(format!("{:?}", c.outcome)).or_insert(0) += 1;
@@ -136,6 +150,7 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
         short_span_s: SHORT_SPAN_S,
         short: split(true),
         long: split(false),
+        held_out,
         mapping: slam.report.clone(),
         loop_outcomes,
         seconds,
@@ -172,6 +187,11 @@ pub fn run(args: Map2dArgs) -> anyhow::Result<ExitCode> {
                 line(&format!("mapping, {name}"), &p.mapping);
                 line(&format!("odometry, {name}"), &p.odometry);
             }
+        }
+        if let (Some(h), Some(t)) = (&report.held_out, report.score_from_s) {
+            line(&format!("held out (from {t} s)"), &h.relations.mapping);
+            line("held out, short", &h.short.mapping);
+            line("held out, long", &h.long.mapping);
         }
         let m = &report.mapping;
         println!("  {} keyframes, {} failed matches, {} loop closures of {} candidates ({:?}), {:.1} s", m.keyframes, m.failed_matches, m.loop_closures, m.loop_candidates, report.loop_outcomes, seconds);

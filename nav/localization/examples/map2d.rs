@@ -1,7 +1,9 @@
 //! The 2D mapper on a Radish log, scored with the relations metric (what
 //! `sheepdog eval map2d` runs, without the CLI): for tuning runs. Settings
 //! from the environment (KFD, KFA degrees, LOCAL, RANGE, PRIOR_M, PRIOR_DEG,
-//! LOOPS=0, LSCORE, LRADIUS, LWIN, LDEG, LNEIGH, LDEGEN, LPHI); prints the
+//! LOOPS=0, LSCORE, LRADIUS, LWIN, LDEG, LNEIGH, LDEGEN, LPHI; the refinement:
+//! REFINE rounds, RRAD, RCAND, RINL, RRMS, RMAXD, RWIN, RWDEG, RCORR; UNLINED=0,
+//! FLAT for the line map); prints the
 //! score over all relations, short (<= 10 s) and long ones, and from T0 on.
 //!
 //! cargo run -p sheepdog-localization --example map2d -- LOG.clf.bz2 FILE.relations [SCANS] [T0] [TRAJ.txt] [CHECKS.json]
@@ -33,6 +35,8 @@ fn main() {
     if let Some(v) = env("PRIOR_F") { c.prior_sigma_fraction = v; }
     if let Some(v) = env("VOXEL") { c.line_map.voxel_m = v; }
     if let Some(v) = env("NRAD") { c.line_map.normal_radius_m = v; }
+    if env("UNLINED") == Some(0.0) { c.line_map.keep_unlined = false; }
+    if let Some(v) = env("FLAT") { c.line_map.max_flatness = v; }
     if let Some(v) = env("HUBER") { c.icp.huber_m = v; }
     if let Some(v) = env("MAXD") { c.icp.max_distance_m = v; }
     if let Some(v) = env("ODOM_M") { c.odom_sigma_m = v; }
@@ -51,6 +55,22 @@ fn main() {
     if let Some(v) = env("LPHI") { c.loops.dcs_phi = v; }
     if let Some(v) = env("LSIG_M") { c.loops.sigma_m = v; }
     if let Some(v) = env("LDRIFT") { c.loops.drift_fraction = v; }
+    if let Some(v) = env("REFINE") { c.refine.rounds = v as usize; }
+    if let Some(v) = env("RRAD") { c.refine.radius_m = v; }
+    if let Some(v) = env("RCAND") { c.refine.max_candidates = v as usize; }
+    if let Some(v) = env("RINL") { c.refine.min_inlier_fraction = v; }
+    if let Some(v) = env("RRMS") { c.refine.max_rms_m = v; }
+    if let Some(v) = env("RMAXD") { c.refine.max_distance_m = v; }
+    if let Some(v) = env("RNEIGH") { c.refine.neighbourhood = v as usize; }
+    if let Some(v) = env("RSIG_M") { c.refine.sigma_m = v; }
+    if let Some(v) = env("RPHI") { c.refine.dcs_phi = v; }
+    if let Some(v) = env("RDEGEN") { c.refine.min_degeneracy = v; }
+    if let Some(v) = env("RWIN").filter(|v| *v > 0.0) {
+        c.refine.window = Some(sheepdog_localization::SearchWindow { half_xy_m: v, half_yaw_rad: env("RWDEG").unwrap_or(5.0).to_radians(), yaw_step_rad: 0.5f64.to_radians() });
+    }
+    if let Some(v) = env("RREF") { c.refine.max_refinement_m = v; }
+    if let Some(v) = env("RCORR") { c.refine.max_correction_m = v; }
+    if let Some(v) = env("RSIG_DEG") { c.refine.sigma_rad = v.to_radians(); }
     let t = std::time::Instant::now();
     let slam = map_log(&scans, c).expect("mapping");
     let secs = t.elapsed().as_secs_f64();
@@ -76,6 +96,6 @@ fn main() {
         std::fs::write(path, text).expect("trajectory");
     }
     if let Some(path) = args.get(6) {
-        std::fs::write(path, serde_json::to_string(&(&slam.loop_checks, &slam.matches)).unwrap()).expect("checks");
+        std::fs::write(path, serde_json::to_string(&(&slam.loop_checks, &slam.matches, &slam.refine_checks)).unwrap()).expect("checks");
     }
 }

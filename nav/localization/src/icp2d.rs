@@ -4,7 +4,11 @@
 //! scan point's residual is its distance to the tangent line of its nearest
 //! map point, and Gauss-Newton over (x, y, yaw) minimises the Huber-weighted
 //! sum plus an optional prior on the pose (the odometry's), which holds the
-//! directions a corridor leaves unconstrained.
+//! directions a corridor leaves unconstrained. Map points whose
+//! neighbourhood is no line (clutter: chair legs, plants, people) keep a
+//! point-to-point residual instead of being dropped: in a cluttered room
+//! they are most of the map, and without them the scan has no
+//! correspondences there at all.
 
 use std::collections::HashMap;
 
@@ -16,6 +20,7 @@ use crate::pose_graph::wrap;
 #[derive(Debug, Clone)]
 pub struct LineMap2d {
     points: Vec<[f64; 2]>,
+    /// Unit normals; zero where the neighbourhood is no line (point-to-point residual).
     normals: Vec<[f64; 2]>,
     cell_m: f64,
     cells: HashMap<(i32, i32), Vec<u32>>,
@@ -32,11 +37,14 @@ pub struct LineMapConfig {
     /// A point keeps its normal when the fit's smaller eigenvalue is below
     /// this fraction of the larger (a line, not a blob).
     pub max_flatness: f64,
+    /// Points without a line fit stay in the map with a point-to-point
+    /// residual (false: they are dropped).
+    pub keep_unlined: bool,
 }
 
 impl Default for LineMapConfig {
     fn default() -> Self {
-        Self { voxel_m: 0.03, normal_radius_m: 0.15, max_flatness: 0.1 }
+        Self { voxel_m: 0.03, normal_radius_m: 0.15, max_flatness: 0.1, keep_unlined: true }
     }
 }
 
@@ -45,7 +53,8 @@ fn key(p: [f64; 2], cell: f64) -> (i32, i32) {
 }
 
 impl LineMap2d {
-    /// The map of world points; points whose neighbourhood is not a line are dropped.
+    /// The map of world points; points whose neighbourhood is not a line
+    /// get a zero normal, or are dropped without `keep_unlined`.
     pub fn build(points_world: &[[f64; 2]], config: &LineMapConfig) -> Self {
         let merged = voxel_centroids(points_world, config.voxel_m);
         let r = config.normal_radius_m;
@@ -53,9 +62,16 @@ impl LineMap2d {
         let mut points = Vec::with_capacity(merged.len());
         let mut normals = Vec::with_capacity(merged.len());
         for &p in &merged {
-            if let Some(n) = fit_normal(p, &merged, &grid, r, config.max_flatness) {
-                points.push(p);
-                normals.push(n);
+            match fit_normal(p, &merged, &grid, r, config.max_flatness) {
+                Some(n) => {
+                    points.push(p);
+                    normals.push(n);
+                }
+                None if config.keep_unlined => {
+                    points.push(p);
+                    normals.push([0.0; 2]);
+                }
+                None => {}
             }
         }
         Self { cells: HashMap::new(), cell_m: 0.0, points, normals }.indexed(r)
@@ -257,9 +273,24 @@ fn linearise(map: &LineMap2d, scan: &[[f32; 2]], pose: [f64; 3], config: &IcpCon
         let q = [pose[0] + c * px - s * py, pose[1] + s * px + c * py];
         let Some((i, _)) = map.nearest(q, config.max_distance_m) else { continue };
         let (m, n) = (map.points[i], map.normals[i]);
-        let r = n[0] * (q[0] - m[0]) + n[1] * (q[1] - m[1]);
         // d q / d yaw = (-s px - c py, c px - s py).
-        let j = Vector3::new(n[0], n[1], n[0] * (-s * px - c * py) + n[1] * (c * px - s * py));
+        let dq = [-s * px - c * py, c * px - s * py];
+        if n == [0.0; 2] {
+            // No line here: the point-to-point residual, both axes, Huber on its length.
+            let e = [q[0] - m[0], q[1] - m[1]];
+            let len = e[0].hypot(e[1]);
+            let w = if len <= config.huber_m { 1.0 } else { config.huber_m / len };
+            for (axis, r) in e.into_iter().enumerate() {
+                let j = if axis == 0 { Vector3::new(1.0, 0.0, dq[0]) } else { Vector3::new(0.0, 1.0, dq[1]) };
+                h += w * j * j.transpose();
+                g += w * r * j;
+            }
+            inliers += 1;
+            sq += len * len;
+            continue;
+        }
+        let r = n[0] * (q[0] - m[0]) + n[1] * (q[1] - m[1]);
+        let j = Vector3::new(n[0], n[1], n[0] * dq[0] + n[1] * dq[1]);
         let w = if r.abs() <= config.huber_m { 1.0 } else { config.huber_m / r.abs() };
         h += w * j * j.transpose();
         g += w * r * j;
@@ -346,6 +377,36 @@ mod tests {
         assert!((r.pose[0] - 0.5).abs() < 1e-3, "the axis moved without evidence: {r:?}");
         // The data Hessian says so: no information along x.
         assert!(r.hessian[0][0] < 1e-6 * r.hessian[1][1], "{:?}", r.hessian);
+    }
+
+    /// A hall of thin posts (clutter: no neighbourhood is a line): without
+    /// the point-to-point fallback the map is empty and nothing matches;
+    /// with it the scan returns to its true pose.
+    #[test]
+    fn clutter_without_lines_is_matched_point_to_point() {
+        let mut posts = Vec::new();
+        for i in 0..12 {
+            for j in 0..8 {
+                // Irregular spacing, so that no shift maps the posts onto themselves.
+                let (x, y) = (-6.0 + i as f64 * 1.1 + 0.13 * ((i * j) % 5) as f64, -4.0 + j as f64 * 1.05 + 0.11 * ((i + 2 * j) % 4) as f64);
+                posts.push([x, y]);
+                posts.push([x + 0.02, y + 0.01]);
+            }
+        }
+        let lined = LineMapConfig { keep_unlined: false, ..Default::default() };
+        assert!(LineMap2d::build(&posts, &lined).is_empty());
+        let map = LineMap2d::build(&posts, &LineMapConfig::default());
+        assert!(map.len() >= posts.len() / 2, "{}", map.len());
+        let truth: [f64; 3] = [0.3, -0.2, 0.1];
+        let (s, c) = truth[2].sin_cos();
+        let scan: Vec<[f32; 2]> = posts.iter().map(|p| {
+            let (dx, dy) = (p[0] - truth[0], p[1] - truth[1]);
+            [(c * dx + s * dy) as f32, (-s * dx + c * dy) as f32]
+        }).collect();
+        let start = [truth[0] + 0.06, truth[1] - 0.05, truth[2] + 1f64.to_radians()];
+        let r = align(&map, &scan, start, None, &IcpConfig::default());
+        assert!((r.pose[0] - truth[0]).abs() < 1e-3 && (r.pose[1] - truth[1]).abs() < 1e-3 && wrap(r.pose[2] - truth[2]).abs() < 1e-4, "{r:?}");
+        assert!(r.inlier_fraction > 0.95, "{r:?}");
     }
 
     #[test]

@@ -30,6 +30,7 @@ pub mod error;
 pub mod grid;
 pub mod icp2d;
 pub mod loop_closure2d;
+pub mod loop_refine2d;
 pub mod map_picture;
 pub mod mapping;
 pub mod ndt_map;

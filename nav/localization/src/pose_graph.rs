@@ -99,6 +99,12 @@ impl PoseGraph2 {
         Ok(())
     }
 
+    /// Drops every edge from `len` on (a pass that re-derives its edges replaces the last pass's).
+    pub fn truncate_edges(&mut self, len: usize) {
+        self.edges.truncate(len);
+        self.kernels.truncate(len);
+    }
+
     /// The DCS scale of edge `index` at the current poses (1 for a plain edge).
     pub fn edge_scale(&self, index: usize) -> f64 {
         let e = &self.edges[index];

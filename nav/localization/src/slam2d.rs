@@ -16,6 +16,7 @@ use crate::correlative::{CorrelativeGrid, SearchWindow};
 use crate::error::Result;
 use crate::icp2d::{self, IcpConfig, LineMap2d, LineMapConfig, PosePrior};
 use crate::loop_closure2d::{self, LoopCheck, LoopConfig, LoopOutcome};
+use crate::loop_refine2d::{self, RefineConfig, RefineRound};
 use crate::pose_graph::{between, compose, information_of, Edge2, PoseGraph2};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -46,6 +47,8 @@ pub struct Slam2dConfig {
     pub correlative_resolution_m: f64,
     pub correlative_sigma_m: f64,
     pub loops: LoopConfig,
+    /// The last pass over the optimised graph (more constraints to old places).
+    pub refine: RefineConfig,
     /// Keyframes at least between two optimisations of the graph.
     pub optimise_every: usize,
     /// Sigmas of the edges between consecutive keyframes (the scan-to-map chain).
@@ -76,6 +79,7 @@ impl Default for Slam2dConfig {
             correlative_resolution_m: 0.05,
             correlative_sigma_m: 0.05,
             loops: LoopConfig::default(),
+            refine: RefineConfig::default(),
             optimise_every: 10,
             odom_sigma_m: 0.02,
             odom_sigma_rad: 0.5f64.to_radians(),
@@ -97,6 +101,10 @@ pub struct Slam2dReport {
     /// Accepted closures the robust kernel switched off at the end (scale below 0.5).
     pub loop_closures_switched_off: usize,
     pub optimisations: usize,
+    /// The refinement's rounds: matches tried and accepted.
+    pub refine_rounds: Vec<RefineRound>,
+    /// Refinement edges the robust kernel switched off at the end (scale below 0.5).
+    pub refine_switched_off: usize,
     /// Per-scan match health: quantiles (0.5, 0.9, 0.99, max) of the inlier
     /// fraction, the RMS point-to-line distance (m), the ICP iterations, and
     /// the correction of the odometry's prediction (m, degrees).
@@ -145,6 +153,8 @@ pub struct Slam2d {
     /// Indices of the graph's loop edges and their checks.
     loop_edges: Vec<usize>,
     pub loop_checks: Vec<LoopCheck>,
+    /// The refinement's matches of its last round.
+    pub refine_checks: Vec<loop_refine2d::RefineMatch>,
     /// Every scan: its time, its keyframe and its pose in that keyframe's frame.
     scans: Vec<(f64, usize, [f64; 3])>,
     pub matches: Vec<ScanMatch>,
@@ -164,7 +174,7 @@ pub(crate) fn world_points(pose: [f64; 3], points: &[[f32; 2]]) -> impl Iterator
 
 impl Slam2d {
     pub fn new(config: Slam2dConfig) -> Self {
-        Self { config, graph: PoseGraph2::default(), keyframes: Vec::new(), loop_edges: Vec::new(), loop_checks: Vec::new(), scans: Vec::new(), matches: Vec::new(), local: None, pending_closures: false, last_optimised: 0, pose: [0.0; 3], last_odom: None, report: Slam2dReport::default() }
+        Self { config, graph: PoseGraph2::default(), keyframes: Vec::new(), loop_edges: Vec::new(), loop_checks: Vec::new(), refine_checks: Vec::new(), scans: Vec::new(), matches: Vec::new(), local: None, pending_closures: false, last_optimised: 0, pose: [0.0; 3], last_odom: None, report: Slam2dReport::default() }
     }
 
     /// The prior on the matched pose: the prediction with the odometry increment's uncertainty.
@@ -297,6 +307,7 @@ impl Slam2d {
             self.graph.optimize_graduated(&GRADUATION, 10, 1e-7);
             self.report.optimisations += 1;
         }
+        self.refine();
         self.report.loop_closures_switched_off = self.loop_edges.iter().filter(|&&e| self.graph.edge_scale(e) < 0.5).count();
         let q = |f: &dyn Fn(&ScanMatch) -> f64| quantiles(self.matches.iter().map(f).filter(|v| v.is_finite()).collect());
         self.report.match_health = MatchHealth {
@@ -306,6 +317,32 @@ impl Slam2d {
             correction_m: q(&|m| m.correction_m),
             correction_deg: q(&|m| m.correction_deg),
         };
+    }
+}
+
+impl Slam2d {
+    /// The refinement rounds ([`crate::loop_refine2d`]): each replaces the
+    /// last round's edges with new matches from the re-optimised poses.
+    fn refine(&mut self) {
+        let c = self.config.refine;
+        if c.rounds == 0 || !self.config.loops.enabled {
+            return;
+        }
+        let base = self.graph.edges.len();
+        for _ in 0..c.rounds {
+            self.graph.truncate_edges(base);
+            let clouds: Vec<&[[f32; 2]]> = self.keyframes.iter().map(|kf| kf.points.as_slice()).collect();
+            let (matches, round) = loop_refine2d::find_matches(&c, &self.graph.poses, &clouds, &self.config.line_map, &self.config.icp);
+            self.report.refine_rounds.push(round);
+            for m in matches.iter().filter(|m| m.accepted) {
+                // Valid by construction: both ends are graph nodes, the measurement finite.
+                let _ = self.graph.add_robust_edge(Edge2 { from: m.centre, to: m.keyframe, measurement: m.measurement, information: information_of(c.sigma_m, c.sigma_rad) }, c.dcs_phi);
+            }
+            self.graph.optimize_graduated(&GRADUATION, 10, 1e-7);
+            self.report.optimisations += 1;
+            self.refine_checks = matches;
+        }
+        self.report.refine_switched_off = (base..self.graph.edges.len()).filter(|&e| self.graph.edge_scale(e) < 0.5).count();
     }
 }
 

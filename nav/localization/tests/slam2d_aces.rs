@@ -17,11 +17,13 @@ fn shared(rel: &str) -> PathBuf {
 /// Scans in the slice: the first 90 s of the log (103 relations, among them the robot
 /// spinning on the spot, where the odometry's yaw is degrees off per scan).
 const SCANS: usize = 600;
-/// Measured on this slice with the default configuration (deterministic):
-/// 0.0375 m and 0.270 degrees mean error; the bounds leave 20-30 % for
-/// floating-point differences between machines.
-const MEASURED_TRANSLATION_M: f64 = 0.0375;
-const MEASURED_ROTATION_DEG: f64 = 0.270;
+/// Measured on this slice with the default configuration (deterministic),
+/// re-measured when unlined map points got their point-to-point residual:
+/// 0.0381 m and 0.327 degrees mean error (0.0375 m / 0.270 before; on the
+/// first 2,000 scans the change went from 0.0359 m / 0.320 to 0.0343 m /
+/// 0.316); the bounds leave 20-30 % for floating-point differences between machines.
+const MEASURED_TRANSLATION_M: f64 = 0.0381;
+const MEASURED_ROTATION_DEG: f64 = 0.327;
 
 #[test]
 fn the_first_part_of_aces_maps_within_the_measured_error() {
