@@ -38,6 +38,7 @@ NEEDS_ELSEWHERE = [
     (r"--robot robot\.toml", "needs the real robot's robot.toml and network"),
     (r"^export RMW_IMPLEMENTATION|^ros2 ", "runs on a ROS 2 machine with rmw_zenoh (the peer's side)"),
     (r"cargo test --workspace$", "the test suite itself (what CI runs)"),
+    (r"readme_commands\.py", "this runner itself"),
 ]
 # Placeholders of synopsis lines: a line with one of these is documentation, not a command.
 PLACEHOLDER = re.compile(r"\[|\.\.\.|\bIMAGE\b|\bFRAMES\b|\bFILE\b|\bPATH\b|\bLOG\b|my-export")
