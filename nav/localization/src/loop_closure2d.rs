@@ -180,11 +180,12 @@ pub fn translation_degeneracy(h: &[[f64; 3]; 3], inliers: usize) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::pose_graph::compose;
 
-    fn segment(pts: &mut Vec<[f64; 2]>, a: [f64; 2], b: [f64; 2]) {
+    /// Points every 3 cm along the segment from `a` to `b`.
+    pub(crate) fn segment(pts: &mut Vec<[f64; 2]>, a: [f64; 2], b: [f64; 2]) {
         let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.03) as usize;
         for i in 0..=n {
             let t = i as f64 / n as f64;
@@ -193,7 +194,7 @@ mod tests {
     }
 
     /// A room with walls every way and an off-centre box.
-    fn room() -> Vec<[f64; 2]> {
+    pub(crate) fn room() -> Vec<[f64; 2]> {
         let mut p = Vec::new();
         for (a, b) in [([-6.0, -4.0], [7.0, -4.0]), ([7.0, -4.0], [7.0, 5.0]), ([7.0, 5.0], [-6.0, 5.0]), ([-6.0, 5.0], [-6.0, -4.0]), ([2.0, 1.0], [3.0, 1.0]), ([3.0, 1.0], [3.0, 2.5]), ([3.0, 2.5], [2.0, 2.5]), ([2.0, 2.5], [2.0, 1.0])] {
             segment(&mut p, a, b);
@@ -208,7 +209,8 @@ mod tests {
         p
     }
 
-    fn seen_from(world: &[[f64; 2]], pose: [f64; 3]) -> Vec<[f32; 2]> {
+    /// Every fourth world point as a scan from `pose` sees it (robot frame).
+    pub(crate) fn seen_from(world: &[[f64; 2]], pose: [f64; 3]) -> Vec<[f32; 2]> {
         let (s, c) = pose[2].sin_cos();
         world.iter().step_by(4).map(|p| {
             let (dx, dy) = (p[0] - pose[0], p[1] - pose[1]);

@@ -200,32 +200,8 @@ pub fn find_matches(config: &RefineConfig, poses: &[[f64; 3]], clouds: &[&[[f32;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::loop_closure2d::tests::{room, seen_from};
     use crate::pose_graph::{compose, wrap};
-
-    fn segment(pts: &mut Vec<[f64; 2]>, a: [f64; 2], b: [f64; 2]) {
-        let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.03) as usize;
-        for i in 0..=n {
-            let t = i as f64 / n as f64;
-            pts.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
-        }
-    }
-
-    /// A room with walls every way and an off-centre box.
-    fn room() -> Vec<[f64; 2]> {
-        let mut p = Vec::new();
-        for (a, b) in [([-6.0, -4.0], [7.0, -4.0]), ([7.0, -4.0], [7.0, 5.0]), ([7.0, 5.0], [-6.0, 5.0]), ([-6.0, 5.0], [-6.0, -4.0]), ([2.0, 1.0], [3.0, 1.0]), ([3.0, 1.0], [3.0, 2.5]), ([3.0, 2.5], [2.0, 2.5]), ([2.0, 2.5], [2.0, 1.0])] {
-            segment(&mut p, a, b);
-        }
-        p
-    }
-
-    fn seen_from(world: &[[f64; 2]], pose: [f64; 3]) -> Vec<[f32; 2]> {
-        let (s, c) = pose[2].sin_cos();
-        world.iter().step_by(4).map(|p| {
-            let (dx, dy) = (p[0] - pose[0], p[1] - pose[1]);
-            [(c * dx + s * dy) as f32, (-s * dx + c * dy) as f32]
-        }).collect()
-    }
 
     /// Out along x and back (120 keyframes); the return's estimates have
     /// drifted 0.25 m and 2 degrees. Every accepted match measures the
