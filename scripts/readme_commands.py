@@ -116,7 +116,9 @@ def main():
         except subprocess.TimeoutExpired as e:
             status, output = "timed out", (e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")
         wall = time.monotonic() - t0
-        verdict = "passed" if status == 0 else "failed"
+        # 141: a writer ended by SIGPIPE when the reader (`| head -1`) had
+        # what it wanted: the quiet end a closed pipe asks for.
+        verdict = "passed" if status == 0 or (status == 141 and "|" in cmd) else "failed"
         results.append({"line": line, "command": cmd, "status": verdict, "exit": status, "wall_s": round(wall, 1), "output_tail": tail(output)})
         print(f"  -> {verdict} ({status}) in {wall:.1f} s", file=sys.stderr)
     summary = {k: sum(r["status"] == k for r in results) for k in ("passed", "failed", "skipped")}
