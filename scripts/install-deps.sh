@@ -31,3 +31,9 @@ if ! python3 -c "import motmetrics, trackeval" 2>/dev/null; then
     echo "installing the Python motmetrics and trackeval packages" >&2
     python3 -m pip install --quiet motmetrics==1.4.0 trackeval==1.3.0 2>/dev/null || python3 -m pip install --quiet --break-system-packages motmetrics==1.4.0 trackeval==1.3.0
 fi
+# An independent ROS 2 side for the ROS 2 tests: the Zenoh Python API as the
+# transport and rosbags' pure-Python CDR codec and RIHS01 type hashes.
+if ! python3 -c "import zenoh, rosbags.typesys" 2>/dev/null; then
+    echo "installing the Python eclipse-zenoh and rosbags packages" >&2
+    python3 -m pip install --quiet eclipse-zenoh==1.10.2 rosbags==0.11.9 2>/dev/null || python3 -m pip install --quiet --break-system-packages eclipse-zenoh==1.10.2 rosbags==0.11.9
+fi
