@@ -1,7 +1,8 @@
 //! `cargo bench --bench detect`: the same code as `sheepdog bench detect`
 //! and `sheepdog bench embed`, on every available backend: YOLOv8n at 640
 //! (batch 1 and the four cameras), Yolo-FastestV2 at 352 and OSNet on 16
-//! crops (with onnxruntime beside the ONNX models when it is installed).
+//! crops (with onnxruntime and OpenVINO beside them when they are installed,
+//! alternated with ours over `SHEEPDOG_BENCH_ROUNDS` rounds).
 //! Prints the table and writes `benches/results/engine-<backend>.json`
 //! (one JSON object per row).
 
@@ -13,6 +14,8 @@ use sheepdog_engine::{BackendKind, Device};
 
 fn main() {
     let runs = std::env::var("SHEEPDOG_BENCH_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    // Ours and the peers (onnxruntime, OpenVINO) alternated this many times.
+    let rounds = std::env::var("SHEEPDOG_BENCH_ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
     let yolo = shared_file("models/yolov8n-coco.safetensors");
     let fastest = shared_file("models/yolo-fastestv2-coco.onnx");
     let osnet = shared_file("models/osnet_x0_25_msmt17.onnx");
@@ -27,10 +30,10 @@ fn main() {
         };
         let none = |_| {};
         let rows = [
-            bench_detect(&device, &yolo, 640, 1, runs, &none),
-            bench_detect(&device, &yolo, 640, 4, runs.div_ceil(2), &none),
-            bench_detect(&device, &fastest, 352, 1, runs, &none),
-            bench_embed(&device, &osnet, 16, runs, &none),
+            bench_detect(&device, &yolo, 640, 1, runs, rounds, true, &none),
+            bench_detect(&device, &yolo, 640, 4, runs.div_ceil(2), rounds, true, &none),
+            bench_detect(&device, &fastest, 352, 1, runs, rounds, true, &none),
+            bench_embed(&device, &osnet, 16, runs, rounds, true, &none),
         ];
         let mut lines = Vec::new();
         for r in rows {

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """onnxruntime timing of an ONNX model, the peer of `sheepdog bench`.
 
-usage: onnxruntime_peer.py MODEL.onnx --batch N --runs R --threads T
+usage: onnxruntime_peer.py MODEL.onnx --batch N --runs R --threads T [--size S --golden DIR, both unused]
 
 Prints one JSON line: {"peer": "onnxruntime X.Y (CPU, T threads)", "median_ms": ...}
 The median covers one batch of N inputs; an export with a fixed batch of 1
@@ -26,6 +26,9 @@ p.add_argument("model")
 p.add_argument("--batch", type=int, default=1)
 p.add_argument("--runs", type=int, default=10)
 p.add_argument("--threads", type=int, default=2)
+# Taken for the same command line as openvino_peer.py; an ONNX file brings its own size.
+p.add_argument("--size", type=int, default=None)
+p.add_argument("--golden", default=None)
 a = p.parse_args()
 
 opts = ort.SessionOptions()

@@ -29,11 +29,20 @@ pub struct BenchRow {
     /// a fixed cost; scaling by the share rather than using the profiled
     /// times keeps that cost out).
     pub conv_gflops: f64,
-    /// The peer measured in the same run (onnxruntime for ONNX models).
+    /// The first peer measured in the same run (onnxruntime for ONNX
+    /// models, OpenVINO for YOLOv8n); every peer is in `peers`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peer: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peer_median_ms: Option<f64>,
+    /// Rounds of ours and every peer alternated (each round: `runs` runs of
+    /// ours, then `runs` of each peer); `median_ms` and each peer's figure
+    /// are the smallest of their rounds' medians, the round least disturbed
+    /// by the rest of a shared machine.
+    pub rounds: usize,
+    /// Every peer measured in the same run, same threads, same input shape.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub peers: Vec<PeerTiming>,
     /// The whole detection as `sheepdog detect` runs it, on real camera
     /// pictures: letterbox, network, decode, readback and NMS (median ms).
     /// `median_ms` above is the network alone on a letterboxed tensor.
@@ -52,7 +61,7 @@ impl BenchRow {
         )
     }
     pub fn table_line(&self) -> String {
-        let peer = self.peer_median_ms.map_or("-".to_string(), |p| format!("{p:.1}"));
+        let peer = if self.peers.is_empty() { "-".to_string() } else { self.peers.iter().map(|p| format!("{:.1}", p.median_ms)).collect::<Vec<_>>().join("/") };
         format!(
             "{:<44} {:<7} {:<22} {:>5} {:>5} {:>10.1} {:>8.2} {:>8.2} {:>8.2} {:>6.0}% {:>9}",
             truncate(&self.adapter, 44),
@@ -104,27 +113,42 @@ pub fn gemm_ceiling(device: &Device, n: usize, runs: usize) -> Result<f64> {
 }
 
 /// Median time of `runs` runs of `graph` (after one warm-up run) and its conv FLOPs.
-fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, progress: &dyn Fn(usize)) -> Result<(Duration, f64, f64)> {
+/// With `rounds` > 1 (or peers), ours and every peer are alternated
+/// `rounds` times and the smallest median of each side is kept.
+fn time_graph(device: &Device, graph: &crate::Graph, runs: usize, rounds: usize, peers: &[Peer], progress: &dyn Fn(usize)) -> Result<(Duration, f64, f64, Vec<PeerTiming>)> {
     let flops = graph.conv_flops();
     let mut compiled = device.compile(graph)?;
     let n = graph.shape(graph.inputs[0]).numel();
     let input: Vec<f32> = (0..n).map(|i| (i % 251) as f32 / 251.0).collect();
     let bytes: &[u8] = bytemuck::cast_slice(&input);
     compiled.run(&[bytes])?; // warm-up: pipelines, first-touch allocations
-    let mut times = Vec::with_capacity(runs);
-    for i in 0..runs {
-        let start = Instant::now();
-        compiled.run(&[bytes])?;
-        times.push(start.elapsed());
-        progress(i + 1);
+    let mut best: Option<Duration> = None;
+    let mut peer_best: Vec<Option<PeerTiming>> = vec![None; peers.len()];
+    for round in 0..rounds.max(1) {
+        let mut times = Vec::with_capacity(runs);
+        for i in 0..runs {
+            let start = Instant::now();
+            compiled.run(&[bytes])?;
+            times.push(start.elapsed());
+            progress(round * runs + i + 1);
+        }
+        let t = median(times);
+        best = Some(best.map_or(t, |b| b.min(t)));
+        for (peer, slot) in peers.iter().zip(&mut peer_best) {
+            if let Some(p) = peer.time(runs) {
+                if slot.as_ref().is_none_or(|b| p.median_ms < b.median_ms) {
+                    *slot = Some(p);
+                }
+            }
+        }
     }
     let profile = compiled.profile(&[bytes])?;
     let conv: f64 = profile.iter().filter(|e| e.op == "conv2d").map(|e| e.time.as_secs_f64()).sum();
     let all: f64 = profile.iter().map(|e| e.time.as_secs_f64()).sum();
     log_profile(&profile);
-    let t = median(times);
+    let t = best.unwrap_or_default();
     let conv_time = t.as_secs_f64() * conv / all.max(1e-12);
-    Ok((t, flops, flops / conv_time.max(1e-12) / 1e9))
+    Ok((t, flops, flops / conv_time.max(1e-12) / 1e9, peer_best.into_iter().flatten().collect()))
 }
 
 /// The profile in the log (`--log sheepdog_engine=debug` for the time per
@@ -202,30 +226,79 @@ pub fn profile_table(profile: &[ProfileEntry]) -> String {
     s
 }
 
-/// onnxruntime on the same model and thread count, when the model is ONNX
-/// and `python3` with onnxruntime is there; `None` (and a note in the log)
-/// otherwise.
-pub fn onnxruntime_peer(model: &Path, batch: usize, runs: usize) -> Option<(String, f64)> {
-    if model.extension().is_none_or(|e| e != "onnx") {
-        return None;
-    }
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/peers/onnxruntime_peer.py");
-    let threads = rayon::current_num_threads();
-    let out = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(model)
-        .args(["--batch", &batch.to_string(), "--runs", &runs.to_string(), "--threads", &threads.to_string()])
-        .output()
-        .ok()?;
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
-    if let Some(err) = v.get("error").and_then(|e| e.as_str()) {
-        tracing::warn!("peer unavailable: {err}");
-        return None;
-    }
-    Some((v["peer"].as_str()?.to_string(), v["median_ms"].as_f64()?))
+/// One peer's figure from the same run.
+#[derive(Clone, Debug, Serialize)]
+pub struct PeerTiming {
+    /// Name, version, device and threads, as the peer reports them.
+    pub peer: String,
+    /// Median of one round of `runs` batches.
+    pub median_ms: f64,
 }
 
-fn row(device: &Device, model: String, size: usize, batch: usize, (t, flops, conv_gflops): (Duration, f64, f64), peer: Option<(String, f64)>) -> Result<BenchRow> {
+/// A peer program that times the same network on the same thread count:
+/// one of the scripts in `benches/peers/`, which print one JSON line.
+#[derive(Clone, Debug)]
+pub struct Peer {
+    script: &'static str,
+    model: std::path::PathBuf,
+    batch: usize,
+    size: usize,
+}
+
+impl Peer {
+    /// The peers that can run `model`: onnxruntime for ONNX files, OpenVINO
+    /// (f32 precision hint) for ONNX files and for YOLOv8's safetensors,
+    /// which its script rebuilds with OpenVINO's opset and checks against
+    /// the shared float64 golden before timing.
+    pub fn for_model(model: &Path, batch: usize, size: usize) -> Vec<Peer> {
+        let ext = model.extension().and_then(|e| e.to_str()).unwrap_or("");
+        let yolov8 = ext == "safetensors" && model.file_name().and_then(|f| f.to_str()).is_some_and(|f| f.contains("yolov8"));
+        let scripts: &[&'static str] = match ext {
+            "onnx" => &["onnxruntime_peer.py", "openvino_peer.py"],
+            _ if yolov8 => &["openvino_peer.py"],
+            _ => &[],
+        };
+        scripts.iter().map(|&script| Peer { script, model: model.to_path_buf(), batch, size }).collect()
+    }
+
+    /// One round of `runs` timed batches (after the peer's own warm-up);
+    /// `None`, with the reason in the log, when the peer is not installed
+    /// or failed.
+    pub fn time(&self, runs: usize) -> Option<PeerTiming> {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/peers").join(self.script);
+        let threads = rayon::current_num_threads();
+        let golden = sheepdog_robot_io::shared_dir().join("golden");
+        let out = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&self.model)
+            .args(["--batch", &self.batch.to_string(), "--runs", &runs.to_string(), "--threads", &threads.to_string()])
+            .args(["--size", &self.size.to_string()])
+            .arg("--golden")
+            .arg(&golden)
+            .output();
+        let out = match out {
+            Ok(o) => o,
+            Err(e) => {
+                tracing::warn!("peer {} unavailable: python3: {e}", self.script);
+                return None;
+            }
+        };
+        let v: serde_json::Value = match serde_json::from_slice(&out.stdout) {
+            Ok(v) => v,
+            Err(e) => {
+                tracing::warn!("peer {} printed no JSON ({e}): {}", self.script, String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or(""));
+                return None;
+            }
+        };
+        if let Some(err) = v.get("error").and_then(|e| e.as_str()) {
+            tracing::warn!("peer {} unavailable: {err}", self.script);
+            return None;
+        }
+        Some(PeerTiming { peer: v["peer"].as_str()?.to_string(), median_ms: v["median_ms"].as_f64()? })
+    }
+}
+
+fn row(device: &Device, model: String, size: usize, batch: usize, rounds: usize, (t, flops, conv_gflops, peers): (Duration, f64, f64, Vec<PeerTiming>)) -> Result<BenchRow> {
     let ceiling = gemm_ceiling(device, 1024, 5)?;
     Ok(BenchRow {
         adapter: device.adapter_name(),
@@ -237,8 +310,10 @@ fn row(device: &Device, model: String, size: usize, batch: usize, (t, flops, con
         gflops: flops / t.as_secs_f64() / 1e9,
         ceiling_gflops: ceiling,
         conv_gflops,
-        peer: peer.as_ref().map(|p| p.0.clone()),
-        peer_median_ms: peer.map(|p| p.1),
+        peer: peers.first().map(|p| p.peer.clone()),
+        peer_median_ms: peers.first().map(|p| p.median_ms),
+        rounds: rounds.max(1),
+        peers,
         end_to_end_ms: None,
         end_to_end_input: None,
     })
@@ -247,11 +322,16 @@ fn row(device: &Device, model: String, size: usize, batch: usize, (t, flops, con
 /// Times a detector network alone (input upload, all layers, decode and
 /// readback) on a batch of `batch` images of `size` x `size` (ONNX
 /// detectors bring their own size).
-pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, runs: usize, progress: &dyn Fn(usize)) -> Result<BenchRow> {
+///
+/// `peers`: also time the peers of [`Peer::for_model`], alternated with ours
+/// over `rounds` rounds.
+#[allow(clippy::too_many_arguments)]
+pub fn bench_detect(device: &Device, model: &Path, size: usize, batch: usize, runs: usize, rounds: usize, peers: bool, progress: &dyn Fn(usize)) -> Result<BenchRow> {
     let det = Detector::load(device.clone(), model, DetectConfig { size, ..Default::default() })?;
     let size = det.config.size;
-    let timing = time_graph(device, &det.network_graph(batch)?, runs, progress)?;
-    row(device, det.model_name().to_string(), size, batch, timing, onnxruntime_peer(model, batch, runs))
+    let peers = if peers { Peer::for_model(model, batch, size) } else { Vec::new() };
+    let timing = time_graph(device, &det.network_graph(batch)?, runs, rounds, &peers, progress)?;
+    row(device, det.model_name().to_string(), size, batch, rounds, timing)
 }
 
 /// Median milliseconds of the whole detection on `images` (one batch), as
@@ -272,10 +352,11 @@ pub fn time_detect_end_to_end(device: &Device, model: &Path, size: usize, images
 
 /// Times the re-id network on a batch of `batch` crops (`size` is the crop
 /// height; OSNet's crops are 256 x 128).
-pub fn bench_embed(device: &Device, model: &Path, batch: usize, runs: usize, progress: &dyn Fn(usize)) -> Result<BenchRow> {
+pub fn bench_embed(device: &Device, model: &Path, batch: usize, runs: usize, rounds: usize, peers: bool, progress: &dyn Fn(usize)) -> Result<BenchRow> {
     let emb = crate::Embedder::load(device.clone(), model)?;
-    let timing = time_graph(device, &emb.network_graph(batch)?, runs, progress)?;
-    row(device, emb.model_name().to_string(), emb.height, batch, timing, onnxruntime_peer(model, batch, runs))
+    let peers = if peers { Peer::for_model(model, batch, emb.height) } else { Vec::new() };
+    let timing = time_graph(device, &emb.network_graph(batch)?, runs, rounds, &peers, progress)?;
+    row(device, emb.model_name().to_string(), emb.height, batch, rounds, timing)
 }
 
 /// One projection benchmark row: `points` random points around the robot

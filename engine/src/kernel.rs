@@ -19,10 +19,11 @@ pub enum ConvKernel {
     FullyConnected,
     /// im2col of an L2-sized block of output pixels, then GEMM.
     Im2colGemm,
-    /// As [`ConvKernel::PointwiseGemm`] on the packed-weight AVX-512 micro-kernel.
-    PointwiseAvx512,
-    /// As [`ConvKernel::Im2colGemm`] on the packed-weight AVX-512 micro-kernel.
-    Im2colAvx512,
+    /// As [`ConvKernel::PointwiseGemm`] on the packed-weight micro-kernel
+    /// (`cpu::gemm`: AVX-512 or AVX2 + FMA, chosen at run time).
+    PointwisePacked,
+    /// As [`ConvKernel::Im2colGemm`] on the packed-weight micro-kernel.
+    Im2colPacked,
     /// GPU: a 4-output-channel register tile over pre-padded input (conv2d.wgsl).
     Tile4,
     /// GPU: a 16-output-channel x 8-pixel register tile (conv2d_wide.wgsl).
@@ -36,8 +37,8 @@ impl ConvKernel {
             ConvKernel::PointwiseGemm => "pointwise-gemm",
             ConvKernel::FullyConnected => "fully-connected",
             ConvKernel::Im2colGemm => "im2col-gemm",
-            ConvKernel::PointwiseAvx512 => "pointwise-avx512",
-            ConvKernel::Im2colAvx512 => "im2col-avx512",
+            ConvKernel::PointwisePacked => "pointwise-packed",
+            ConvKernel::Im2colPacked => "im2col-packed",
             ConvKernel::Tile4 => "tile4",
             ConvKernel::Tile16 => "tile16",
         }
@@ -56,23 +57,23 @@ pub fn is_unit(c: &Conv2d) -> bool {
 
 /// The CPU backend's choice for a convolution of `input`: the direct
 /// depthwise kernel where GEMM would be one row per channel; a matrix-vector
-/// product for 1x1 planes; otherwise GEMM. The packed AVX-512 micro-kernel
-/// is taken only when asked for (`SHEEPDOG_CPU_GEMM=avx512`), on a CPU that
-/// has it, for groups of 8 or more output channels (most of its 12-row
-/// panels filled): it is still slower than matrixmultiply's AVX2 kernel
-/// (57 against 72 GFLOP/s on one thread, 64 x 576 x 2048), so
-/// matrixmultiply is the default.
+/// product for 1x1 planes; otherwise GEMM, on the packed-weight
+/// micro-kernel of `cpu::gemm` (weights packed once at compile time, depth
+/// blocked for L1) where the CPU has AVX2 + FMA or AVX-512 and a group has
+/// at least 4 output channels (most of a 6-row panel filled), else
+/// matrixmultiply. `SHEEPDOG_CPU_GEMM=matrixmultiply` forces the latter
+/// (the comparison the README reports).
 pub fn choose_cpu(c: &Conv2d, input: Shape) -> ConvKernel {
     let groups = c.groups.max(1);
     let one_per_group = input.c / groups == 1 && c.out_channels / groups == 1;
-    let packed = crate::cpu::gemm::available() && crate::cpu::gemm::requested() && c.out_channels / groups >= 8;
+    let packed = crate::cpu::gemm::available() && crate::cpu::gemm::requested() && c.out_channels / groups >= 4;
     let pointwise = c.kernel == (1, 1) && c.stride == (1, 1) && c.padding == (0, 0, 0, 0);
     match () {
         _ if one_per_group => ConvKernel::Depthwise,
         _ if is_unit(c) && input.hw() == 1 => ConvKernel::FullyConnected,
-        _ if pointwise && packed => ConvKernel::PointwiseAvx512,
+        _ if pointwise && packed => ConvKernel::PointwisePacked,
         _ if pointwise => ConvKernel::PointwiseGemm,
-        _ if packed => ConvKernel::Im2colAvx512,
+        _ if packed => ConvKernel::Im2colPacked,
         _ => ConvKernel::Im2colGemm,
     }
 }

@@ -10,6 +10,7 @@ use crate::device::Device;
 use crate::error::{EngineError, Result};
 use crate::gpu::context::GpuContext;
 use crate::gpu::readback::Readback;
+use crate::gpu::uniforms::{LidarParams, Uniform};
 use crate::shaders;
 
 /// A camera as the projection sees it: pinhole intrinsics with
@@ -169,7 +170,7 @@ impl GpuProjector {
         let counters = ctx.storage_buffer("lidar.counters", ((1 + max_boxes) * 4) as u64);
         let box_depth = ctx.storage_buffer("lidar.box_depth", (max_boxes * cap * 4) as u64);
         let touched = ctx.storage_buffer("lidar.touched", (touched_cap * 8) as u64);
-        let params = ctx.uniform_buffer("lidar.params", &[0; 8]);
+        let params = ctx.uniform_buffer("lidar.params", LidarParams::default().words());
         let project = ctx.pipeline_specialized(shaders::LIDAR_PROJECT, &[("CAMERAS", cameras.len() as u32)])?;
         let gather = ctx.pipeline(shaders::LIDAR_GATHER)?;
         let buffers = [&points, &camera_buf, &boxes, &depth, &counters, &box_depth, &touched, &params];
@@ -237,8 +238,11 @@ impl GpuProjector {
             q.write_buffer(&self.boxes, 0, bytemuck::cast_slice(&box_words));
         }
         let touched_cap = (self.max_points * self.cameras.len()) as u32;
-        let params = [n_points as u32, self.cameras.len() as u32, boxes.len() as u32, self.cap as u32, u32::from(read_depth), touched_cap, GATHER_THREADS, PROJECT_THREADS];
-        q.write_buffer(&self.params, 0, bytemuck::cast_slice(&params));
+        let params = LidarParams {
+            points: n_points as u32, cameras: self.cameras.len() as u32, boxes: boxes.len() as u32, cap: self.cap as u32,
+            with_depth: u32::from(read_depth), touched_cap, gather_threads: GATHER_THREADS, project_threads: PROJECT_THREADS,
+        };
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let counter_bytes = ((1 + boxes.len()) * 4) as u64;
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         encoder.clear_buffer(&self.counters, 0, Some(counter_bytes));

@@ -64,6 +64,13 @@ pub struct EmbedArgs {
     /// Timed runs after one warm-up (the median is reported).
     #[arg(long, default_value_t = 10)]
     runs: usize,
+    /// Rounds of ours and the peers alternated; each side's smallest round
+    /// median is reported (a shared machine's load shifts between rounds).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    /// Leave the peers (onnxruntime, OpenVINO) out.
+    #[arg(long)]
+    no_peers: bool,
     /// Print the row as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -95,6 +102,13 @@ pub struct DetectArgs {
     /// Timed runs after one warm-up (the median is reported).
     #[arg(long, default_value_t = 10)]
     runs: usize,
+    /// Rounds of ours and the peers alternated; each side's smallest round
+    /// median is reported (a shared machine's load shifts between rounds).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    /// Leave the peers (onnxruntime, OpenVINO) out.
+    #[arg(long)]
+    no_peers: bool,
     /// Print the row as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -148,8 +162,9 @@ fn embed(args: EmbedArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
     let model = resolve_model(&args.model, args.models.as_deref())?;
-    let bar = progress(args.runs, format!("{} batch {}", model.display(), args.batch));
-    let row = sheepdog_engine::bench::bench_embed(&device, &model, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
+    anyhow::ensure!(args.rounds >= 1, "--rounds must be at least 1");
+    let bar = progress(args.runs * args.rounds, format!("{} batch {}", model.display(), args.batch));
+    let row = sheepdog_engine::bench::bench_embed(&device, &model, args.batch, args.runs, args.rounds, !args.no_peers, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
     if args.profile {
         print_profile(&sheepdog_engine::bench::profile_embed(&device, &model, args.batch)?, args.json);
@@ -180,8 +195,11 @@ fn report(row: &BenchRow, json: bool, out: Option<&std::path::Path>) -> anyhow::
         println!("{line}");
     } else {
         println!("{}\n{}", BenchRow::table_header(), row.table_line());
-        if let Some(peer) = &row.peer {
-            println!("peer: {peer}");
+        for p in &row.peers {
+            println!("peer: {:<40} {:>8.1} ms  (ours / peer {:.2}x)", p.peer, p.median_ms, row.median_ms / p.median_ms);
+        }
+        if row.rounds > 1 {
+            println!("(ours and peers alternated over {} rounds; each figure the smallest round median)", row.rounds);
         }
         if let (Some(ms), Some(input)) = (row.end_to_end_ms, &row.end_to_end_input) {
             println!("end to end (letterbox + network + decode + NMS): {ms:.1} ms on {input}");
@@ -199,8 +217,9 @@ fn detect(args: DetectArgs) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.backend.as_deref())?)?;
     eprintln!("adapter: {} (backend {})", device.adapter_name(), device.backend_name());
     let model = resolve_model(&args.model, args.models.as_deref())?;
-    let bar = progress(args.runs, format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
-    let mut row = bench_detect(&device, &model, args.size, args.batch, args.runs, &|i| bar.set_position(i as u64))?;
+    anyhow::ensure!(args.rounds >= 1, "--rounds must be at least 1");
+    let bar = progress(args.runs * args.rounds, format!("{} {}x{} batch {}", model.display(), args.size, args.size, args.batch));
+    let mut row = bench_detect(&device, &model, args.size, args.batch, args.runs, args.rounds, !args.no_peers, &|i| bar.set_position(i as u64))?;
     bar.finish_and_clear();
     if let Some(path) = args.image.clone().or_else(default_bench_picture) {
         let img = image::open(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.to_rgba8();

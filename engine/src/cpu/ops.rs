@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 
 use crate::graph::{Activation, BinaryOp, Conv2d, ImageSize, LetterboxPlacement, Shape};
-use crate::cpu::gemm::{gemm_packed, pack_b, Epilogue, PackedA};
+use crate::cpu::gemm::{gemm_packed_panels, pack_b, Epilogue, PackedA};
 use crate::kernel::{choose_cpu, ConvKernel};
 
 /// Output pixels per im2col + GEMM task: the column block (K x chunk
@@ -38,7 +38,7 @@ pub struct ConvPlan {
 impl ConvPlan {
     pub fn new(c: &Conv2d, s: Shape) -> Self {
         let kernel = choose_cpu(c, s);
-        let packed = if matches!(kernel, ConvKernel::PointwiseAvx512 | ConvKernel::Im2colAvx512) {
+        let packed = if matches!(kernel, ConvKernel::PointwisePacked | ConvKernel::Im2colPacked) {
             let (g, ocpg) = (c.groups, c.out_channels / c.groups);
             let k = s.c / g * c.kernel.0 * c.kernel.1;
             (0..g).map(|gi| PackedA::new(&c.weight[gi * ocpg * k..(gi + 1) * ocpg * k], ocpg, k)).collect()
@@ -85,13 +85,22 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
     let (kh, kw) = c.kernel;
     let k = icpg * kh * kw;
     let ohw = os.hw();
-    let pointwise = matches!(plan.kernel, ConvKernel::PointwiseGemm | ConvKernel::FullyConnected | ConvKernel::PointwiseAvx512);
-    // Tasks: (batch, group, pixel chunk). Each writes a disjoint column block
-    // of one group's output rows; the raw pointer makes that expressible.
+    let pointwise = matches!(plan.kernel, ConvKernel::PointwiseGemm | ConvKernel::FullyConnected | ConvKernel::PointwisePacked);
+    // Tasks: (batch, group, pixel chunk, block of output-channel panels).
+    // Each writes a disjoint block of one group's output; the raw pointer
+    // makes that expressible. A layer with fewer pixel chunks than twice the
+    // threads (the deep 20x20 layers) is also split by its output channels,
+    // or one core would do it alone.
     let chunk_len = conv_chunk(k);
     let chunks = ohw.div_ceil(chunk_len);
+    let pixel_tasks = s.n * g * chunks;
+    let want = 2 * rayon::current_num_threads();
+    let panels = plan.packed.first().map_or(1, PackedA::panels);
+    let m_split = if pixel_tasks < want { want.div_ceil(pixel_tasks).min(panels) } else { 1 };
+    let panels_per = panels.div_ceil(m_split);
     let out_ptr = SendPtr(out.as_mut_ptr());
-    (0..s.n * g * chunks).into_par_iter().for_each(|task| {
+    (0..pixel_tasks * m_split).into_par_iter().for_each(|task| {
+        let (task, ms) = (task / m_split, task % m_split);
         let (ng, chunk) = (task / chunks, task % chunks);
         let (n, gi) = (ng / g, ng % g);
         let p0 = chunk * chunk_len;
@@ -110,12 +119,14 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
             };
             if let Some(a) = plan.packed.get(gi) {
                 let epi = Epilogue { bias, residual: residual.map(|r| r[at..].as_ptr()), activation: c.activation };
+                let mine = (ms * panels_per).min(panels)..((ms + 1) * panels_per).min(panels);
                 // SAFETY: B is k rows of `cols` values at stride rsb inside x_g
-                // or col; this task's output block (rows of its group, columns
-                // p0..p0+cols of batch n) is disjoint from every other task's.
+                // or col; this task's output block (its panels' rows of its
+                // group, columns p0..p0+cols of batch n) is disjoint from
+                // every other task's.
                 unsafe {
-                    pack_b(b_ptr, rsb, k, cols, packed_b);
-                    gemm_packed(a, packed_b, cols, o, ohw, epi);
+                    pack_b(a, b_ptr, rsb, k, cols, packed_b);
+                    gemm_packed_panels(a, mine, packed_b, cols, o, ohw, epi);
                 }
                 return;
             }
@@ -134,26 +145,24 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
     });
 }
 
-/// `v = act(v + bias + r)` over one output row segment.
+/// `v = act(v + bias + r)` over one output row segment (the activation at
+/// the SIMD width: [`crate::cpu::simd::activate`]).
 #[inline]
 fn epilogue(row: &mut [f32], bias: f32, residual: Option<&[f32]>, act: Activation) {
     match residual {
         Some(r) => {
             for (v, r) in row.iter_mut().zip(r) {
-                *v = act.apply(*v + bias + r);
+                *v = *v + bias + r;
             }
         }
-        None if act == Activation::None => {
+        None if bias != 0.0 => {
             for v in row.iter_mut() {
                 *v += bias;
             }
         }
-        None => {
-            for v in row.iter_mut() {
-                *v = act.apply(*v + bias);
-            }
-        }
+        None => {}
     }
+    crate::cpu::simd::activate(row, act);
 }
 
 #[derive(Clone, Copy)]
@@ -434,7 +443,8 @@ pub fn permute(x: &[f32], dims: &[usize], perm: &[usize], out: &mut [f32]) {
 }
 
 pub fn activation(x: &[f32], act: Activation, out: &mut [f32]) {
-    out.par_iter_mut().zip(x).for_each(|(o, &v)| *o = act.apply(v));
+    const CHUNK: usize = 16384;
+    out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK)).for_each(|(o, x)| crate::cpu::simd::activate_into(x, act, o));
 }
 
 pub fn softmax_channels(x: &[f32], s: Shape, out: &mut [f32]) {

@@ -10,6 +10,10 @@ use crate::gpu::context::{flat_workgroups, GpuContext};
 use crate::graph::{Activation, BinaryOp, Conv2d, Graph, LetterboxPlacement, Node, Op, Shape, ValueId};
 use crate::kernel::{choose_gpu, node_flops, ConvKernel, ProfileEntry};
 use crate::planner::BufferPlan;
+use crate::gpu::uniforms::{
+    ActivationParams, BinaryParams, ChannelsParams, ConvParams, CropParams, DecodeParams, DepthwiseParams, FcParams, GlobalPoolParams, LetterboxParams,
+    PadParams, PermuteParams, PointwiseParams, PoolParams, ScaleAddParams, SoftmaxParams, Uniform, UpsampleParams,
+};
 use crate::shaders::{self, Kernel};
 
 struct Dispatch {
@@ -172,14 +176,13 @@ impl GpuGraph {
         self.push(kernel, label, bindings, params, (x, y, 1))
     }
 
-    /// A kernel over `planes` planes of `hw` pixels, 4 pixels of one plane
-    /// per invocation (the channel moves and the binary op); `params` gets
-    /// the invocations per plane appended.
-    fn planes(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, params: &[u32], planes: usize, hw: usize) -> Result<()> {
-        let quads = hw.div_ceil(4).max(1);
-        let mut params = params.to_vec();
-        params.push(quads as u32);
-        self.flat(kernel, label, bindings, &params, planes * quads)
+    /// A channel move over `planes` planes of `params.hw` pixels, 4 pixels
+    /// of one plane per invocation; sets `params.quads`, the invocations
+    /// per plane.
+    fn planes(&mut self, kernel: Kernel, label: &str, bindings: Vec<wgpu::Buffer>, mut params: ChannelsParams, planes: usize) -> Result<()> {
+        let quads = (params.hw as usize).div_ceil(4).max(1);
+        params.quads = quads as u32;
+        self.flat(kernel, label, bindings, params.words(), planes * quads)
     }
 
     fn record(&mut self, node: &Node) -> Result<()> {
@@ -194,8 +197,8 @@ impl GpuGraph {
             Op::Input => Ok(()),
             Op::Pad { top, left, value, .. } => {
                 let (x, s) = input(0);
-                let params = [u(s.h), u(s.w), u(os.h), u(os.w), u(*top), u(*left), u(os.numel()), value.to_bits()];
-                self.flat(shaders::PAD, label, vec![x, out], &params, os.numel())
+                let params = PadParams { h: u(s.h), w: u(s.w), oh: u(os.h), ow: u(os.w), top: u(*top), left: u(*left), total: u(os.numel()), value: value.to_bits() };
+                self.flat(shaders::PAD, label, vec![x, out], params.words(), os.numel())
             }
             Op::Conv2d(c) if node.inputs.len() == 2 => {
                 // lower() left only pointwise convs with a residual
@@ -210,37 +213,38 @@ impl GpuGraph {
             Op::BatchNorm(_) => Err(EngineError::Gpu("batch norm left by the rewrite pass (it folds or converts every one)".into())),
             Op::MaxPool { kernel, stride, padding } => {
                 let (x, s) = input(0);
-                let params = [
-                    u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), 0, u(os.n * os.c * os.h), u(os.w.div_ceil(4)), 0, 0,
-                ];
+                let params = PoolParams {
+                    h: u(s.h), w: u(s.w), oh: u(os.h), ow: u(os.w), kh: u(kernel.0), kw: u(kernel.1), sh: u(stride.0), sw: u(stride.1),
+                    ph: u(padding.0), pw: u(padding.1), total: u(os.numel()), rows: u(os.n * os.c * os.h), quads: u(os.w.div_ceil(4)),
+                    ..Default::default()
+                };
                 // 4 outputs of a row per invocation (see pool.wgsl)
-                self.flat(shaders::MAXPOOL, label, vec![x, out], &params, os.n * os.c * os.h * os.w.div_ceil(4))
+                self.flat(shaders::MAXPOOL, label, vec![x, out], params.words(), os.n * os.c * os.h * os.w.div_ceil(4))
             }
             Op::Upsample { scale_h, scale_w } => {
                 let (x, s) = input(0);
-                let params = [u(s.h), u(s.w), u(*scale_h), u(*scale_w), u(os.numel()), 0, 0, 0];
-                self.flat(shaders::UPSAMPLE, label, vec![x, out], &params, os.numel())
+                let params = UpsampleParams { h: u(s.h), w: u(s.w), sh: u(*scale_h), sw: u(*scale_w), total: u(os.numel()), ..Default::default() };
+                self.flat(shaders::UPSAMPLE, label, vec![x, out], params.words(), os.numel())
             }
             Op::Concat => {
                 let mut c0 = 0;
                 for i in 0..node.inputs.len() {
                     let (x, s) = input(i);
-                    let params = [u(s.n), u(s.hw()), u(s.c), 0, u(os.c), u(c0), u(s.c), 0];
-                    self.planes(shaders::COPY_CHANNELS, label, vec![x, out.clone()], &params, s.n * s.c, s.hw())?;
+                    let params = ChannelsParams { n: u(s.n), hw: u(s.hw()), src_c: u(s.c), dst_c: u(os.c), dst_c0: u(c0), count: u(s.c), ..Default::default() };
+                    self.planes(shaders::COPY_CHANNELS, label, vec![x, out.clone()], params, s.n * s.c)?;
                     c0 += s.c;
                 }
                 Ok(())
             }
             Op::SliceChannels { start, len } => {
                 let (x, s) = input(0);
-                let params = [u(s.n), u(s.hw()), u(s.c), u(*start), u(os.c), 0, u(*len), 0];
-                self.planes(shaders::COPY_CHANNELS, label, vec![x, out], &params, s.n * len, s.hw())
+                let params = ChannelsParams { n: u(s.n), hw: u(s.hw()), src_c: u(s.c), src_c0: u(*start), dst_c: u(os.c), count: u(*len), ..Default::default() };
+                self.planes(shaders::COPY_CHANNELS, label, vec![x, out], params, s.n * len)
             }
             Op::ChannelShuffle { groups } => {
                 let (x, s) = input(0);
-                let params = [u(s.n), u(s.hw()), u(s.c), 0, u(s.c), 0, u(s.c), u(*groups)];
-                self.planes(shaders::CHANNEL_SHUFFLE, label, vec![x, out], &params, s.n * s.c, s.hw())
+                let params = ChannelsParams { n: u(s.n), hw: u(s.hw()), src_c: u(s.c), dst_c: u(s.c), count: u(s.c), groups: u(*groups), ..Default::default() };
+                self.planes(shaders::CHANNEL_SHUFFLE, label, vec![x, out], params, s.n * s.c)
             }
             Op::Binary(op) => {
                 let (a, sa) = input(0);
@@ -249,7 +253,7 @@ impl GpuGraph {
                     let full = [s.c * s.h * s.w, s.h * s.w, s.w, 1];
                     let dims = [s.n, s.c, s.h, s.w];
                     let out_dims = [os.n, os.c, os.h, os.w];
-                    (0..4).map(|i| if dims[i] == out_dims[i] { u(full[i]) } else { 0 }).collect::<Vec<u32>>()
+                    std::array::from_fn::<u32, 4, _>(|i| if dims[i] == out_dims[i] { u(full[i]) } else { 0 })
                 };
                 // How an operand's pixel offset follows from the output pixel
                 // (see elementwise.wgsl): the full plane, broadcast, or general.
@@ -261,28 +265,32 @@ impl GpuGraph {
                 let (sta, stb) = (strides(sa), strides(sb));
                 let planes = os.n * os.c;
                 let quads = os.hw().div_ceil(4).max(1);
-                let mut params = vec![u(planes), op.code(), u(os.c), u(os.w), u(os.hw()), mode(&sta), mode(&stb), u(quads)];
-                params.extend(&sta);
-                params.extend(&stb);
-                self.flat(shaders::BINARY, label, vec![a, b, out], &params, planes * quads)
+                let params = BinaryParams {
+                    planes: u(planes), op: op.code(), c: u(os.c), w: u(os.w), hw: u(os.hw()), a_mode: mode(&sta), b_mode: mode(&stb), quads: u(quads),
+                    a_n: sta[0], a_c: sta[1], a_h: sta[2], a_w: sta[3], b_n: stb[0], b_c: stb[1], b_h: stb[2], b_w: stb[3],
+                };
+                self.flat(shaders::BINARY, label, vec![a, b, out], params.words(), planes * quads)
             }
             Op::ScaleAdd => {
                 let ((x, s), (g, _), (y, _)) = (input(0), input(1), input(2));
                 let quads = s.hw().div_ceil(4).max(1);
                 let planes = s.n * s.c;
-                self.flat(shaders::SCALE_ADD, label, vec![x, g, y, out], &[u(planes), u(s.hw()), u(quads), 0], planes * quads)
+                let params = ScaleAddParams { planes: u(planes), hw: u(s.hw()), quads: u(quads), _pad: 0 };
+                self.flat(shaders::SCALE_ADD, label, vec![x, g, y, out], params.words(), planes * quads)
             }
             Op::AvgPool { kernel, stride, padding, count_include_pad } => {
                 let (x, s) = input(0);
-                let params = [
-                    u(s.h), u(s.w), u(os.h), u(os.w), u(kernel.0), u(kernel.1), u(stride.0), u(stride.1),
-                    u(padding.0), u(padding.1), u(os.numel()), u32::from(*count_include_pad), 0, 0, 0, 0,
-                ];
-                self.flat(shaders::AVGPOOL, label, vec![x, out], &params, os.numel())
+                let params = PoolParams {
+                    h: u(s.h), w: u(s.w), oh: u(os.h), ow: u(os.w), kh: u(kernel.0), kw: u(kernel.1), sh: u(stride.0), sw: u(stride.1),
+                    ph: u(padding.0), pw: u(padding.1), total: u(os.numel()), count_include_pad: u32::from(*count_include_pad),
+                    ..Default::default()
+                };
+                self.flat(shaders::AVGPOOL, label, vec![x, out], params.words(), os.numel())
             }
             Op::GlobalAvgPool => {
                 let (x, s) = input(0);
-                self.flat(shaders::GLOBAL_AVGPOOL, label, vec![x, out], &[u(s.n * s.c), u(s.hw()), 0, 0], s.n * s.c)
+                let params = GlobalPoolParams { planes: u(s.n * s.c), hw: u(s.hw()), ..Default::default() };
+                self.flat(shaders::GLOBAL_AVGPOOL, label, vec![x, out], params.words(), s.n * s.c)
             }
             Op::Reshape { .. } => Ok(()), // an alias of its input's buffer
             Op::Permute { dims, perm, .. } => {
@@ -298,22 +306,25 @@ impl GpuGraph {
                     d[i] = u(dims[pax]);
                     st[i] = u(in_strides[pax]);
                 }
-                let mut params = vec![u(os.numel()), u(rank), 0, 0];
-                params.extend(d);
-                params.extend([0, 0]);
-                params.extend(st);
-                params.extend([0, 0]);
+                let params = PermuteParams {
+                    total: u(os.numel()), rank: u(rank),
+                    d0: d[0], d1: d[1], d2: d[2], d3: d[3], d4: d[4], d5: d[5],
+                    s0: st[0], s1: st[1], s2: st[2], s3: st[3], s4: st[4], s5: st[5],
+                    ..Default::default()
+                };
                 // 8 elements per invocation (see permute.wgsl)
-                self.flat(shaders::PERMUTE, label, vec![x, out], &params, os.numel().div_ceil(8))
+                self.flat(shaders::PERMUTE, label, vec![x, out], params.words(), os.numel().div_ceil(8))
             }
             Op::Activation(act) => {
                 let (x, _) = input(0);
                 let (code, alpha) = act.code();
-                self.flat(shaders::ACTIVATION_OP, label, vec![x, out], &[u(os.numel()), code, alpha.to_bits(), 0], os.numel())
+                let params = ActivationParams { total: u(os.numel()), act: code, alpha: alpha.to_bits(), _pad: 0 };
+                self.flat(shaders::ACTIVATION_OP, label, vec![x, out], params.words(), os.numel())
             }
             Op::SoftmaxChannels => {
                 let (x, s) = input(0);
-                self.flat(shaders::SOFTMAX, label, vec![x, out], &[u(s.n), u(s.c), u(s.hw()), 0], s.n * s.hw())
+                let params = SoftmaxParams { n: u(s.n), c: u(s.c), hw: u(s.hw()), _pad: 0 };
+                self.flat(shaders::SOFTMAX, label, vec![x, out], params.words(), s.n * s.hw())
             }
             Op::Letterbox { images, size, pad_value, stretch } => {
                 let (x, _) = input(0);
@@ -329,8 +340,8 @@ impl GpuGraph {
                 }
                 let table_buf = self.ctx.storage_buffer_init(label, bytemuck::cast_slice(&table));
                 self._constants.push(table_buf.clone());
-                let params = [u(*size), u(images.len()), pad_value.to_bits(), 0];
-                self.flat(shaders::LETTERBOX, label, vec![x, table_buf, out], &params, images.len() * size * size)
+                let params = LetterboxParams { size: u(*size), count: u(images.len()), pad_value: pad_value.to_bits(), _pad: 0 };
+                self.flat(shaders::LETTERBOX, label, vec![x, table_buf, out], params.words(), images.len() * size * size)
             }
             Op::CropResize { images, max_boxes, out_h, out_w, mean, std } => {
                 let (x, _) = input(0);
@@ -343,12 +354,12 @@ impl GpuGraph {
                 }
                 let table_buf = self.ctx.storage_buffer_init(label, bytemuck::cast_slice(&table));
                 self._constants.push(table_buf.clone());
-                let f = |v: f32| v.to_bits();
-                let params = [
-                    u(*out_h), u(*out_w), u(*max_boxes), u(images.len()),
-                    f(mean[0]), f(mean[1]), f(mean[2]), 0, f(std[0]), f(std[1]), f(std[2]), 0,
-                ];
-                self.flat(shaders::CROP_RESIZE, label, vec![x, b, table_buf, out], &params, max_boxes * out_h * out_w)
+                let params = CropParams {
+                    out_h: u(*out_h), out_w: u(*out_w), boxes: u(*max_boxes), images: u(images.len()),
+                    mean_r: mean[0], mean_g: mean[1], mean_b: mean[2], _p0: 0.0,
+                    std_r: std[0], std_g: std[1], std_b: std[2], _p1: 0.0,
+                };
+                self.flat(shaders::CROP_RESIZE, label, vec![x, b, table_buf, out], params.words(), max_boxes * out_h * out_w)
             }
             Op::Yolov8Decode { strides, reg_max, num_classes, dfl } => {
                 let mut bufs = Vec::new();
@@ -365,10 +376,12 @@ impl GpuGraph {
                 let dfl_buf = self.ctx.storage_buffer_init(&format!("{label}.dfl"), bytemuck::cast_slice(dfl.as_slice()));
                 self._constants.push(dfl_buf.clone());
                 bufs.push(dfl_buf);
-                let mut params = vec![u(os.n), u(node.inputs.len()), u(*reg_max), u(*num_classes)];
-                params.extend(dims);
-                params.extend([u(os.w), 0, 0]);
-                self.flat(shaders::YOLOV8_DECODE, label, bufs, &params, os.n * os.w)
+                let params = DecodeParams {
+                    n: u(os.n), levels: u(node.inputs.len()), reg_max: u(*reg_max), nc: u(*num_classes),
+                    w0: dims[0], h0: dims[1], s0: dims[2], w1: dims[3], h1: dims[4], s1: dims[5], w2: dims[6], h2: dims[7], s2: dims[8],
+                    anchors: u(os.w), ..Default::default()
+                };
+                self.flat(shaders::YOLOV8_DECODE, label, bufs, params.words(), os.n * os.w)
             }
         }
     }
@@ -389,13 +402,16 @@ impl GpuGraph {
         let (pt, pl, _, _) = c.padding;
         // Two output rows per invocation.
         let tiles = os.h.div_ceil(2) * tiles_x;
-        let params = [u(s.c), u(s.h), u(s.w), u(os.h), u(os.w), u(pt), u(pl), u(tiles_x), code, alpha.to_bits(), u(planes), u(tiles)];
+        let params = DepthwiseParams {
+            c: u(s.c), ih: u(s.h), iw: u(s.w), oh: u(os.h), ow: u(os.w), pt: u(pt), pl: u(pl), tiles_x: u(tiles_x),
+            act: code, alpha: alpha.to_bits(), planes: u(planes), tiles: u(tiles),
+        };
         let constants = [
             ("KH", u(c.kernel.0)), ("KW", u(c.kernel.1)), ("SH", u(c.stride.0)), ("SW", u(c.stride.1)),
             ("DH", u(c.dilation.0)), ("DW", u(c.dilation.1)),
         ];
         let groups_x = u(tiles.div_ceil(64));
-        self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], &params, (groups_x, u(planes), 1))
+        self.push_specialized(shaders::CONV2D_DEPTHWISE, &constants, label, vec![x, wbuf, bbuf, out], params.words(), (groups_x, u(planes), 1))
     }
 
     /// A 1x1 convolution as a GEMM over pixels (conv2d_pointwise.wgsl),
@@ -424,7 +440,7 @@ impl GpuGraph {
         if groups_x > 65535 || ocp / 8 > 65535 {
             return Err(EngineError::Gpu(format!("pointwise conv of {s} to {oc} channels exceeds one dispatch")));
         }
-        let params = [u(ic), u(oc), u(hw4), u(ocp / 4), u(blocks), u(total), code, alpha.to_bits()];
+        let params = PointwiseParams { ic: u(ic), oc: u(oc), hw4: u(hw4), ocb: u(ocp / 4), blocks: u(blocks), total: u(total), act: code, alpha: alpha.to_bits() };
         let has_residual = residual.is_some();
         // Without a residual the bias buffer stands in for the binding (read
         // only, never read: RESIDUAL is false).
@@ -434,7 +450,7 @@ impl GpuGraph {
             &[("RESIDUAL", u32::from(has_residual))],
             label,
             vec![x, wbuf, bbuf, res, out],
-            &params,
+            params.words(),
             (u(groups_x), u(ocp / 8), 1),
         )
     }
@@ -470,8 +486,8 @@ impl GpuGraph {
         if groups > 65535 {
             return Err(EngineError::Gpu(format!("fully connected layer of {s} to {oc} channels exceeds one dispatch")));
         }
-        let params = [u(s.n), u(ic), u(oc), u(ocb), code, alpha.to_bits(), 0, 0];
-        self.push(shaders::CONV2D_FC, label, vec![x, wbuf, bbuf, out], &params, (u(groups), 1, 1))
+        let params = FcParams { n: u(s.n), ic: u(ic), oc: u(oc), ocb: u(ocb), act: code, alpha: alpha.to_bits(), ..Default::default() };
+        self.push(shaders::CONV2D_FC, label, vec![x, wbuf, bbuf, out], params.words(), (u(groups), 1, 1))
     }
 
     fn record_conv(&mut self, label: &str, c: &Conv2d, x: wgpu::Buffer, s: Shape, out: wgpu::Buffer, os: Shape) -> Result<()> {
@@ -511,11 +527,11 @@ impl GpuGraph {
         // Column tiles per output row: 8 wide for the wide kernel, else 4.
         let ow4 = os.w.div_ceil(if wide { 8 } else { 4 });
         let u = |x: usize| x as u32;
-        let params = [
-            u(s.c), u(s.h), u(s.w), u(os.c), u(os.h), u(os.w), u(g), u(icpg),
-            u(ocpg), u(ocb), u(kh), u(kw), u(c.stride.0), u(c.stride.1), u(c.dilation.0), u(c.dilation.1),
-            code, alpha.to_bits(), u(ow4), 0,
-        ];
+        let params = ConvParams {
+            ic: u(s.c), ih: u(s.h), iw: u(s.w), oc: u(os.c), oh: u(os.h), ow: u(os.w), groups: u(g), icpg: u(icpg),
+            ocpg: u(ocpg), ocb: u(ocb), kh: u(kh), kw: u(kw), sh: u(c.stride.0), sw: u(c.stride.1), dh: u(c.dilation.0), dw: u(c.dilation.1),
+            act: code, alpha: alpha.to_bits(), ow4: u(ow4), _pad: 0,
+        };
         let tiles = os.h * ow4;
         let (kernel, y) = if wide { (shaders::CONV2D_WIDE, s.n * g * ocb / 4) } else { (shaders::CONV2D, s.n * g * ocb) };
         if y > 65535 {
@@ -527,7 +543,7 @@ impl GpuGraph {
         } else {
             vec![("KH", u(kh)), ("KW", u(kw))]
         };
-        self.push_specialized(kernel, &constants, label, vec![x, wbuf, bbuf, out], &params, (u(tiles.div_ceil(64)), u(y), 1))
+        self.push_specialized(kernel, &constants, label, vec![x, wbuf, bbuf, out], params.words(), (u(tiles.div_ceil(64)), u(y), 1))
     }
 
     /// The device buffer holding graph input `i` (to share with another graph).

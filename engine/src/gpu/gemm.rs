@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::{EngineError, Result};
 use crate::gpu::context::GpuContext;
+use crate::gpu::uniforms::{GemmParams, Uniform};
 use crate::shaders;
 
 /// `C = A * B` for row-major A (m x k) and B (k x n); m a multiple of 8, n of 16.
@@ -34,7 +35,7 @@ impl GpuGemm {
         let a_buf = ctx.storage_buffer_init("gemm.a_t", bytemuck::cast_slice(&a_t));
         let b_buf = ctx.storage_buffer_init("gemm.b", bytemuck::cast_slice(b));
         let c = ctx.storage_buffer("gemm.c", (m * n * 4) as u64);
-        let params = ctx.uniform_buffer("gemm.params", &[m as u32, n as u32, k as u32, 0]);
+        let params = ctx.uniform_buffer("gemm.params", GemmParams { m: m as u32, n: n as u32, k: k as u32, _pad: 0 }.words());
         let pipeline = ctx.pipeline(shaders::GEMM)?;
         let bind_group = ctx.bind_group(&pipeline, "gemm", &[&a_buf, &b_buf, &c, &params]);
         Ok(Self { ctx, m, n, k, c, pipeline, bind_group, _inputs: [a_buf, b_buf, params] })

@@ -5,6 +5,7 @@ pub mod context;
 pub mod executor;
 pub mod gemm;
 pub mod readback;
+pub mod uniforms;
 
 pub use context::GpuContext;
 pub use executor::GpuGraph;
