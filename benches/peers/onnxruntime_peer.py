@@ -12,7 +12,8 @@ import argparse
 import json
 import statistics
 import sys
-import time
+
+from peer_timing import time_batches
 
 try:
     import numpy as np
@@ -47,10 +48,5 @@ def once():
     for _ in range(calls):
         sess.run(None, {inp.name: x})
 
-once()
-times = []
-for _ in range(a.runs):
-    t = time.perf_counter()
-    once()
-    times.append((time.perf_counter() - t) * 1e3)
+times = time_batches(once, a.runs)
 print(json.dumps({"peer": f"onnxruntime {ort.__version__} (CPU, {a.threads} threads)", "median_ms": statistics.median(times), "calls_per_batch": calls}))

@@ -23,7 +23,8 @@ import os
 import statistics
 import struct
 import sys
-import time
+
+from peer_timing import time_batches
 
 try:
     import numpy as np
@@ -194,12 +195,7 @@ def main():
         for _ in range(calls):
             req.infer({0: x})
 
-    once()
-    times = []
-    for _ in range(a.runs):
-        t = time.perf_counter()
-        once()
-        times.append((time.perf_counter() - t) * 1e3)
+    times = time_batches(once, a.runs)
     row = {"peer": f"openvino {ov.__version__.split('-')[0]} (CPU, f32, {a.threads} threads)", "median_ms": statistics.median(times), "min_ms": min(times), "calls_per_batch": calls}
     if err is not None:
         row["golden_rel_l2"] = err
