@@ -57,12 +57,12 @@ pub fn is_unit(c: &Conv2d) -> bool {
 
 /// The CPU backend's choice for a convolution of `input`: the direct
 /// depthwise kernel where GEMM would be one row per channel; a matrix-vector
-/// product for 1x1 planes; otherwise GEMM, on the packed-weight
+/// product for 1x1 planes; otherwise GEMM on matrixmultiply, or, when
+/// `SHEEPDOG_CPU_GEMM=packed` asks for it, on the packed-weight
 /// micro-kernel of `cpu::gemm` (weights packed once at compile time, depth
 /// blocked for L1) where the CPU has AVX2 + FMA or AVX-512 and a group has
-/// at least 4 output channels (most of a 6-row panel filled), else
-/// matrixmultiply. `SHEEPDOG_CPU_GEMM=matrixmultiply` forces the latter
-/// (the comparison the README reports).
+/// at least 4 output channels (most of a 6-row panel filled). It is opt-in
+/// because it does not yet beat matrixmultiply here (see `cpu::gemm::requested`).
 pub fn choose_cpu(c: &Conv2d, input: Shape) -> ConvKernel {
     let groups = c.groups.max(1);
     let one_per_group = input.c / groups == 1 && c.out_channels / groups == 1;

@@ -66,11 +66,14 @@ pub fn available() -> bool {
     isa() != Isa::Portable
 }
 
-/// Whether convolutions use this kernel (read once): yes unless
-/// `SHEEPDOG_CPU_GEMM=matrixmultiply` asks for the matrixmultiply crate.
+/// Whether convolutions use this kernel (read once): only when
+/// `SHEEPDOG_CPU_GEMM=packed` asks for it. Measured on a 2-core AVX2 EPYC
+/// it is not yet faster than matrixmultiply's kernel in the convolution
+/// path (eight YOLOv8n-shaped layers, one thread, best of five rounds:
+/// 102.7 against 89.7 ms), so matrixmultiply stays the default.
 pub fn requested() -> bool {
     static REQUESTED: OnceLock<bool> = OnceLock::new();
-    *REQUESTED.get_or_init(|| !std::env::var("SHEEPDOG_CPU_GEMM").is_ok_and(|v| v.eq_ignore_ascii_case("matrixmultiply")))
+    *REQUESTED.get_or_init(|| std::env::var("SHEEPDOG_CPU_GEMM").is_ok_and(|v| v.eq_ignore_ascii_case("packed")))
 }
 
 /// Largest tile of any kernel (the scratch tile for ragged edges).

@@ -37,7 +37,13 @@ pub struct ConvPlan {
 
 impl ConvPlan {
     pub fn new(c: &Conv2d, s: Shape) -> Self {
-        let kernel = choose_cpu(c, s);
+        Self::with_kernel(c, s, choose_cpu(c, s))
+    }
+
+    /// The plan of `kernel` whatever [`choose_cpu`] would pick (the tests
+    /// run the packed kernels on any CPU, and on the portable tile where
+    /// there is no SIMD one).
+    pub fn with_kernel(c: &Conv2d, s: Shape, kernel: ConvKernel) -> Self {
         let packed = if matches!(kernel, ConvKernel::PointwisePacked | ConvKernel::Im2colPacked) {
             let (g, ocpg) = (c.groups, c.out_channels / c.groups);
             let k = s.c / g * c.kernel.0 * c.kernel.1;
@@ -637,4 +643,71 @@ pub fn sgemm_parallel(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n
             matrixmultiply::sgemm(m, k, cols, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr().add(j0), n as isize, 1, 0.0, c_ptr.get().add(j0), n as isize, 1);
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+
+    /// `conv (+ residual)` with SiLU in float64, straight from the definition.
+    fn reference(x: &[f32], s: Shape, c: &Conv2d, os: Shape, res: Option<&[f32]>) -> Vec<f64> {
+        let (kh, kw) = c.kernel;
+        let (pt, pl, _, _) = c.padding;
+        let (icpg, ocpg) = (s.c / c.groups, c.out_channels / c.groups);
+        let mut out = vec![0.0f64; os.numel()];
+        for (at, o) in out.iter_mut().enumerate() {
+            let (n, oc, oy, ox) = (at / (os.c * os.hw()), at / os.hw() % os.c, at / os.w % os.h, at % os.w);
+            let mut acc = c.bias.as_ref().map_or(0.0, |b| b[oc] as f64) + res.map_or(0.0, |r| r[at] as f64);
+            for icl in 0..icpg {
+                let ic = oc / ocpg * icpg + icl;
+                for ky in 0..kh {
+                    for kx in 0..kw {
+                        let iy = (oy * c.stride.0 + ky) as isize - pt as isize;
+                        let ix = (ox * c.stride.1 + kx) as isize - pl as isize;
+                        if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                            acc += c.weight[((oc * icpg + icl) * kh + ky) * kw + kx] as f64 * x[((n * s.c + ic) * s.h + iy as usize) * s.w + ix as usize] as f64;
+                        }
+                    }
+                }
+            }
+            *o = acc / (1.0 + (-acc).exp());
+        }
+        out
+    }
+
+    /// The packed kernels (on this CPU's tile) against float64 on shapes
+    /// that exercise the output-channel split (few pixels, many channels),
+    /// ragged tiles, strides, groups and a depth past one block, with and
+    /// without a fused residual.
+    #[test]
+    fn packed_convolutions_match_float64() {
+        // (n, ic, h, w, oc, k, stride, groups)
+        let cases = [(1, 64, 5, 5, 128, 3, 1, 1), (1, 128, 4, 4, 130, 1, 1, 1), (2, 16, 13, 11, 23, 3, 2, 1), (1, 24, 9, 7, 24, 3, 1, 2), (1, 300, 3, 3, 7, 1, 1, 1)];
+        for (i, &(n, ic, h, w, oc, k, st, g)) in cases.iter().enumerate() {
+            let s = Shape { n, c: ic, h, w };
+            let p = k / 2;
+            let weight = (0..oc * ic / g * k * k).map(|j| ((j * 37 + i) % 19) as f32 / 19.0 - 0.5).collect();
+            let bias = (0..oc).map(|j| j as f32 * 0.01 - 0.1).collect();
+            let c = Conv2d {
+                weight: Arc::new(weight), bias: Some(Arc::new(bias)), out_channels: oc, kernel: (k, k), stride: (st, st),
+                padding: (p, p, p, p), dilation: (1, 1), groups: g, activation: Activation::Silu,
+            };
+            let o = |d: usize| (d + 2 * p - k) / st + 1;
+            let os = Shape { n, c: oc, h: o(h), w: o(w) };
+            let kernel = if k == 1 { ConvKernel::PointwisePacked } else { ConvKernel::Im2colPacked };
+            let plan = ConvPlan::with_kernel(&c, s, kernel);
+            let x: Vec<f32> = (0..s.numel()).map(|j| ((j * 11) % 23) as f32 / 23.0 - 0.4).collect();
+            let res: Vec<f32> = (0..os.numel()).map(|j| (j % 5) as f32 * 0.1).collect();
+            for residual in [None, Some(res.as_slice())] {
+                let want = reference(&x, s, &c, os, residual);
+                let mut got = vec![f32::NAN; os.numel()];
+                conv2d_with(&plan, &x, s, &c, residual, os, &mut got);
+                for (j, (&g, &w)) in got.iter().zip(&want).enumerate() {
+                    assert!((g as f64 - w).abs() <= 1e-4 * (1.0 + w.abs()), "case {i} at {j}: {g} vs {w}");
+                }
+            }
+        }
+    }
 }
