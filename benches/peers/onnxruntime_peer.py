@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """onnxruntime timing of an ONNX model, the peer of `sheepdog bench`.
 
-usage: onnxruntime_peer.py MODEL.onnx --batch N --runs R --threads T
+usage: onnxruntime_peer.py MODEL.onnx --batch N --runs R --threads T [--size S --golden DIR, both unused]
 
 Prints one JSON line: {"peer": "onnxruntime X.Y (CPU, T threads)", "median_ms": ...}
 The median covers one batch of N inputs; an export with a fixed batch of 1
@@ -12,7 +12,8 @@ import argparse
 import json
 import statistics
 import sys
-import time
+
+from peer_timing import time_batches
 
 try:
     import numpy as np
@@ -26,6 +27,9 @@ p.add_argument("model")
 p.add_argument("--batch", type=int, default=1)
 p.add_argument("--runs", type=int, default=10)
 p.add_argument("--threads", type=int, default=2)
+# Taken for the same command line as openvino_peer.py; an ONNX file brings its own size.
+p.add_argument("--size", type=int, default=None)
+p.add_argument("--golden", default=None)
 a = p.parse_args()
 
 opts = ort.SessionOptions()
@@ -44,10 +48,5 @@ def once():
     for _ in range(calls):
         sess.run(None, {inp.name: x})
 
-once()
-times = []
-for _ in range(a.runs):
-    t = time.perf_counter()
-    once()
-    times.append((time.perf_counter() - t) * 1e3)
+times = time_batches(once, a.runs)
 print(json.dumps({"peer": f"onnxruntime {ort.__version__} (CPU, {a.threads} threads)", "median_ms": statistics.median(times), "calls_per_batch": calls}))

@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 
 use crate::graph::{Activation, BinaryOp, Conv2d, ImageSize, LetterboxPlacement, Shape};
-use crate::cpu::gemm::{gemm_packed, pack_b, Epilogue, PackedA};
+use crate::cpu::gemm::{gemm_packed_panels, pack_b, Epilogue, PackedA};
 use crate::kernel::{choose_cpu, ConvKernel};
 
 /// Output pixels per im2col + GEMM task: the column block (K x chunk
@@ -37,8 +37,14 @@ pub struct ConvPlan {
 
 impl ConvPlan {
     pub fn new(c: &Conv2d, s: Shape) -> Self {
-        let kernel = choose_cpu(c, s);
-        let packed = if matches!(kernel, ConvKernel::PointwiseAvx512 | ConvKernel::Im2colAvx512) {
+        Self::with_kernel(c, s, choose_cpu(c, s))
+    }
+
+    /// The plan of `kernel` whatever [`choose_cpu`] would pick (the tests
+    /// run the packed kernels on any CPU, and on the portable tile where
+    /// there is no SIMD one).
+    pub fn with_kernel(c: &Conv2d, s: Shape, kernel: ConvKernel) -> Self {
+        let packed = if matches!(kernel, ConvKernel::PointwisePacked | ConvKernel::Im2colPacked) {
             let (g, ocpg) = (c.groups, c.out_channels / c.groups);
             let k = s.c / g * c.kernel.0 * c.kernel.1;
             (0..g).map(|gi| PackedA::new(&c.weight[gi * ocpg * k..(gi + 1) * ocpg * k], ocpg, k)).collect()
@@ -85,13 +91,22 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
     let (kh, kw) = c.kernel;
     let k = icpg * kh * kw;
     let ohw = os.hw();
-    let pointwise = matches!(plan.kernel, ConvKernel::PointwiseGemm | ConvKernel::FullyConnected | ConvKernel::PointwiseAvx512);
-    // Tasks: (batch, group, pixel chunk). Each writes a disjoint column block
-    // of one group's output rows; the raw pointer makes that expressible.
+    let pointwise = matches!(plan.kernel, ConvKernel::PointwiseGemm | ConvKernel::FullyConnected | ConvKernel::PointwisePacked);
+    // Tasks: (batch, group, pixel chunk, block of output-channel panels).
+    // Each writes a disjoint block of one group's output; the raw pointer
+    // makes that expressible. A layer with fewer pixel chunks than twice the
+    // threads (the deep 20x20 layers) is also split by its output channels,
+    // or one core would do it alone.
     let chunk_len = conv_chunk(k);
     let chunks = ohw.div_ceil(chunk_len);
+    let pixel_tasks = s.n * g * chunks;
+    let want = 2 * rayon::current_num_threads();
+    let panels = plan.packed.first().map_or(1, PackedA::panels);
+    let m_split = if pixel_tasks < want { want.div_ceil(pixel_tasks).min(panels) } else { 1 };
+    let panels_per = panels.div_ceil(m_split);
     let out_ptr = SendPtr(out.as_mut_ptr());
-    (0..s.n * g * chunks).into_par_iter().for_each(|task| {
+    (0..pixel_tasks * m_split).into_par_iter().for_each(|task| {
+        let (task, ms) = (task / m_split, task % m_split);
         let (ng, chunk) = (task / chunks, task % chunks);
         let (n, gi) = (ng / g, ng % g);
         let p0 = chunk * chunk_len;
@@ -110,12 +125,14 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
             };
             if let Some(a) = plan.packed.get(gi) {
                 let epi = Epilogue { bias, residual: residual.map(|r| r[at..].as_ptr()), activation: c.activation };
+                let mine = (ms * panels_per).min(panels)..((ms + 1) * panels_per).min(panels);
                 // SAFETY: B is k rows of `cols` values at stride rsb inside x_g
-                // or col; this task's output block (rows of its group, columns
-                // p0..p0+cols of batch n) is disjoint from every other task's.
+                // or col; this task's output block (its panels' rows of its
+                // group, columns p0..p0+cols of batch n) is disjoint from
+                // every other task's.
                 unsafe {
-                    pack_b(b_ptr, rsb, k, cols, packed_b);
-                    gemm_packed(a, packed_b, cols, o, ohw, epi);
+                    pack_b(a, b_ptr, rsb, k, cols, packed_b);
+                    gemm_packed_panels(a, mine, packed_b, cols, o, ohw, epi);
                 }
                 return;
             }
@@ -134,26 +151,24 @@ fn conv_gemm(plan: &ConvPlan, x: &[f32], s: Shape, c: &Conv2d, residual: Option<
     });
 }
 
-/// `v = act(v + bias + r)` over one output row segment.
+/// `v = act(v + bias + r)` over one output row segment (the activation at
+/// the SIMD width: [`crate::cpu::simd::activate`]).
 #[inline]
 fn epilogue(row: &mut [f32], bias: f32, residual: Option<&[f32]>, act: Activation) {
     match residual {
         Some(r) => {
             for (v, r) in row.iter_mut().zip(r) {
-                *v = act.apply(*v + bias + r);
+                *v = *v + bias + r;
             }
         }
-        None if act == Activation::None => {
+        None if bias != 0.0 => {
             for v in row.iter_mut() {
                 *v += bias;
             }
         }
-        None => {
-            for v in row.iter_mut() {
-                *v = act.apply(*v + bias);
-            }
-        }
+        None => {}
     }
+    crate::cpu::simd::activate(row, act);
 }
 
 #[derive(Clone, Copy)]
@@ -434,7 +449,8 @@ pub fn permute(x: &[f32], dims: &[usize], perm: &[usize], out: &mut [f32]) {
 }
 
 pub fn activation(x: &[f32], act: Activation, out: &mut [f32]) {
-    out.par_iter_mut().zip(x).for_each(|(o, &v)| *o = act.apply(v));
+    const CHUNK: usize = 16384;
+    out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK)).for_each(|(o, x)| crate::cpu::simd::activate_into(x, act, o));
 }
 
 pub fn softmax_channels(x: &[f32], s: Shape, out: &mut [f32]) {
@@ -627,4 +643,71 @@ pub fn sgemm_parallel(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n
             matrixmultiply::sgemm(m, k, cols, 1.0, a.as_ptr(), k as isize, 1, b.as_ptr().add(j0), n as isize, 1, 0.0, c_ptr.get().add(j0), n as isize, 1);
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+
+    /// `conv (+ residual)` with SiLU in float64, straight from the definition.
+    fn reference(x: &[f32], s: Shape, c: &Conv2d, os: Shape, res: Option<&[f32]>) -> Vec<f64> {
+        let (kh, kw) = c.kernel;
+        let (pt, pl, _, _) = c.padding;
+        let (icpg, ocpg) = (s.c / c.groups, c.out_channels / c.groups);
+        let mut out = vec![0.0f64; os.numel()];
+        for (at, o) in out.iter_mut().enumerate() {
+            let (n, oc, oy, ox) = (at / (os.c * os.hw()), at / os.hw() % os.c, at / os.w % os.h, at % os.w);
+            let mut acc = c.bias.as_ref().map_or(0.0, |b| b[oc] as f64) + res.map_or(0.0, |r| r[at] as f64);
+            for icl in 0..icpg {
+                let ic = oc / ocpg * icpg + icl;
+                for ky in 0..kh {
+                    for kx in 0..kw {
+                        let iy = (oy * c.stride.0 + ky) as isize - pt as isize;
+                        let ix = (ox * c.stride.1 + kx) as isize - pl as isize;
+                        if iy >= 0 && ix >= 0 && (iy as usize) < s.h && (ix as usize) < s.w {
+                            acc += c.weight[((oc * icpg + icl) * kh + ky) * kw + kx] as f64 * x[((n * s.c + ic) * s.h + iy as usize) * s.w + ix as usize] as f64;
+                        }
+                    }
+                }
+            }
+            *o = acc / (1.0 + (-acc).exp());
+        }
+        out
+    }
+
+    /// The packed kernels (on this CPU's tile) against float64 on shapes
+    /// that exercise the output-channel split (few pixels, many channels),
+    /// ragged tiles, strides, groups and a depth past one block, with and
+    /// without a fused residual.
+    #[test]
+    fn packed_convolutions_match_float64() {
+        // (n, ic, h, w, oc, k, stride, groups)
+        let cases = [(1, 64, 5, 5, 128, 3, 1, 1), (1, 128, 4, 4, 130, 1, 1, 1), (2, 16, 13, 11, 23, 3, 2, 1), (1, 24, 9, 7, 24, 3, 1, 2), (1, 300, 3, 3, 7, 1, 1, 1)];
+        for (i, &(n, ic, h, w, oc, k, st, g)) in cases.iter().enumerate() {
+            let s = Shape { n, c: ic, h, w };
+            let p = k / 2;
+            let weight = (0..oc * ic / g * k * k).map(|j| ((j * 37 + i) % 19) as f32 / 19.0 - 0.5).collect();
+            let bias = (0..oc).map(|j| j as f32 * 0.01 - 0.1).collect();
+            let c = Conv2d {
+                weight: Arc::new(weight), bias: Some(Arc::new(bias)), out_channels: oc, kernel: (k, k), stride: (st, st),
+                padding: (p, p, p, p), dilation: (1, 1), groups: g, activation: Activation::Silu,
+            };
+            let o = |d: usize| (d + 2 * p - k) / st + 1;
+            let os = Shape { n, c: oc, h: o(h), w: o(w) };
+            let kernel = if k == 1 { ConvKernel::PointwisePacked } else { ConvKernel::Im2colPacked };
+            let plan = ConvPlan::with_kernel(&c, s, kernel);
+            let x: Vec<f32> = (0..s.numel()).map(|j| ((j * 11) % 23) as f32 / 23.0 - 0.4).collect();
+            let res: Vec<f32> = (0..os.numel()).map(|j| (j % 5) as f32 * 0.1).collect();
+            for residual in [None, Some(res.as_slice())] {
+                let want = reference(&x, s, &c, os, residual);
+                let mut got = vec![f32::NAN; os.numel()];
+                conv2d_with(&plan, &x, s, &c, residual, os, &mut got);
+                for (j, (&g, &w)) in got.iter().zip(&want).enumerate() {
+                    assert!((g as f64 - w).abs() <= 1e-4 * (1.0 + w.abs()), "case {i} at {j}: {g} vs {w}");
+                }
+            }
+        }
+    }
 }
