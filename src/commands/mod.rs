@@ -47,6 +47,14 @@ pub fn create_out(path: &Path) -> anyhow::Result<std::fs::File> {
     std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
+/// The camera tracker's settings: the defaults, or a TOML file giving any
+/// subset of `BoxTrackerConfig`'s fields (unknown fields are an error naming the file).
+pub fn tracker_config(path: Option<&Path>) -> anyhow::Result<sheepdog_perception::box_tracker::BoxTrackerConfig> {
+    let Some(path) = path else { return Ok(Default::default()) };
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: bad tracker settings: {e}", path.display()))
+}
+
 /// A progress bar on stderr for a command that takes more than a second:
 /// drawn only on a terminal (indicatif hides it when stderr is piped, so
 /// logs and CI output stay clean); `what` names the unit counted.

@@ -9,6 +9,7 @@
 //! - [`hungarian`]: maximum-weight rectangular assignment.
 //! - [`mot`]: ID-switch bookkeeping against ground truth.
 //! - [`mot_metrics`]: CLEAR MOT, IDF1 and HOTA as py-motmetrics and TrackEval compute them.
+//! - [`box_tracker`]: image-plane tracker of one camera (DeepSORT / ByteTrack style), for videos.
 //! - [`tracking`]: DensePeds-style tracker (F-RVO prediction, appearance then IoU matching).
 //! - [`social_graph`]: social graph (safe / warning / danger edges) and crowd graph.
 //! - [`draw`]: bird's-eye PNG of people, social edges and crowds.
@@ -16,6 +17,7 @@
 //! - [`perception`]: the assembled cycle (detect, embed, project, locate, track, graphs), timed per stage.
 //! - [`shared`]: where the read-only shared data lives.
 
+pub mod box_tracker;
 pub mod draw;
 pub mod error;
 pub mod eth_ucy;

@@ -143,7 +143,7 @@ pub fn social_frame(
 /// detector score of the box each track was matched to this frame.
 pub fn camera_only_frame(
     t_s: f64,
-    tracks: &[Track],
+    tracks: &[crate::box_tracker::BoxTrack],
     scores: &[(u64, f64)],
     graph: &crate::social_graph::SocialGraph,
     crowds: &[crate::social_graph::Crowd],
@@ -153,12 +153,13 @@ pub fn camera_only_frame(
     let people = tracks
         .iter()
         .filter_map(|t| {
-            let b = t.box_px?;
+            let b = t.current_box();
             let g = graph.people.iter().find(|g| g.id == t.id);
             let monocular = px_per_m.map_or([0.0; 2], |k| [(b.x0 + b.x1) / 2.0 / k, b.y1 / k]);
             let world_xy = g.map_or(monocular, |g| [g.position_world.x, g.position_world.y]);
             let velocity_xy = px_per_m.map_or([0.0; 2], |k| {
-                [t.box_velocity_px.x / k, t.box_velocity_px.y / k]
+                let v = t.foot_velocity_px();
+                [v.x / k, v.y / k]
             });
             let score = scores.iter().find(|(id, _)| *id == t.id).map(|(_, s)| *s);
             Some(PersonRecord {
