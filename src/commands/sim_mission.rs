@@ -75,7 +75,13 @@ pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &
     parts.local_planner = Box::new(PurePursuitLocal::default());
     let crowds = args.mission == "crowds";
     if crowds {
-        let config = CrowdMissionConfig { patrol_speed_mps: cfg.patrol_speed_mps, ..Default::default() };
+        // The mission's own patrol speed (0.8 m/s, the safety layer's
+        // forward cap), not the scenario's: `sim` sets `cfg.patrol_speed_mps`
+        // to the scenario's 0.6 m/s, which is the waypoint patrol's (and the
+        // mapping walk's) cruise speed; at 0.6 m/s a 26 m spoke from the
+        // plaza to a square took 43 s instead of 33 s.
+        let config = CrowdMissionConfig::default();
+        let config = CrowdMissionConfig { patrol_speed_mps: config.patrol_speed_mps.min(cfg.safety.max_forward_mps), ..config };
         let map = MissionMap::new(&CostMap::from_grid(&grid, &settings.map.costmap), &config);
         eprintln!("mission: patrol graph of {} nodes ({} junctions), {} edges", map.graph.nodes.len(), map.graph.count(sheepdog_planning::NodeKind::Junction), map.graph.edges.len());
         let heat = heat_map_for(args.heat_map.as_deref(), &map, &config)?;

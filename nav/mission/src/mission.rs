@@ -5,7 +5,7 @@
 //!
 //! - patrol: along the patrol graph of the robot's own map; at each node
 //!   `choose_next` picks the direction by the heat map (crowds expected)
-//!   and how long ago each node was visited; the heat is learned online
+//!   and how long ago each node was visited; the heat is learned online (person-minutes of standing crowds)
 //!   from the crowds the perception detects;
 //! - route: over the detected crowds (position predicted forward by the
 //!   members' measured velocities, a time window, a weight by size), the
@@ -202,6 +202,9 @@ pub struct DetectedCrowd {
     pub cued_s: Option<f64>,
     /// Seen gone (or below two people) after the cue.
     pub dispersed_s: Option<f64>,
+    /// When the mission first set out for it (route or approach).
+    #[serde(default)]
+    pub routed_s: Option<f64>,
 }
 
 /// The mission's account of its run, for the report and the picture.
@@ -505,6 +508,9 @@ impl CrowdMission {
         match self.route.first().copied() {
             Some(c) => {
                 let at = self.known.get(&c).map(|k| k.centroid);
+                if let Some(r) = self.known.get(&c).and_then(|k| self.record.crowds.get_mut(k.record)) {
+                    r.routed_s.get_or_insert(now);
+                }
                 self.enter(State::Route { crowd: c }, now, format!("{why}: route to crowd {c}"), at);
             }
             None => self.start_patrol(now, why),
@@ -628,11 +634,19 @@ impl CrowdMission {
             let standing = self.standing_now(&c.members, view.velocities_world);
             self.take_over(c.id, centroid, view, now);
             if let Some(k) = self.known.get_mut(&c.id) {
+                // The heat learns standing crowding only (person-minutes of
+                // crowds that stood `min_standing_s`): groups walking a path
+                // side by side are not where crowds gather.
+                let was_standing = k.standing_since_s.is_some_and(|t| k.last_seen_s - t >= self.config.min_standing_s);
+                let dt = (now - k.last_seen_s).clamp(0.0, 1.0);
                 if standing {
                     k.standing_since_s = k.standing_since_s.or(Some(now));
                     k.last_standing_s = now;
                 } else if now - k.last_standing_s > crate::voice::STANDING_GRACE_S {
                     k.standing_since_s = None;
+                }
+                if was_standing && standing && dt > 0.0 {
+                    self.heat.observe(&self.map.graph, centroid, c.members.len() as f64 * dt / 60.0, now);
                 }
                 (k.centroid, k.velocity, k.members, k.radius_m, k.size, k.last_seen_s) = (centroid, [v[0] / n, v[1] / n], members, c.radius_m, c.members.len(), now);
                 if let Some(r) = self.record.crowds.get_mut(k.record) {
@@ -653,10 +667,9 @@ impl CrowdMission {
             let again = self.known.values().any(|k| k.done && now - k.last_seen_s <= recent && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < near)
                 || self.dealt_with.iter().any(|(p, _)| (p[0] - centroid[0]).hypot(p[1] - centroid[1]) < near);
             let record = self.record.crowds.len();
-            self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None });
+            self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None, routed_s: None });
             let standing_since_s = self.standing_now(&c.members, view.velocities_world).then_some(now);
             self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, cued: false, standing_since_s, last_standing_s: if standing_since_s.is_some() { now } else { f64::NEG_INFINITY }, record });
-            self.heat.observe(&self.map.graph, centroid, c.members.len() as f64, now);
             self.replan |= !again;
             let what = format!("crowd {} detected: {} people at ({:.1}, {:.1}) m{}", c.id, c.members.len(), centroid[0], centroid[1], if again { ", the one already cued" } else { "" });
             self.log(now, what, Some(centroid));

@@ -73,11 +73,13 @@ pub struct ReportConfig {
     pub cue_within_m: f64,
     /// ... and never a cue from farther than this, metres.
     pub cue_never_beyond_m: f64,
+    /// A crowd is in view of the robot within this of its centre (the crowd graph's sensing range), metres.
+    pub view_m: f64,
 }
 
 impl Default for ReportConfig {
     fn default() -> Self {
-        Self { reach_m: 5.0, detect_match_m: 4.0, long_standing_s: 60.0, coverage_window_s: 900.0, patrol_area_m: 10.0, cue_within_m: 5.0, cue_never_beyond_m: 6.0 }
+        Self { reach_m: 5.0, detect_match_m: 4.0, long_standing_s: 60.0, coverage_window_s: 900.0, patrol_area_m: 10.0, cue_within_m: 5.0, cue_never_beyond_m: 6.0, view_m: 10.0 }
     }
 }
 
@@ -105,6 +107,9 @@ pub struct TargetInputs {
     pub longest_junction_gap_s: Option<f64>,
     /// Each long-standing crowd in the area: (start, end, centre, reached after s, cued within 5 m).
     pub crowds: Vec<TargetCrowd>,
+    /// Those crowds by where they were won or lost.
+    #[serde(default)]
+    pub causes: MissCauses,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,6 +121,63 @@ pub struct TargetCrowd {
     pub reached_after_s: Option<f64>,
     pub closest_cue_true_m: Option<f64>,
     pub dispersed_after_cue: bool,
+    /// The robot's closest true approach to its centre while it stood, metres.
+    #[serde(default)]
+    pub closest_robot_m: Option<f64>,
+    /// A detection of the robot matched it (as `crowds_detected` counts).
+    #[serde(default)]
+    pub detected: bool,
+    /// The mission set out for a detection of it while it stood.
+    #[serde(default)]
+    pub routed: bool,
+    /// Where it was won or lost, the first that applies: `reached`;
+    /// `never_in_view` (the robot never came within the perception range
+    /// of it while it stood: the patrol's choice of route); `not_detected`
+    /// (in range, no detection matched it); `not_routed` (detected, never
+    /// set out for); `not_reached` (set out for, never within 5 m).
+    #[serde(default)]
+    pub cause: String,
+}
+
+/// The causes of `TargetCrowd::cause`, counted over the long-standing crowds in the area.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MissCauses {
+    pub reached: usize,
+    pub never_in_view: usize,
+    pub not_detected: usize,
+    pub not_routed: usize,
+    pub not_reached: usize,
+}
+
+impl MissCauses {
+    fn count(crowds: &[TargetCrowd]) -> Self {
+        let mut c = Self::default();
+        for t in crowds {
+            match t.cause.as_str() {
+                "reached" => c.reached += 1,
+                "never_in_view" => c.never_in_view += 1,
+                "not_detected" => c.not_detected += 1,
+                "not_routed" => c.not_routed += 1,
+                _ => c.not_reached += 1,
+            }
+        }
+        c
+    }
+}
+
+/// The first cause that applies (see `TargetCrowd::cause`).
+fn cause_of(reached: bool, closest_robot_m: Option<f64>, detected: bool, routed: bool, view_m: f64) -> &'static str {
+    if reached {
+        "reached"
+    } else if closest_robot_m.is_none_or(|d| d > view_m) {
+        "never_in_view"
+    } else if !detected {
+        "not_detected"
+    } else if !routed {
+        "not_routed"
+    } else {
+        "not_reached"
+    }
 }
 
 /// The report's `mission` object.
@@ -190,10 +252,7 @@ pub fn mission_report_with(truth: &[TruthCrowd], robot_track: &[(f64, [f64; 2])]
         .iter()
         .map(|c| robot_track.iter().find(|(t, p)| *t >= c.start_s && *t <= c.end_s && near(*p, c.centre_world, config.reach_m)).map(|(t, _)| *t - c.start_s))
         .collect();
-    let detected = truth
-        .iter()
-        .filter(|c| record.crowds.iter().any(|d| d.first_seen_s <= c.end_s && d.last_seen_s >= c.start_s && near(d.position_world, c.centre_world, config.detect_match_m)))
-        .count();
+    let detected = truth.iter().filter(|c| matching_detections(c, record, config).next().is_some()).count();
     let times: Vec<f64> = reached_at.iter().flatten().copied().collect();
     let long: Vec<usize> = (0..truth.len()).filter(|&i| truth[i].standing_s() >= config.long_standing_s).collect();
     MissionReport {
@@ -211,11 +270,16 @@ pub fn mission_report_with(truth: &[TruthCrowd], robot_track: &[(f64, [f64; 2])]
         state_seconds: record.state_seconds,
         detections: record.crowds.len(),
         routes_planned: record.routes_planned,
-        targets: target_inputs(truth, &reached_at, record, violation_person_seconds, no_robot_violation_person_seconds, cues, config),
+        targets: target_inputs(truth, &reached_at, robot_track, record, violation_person_seconds, no_robot_violation_person_seconds, cues, config),
     }
 }
 
-fn target_inputs(truth: &[TruthCrowd], reached_at: &[Option<f64>], record: &MissionRecord, violation: Option<f64>, no_robot: Option<f64>, cues: &[CueTruth], config: &ReportConfig) -> TargetInputs {
+/// The robot's detections that match a truth crowd: seen while it stood, within `detect_match_m` of its centre.
+fn matching_detections<'a>(c: &'a TruthCrowd, record: &'a MissionRecord, config: &'a ReportConfig) -> impl Iterator<Item = &'a crate::mission::DetectedCrowd> + 'a {
+    record.crowds.iter().filter(move |d| d.first_seen_s <= c.end_s && d.last_seen_s >= c.start_s && (d.position_world[0] - c.centre_world[0]).hypot(d.position_world[1] - c.centre_world[1]) <= config.detect_match_m)
+}
+
+fn target_inputs(truth: &[TruthCrowd], reached_at: &[Option<f64>], robot_track: &[(f64, [f64; 2])], record: &MissionRecord, violation: Option<f64>, no_robot: Option<f64>, cues: &[CueTruth], config: &ReportConfig) -> TargetInputs {
     let in_area = |p: [f64; 2]| record.graph.as_ref().is_some_and(|g| distance_to_graph_m(g, p) <= config.patrol_area_m);
     // A cue is of a crowd when the truth's nearest standing group at that moment is this episode.
     let of = |c: &TruthCrowd, q: &CueTruth| q.group == Some(c.group) && q.episode_start_s == Some(c.start_s);
@@ -223,14 +287,23 @@ fn target_inputs(truth: &[TruthCrowd], reached_at: &[Option<f64>], record: &Miss
         .iter()
         .zip(reached_at)
         .filter(|(c, _)| c.standing_s() >= config.long_standing_s && in_area(c.centre_world))
-        .map(|(c, r)| TargetCrowd {
-            start_s: c.start_s,
-            end_s: c.end_s,
-            centre_world: c.centre_world,
-            size: c.size,
-            reached_after_s: *r,
-            closest_cue_true_m: cues.iter().filter(|q| of(c, q)).filter_map(|q| q.true_nearest_m).reduce(f64::min),
-            dispersed_after_cue: c.dispersed_after_cue,
+        .map(|(c, r)| {
+            let closest_robot_m = robot_track.iter().filter(|(t, _)| *t >= c.start_s && *t <= c.end_s).map(|(_, p)| (p[0] - c.centre_world[0]).hypot(p[1] - c.centre_world[1])).reduce(f64::min);
+            let detected = matching_detections(c, record, config).next().is_some();
+            let routed = matching_detections(c, record, config).any(|d| d.routed_s.is_some_and(|t| t >= c.start_s && t <= c.end_s));
+            TargetCrowd {
+                start_s: c.start_s,
+                end_s: c.end_s,
+                centre_world: c.centre_world,
+                size: c.size,
+                reached_after_s: *r,
+                closest_cue_true_m: cues.iter().filter(|q| of(c, q)).filter_map(|q| q.true_nearest_m).reduce(f64::min),
+                dispersed_after_cue: c.dispersed_after_cue,
+                closest_robot_m,
+                detected,
+                routed,
+                cause: cause_of(r.is_some(), closest_robot_m, detected, routed, config.view_m).to_string(),
+            }
         })
         .collect();
     let n = crowds.len();
@@ -248,6 +321,7 @@ fn target_inputs(truth: &[TruthCrowd], reached_at: &[Option<f64>], record: &Miss
         violation_ratio: violation.zip(no_robot).filter(|(_, b)| *b > 0.0).map(|(a, b)| a / b),
         violation_person_seconds_no_robot: no_robot,
         longest_junction_gap_s: longest_junction_gap_s(record),
+        causes: MissCauses::count(&crowds),
         crowds,
     }
 }
@@ -262,6 +336,16 @@ mod tests {
     }
 
     #[test]
+    fn a_missed_crowd_is_put_down_to_the_first_stage_that_lost_it() {
+        assert_eq!(cause_of(true, Some(20.0), false, false, 10.0), "reached");
+        assert_eq!(cause_of(false, None, true, true, 10.0), "never_in_view");
+        assert_eq!(cause_of(false, Some(10.5), true, true, 10.0), "never_in_view");
+        assert_eq!(cause_of(false, Some(9.0), false, true, 10.0), "not_detected");
+        assert_eq!(cause_of(false, Some(9.0), true, false, 10.0), "not_routed");
+        assert_eq!(cause_of(false, Some(9.0), true, true, 10.0), "not_reached");
+    }
+
+    #[test]
     fn the_report_counts_reached_crowds_times_and_coverage_by_hand() {
         // Three crowds: at x = 0 (0..100 s), x = 50 (50..200 s), x = 100 (300..330 s, short).
         let truth = [episode(0.0, 100.0, 0.0, true), episode(50.0, 200.0, 50.0, false), episode(300.0, 330.0, 100.0, false)];
@@ -270,8 +354,8 @@ mod tests {
         // at t = 115..125 s, before that crowd forms: not reached.
         let track: Vec<(f64, [f64; 2])> = (0..=1000).map(|t| (t as f64, [-20.0 + t as f64, 0.0])).collect();
         let mut record = MissionRecord { duration_s: 1000.0, junctions: vec![0, 1], node_visits_s: vec![vec![10.0, 950.0], vec![10.0]], ..Default::default() };
-        record.crowds.push(DetectedCrowd { id: 7, first_seen_s: 8.0, last_seen_s: 60.0, position_world: [1.0, 0.5], size: 3, reached_s: Some(15.0), cued_s: Some(16.0), dispersed_s: None });
-        record.crowds.push(DetectedCrowd { id: 9, first_seen_s: 400.0, last_seen_s: 420.0, position_world: [100.0, 0.0], size: 2, reached_s: None, cued_s: None, dispersed_s: None });
+        record.crowds.push(DetectedCrowd { id: 7, first_seen_s: 8.0, last_seen_s: 60.0, position_world: [1.0, 0.5], size: 3, reached_s: Some(15.0), cued_s: Some(16.0), dispersed_s: None, routed_s: None });
+        record.crowds.push(DetectedCrowd { id: 9, first_seen_s: 400.0, last_seen_s: 420.0, position_world: [100.0, 0.0], size: 2, reached_s: None, cued_s: None, dispersed_s: None, routed_s: None });
         for (t, d) in [(16.0, 4.2), (66.0, 4.8)] {
             record.cues.push(MissionCue { t_s: t, crowd_id: 7, size: 3, distance_m: d, robot_world: [0.0; 2], crowd_world: None });
         }
@@ -314,6 +398,10 @@ mod tests {
         assert_eq!((t.crowds_standing_60s_in_area, t.reached, t.reached_fraction), (2, 1, Some(0.5)));
         assert_eq!(t.crowds.iter().map(|c| c.closest_cue_true_m).collect::<Vec<_>>(), vec![Some(3.2), Some(6.4)]);
         assert_eq!((t.cued, t.cued_within_5m), (1, 1));
+        // Crowd 1 reached; the robot never came within 10 m of crowd 2 (closest 63.6 m, at x = 17).
+        assert_eq!(t.causes, MissCauses { reached: 1, never_in_view: 1, ..Default::default() });
+        assert_eq!(t.crowds.iter().map(|c| c.cause.as_str()).collect::<Vec<_>>(), vec!["reached", "never_in_view"]);
+        assert!((t.crowds[1].closest_robot_m.unwrap() - 63.0f64.hypot(9.0)).abs() < 1e-9 && (t.crowds[0].closest_robot_m.unwrap() - 3.0f64.hypot(2.0)).abs() < 1e-9);
         // The 6.4 m cue and the one with no crowd standing are beyond 6 m.
         assert_eq!(t.cues_beyond_6m, 2);
         assert_eq!((t.max_cue_distance_true_m, t.max_cue_distance_measured_m), (Some(6.4), Some(6.4)));

@@ -3,7 +3,9 @@
 //! node) times how much of it can have gathered again since the last visit
 //! (a crowd seen and cued there just now is no reason to turn back; one
 //! that stands 1-4 minutes can have formed again after a few), plus how
-//! long ago it was last visited (so that cold corners are still covered);
+//! long ago it was last visited (so that cold junctions are still covered;
+//! at ends and corners the staleness counts a quarter: the coverage is of
+//! the junctions);
 //! a direction is worth the best node reached first through it, discounted
 //! by the walk there along the graph. Past a coverage
 //! deadline a node's staleness grows ten times faster, so that the heat
@@ -15,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::costmap::MinKey;
 use crate::heat_map::HeatMap;
-use crate::patrol_graph::PatrolGraph;
+use crate::patrol_graph::{NodeKind, PatrolGraph};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -38,16 +40,21 @@ pub struct PatrolWeights {
     pub coverage_deadline_s: f64,
     /// ... and its staleness grows this many times faster from then on.
     pub overdue_factor: f64,
+    /// Staleness counts this fraction at nodes that are not junctions (the
+    /// ends of dead-end spurs, corners): the coverage asked for is of the
+    /// junctions, and a walk to the end of an empty spur and back is time
+    /// the hot spots do not get. Their heat counts in full.
+    pub non_junction_recency: f64,
 }
 
 impl Default for PatrolWeights {
     fn default() -> Self {
-        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, heat_refill_s: 150.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0 }
+        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, heat_refill_s: 150.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0, non_junction_recency: 0.25 }
     }
 }
 
 /// What a node is worth now.
-fn node_value(heat: &HeatMap, max_heat: f64, visit_times_s: &[f64], node: usize, now_s: f64, w: &PatrolWeights) -> f64 {
+fn node_value(graph: &PatrolGraph, heat: &HeatMap, max_heat: f64, visit_times_s: &[f64], node: usize, now_s: f64, w: &PatrolWeights) -> f64 {
     let h = if max_heat > 0.0 { heat.expected(node, now_s) / max_heat } else { 0.0 };
     let age = visit_times_s.get(node).copied().filter(|t| t.is_finite()).map(|t| (now_s - t).max(0.0));
     let stale = match age {
@@ -58,7 +65,9 @@ fn node_value(heat: &HeatMap, max_heat: f64, visit_times_s: &[f64], node: usize,
         Some(age) if w.heat_refill_s > 0.0 => 1.0 - (-age / w.heat_refill_s).exp(),
         _ => 1.0,
     };
-    w.heat * h * refilled + w.recency * stale
+    let junction = graph.nodes.get(node).is_some_and(|n| n.kind == NodeKind::Junction);
+    let recency = if junction { w.recency } else { w.recency * w.non_junction_recency };
+    w.heat * h * refilled + recency * stale
 }
 
 /// The neighbour of `at_node` to walk to next, or `None` for a node without
@@ -75,7 +84,7 @@ pub fn choose_next(graph: &PatrolGraph, heat: &HeatMap, at_node: usize, came_fro
     let mut best_per_hop = vec![f64::NEG_INFINITY; graph.nodes.len()];
     for m in 0..graph.nodes.len() {
         let (Some(hop), true) = (first_hop[m], m != at_node) else { continue };
-        let score = node_value(heat, max_heat, visit_times_s, m, now_s, weights) / (1.0 + dist[m] / weights.distance_scale_m);
+        let score = node_value(graph, heat, max_heat, visit_times_s, m, now_s, weights) / (1.0 + dist[m] / weights.distance_scale_m);
         best_per_hop[hop] = best_per_hop[hop].max(score);
     }
     let only_way = neighbours.iter().all(|&(n, _)| Some(n) == came_from);
@@ -119,7 +128,7 @@ fn first_hops(graph: &PatrolGraph, from: usize) -> (Vec<f64>, Vec<Option<usize>>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::patrol_graph::{NodeKind, PatrolEdge, PatrolNode};
+    use crate::patrol_graph::{PatrolEdge, PatrolNode};
 
     /// A k x k lattice of nodes 10 m apart.
     fn grid_graph(k: usize) -> PatrolGraph {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use sheepdog_localization::{Cell, OccupancyGrid};
 use sheepdog_viz::{legend, scale_bar, title, Corner, LegendEntry, Mark};
 
-use crate::costmap::{dist2, CostMap};
+use crate::costmap::{dist2, grid_path_length, CostMap};
 use crate::PlanningError;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -110,6 +110,7 @@ impl PatrolGraph {
             }
         }
         let graph = enforce_spacing(graph, config.min_node_spacing_m);
+        let graph = join_components(graph, costmap);
         tracing::debug!(nodes = graph.nodes.len(), edges = graph.edges.len(), "patrol graph");
         graph
     }
@@ -509,6 +510,103 @@ fn enforce_spacing(g: PatrolGraph, spacing_m: f64) -> PatrolGraph {
     }
 }
 
+/// Connected components of the graph: per node, its component's index
+/// (components numbered in order of their lowest node).
+fn components(g: &PatrolGraph) -> Vec<usize> {
+    let mut comp = vec![usize::MAX; g.nodes.len()];
+    let mut next = 0;
+    for s in 0..g.nodes.len() {
+        if comp[s] != usize::MAX {
+            continue;
+        }
+        let mut stack = vec![s];
+        comp[s] = next;
+        while let Some(i) = stack.pop() {
+            for &(j, _) in g.neighbours(i) {
+                if comp[j] == usize::MAX {
+                    comp[j] = next;
+                    stack.push(j);
+                }
+            }
+        }
+        next += 1;
+    }
+    comp
+}
+
+/// One connected graph of the free space the robot can walk. The skeleton
+/// of a self-built map falls into pieces where the thinning or the pruning
+/// cut a narrow passage, and it also traces free pockets the robot can
+/// never reach (inside a building, beyond the map's rim). A piece the grid
+/// connects to the largest one is joined to it by one edge between their
+/// closest nodes (its length the grid path's: the lattice planner walks
+/// it); a piece the grid does not connect is dropped. A patrol on a
+/// graph in pieces never visits the junctions of the others.
+fn join_components(g: PatrolGraph, costmap: &CostMap) -> PatrolGraph {
+    let comp = components(&g);
+    let count = comp.iter().copied().max().map_or(0, |m| m + 1);
+    if count <= 1 {
+        return g;
+    }
+    // The main piece: the longest (total edge length), nodes as a tie-break.
+    let mut length = vec![0.0f64; count];
+    let mut size = vec![0usize; count];
+    for e in &g.edges {
+        length[comp[e.a]] += e.length_m;
+    }
+    for &c in &comp {
+        size[c] += 1;
+    }
+    let main = (0..count).max_by(|&a, &b| length[a].total_cmp(&length[b]).then(size[a].cmp(&size[b]))).unwrap_or(0);
+    let mut joined: Vec<bool> = (0..count).map(|c| c == main).collect();
+    let mut dropped = vec![false; count];
+    let mut edges = g.edges.clone();
+    // Joined pieces become part of the main one, so a chain of pieces joins in turn.
+    loop {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for a in (0..g.nodes.len()).filter(|&a| !joined[comp[a]] && !dropped[comp[a]]) {
+            for b in (0..g.nodes.len()).filter(|&b| joined[comp[b]]) {
+                let d = dist2(g.nodes[a].position_world, g.nodes[b].position_world);
+                if best.is_none_or(|(bd, ..)| d < bd) {
+                    best = Some((d, a, b));
+                }
+            }
+        }
+        let Some((_, a, b)) = best else { break };
+        let (pa, pb) = (g.nodes[a].position_world, g.nodes[b].position_world);
+        match grid_path_length(costmap, pa, pb, 1.0) {
+            Ok(len) => {
+                tracing::debug!(from = ?pa, to = ?pb, len, "patrol graph: a piece joined to the main one");
+                edges.push(PatrolEdge { a, b, length_m: len, polyline_world: vec![pa, pb] });
+                joined[comp[a]] = true;
+            }
+            Err(_) => {
+                tracing::debug!(at = ?pa, nodes = size[comp[a]], "patrol graph: a piece the robot cannot reach dropped");
+                dropped[comp[a]] = true;
+            }
+        }
+    }
+    let keep: Vec<bool> = comp.iter().map(|&c| !dropped[c]).collect();
+    let mut new_id = vec![usize::MAX; g.nodes.len()];
+    let mut nodes = Vec::new();
+    for i in 0..g.nodes.len() {
+        if keep[i] {
+            new_id[i] = nodes.len();
+            nodes.push(g.nodes[i]);
+        }
+    }
+    let edges = edges.into_iter().filter(|e| keep[e.a] && keep[e.b]).map(|e| PatrolEdge { a: new_id[e.a], b: new_id[e.b], ..e }).collect();
+    let mut graph = assemble(nodes, edges);
+    for i in 0..graph.nodes.len() {
+        graph.nodes[i].kind = match graph.adjacency[i].len() {
+            0 | 1 => NodeKind::End,
+            2 => NodeKind::Corner,
+            _ => NodeKind::Junction,
+        };
+    }
+    graph
+}
+
 /// Splits edges at the corners Douglas-Peucker finds along them.
 fn split_corners(g: PatrolGraph, config: &PatrolGraphConfig) -> PatrolGraph {
     let mut nodes = g.nodes;
@@ -780,6 +878,33 @@ mod tests {
         let raw = PatrolGraph::from_costmap(&cm, &PatrolGraphConfig { min_node_spacing_m: 0.0, ..Default::default() });
         assert!(closest_nodes_m(&raw) < 1.5 && raw.nodes.len() > clean.nodes.len(), "{} nodes, closest {:.2} m", raw.nodes.len(), closest_nodes_m(&raw));
         assert!(closest_nodes_m(&clean) >= 3.0);
+    }
+
+    #[test]
+    fn pieces_the_grid_connects_are_joined_and_unreachable_ones_dropped() {
+        // Two corridors along y = 5 m, x 1..19 and 25..44, joined by an open gap at x 19..25
+        // (the skeleton's two pieces are made by hand); a walled-in room at (40, 15) m.
+        let mut grid = OccupancyGrid::new(0.1, [0.0, 0.0], 450, 200, Cell::Occupied);
+        free_rect(&mut grid, 1.0, 3.0, 44.0, 7.0, Cell::Free);
+        free_rect(&mut grid, 36.0, 12.0, 44.0, 18.0, Cell::Free);
+        let cm = CostMap::from_grid(&grid, &CostMapConfig::default());
+        let node = |x: f64, y: f64| PatrolNode { position_world: [x, y], kind: NodeKind::End };
+        let edge = |a: usize, b: usize, pa: [f64; 2], pb: [f64; 2]| PatrolEdge { a, b, length_m: dist2(pa, pb), polyline_world: vec![pa, pb] };
+        let nodes = vec![node(3.0, 5.0), node(17.0, 5.0), node(27.0, 5.0), node(42.0, 5.0), node(38.0, 15.0), node(42.0, 15.0)];
+        let p: Vec<[f64; 2]> = nodes.iter().map(|n| n.position_world).collect();
+        let edges = vec![edge(0, 1, p[0], p[1]), edge(2, 3, p[2], p[3]), edge(4, 5, p[4], p[5])];
+        let g = join_components(PatrolGraph::from_parts(nodes, edges).unwrap(), &cm);
+        // The room's two nodes are gone; one edge joins (17, 5) to (27, 5), its length the grid path's 10 m.
+        assert_eq!(g.nodes.len(), 4);
+        assert!(g.nodes.iter().all(|n| n.position_world[1] < 10.0));
+        assert_eq!(g.edges.len(), 3);
+        let xs = |e: &PatrolEdge| { let (a, b) = (g.nodes[e.a].position_world[0], g.nodes[e.b].position_world[0]); (a.min(b), a.max(b)) };
+        let bridge = g.edges.iter().find(|e| xs(e) == (17.0, 27.0)).expect("a bridge from (17, 5) to (27, 5)");
+        assert!((bridge.length_m - 10.0).abs() < 0.2, "{}", bridge.length_m);
+        assert_eq!(components(&g).iter().max(), Some(&0), "one piece");
+        // Kinds follow the degrees: the ends of the bridge are corners now.
+        assert_eq!(g.count(NodeKind::Corner), 2);
+        assert_eq!(g.count(NodeKind::End), 2);
     }
 
     #[test]
