@@ -42,6 +42,11 @@ pub struct CrowdMissionConfig {
     /// group walking side by side is no crowd to go to).
     pub standing_speed_mps: f64,
     pub min_standing_s: f64,
+    /// A crowd on the route stays on it through moving spells this long
+    /// (the measured speeds of members 8-10 m away, half occluded, are
+    /// noisy: a route dropped on one such spell sent the patrol away from
+    /// a crowd that stood on), seconds.
+    pub route_grace_s: f64,
     /// Route becomes approach within this of the crowd's nearest member, metres.
     pub approach_range_m: f64,
     /// The approach ends (and the robot waits for the cue) this close to
@@ -96,6 +101,7 @@ impl Default for CrowdMissionConfig {
             min_crowd_age_s: 3.0,
             standing_speed_mps: crate::voice::STANDING_SPEED_MPS,
             min_standing_s: 3.0,
+            route_grace_s: 6.0,
             approach_range_m: 9.0,
             cue_stand_m: 2.5,
             standoff_m: 1.5,
@@ -450,10 +456,16 @@ impl CrowdMission {
         at
     }
 
-    /// The routable crowds: detected, together long enough, standing, not done.
+    /// The routable crowds: detected, together long enough, standing (or
+    /// on the route and standing until moments ago), not done.
     fn routable(&self) -> Vec<&Known> {
         let now = self.last_now_s.unwrap_or(0.0);
-        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s && self.stands(k, now)).collect()
+        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s && (self.stands(k, now) || self.keeps_route(k, now))).collect()
+    }
+
+    /// Whether a crowd on the route keeps its place through a moving spell.
+    fn keeps_route(&self, k: &Known, now: f64) -> bool {
+        (self.state.crowd() == Some(k.id) || self.route.contains(&k.id)) && now - k.last_standing_s <= self.config.route_grace_s
     }
 
     /// Whether the crowd has stood `min_standing_s` on end.
@@ -950,6 +962,35 @@ mod tests {
         assert_eq!(m.decide(&at(14.8, 10.0, true), 26.0), Directive::Hold);
         assert_eq!(m.current(), State::Wait { crowd: 7 });
         assert_eq!(m.record().unwrap().crowds[0].reached_s, Some(26.0));
+    }
+
+    /// Crowd 5 seen at the east arm's end once a second for `n` seconds from
+    /// `t0`, its members moving at `v`, the robot deciding at the junction;
+    /// the state after each second.
+    fn seconds_of(m: &mut CrowdMission, t0: f64, n: usize, v: [f64; 2]) -> Vec<State> {
+        (0..n)
+            .map(|k| {
+                let t = t0 + k as f64;
+                sight_moving(m, t, 5, 17.0, 10.0, 5.0 + t, v);
+                m.decide(&at(10.0, 10.0, true), t);
+                m.current()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_routed_crowd_stays_the_target_through_a_short_moving_spell() {
+        let mut m = mission();
+        m.decide(&at(10.0, 10.0, true), 0.0);
+        let targeted = |s: &State| matches!(s, State::Route { crowd: 5 } | State::Approach { crowd: 5 });
+        // Standing for 3 s: the route; then its members' measured speeds jump
+        // to 0.8 m/s for 4 s (noise at range): still the target.
+        assert!(targeted(seconds_of(&mut m, 1.0, 4, [0.05, 0.0]).last().unwrap()));
+        let spell = seconds_of(&mut m, 5.0, 4, [0.8, 0.0]);
+        assert!(spell.iter().all(targeted), "{spell:?}");
+        // It walks on for longer than the 6 s grace: the patrol resumes.
+        let on = seconds_of(&mut m, 9.0, 4, [0.8, 0.0]);
+        assert!(matches!(on.last().unwrap(), State::Patrol { .. }), "{on:?}");
     }
 
     #[test]
