@@ -5,7 +5,7 @@
 //!
 //! - patrol: along the patrol graph of the robot's own map; at each node
 //!   `choose_next` picks the direction by the heat map (crowds expected)
-//!   and how long ago each node was visited; the heat is learned online
+//!   and how long ago each node was visited; the heat is learned online (person-minutes of standing crowds)
 //!   from the crowds the perception detects;
 //! - route: over the detected crowds (position predicted forward by the
 //!   members' measured velocities, a time window, a weight by size), the
@@ -42,6 +42,11 @@ pub struct CrowdMissionConfig {
     /// group walking side by side is no crowd to go to).
     pub standing_speed_mps: f64,
     pub min_standing_s: f64,
+    /// A crowd on the route stays on it through moving spells this long
+    /// (the measured speeds of members 8-10 m away, half occluded, are
+    /// noisy: a route dropped on one such spell sent the patrol away from
+    /// a crowd that stood on), seconds.
+    pub route_grace_s: f64,
     /// Route becomes approach within this of the crowd's nearest member, metres.
     pub approach_range_m: f64,
     /// The approach ends (and the robot waits for the cue) this close to
@@ -96,6 +101,7 @@ impl Default for CrowdMissionConfig {
             min_crowd_age_s: 3.0,
             standing_speed_mps: crate::voice::STANDING_SPEED_MPS,
             min_standing_s: 3.0,
+            route_grace_s: 6.0,
             approach_range_m: 9.0,
             cue_stand_m: 2.5,
             standoff_m: 1.5,
@@ -202,6 +208,9 @@ pub struct DetectedCrowd {
     pub cued_s: Option<f64>,
     /// Seen gone (or below two people) after the cue.
     pub dispersed_s: Option<f64>,
+    /// When the mission first set out for it (route or approach).
+    #[serde(default)]
+    pub routed_s: Option<f64>,
 }
 
 /// The mission's account of its run, for the report and the picture.
@@ -447,10 +456,16 @@ impl CrowdMission {
         at
     }
 
-    /// The routable crowds: detected, together long enough, standing, not done.
+    /// The routable crowds: detected, together long enough, standing (or
+    /// on the route and standing until moments ago), not done.
     fn routable(&self) -> Vec<&Known> {
         let now = self.last_now_s.unwrap_or(0.0);
-        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s && self.stands(k, now)).collect()
+        self.known.values().filter(|k| !k.done && k.last_seen_s - k.first_seen_s >= self.config.min_crowd_age_s && (self.stands(k, now) || self.keeps_route(k, now))).collect()
+    }
+
+    /// Whether a crowd on the route keeps its place through a moving spell.
+    fn keeps_route(&self, k: &Known, now: f64) -> bool {
+        (self.state.crowd() == Some(k.id) || self.route.contains(&k.id)) && now - k.last_standing_s <= self.config.route_grace_s
     }
 
     /// Whether the crowd has stood `min_standing_s` on end.
@@ -505,6 +520,9 @@ impl CrowdMission {
         match self.route.first().copied() {
             Some(c) => {
                 let at = self.known.get(&c).map(|k| k.centroid);
+                if let Some(r) = self.known.get(&c).and_then(|k| self.record.crowds.get_mut(k.record)) {
+                    r.routed_s.get_or_insert(now);
+                }
                 self.enter(State::Route { crowd: c }, now, format!("{why}: route to crowd {c}"), at);
             }
             None => self.start_patrol(now, why),
@@ -628,11 +646,19 @@ impl CrowdMission {
             let standing = self.standing_now(&c.members, view.velocities_world);
             self.take_over(c.id, centroid, view, now);
             if let Some(k) = self.known.get_mut(&c.id) {
+                // The heat learns standing crowding only (person-minutes of
+                // crowds that stood `min_standing_s`): groups walking a path
+                // side by side are not where crowds gather.
+                let was_standing = k.standing_since_s.is_some_and(|t| k.last_seen_s - t >= self.config.min_standing_s);
+                let dt = (now - k.last_seen_s).clamp(0.0, 1.0);
                 if standing {
                     k.standing_since_s = k.standing_since_s.or(Some(now));
                     k.last_standing_s = now;
                 } else if now - k.last_standing_s > crate::voice::STANDING_GRACE_S {
                     k.standing_since_s = None;
+                }
+                if was_standing && standing && dt > 0.0 {
+                    self.heat.observe(&self.map.graph, centroid, c.members.len() as f64 * dt / 60.0, now);
                 }
                 (k.centroid, k.velocity, k.members, k.radius_m, k.size, k.last_seen_s) = (centroid, [v[0] / n, v[1] / n], members, c.radius_m, c.members.len(), now);
                 if let Some(r) = self.record.crowds.get_mut(k.record) {
@@ -653,10 +679,9 @@ impl CrowdMission {
             let again = self.known.values().any(|k| k.done && now - k.last_seen_s <= recent && (k.centroid[0] - centroid[0]).hypot(k.centroid[1] - centroid[1]) < near)
                 || self.dealt_with.iter().any(|(p, _)| (p[0] - centroid[0]).hypot(p[1] - centroid[1]) < near);
             let record = self.record.crowds.len();
-            self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None });
+            self.record.crowds.push(DetectedCrowd { id: c.id, first_seen_s: now - c.age_s, last_seen_s: now, position_world: centroid, size: c.members.len(), reached_s: None, cued_s: None, dispersed_s: None, routed_s: None });
             let standing_since_s = self.standing_now(&c.members, view.velocities_world).then_some(now);
             self.known.insert(c.id, Known { id: c.id, centroid, velocity: [v[0] / n, v[1] / n], members, radius_m: c.radius_m, size: c.members.len(), first_seen_s: now - c.age_s, last_seen_s: now, routed_at: None, done: again, cued: false, standing_since_s, last_standing_s: if standing_since_s.is_some() { now } else { f64::NEG_INFINITY }, record });
-            self.heat.observe(&self.map.graph, centroid, c.members.len() as f64, now);
             self.replan |= !again;
             let what = format!("crowd {} detected: {} people at ({:.1}, {:.1}) m{}", c.id, c.members.len(), centroid[0], centroid[1], if again { ", the one already cued" } else { "" });
             self.log(now, what, Some(centroid));
@@ -937,6 +962,35 @@ mod tests {
         assert_eq!(m.decide(&at(14.8, 10.0, true), 26.0), Directive::Hold);
         assert_eq!(m.current(), State::Wait { crowd: 7 });
         assert_eq!(m.record().unwrap().crowds[0].reached_s, Some(26.0));
+    }
+
+    /// Crowd 5 seen at the east arm's end once a second for `n` seconds from
+    /// `t0`, its members moving at `v`, the robot deciding at the junction;
+    /// the state after each second.
+    fn seconds_of(m: &mut CrowdMission, t0: f64, n: usize, v: [f64; 2]) -> Vec<State> {
+        (0..n)
+            .map(|k| {
+                let t = t0 + k as f64;
+                sight_moving(m, t, 5, 17.0, 10.0, 5.0 + t, v);
+                m.decide(&at(10.0, 10.0, true), t);
+                m.current()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_routed_crowd_stays_the_target_through_a_short_moving_spell() {
+        let mut m = mission();
+        m.decide(&at(10.0, 10.0, true), 0.0);
+        let targeted = |s: &State| matches!(s, State::Route { crowd: 5 } | State::Approach { crowd: 5 });
+        // Standing for 3 s: the route; then its members' measured speeds jump
+        // to 0.8 m/s for 4 s (noise at range): still the target.
+        assert!(targeted(seconds_of(&mut m, 1.0, 4, [0.05, 0.0]).last().unwrap()));
+        let spell = seconds_of(&mut m, 5.0, 4, [0.8, 0.0]);
+        assert!(spell.iter().all(targeted), "{spell:?}");
+        // It walks on for longer than the 6 s grace: the patrol resumes.
+        let on = seconds_of(&mut m, 9.0, 4, [0.8, 0.0]);
+        assert!(matches!(on.last().unwrap(), State::Patrol { .. }), "{on:?}");
     }
 
     #[test]
