@@ -43,6 +43,22 @@ pub struct CrowdMoveArgs {
     /// Imitation epochs over the aggregated data set per DAgger round.
     #[arg(long)]
     epochs: Option<usize>,
+    /// Extra imitation-loss weight of the samples where the expert avoids
+    /// someone (its command differs from its free-space one).
+    #[arg(long)]
+    avoid_weight: Option<f32>,
+    /// Imitation learning rates of the first and the last DAgger round.
+    #[arg(long)]
+    imitation_lr: Option<f64>,
+    #[arg(long)]
+    imitation_lr_end: Option<f64>,
+    /// Samples per gradient step (imitation and PPO).
+    #[arg(long)]
+    minibatch: Option<usize>,
+    /// Share of the training scenes that are circle crossings, 0..1
+    /// (default: half of stage 1, 40 % of stage 2).
+    #[arg(long)]
+    crossing_share: Option<f64>,
     /// CPU threads for candle and rayon (1: the machine is shared).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -83,9 +99,30 @@ fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
     if let Some(e) = args.epochs {
         config.imitation_epochs = e.max(1);
     }
+    if let Some(w) = args.avoid_weight {
+        anyhow::ensure!(w.is_finite() && w >= 0.0, "--avoid-weight must be a finite number >= 0, not {w}");
+        config.avoid_weight = w;
+    }
+    if let Some(lr) = args.imitation_lr {
+        config.imitation_lr = lr;
+        config.imitation_lr_end = lr;
+    }
+    if let Some(lr) = args.imitation_lr_end {
+        config.imitation_lr_end = lr;
+    }
+    anyhow::ensure!(config.imitation_lr > 0.0 && config.imitation_lr_end > 0.0, "imitation learning rates must be positive");
+    if let Some(m) = args.minibatch {
+        config.minibatch = m.max(1);
+    }
+    if let Some(c) = args.crossing_share {
+        anyhow::ensure!((0.0..=1.0).contains(&c), "--crossing-share must be within 0..1, not {c}");
+        config.crossing_share = Some(c);
+    }
     if let Some(lr) = args.lr {
         config.lr = lr;
     }
+    // Every round's weights land here, so a run cut short leaves its latest policy.
+    config.checkpoint = Some(args.out.with_extension("partial.safetensors"));
     let init = match &args.init {
         Some(p) => {
             config.imitation_samples = 0;

@@ -93,3 +93,31 @@ pub fn time_one_inference(policy: &mut EnginePolicy, runs: usize) -> Result<f64>
     t.sort_by(f64::total_cmp);
     Ok(t.get(t.len() / 2).copied().unwrap_or(f64::NAN))
 }
+
+/// Every robot of a world driven by the training-side network (candle),
+/// the action means: the same decisions as [`CrowdMoveController`] (a test
+/// checks the two graphs agree), for evaluating a policy during training
+/// without saving it.
+pub struct CandleController<'a> {
+    pub policy: &'a crate::policy::Policy,
+}
+
+impl Controller for CandleController<'_> {
+    fn actions(&mut self, world: &World) -> Vec<Action> {
+        let (mut scans, mut aux) = (Vec::new(), Vec::new());
+        for i in 0..world.robots.len() {
+            observation(world, i, &mut scans, &mut aux);
+        }
+        match self.policy.forward_host(&scans, &aux) {
+            Ok((a, _, _)) => a
+                .iter()
+                .zip(&world.robots)
+                .map(|(a, r)| if r.status == Status::Active { Action::Unicycle { v: a[0] as f64, w: a[1] as f64 } } else { Action::Unicycle { v: 0.0, w: 0.0 } })
+                .collect(),
+            Err(e) => {
+                tracing::error!("crowdmove inference failed: {e}; robots stop");
+                vec![Action::Unicycle { v: 0.0, w: 0.0 }; world.robots.len()]
+            }
+        }
+    }
+}

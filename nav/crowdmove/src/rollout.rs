@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::controller::goal_and_velocity;
 use crate::eval::train_stream;
 use crate::policy::{AUX, BEAMS, STACK};
-use crate::scenes::training_scene;
+use crate::scenes::{default_crossing_share, training_scene_mixed};
 use crate::world::{Action, Status, StepOutcome, World, WorldConfig};
 
 /// The published reward: progress toward the goal (x2.5), +15 on arrival,
@@ -48,6 +48,8 @@ pub struct Envs {
     scenes_built: u64,
     seed: u64,
     pub stage: u8,
+    /// Share of the scenes that are circle crossings.
+    pub crossing_share: f64,
     pub time_limit_s: f64,
     config: WorldConfig,
     /// Finished robot-episodes since the last call to [`Envs::take_stats`]:
@@ -74,8 +76,14 @@ pub struct Transition {
 }
 
 impl Envs {
+    /// `count` worlds of the stage's default scene mix.
     pub fn new(count: usize, stage: u8, seed: u64, time_limit_s: f64) -> Self {
-        let mut e = Self { worlds: Vec::new(), episode: Vec::new(), next_episode: 0, scenes_built: 0, seed, stage, time_limit_s, config: WorldConfig::default(), stats: (0, 0, 0) };
+        Self::with_mix(count, stage, default_crossing_share(stage), seed, time_limit_s)
+    }
+
+    /// `count` worlds of which `crossing_share` of the scenes are circle crossings.
+    pub fn with_mix(count: usize, stage: u8, crossing_share: f64, seed: u64, time_limit_s: f64) -> Self {
+        let mut e = Self { worlds: Vec::new(), episode: Vec::new(), next_episode: 0, scenes_built: 0, seed, stage, crossing_share, time_limit_s, config: WorldConfig::default(), stats: (0, 0, 0) };
         for _ in 0..count {
             let (w, ids) = e.new_world();
             e.worlds.push(w);
@@ -87,7 +95,7 @@ impl Envs {
     fn new_world(&mut self) -> (World, Vec<usize>) {
         let mut rng = crate::rng(train_stream(self.seed, self.scenes_built));
         self.scenes_built += 1;
-        let w = training_scene(self.stage, &mut rng, &self.config);
+        let w = training_scene_mixed(self.stage, self.crossing_share, &mut rng, &self.config);
         let ids = (0..w.robots.len()).map(|k| self.next_episode + k).collect();
         self.next_episode += w.robots.len();
         (w, ids)

@@ -97,20 +97,41 @@ pub fn circle_radius_for(n: usize) -> f64 {
     (1.2 * n as f64 / std::f64::consts::TAU).max(4.0)
 }
 
+/// The share of a stage's training scenes that are circle crossings when
+/// the run does not set one: half of stage 1, 40 % of stage 2.
+pub fn default_crossing_share(stage: u8) -> f64 {
+    if stage <= 1 {
+        0.5
+    } else {
+        0.4
+    }
+}
+
+/// A random training scene of the given stage with the stage's default mix
+/// ([`training_scene_mixed`]).
+pub fn training_scene(stage: u8, rng: &mut ChaCha8Rng, world_config: &WorldConfig) -> World {
+    training_scene_mixed(stage, default_crossing_share(stage), rng, world_config)
+}
+
 /// A random training scene of the given stage: stage 1 has few agents in
 /// open circles (circle crossings with 1-5 blind humans, robot circles of
 /// 2-6 with a few walkers); stage 2 is harder and mixed: crossings with up
 /// to 20 humans, robot circles of up to 20 robots, random obstacles and
-/// corridors.
-pub fn training_scene(stage: u8, rng: &mut ChaCha8Rng, world_config: &WorldConfig) -> World {
-    let kind = if stage <= 1 {
-        rng.gen_range(0..2)
+/// corridors. `crossing_share` of the scenes are crossings; the rest of
+/// stage 2 is robot circles, obstacles and corridors as 2 : 1 : 1.
+///
+/// A scene yields one sample per robot per step, so a robot circle of 10
+/// outweighs a one-robot crossing tenfold in the samples: the share is
+/// what balances the benchmark's scene against the rest.
+pub fn training_scene_mixed(stage: u8, crossing_share: f64, rng: &mut ChaCha8Rng, world_config: &WorldConfig) -> World {
+    let kind = if rng.gen::<f64>() < crossing_share {
+        0
+    } else if stage <= 1 {
+        1
     } else {
-        // Crossings 40 %, robot circles 30 %, obstacles 15 %, corridors 15 %.
-        match rng.gen_range(0..20) {
-            0..=7 => 0,
-            8..=13 => 1,
-            14..=16 => 2,
+        match rng.gen_range(0..4) {
+            0 | 1 => 1,
+            2 => 2,
             _ => 3,
         }
     };

@@ -41,9 +41,23 @@ pub struct TrainConfig {
     pub imitation_rounds: usize,
     pub imitation_epochs: usize,
     pub imitation_lr: f64,
+    /// The imitation learning rate of the last round (geometric steps from
+    /// `imitation_lr` over the rounds).
+    pub imitation_lr_end: f64,
+    /// Extra loss weight of the samples where the expert does not do what
+    /// it would in free space (it slows or turns away for someone): they
+    /// are a small share of the steps but the whole point of the policy.
+    pub avoid_weight: f32,
+    /// Share of the training scenes that are circle crossings (None: the
+    /// stage's default, [`crate::scenes::default_crossing_share`]).
+    pub crossing_share: Option<f64>,
     /// The log standard deviation PPO starts from after imitation.
     pub ppo_log_std: f32,
     pub time_limit_s: f64,
+    /// Where the weights are saved after every imitation round (so a run
+    /// cut short still leaves its latest policy).
+    #[serde(skip)]
+    pub checkpoint: Option<std::path::PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -66,9 +80,20 @@ impl Default for TrainConfig {
             imitation_rounds: 4,
             imitation_epochs: 4,
             imitation_lr: 1e-3,
+            imitation_lr_end: 1e-3,
+            avoid_weight: 0.0,
+            crossing_share: None,
             ppo_log_std: -1.6,
             time_limit_s: 40.0,
+            checkpoint: None,
         }
+    }
+}
+
+impl TrainConfig {
+    /// The crossing share of `stage`'s scenes in this run.
+    pub fn share(&self, stage: u8) -> f64 {
+        self.crossing_share.unwrap_or_else(|| crate::scenes::default_crossing_share(stage))
     }
 }
 
@@ -180,6 +205,79 @@ struct ImitationTimes {
     fit_passes: usize,
 }
 
+/// Imitation samples: observations, the expert's labels and loss weights.
+#[derive(Default, Clone)]
+pub struct Dataset {
+    /// `len x 1536`.
+    pub scans: Vec<f32>,
+    /// `len x 4`.
+    pub aux: Vec<f32>,
+    /// `len x 2`: the expert's (forward speed, yaw rate), clipped.
+    pub labels: Vec<f32>,
+    /// Whether the expert's command differs from its free-space one.
+    pub avoiding: Vec<bool>,
+}
+
+impl Dataset {
+    pub fn len(&self) -> usize {
+        self.avoiding.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.avoiding.is_empty()
+    }
+
+    /// The samples at `idx` as a new data set.
+    pub fn subset(&self, idx: &[usize]) -> Dataset {
+        let (scans, aux) = gather(&self.scans, &self.aux, idx);
+        Dataset { scans, aux, labels: idx.iter().flat_map(|&i| [self.labels[2 * i], self.labels[2 * i + 1]]).collect(), avoiding: idx.iter().map(|&i| self.avoiding[i]).collect() }
+    }
+}
+
+/// What the expert commands with nobody about: full speed, turning toward
+/// the goal at the yaw-rate limit. A label that differs from it (by more
+/// than a slight slowing or turn) is an avoiding action.
+pub fn free_space_label(world: &crate::world::World, i: usize) -> [f32; 2] {
+    let r = &world.robots[i];
+    let d = crate::geometry::sub(r.goal, r.pos);
+    let w = (crate::geometry::wrap_angle(d[1].atan2(d[0]) - r.yaw) / world.config.dt).clamp(-r.w_max, r.w_max);
+    [r.v_max.clamp(0.0, 1.0) as f32, w.clamp(-1.0, 1.0) as f32]
+}
+
+fn is_avoiding(label: [f32; 2], free: [f32; 2]) -> bool {
+    (label[0] - free[0]).abs() > 0.2 || (label[1] - free[1]).abs() > 0.25
+}
+
+/// One DAgger round's collection: `samples` robot steps in `envs`, each
+/// labelled by the expert in the state the mix drove to; the expert's
+/// command is executed with probability `beta`, the student's otherwise
+/// (`policy` None: the expert drives).
+pub fn collect_round(policy: Option<&Policy>, envs: &mut Envs, expert: &PrivilegedExpert, beta: f64, samples: usize, rng: &mut ChaCha8Rng, data: &mut Dataset) -> Result<usize> {
+    let mut collected = 0;
+    while collected < samples {
+        let slots = envs.slots();
+        let (s, a) = envs.observe(&slots);
+        let student = match policy {
+            Some(p) if beta < 1.0 => p.forward_host(&s, &a)?.0,
+            _ => vec![[0.0; 2]; slots.len()],
+        };
+        // One prediction of the other agents per world, shared by its robots.
+        let preds: Vec<Prediction> = envs.worlds.iter().map(|w| predict(w, expert.horizon_steps)).collect();
+        let mut actions = Vec::with_capacity(slots.len());
+        for (k, slot) in slots.iter().enumerate() {
+            let label = expert_label(envs, expert, &preds[slot.env], slot);
+            data.labels.extend_from_slice(&label);
+            data.avoiding.push(is_avoiding(label, free_space_label(&envs.worlds[slot.env], slot.robot)));
+            actions.push(clip_action(if rng.gen::<f64>() < beta { label } else { student[k] }));
+        }
+        data.scans.extend_from_slice(&s);
+        data.aux.extend_from_slice(&a);
+        collected += slots.len();
+        envs.step(&slots, &actions);
+    }
+    Ok(collected)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &mut Vec<CurvePoint>, done: &mut usize, total: usize, start: &Instant, progress: &mut dyn FnMut(usize, usize, &CurvePoint)) -> Result<ImitationTimes> {
     let mut times = ImitationTimes::default();
@@ -187,40 +285,28 @@ fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &
     // The paper's two stages: with --stage 2 the first half of the rounds
     // run stage-1 scenes (fewer agents), the rest the harder mixed ones.
     let stage_of = |round: usize| if config.stage >= 2 && round >= config.imitation_rounds / 2 { 2 } else { 1 };
-    let mut envs = Envs::new(config.envs, stage_of(0), config.seed, config.time_limit_s);
+    let mut envs = Envs::with_mix(config.envs, stage_of(0), config.share(stage_of(0)), config.seed, config.time_limit_s);
     let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: config.imitation_lr, weight_decay: 0.0, ..Default::default() })?;
-    let (mut scans, mut aux, mut labels) = (Vec::new(), Vec::new(), Vec::new());
+    let mut data = Dataset::default();
     for round in 0..config.imitation_rounds {
         // The expert drives everything in the first round, then less and less.
         let beta = 0.5f64.powi(round as i32);
         if stage_of(round) != envs.stage {
-            envs = Envs::new(config.envs, stage_of(round), config.seed ^ 0x5354_4732, config.time_limit_s);
+            envs = Envs::with_mix(config.envs, stage_of(round), config.share(stage_of(round)), config.seed ^ 0x5354_4732, config.time_limit_s);
         }
-        let mut collected = 0;
+        let frac = if config.imitation_rounds > 1 { round as f64 / (config.imitation_rounds - 1) as f64 } else { 0.0 };
+        opt.set_learning_rate(config.imitation_lr * (config.imitation_lr_end / config.imitation_lr).powf(frac));
         let t_collect = Instant::now();
-        while collected < config.imitation_samples {
-            let slots = envs.slots();
-            let (s, a) = envs.observe(&slots);
-            let student = if beta < 1.0 { policy.forward_host(&s, &a)?.0 } else { vec![[0.0; 2]; slots.len()] };
-            // One prediction of the other agents per world, shared by its robots.
-            let preds: Vec<Prediction> = envs.worlds.iter().map(|w| predict(w, expert.horizon_steps)).collect();
-            let mut actions = Vec::with_capacity(slots.len());
-            for (k, slot) in slots.iter().enumerate() {
-                let label = expert_label(&envs, &expert, &preds[slot.env], slot);
-                labels.extend_from_slice(&label);
-                actions.push(clip_action(if rng.gen::<f64>() < beta { label } else { student[k] }));
-            }
-            scans.extend_from_slice(&s);
-            aux.extend_from_slice(&a);
-            collected += slots.len();
-            envs.step(&slots, &actions);
-        }
+        let collected = collect_round(Some(policy), &mut envs, &expert, beta, config.imitation_samples, rng, &mut data)?;
         *done += collected;
         times.collect_s += t_collect.elapsed().as_secs_f64();
         let t_fit = Instant::now();
-        let loss = fit_imitation(policy, &mut opt, &scans, &aux, &labels, config, rng)?;
+        let loss = fit_imitation(policy, &mut opt, &data, config.imitation_epochs, config.minibatch, config.avoid_weight, rng)?;
         times.fit_s += t_fit.elapsed().as_secs_f64();
-        times.fit_passes += config.imitation_epochs * labels.len() / 2;
+        times.fit_passes += config.imitation_epochs * data.len();
+        if let Some(path) = &config.checkpoint {
+            policy.save(path)?;
+        }
         let (arr, col, tout) = envs.take_stats();
         let point = curve_point("imitation", *done, start, arr, col, tout, loss);
         progress(*done, total, &point);
@@ -229,20 +315,29 @@ fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &
     Ok(times)
 }
 
-/// Epochs of mean-squared error between the policy's mean and the labels.
-fn fit_imitation(policy: &Policy, opt: &mut AdamW, scans: &[f32], aux: &[f32], labels: &[f32], config: &TrainConfig, rng: &mut ChaCha8Rng) -> Result<f64> {
-    let n = labels.len() / 2;
+/// Epochs of (weighted) mean-squared error between the policy's mean and
+/// the labels; returns the last epoch's mean loss.
+pub fn fit_imitation(policy: &Policy, opt: &mut AdamW, data: &Dataset, epochs: usize, minibatch: usize, avoid_weight: f32, rng: &mut ChaCha8Rng) -> Result<f64> {
+    let n = data.len();
     let mut order: Vec<usize> = (0..n).collect();
     let mut last = 0.0;
-    for _ in 0..config.imitation_epochs {
+    let dev = policy.device().clone();
+    for _ in 0..epochs {
         order.shuffle(rng);
         let (mut sum, mut batches) = (0.0, 0);
-        for chunk in order.chunks(config.minibatch) {
-            let (s, a) = gather(scans, aux, chunk);
-            let l: Vec<f32> = chunk.iter().flat_map(|&i| [labels[2 * i], labels[2 * i + 1]]).collect();
-            let dev = policy.device();
-            let out = policy.forward(&Tensor::from_vec(s, (chunk.len(), STACK, BEAMS), dev)?, &Tensor::from_vec(a, (chunk.len(), AUX), dev)?)?;
-            let loss = (out.mean - Tensor::from_vec(l, (chunk.len(), 2), dev)?)?.sqr()?.mean_all()?;
+        for chunk in order.chunks(minibatch.max(1)) {
+            let (s, a) = gather(&data.scans, &data.aux, chunk);
+            let l: Vec<f32> = chunk.iter().flat_map(|&i| [data.labels[2 * i], data.labels[2 * i + 1]]).collect();
+            let out = policy.forward(&Tensor::from_vec(s, (chunk.len(), STACK, BEAMS), &dev)?, &Tensor::from_vec(a, (chunk.len(), AUX), &dev)?)?;
+            let err = (out.mean - Tensor::from_vec(l, (chunk.len(), 2), &dev)?)?.sqr()?;
+            let loss = if avoid_weight > 0.0 {
+                let w: Vec<f32> = chunk.iter().map(|&i| 1.0 + if data.avoiding[i] { avoid_weight } else { 0.0 }).collect();
+                let total: f32 = w.iter().sum();
+                let w = Tensor::from_vec(w, (chunk.len(), 1), &dev)?;
+                (err.broadcast_mul(&w)?.sum_all()? / (2.0 * total as f64))?
+            } else {
+                err.mean_all()?
+            };
             opt.backward_step(&loss)?;
             sum += loss.to_scalar::<f32>()? as f64;
             batches += 1;
@@ -250,6 +345,27 @@ fn fit_imitation(policy: &Policy, opt: &mut AdamW, scans: &[f32], aux: &[f32], l
         last = sum / batches.max(1) as f64;
     }
     Ok(last)
+}
+
+/// Mean-squared error of the policy's mean against the labels of `data`,
+/// over all samples and over the avoiding ones (no gradient).
+pub fn action_error(policy: &Policy, data: &Dataset) -> Result<(f64, f64)> {
+    let (mut all, mut avoid, mut n_avoid) = (0.0, 0.0, 0usize);
+    let per = STACK * BEAMS;
+    for start in (0..data.len()).step_by(512) {
+        let end = (start + 512).min(data.len());
+        let (mean, _, _) = policy.forward_host(&data.scans[start * per..end * per], &data.aux[start * AUX..end * AUX])?;
+        for (k, m) in mean.iter().enumerate() {
+            let i = start + k;
+            let e = ((m[0] - data.labels[2 * i]).powi(2) + (m[1] - data.labels[2 * i + 1]).powi(2)) as f64 / 2.0;
+            all += e;
+            if data.avoiding[i] {
+                avoid += e;
+                n_avoid += 1;
+            }
+        }
+    }
+    Ok((all / data.len().max(1) as f64, avoid / n_avoid.max(1) as f64))
 }
 
 fn gather(scans: &[f32], aux: &[f32], idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
@@ -282,7 +398,7 @@ struct Batch {
 
 #[allow(clippy::too_many_arguments)]
 fn ppo(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &mut Vec<CurvePoint>, done: &mut usize, total: usize, start: &Instant, progress: &mut dyn FnMut(usize, usize, &CurvePoint)) -> Result<()> {
-    let mut envs = Envs::new(config.envs, config.stage.max(1), config.seed ^ 0x5050, config.time_limit_s);
+    let mut envs = Envs::with_mix(config.envs, config.stage.max(1), config.share(config.stage.max(1)), config.seed ^ 0x5050, config.time_limit_s);
     let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: config.lr, weight_decay: 0.0, ..Default::default() })?;
     let mut ppo_done = 0;
     let mut first = true;
