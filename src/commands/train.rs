@@ -55,6 +55,10 @@ pub struct CrowdMoveArgs {
     /// Samples per gradient step (imitation and PPO).
     #[arg(long)]
     minibatch: Option<usize>,
+    /// The imitation loss: l1 (fits the median of the expert's commands) or
+    /// mse (their mean).
+    #[arg(long, value_parser = ["l1", "mse"])]
+    imitation_loss: Option<String>,
     /// Share of the training scenes that are circle crossings, 0..1
     /// (default: half of stage 1, 40 % of stage 2).
     #[arg(long)]
@@ -113,6 +117,9 @@ fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(config.imitation_lr > 0.0 && config.imitation_lr_end > 0.0, "imitation learning rates must be positive");
     if let Some(m) = args.minibatch {
         config.minibatch = m.max(1);
+    }
+    if let Some(l) = &args.imitation_loss {
+        config.imitation_loss = if l == "l1" { sheepdog_crowdmove::train::ImitationLoss::L1 } else { sheepdog_crowdmove::train::ImitationLoss::Mse };
     }
     if let Some(c) = args.crossing_share {
         anyhow::ensure!((0.0..=1.0).contains(&c), "--crossing-share must be within 0..1, not {c}");

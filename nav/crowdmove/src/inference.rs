@@ -58,20 +58,27 @@ pub struct CrowdMoveController {
 
 impl Controller for CrowdMoveController {
     fn actions(&mut self, world: &World) -> Vec<Action> {
-        let (mut scans, mut aux) = (Vec::new(), Vec::new());
-        for i in 0..world.robots.len() {
-            observation(world, i, &mut scans, &mut aux);
-        }
-        match self.policy.infer(&scans, &aux) {
-            Ok(a) => a
-                .iter()
-                .zip(&world.robots)
-                .map(|(a, r)| if r.status == Status::Active { Action::Unicycle { v: a[0] as f64, w: a[1] as f64 } } else { Action::Unicycle { v: 0.0, w: 0.0 } })
-                .collect(),
-            Err(e) => {
-                tracing::error!("crowdmove inference failed: {e}; robots stop");
-                vec![Action::Unicycle { v: 0.0, w: 0.0 }; world.robots.len()]
-            }
+        policy_actions(world, |s, a| self.policy.infer(s, a))
+    }
+}
+
+/// Every robot's observation in one batch through `infer` (action means),
+/// the means as unicycle commands for the active robots; the robots stop
+/// if inference fails.
+fn policy_actions(world: &World, infer: impl FnOnce(&[f32], &[f32]) -> Result<Vec<[f32; 2]>>) -> Vec<Action> {
+    let (mut scans, mut aux) = (Vec::new(), Vec::new());
+    for i in 0..world.robots.len() {
+        observation(world, i, &mut scans, &mut aux);
+    }
+    match infer(&scans, &aux) {
+        Ok(a) => a
+            .iter()
+            .zip(&world.robots)
+            .map(|(a, r)| if r.status == Status::Active { Action::Unicycle { v: a[0] as f64, w: a[1] as f64 } } else { Action::Unicycle { v: 0.0, w: 0.0 } })
+            .collect(),
+        Err(e) => {
+            tracing::error!("crowdmove inference failed: {e}; robots stop");
+            vec![Action::Unicycle { v: 0.0, w: 0.0 }; world.robots.len()]
         }
     }
 }
@@ -104,20 +111,6 @@ pub struct CandleController<'a> {
 
 impl Controller for CandleController<'_> {
     fn actions(&mut self, world: &World) -> Vec<Action> {
-        let (mut scans, mut aux) = (Vec::new(), Vec::new());
-        for i in 0..world.robots.len() {
-            observation(world, i, &mut scans, &mut aux);
-        }
-        match self.policy.forward_host(&scans, &aux) {
-            Ok((a, _, _)) => a
-                .iter()
-                .zip(&world.robots)
-                .map(|(a, r)| if r.status == Status::Active { Action::Unicycle { v: a[0] as f64, w: a[1] as f64 } } else { Action::Unicycle { v: 0.0, w: 0.0 } })
-                .collect(),
-            Err(e) => {
-                tracing::error!("crowdmove inference failed: {e}; robots stop");
-                vec![Action::Unicycle { v: 0.0, w: 0.0 }; world.robots.len()]
-            }
-        }
+        policy_actions(world, |s, a| Ok(self.policy.forward_host(s, a)?.0))
     }
 }

@@ -143,21 +143,12 @@ impl Policy {
     /// `scans` `[B, 3, 512]` (normalised), `aux` `[B, 4]` (goal distance,
     /// goal bearing, forward speed, yaw rate).
     ///
-    /// The convolutions run as one matrix product each over gathered
-    /// windows (im2col written with candle's narrow/reshape/cat): the same
-    /// maths as `Conv1d` (a test checks it against [`Policy::forward_conv`]),
-    /// but candle's Conv1d backward (a transposed convolution for the input
-    /// and a dilated convolution for the kernel) made fitting several times
-    /// slower than the products it amounts to.
+    /// candle's `Conv1d`: a hand-gathered im2col with one matrix product
+    /// per layer (tried, narrow/reshape/cat in candle) fitted at half its
+    /// speed on this machine (262 against 521 samples per second forward
+    /// and backward, batches of 256, one thread, measured side by side by
+    /// `examples/diagnose.rs`).
     pub fn forward(&self, scans: &Tensor, aux: &Tensor) -> Result<PolicyOut> {
-        let x = conv1d_as_matmul(scans, self.t("conv1.weight")?, self.t("conv1.bias")?, CONV1.2)?.relu()?;
-        let x = conv1d_as_matmul(&x, self.t("conv2.weight")?, self.t("conv2.bias")?, CONV2.2)?.relu()?;
-        self.head(&x.flatten_from(1)?, aux)
-    }
-
-    /// The same network with candle's `Conv1d` layers (the reference the
-    /// faster [`Policy::forward`] is tested against).
-    pub fn forward_conv(&self, scans: &Tensor, aux: &Tensor) -> Result<PolicyOut> {
         let x = self.conv("conv1", CONV1.2)?.forward(scans)?.relu()?;
         let x = self.conv("conv2", CONV2.2)?.forward(&x)?.relu()?;
         self.head(&x.flatten_from(1)?, aux)
@@ -185,27 +176,6 @@ impl Policy {
         let ls: Vec<f32> = out.log_std.to_vec1()?;
         Ok((mean.into_iter().map(|m| [m[0], m[1]]).collect(), out.value.to_vec1()?, [ls[0], ls[1]]))
     }
-}
-
-/// `nn.Conv1d` (no padding, no dilation) of `x` `[B, C, L]` with `weight`
-/// `[O, C, K]` as one matrix product: window `j` of every output position
-/// is `x[.., j + stride * p]`, gathered by a narrow and a reshape that
-/// keeps every `stride`-th element; returns `[B, O, L_out]`.
-pub fn conv1d_as_matmul(x: &Tensor, weight: &Tensor, bias: &Tensor, stride: usize) -> Result<Tensor> {
-    let (b, c, l) = x.dims3()?;
-    let (o, wc, k) = weight.dims3()?;
-    if wc != c || l < k || stride == 0 {
-        return Err(CrowdMoveError::Config(format!("conv1d: input {:?} does not fit weight {:?} with stride {stride}", x.dims(), weight.dims())));
-    }
-    let l_out = (l - k) / stride + 1;
-    // Pad so that every window's strided run of `stride * l_out` fits.
-    let need = k - 1 + stride * l_out;
-    let x = if need > l { Tensor::cat(&[x, &Tensor::zeros((b, c, need - l), x.dtype(), x.device())?], 2)? } else { x.clone() };
-    let taps: Vec<Tensor> = (0..k).map(|j| x.narrow(2, j, stride * l_out)?.reshape((b, c, l_out, stride))?.narrow(3, 0, 1)).collect::<candle_core::Result<_>>()?;
-    // [B, C, L_out, K] -> [B, L_out, C, K] -> [B * L_out, C * K], the order of the weight's rows.
-    let cols = Tensor::cat(&taps, 3)?.permute((0, 2, 1, 3))?.reshape((b * l_out, c * k))?;
-    let y = cols.matmul(&weight.reshape((o, c * k))?.t()?)?.broadcast_add(bias)?;
-    Ok(y.reshape((b, l_out, o))?.transpose(1, 2)?.contiguous()?)
 }
 
 /// Log density of `actions` `[B, 2]` under independent normals.

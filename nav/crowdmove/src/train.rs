@@ -48,6 +48,8 @@ pub struct TrainConfig {
     /// it would in free space (it slows or turns away for someone): they
     /// are a small share of the steps but the whole point of the policy.
     pub avoid_weight: f32,
+    /// The imitation loss between the policy's mean and the expert's command.
+    pub imitation_loss: ImitationLoss,
     /// Share of the training scenes that are circle crossings (None: the
     /// stage's default, [`crate::scenes::default_crossing_share`]).
     pub crossing_share: Option<f64>,
@@ -82,12 +84,31 @@ impl Default for TrainConfig {
             imitation_lr: 1e-3,
             imitation_lr_end: 1e-3,
             avoid_weight: 0.0,
+            imitation_loss: ImitationLoss::Mse,
             crossing_share: None,
             ppo_log_std: -1.6,
             time_limit_s: 40.0,
             checkpoint: None,
         }
     }
+}
+
+/// How imitation compares the policy's mean with the expert's command.
+///
+/// The expert's commands are nearly bang-bang (its yaw rate is at the
+/// +-1 rad/s limit in most steps, it either keeps its speed or stops) and
+/// which way it turns flips with small changes of the scene that three
+/// scans hardly show. Squared error fits the mean of such labels: a yaw
+/// rate near 0 between "pass left" and "pass right", a speed between "go"
+/// and "stop", which drives the student straight into the pedestrian.
+/// Absolute error fits their median: the command most of the similar
+/// states got, one side or the other.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum ImitationLoss {
+    /// Mean squared error (fits the mean of the labels).
+    Mse,
+    /// Mean absolute error (fits their median).
+    L1,
 }
 
 impl TrainConfig {
@@ -301,7 +322,7 @@ fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &
         *done += collected;
         times.collect_s += t_collect.elapsed().as_secs_f64();
         let t_fit = Instant::now();
-        let loss = fit_imitation(policy, &mut opt, &data, config.imitation_epochs, config.minibatch, config.avoid_weight, rng)?;
+        let loss = fit_imitation(policy, &mut opt, &data, config.imitation_epochs, config.minibatch, config.avoid_weight, config.imitation_loss, rng)?;
         times.fit_s += t_fit.elapsed().as_secs_f64();
         times.fit_passes += config.imitation_epochs * data.len();
         if let Some(path) = &config.checkpoint {
@@ -315,9 +336,10 @@ fn imitate(policy: &Policy, config: &TrainConfig, rng: &mut ChaCha8Rng, curve: &
     Ok(times)
 }
 
-/// Epochs of (weighted) mean-squared error between the policy's mean and
+/// Epochs of the (weighted) imitation loss between the policy's mean and
 /// the labels; returns the last epoch's mean loss.
-pub fn fit_imitation(policy: &Policy, opt: &mut AdamW, data: &Dataset, epochs: usize, minibatch: usize, avoid_weight: f32, rng: &mut ChaCha8Rng) -> Result<f64> {
+#[allow(clippy::too_many_arguments)]
+pub fn fit_imitation(policy: &Policy, opt: &mut AdamW, data: &Dataset, epochs: usize, minibatch: usize, avoid_weight: f32, loss_kind: ImitationLoss, rng: &mut ChaCha8Rng) -> Result<f64> {
     let n = data.len();
     let mut order: Vec<usize> = (0..n).collect();
     let mut last = 0.0;
@@ -329,7 +351,11 @@ pub fn fit_imitation(policy: &Policy, opt: &mut AdamW, data: &Dataset, epochs: u
             let (s, a) = gather(&data.scans, &data.aux, chunk);
             let l: Vec<f32> = chunk.iter().flat_map(|&i| [data.labels[2 * i], data.labels[2 * i + 1]]).collect();
             let out = policy.forward(&Tensor::from_vec(s, (chunk.len(), STACK, BEAMS), &dev)?, &Tensor::from_vec(a, (chunk.len(), AUX), &dev)?)?;
-            let err = (out.mean - Tensor::from_vec(l, (chunk.len(), 2), &dev)?)?.sqr()?;
+            let diff = (out.mean - Tensor::from_vec(l, (chunk.len(), 2), &dev)?)?;
+            let err = match loss_kind {
+                ImitationLoss::Mse => diff.sqr()?,
+                ImitationLoss::L1 => diff.abs()?,
+            };
             let loss = if avoid_weight > 0.0 {
                 let w: Vec<f32> = chunk.iter().map(|&i| 1.0 + if data.avoiding[i] { avoid_weight } else { 0.0 }).collect();
                 let total: f32 = w.iter().sum();

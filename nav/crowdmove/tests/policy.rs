@@ -94,43 +94,15 @@ fn training_is_deterministic_per_seed_and_imitation_fits_the_expert() {
     assert_ne!(w(&a), w(&c));
 }
 
-/// The matmul convolutions of `Policy::forward` are candle's Conv1d: the
-/// same outputs and the same gradients on every tensor.
-#[test]
-fn matmul_convolutions_equal_candle_conv1d_forward_and_backward() {
-    use candle_core::Tensor;
-    let policy = Policy::init(&mut sheepdog_crowdmove::rng(8)).unwrap();
-    let (scans, aux) = inputs(6, 21);
-    let dev = policy.device().clone();
-    let s = Tensor::from_slice(&scans, (6, STACK, BEAMS), &dev).unwrap();
-    let a = Tensor::from_slice(&aux, (6, 4), &dev).unwrap();
-    let fast = policy.forward(&s, &a).unwrap();
-    let slow = policy.forward_conv(&s, &a).unwrap();
-    let diff = |x: &Tensor, y: &Tensor| -> f32 { (x - y).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap() };
-    assert!(diff(&fast.mean, &slow.mean) < 1e-5 && diff(&fast.value, &slow.value) < 1e-5);
-    // A loss that reaches every head: the value plus the means.
-    let loss = |o: &sheepdog_crowdmove::policy::PolicyOut| (o.value.sum_all().unwrap() + o.mean.sqr().unwrap().sum_all().unwrap()).unwrap();
-    let (gf, gs) = (loss(&fast).backward().unwrap(), loss(&slow).backward().unwrap());
-    for (name, v) in &policy.vars {
-        if name == "log_std" {
-            continue;
-        }
-        let (x, y) = (gf.get(v).unwrap_or_else(|| panic!("no gradient for {name}")), gs.get(v).unwrap());
-        let scale = y.abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap();
-        assert!(scale > 0.0, "{name}: zero gradient");
-        assert!(diff(x, y) <= 1e-4 * scale.max(1.0), "{name}: gradients differ by {} (scale {scale})", diff(x, y));
-    }
-}
-
 /// The network and the loss can represent the expert: fitted on 128
 /// expert-labelled states it reproduces their labels (an error far below
 /// the free-space command's, which ignores the scans).
 #[test]
 fn imitation_overfits_a_small_set_of_expert_states() {
-    use candle_nn::{AdamW, ParamsAdamW};
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
     use sheepdog_crowdmove::expert::PrivilegedExpert;
     use sheepdog_crowdmove::rollout::Envs;
-    use sheepdog_crowdmove::train::{action_error, collect_round, fit_imitation, Dataset};
+    use sheepdog_crowdmove::train::{action_error, collect_round, fit_imitation, Dataset, ImitationLoss};
     let mut rng = sheepdog_crowdmove::rng(4);
     let mut full = Dataset::default();
     collect_round(None, &mut Envs::new(4, 1, 4, 40.0), &PrivilegedExpert::default(), 1.0, 1200, &mut rng, &mut full).unwrap();
@@ -141,7 +113,7 @@ fn imitation_overfits_a_small_set_of_expert_states() {
     let policy = Policy::init(&mut sheepdog_crowdmove::rng(2)).unwrap();
     let (before, _) = action_error(&policy, &data).unwrap();
     let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() }).unwrap();
-    fit_imitation(&policy, &mut opt, &data, 120, 32, 0.0, &mut rng).unwrap();
+    fit_imitation(&policy, &mut opt, &data, 120, 32, 0.0, ImitationLoss::Mse, &mut rng).unwrap();
     let (all, avoid) = action_error(&policy, &data).unwrap();
     assert!(all < 0.01 && avoid < 0.03, "after fitting: mse {all} (avoiding {avoid}), before {before}");
     assert!(before > 0.1, "the fresh net is not already there: {before}");
