@@ -72,6 +72,10 @@ fn main() {
     if let Some(old) = a.get(7) {
         let p = Policy::load(std::path::Path::new(old)).unwrap();
         println!("{old} on the held-out states: (all, avoiding) {:?}", action_error(&p, &held).unwrap());
+        // The same states with every beam free: how much the scans matter to it.
+        let mut blind = held.clone();
+        blind.scans.iter_mut().for_each(|x| *x = 0.5);
+        println!("{old} on the same states with empty scans: {:?}", action_error(&p, &blind).unwrap());
         if epochs == 0 {
             let sc = CircleCrossing { kinematics: Kinematics::Unicycle, ..Default::default() };
             println!("{old}, closed loop, tuning seed 7, 100 crossings: {:?}", crowdnav(&sc, 100, 7, &mut CandleController { policy: &p }, &|| {}));
@@ -88,6 +92,7 @@ fn main() {
             critical_states(&Policy::load(std::path::Path::new(old)).unwrap(), &expert, &sc);
             return;
         }
+        chatter(&expert, &sc);
         for range in [f64::INFINITY, 8.0, 6.0, 4.0, 3.0] {
             let mut c = RangeLimited { expert: PrivilegedExpert::default(), range_m: range };
             println!("expert seeing pedestrians within {range} m, seed 7, 100 crossings: {:?}", crowdnav(&sc, 100, 7, &mut c, &|| {}));
@@ -204,4 +209,28 @@ fn critical_states(p: &Policy, expert: &PrivilegedExpert, sc: &CircleCrossing) {
     };
     summary("steps before the last 1 s of collided episodes (and all of the others)", &far);
     summary("last 1 s before each collision", &near);
+}
+
+/// How often the expert's own yaw rate flips between the two limits from
+/// one step to the next on its crossings of seed 7: labels that zigzag.
+pub fn chatter(expert: &PrivilegedExpert, sc: &CircleCrossing) {
+    use sheepdog_crowdmove::controller::Controller;
+    let config = sheepdog_crowdmove::world::WorldConfig::default();
+    let mut e = expert.clone();
+    let (mut steps, mut hard, mut flips) = (0usize, 0usize, 0usize);
+    for k in 0..100u64 {
+        let mut rng = sheepdog_crowdmove::rng(sheepdog_crowdmove::eval::eval_stream(7, k));
+        let mut world = sc.build(&mut rng, &config);
+        let mut last = 0.0f64;
+        while !world.all_done() && world.time_s < sc.time_limit_s - 1e-9 {
+            let acts = e.actions(&world);
+            let sheepdog_crowdmove::world::Action::Unicycle { w, .. } = acts[0] else { break };
+            steps += 1;
+            hard += usize::from(w.abs() > 0.5);
+            flips += usize::from(w.abs() > 0.5 && last.abs() > 0.5 && w * last < 0.0);
+            last = w;
+            world.step(&acts);
+        }
+    }
+    println!("expert on its own crossings (seed 7): {steps} steps, |w| > 0.5 in {:.2}, flips from one limit to the other in {:.2} of the steps", hard as f64 / steps as f64, flips as f64 / steps as f64);
 }

@@ -118,3 +118,34 @@ fn imitation_overfits_a_small_set_of_expert_states() {
     assert!(all < 0.01 && avoid < 0.03, "after fitting: mse {all} (avoiding {avoid}), before {before}");
     assert!(before > 0.1, "the fresh net is not already there: {before}");
 }
+
+/// Why the imitation loss is L1: one observation labelled "turn left, go"
+/// in 6 of 10 copies and "turn right, stop" in 4 (the expert's two ways
+/// past a pedestrian). Squared error fits the mean of the labels, a
+/// nearly straight, half-speed command between the two; absolute error
+/// fits the median, the majority's command.
+#[test]
+fn l1_imitation_commits_to_the_majority_command_where_mse_averages() {
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use sheepdog_crowdmove::expert::PrivilegedExpert;
+    use sheepdog_crowdmove::rollout::Envs;
+    use sheepdog_crowdmove::train::{collect_round, fit_imitation, Dataset, ImitationLoss};
+    let mut rng = sheepdog_crowdmove::rng(4);
+    let mut one = Dataset::default();
+    collect_round(None, &mut Envs::new(1, 1, 4, 40.0), &PrivilegedExpert::default(), 1.0, 1, &mut rng, &mut one).unwrap();
+    let mut data = one.subset(&[0; 10]);
+    for k in 0..10 {
+        let label = if k < 6 { [1.0, 0.9] } else { [0.0, -0.9] };
+        data.labels[2 * k..2 * k + 2].copy_from_slice(&label);
+    }
+    let fit = |loss: ImitationLoss| -> [f32; 2] {
+        let policy = Policy::init(&mut sheepdog_crowdmove::rng(2)).unwrap();
+        let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() }).unwrap();
+        fit_imitation(&policy, &mut opt, &data, 300, 10, 0.0, loss, &mut sheepdog_crowdmove::rng(3)).unwrap();
+        policy.forward_host(&data.scans[..STACK * BEAMS], &data.aux[..4]).unwrap().0[0]
+    };
+    let (mse, l1) = (fit(ImitationLoss::Mse), fit(ImitationLoss::L1));
+    // The mean of the labels: speed 0.6, yaw rate 0.18.
+    assert!((mse[0] - 0.6).abs() < 0.1 && (mse[1] - 0.18).abs() < 0.1, "mse fit {mse:?}");
+    assert!(l1[0] > 0.85 && l1[1] > 0.75, "l1 fit {l1:?}");
+}
