@@ -57,7 +57,7 @@ pub struct CrowdMoveArgs {
     minibatch: Option<usize>,
     /// The imitation loss: l1 (fits the median of the expert's commands) or
     /// mse (their mean).
-    #[arg(long, value_parser = ["l1", "mse"])]
+    #[arg(long)]
     imitation_loss: Option<String>,
     /// Share of the training scenes that are circle crossings, 0..1
     /// (default: half of stage 1, 40 % of stage 2).
@@ -119,7 +119,11 @@ fn run_crowdmove(args: CrowdMoveArgs) -> anyhow::Result<ExitCode> {
         config.minibatch = m.max(1);
     }
     if let Some(l) = &args.imitation_loss {
-        config.imitation_loss = if l == "l1" { sheepdog_crowdmove::train::ImitationLoss::L1 } else { sheepdog_crowdmove::train::ImitationLoss::Mse };
+        config.imitation_loss = match l.as_str() {
+            "l1" => sheepdog_crowdmove::train::ImitationLoss::L1,
+            "mse" => sheepdog_crowdmove::train::ImitationLoss::Mse,
+            _ => anyhow::bail!("--imitation-loss must be l1 or mse, not {l}"),
+        };
     }
     if let Some(c) = args.crossing_share {
         anyhow::ensure!((0.0..=1.0).contains(&c), "--crossing-share must be within 0..1, not {c}");
