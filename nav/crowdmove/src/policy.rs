@@ -142,11 +142,22 @@ impl Policy {
 
     /// `scans` `[B, 3, 512]` (normalised), `aux` `[B, 4]` (goal distance,
     /// goal bearing, forward speed, yaw rate).
+    ///
+    /// candle's `Conv1d`: a hand-gathered im2col with one matrix product
+    /// per layer (tried, narrow/reshape/cat in candle) fitted at half its
+    /// speed on this machine (262 against 521 samples per second forward
+    /// and backward, batches of 256, one thread, measured side by side by
+    /// `examples/diagnose.rs`).
     pub fn forward(&self, scans: &Tensor, aux: &Tensor) -> Result<PolicyOut> {
         let x = self.conv("conv1", CONV1.2)?.forward(scans)?.relu()?;
         let x = self.conv("conv2", CONV2.2)?.forward(&x)?.relu()?;
-        let x = x.flatten_from(1)?;
-        let x = self.linear("fc1")?.forward(&x)?.relu()?;
+        self.head(&x.flatten_from(1)?, aux)
+    }
+
+    /// FC 256 on the flattened convolution features, the join with `aux`,
+    /// FC 128 and the three heads.
+    fn head(&self, x: &Tensor, aux: &Tensor) -> Result<PolicyOut> {
+        let x = self.linear("fc1")?.forward(x)?.relu()?;
         let x = Tensor::cat(&[&x, aux], D::Minus1)?;
         let h = self.linear("fc2")?.forward(&x)?.relu()?;
         let v = candle_nn::ops::sigmoid(&self.linear("actor_v")?.forward(&h)?)?;
