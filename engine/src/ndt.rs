@@ -114,6 +114,12 @@ pub struct NdtScoreConfig {
     pub d1: f64,
     pub d2: f64,
     pub neighbours: NdtNeighbours,
+    /// Only x, y and yaw are solved (a robot on the ground): the CPU
+    /// reference sums only their gradient and Hessian entries (6 of the 21
+    /// Hessian terms, one of the three rotation derivatives) and leaves the
+    /// others zero; the GPU kernel fills all of them (an optimiser solving
+    /// planar ignores the rest either way).
+    pub planar: bool,
 }
 
 /// Score, gradient and Hessian by the six pose parameters (x, y, z, then
@@ -167,9 +173,17 @@ pub fn ndt_score_cpu(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivati
     use rayon::prelude::*;
     // Chunks summed in a fixed order, so the result does not depend on the
     // thread count.
-    let parts: Vec<NdtSums> = points.par_chunks(512).map(|c| score_chunk(grid, c, pose, config, with_hessian)).collect();
+    let parts: Vec<NdtSums> = points.par_chunks(CPU_CHUNK).map(|c| score_chunk(grid, c, None, pose, config, with_hessian)).collect();
+    add_chunks(&parts)
+}
+
+/// Points per chunk of the CPU reference (the unit of its fixed summation order).
+const CPU_CHUNK: usize = 512;
+
+/// The chunks' sums in order, the Hessian's lower triangle mirrored.
+fn add_chunks(parts: &[NdtSums]) -> NdtSums {
     let mut s = NdtSums::default();
-    for p in &parts {
+    for p in parts {
         s.score += p.score;
         for k in 0..6 {
             s.gradient[k] += p.gradient[k];
@@ -186,10 +200,130 @@ pub fn ndt_score_cpu(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivati
     s
 }
 
+/// A scan point's neighbour voxels as last looked up: the voxel key it fell
+/// in and the voxels found around that key, in the neighbourhood's order.
+/// Between Newton iterations a pose moves by centimetres and most points
+/// stay in their voxel, so the hash probes (random reads over a table of
+/// megabytes) are made again only for the points that moved to another one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct NeighbourSlot {
+    key: [i32; 3],
+    n: u8,
+    voxels: [u32; 7],
+}
+
+impl NeighbourSlot {
+    /// No key yet (every real key is looked up).
+    const EMPTY: Self = Self { key: [i32::MIN; 3], n: u8::MAX, voxels: [0; 7] };
+
+    fn voxels(&self) -> &[u32] {
+        &self.voxels[..self.n as usize]
+    }
+}
+
+/// The voxels around `key` in the neighbourhood's order: from `slot` when
+/// it holds that key, else looked up (and `slot` updated).
+fn neighbours_of(grid: &NdtGrid, key: [i32; 3], neighbours: NdtNeighbours, slot: Option<&mut NeighbourSlot>) -> NeighbourSlot {
+    if let Some(s) = &slot {
+        if s.key == key && s.n != u8::MAX {
+            return **s;
+        }
+    }
+    let mut found = NeighbourSlot { key, n: 0, voxels: [0; 7] };
+    for off in neighbours.offsets() {
+        if let Some(v) = grid.lookup([key[0] + off[0], key[1] + off[1], key[2] + off[2]]) {
+            found.voxels[found.n as usize] = v as u32;
+            found.n += 1;
+        }
+    }
+    if let Some(s) = slot {
+        *s = found;
+    }
+    found
+}
+
+/// The CPU backend's scorer: [`ndt_score_cpu`]'s sums (bit for bit: the same
+/// chunks, terms and order) over the thread pool or on the calling thread,
+/// with each point's neighbour voxels kept from the last evaluation.
+#[derive(Clone, Debug)]
+pub struct CpuNdtScorer {
+    grid: Arc<NdtGrid>,
+    points: Vec<[f32; 3]>,
+    cache: Vec<NeighbourSlot>,
+    /// The neighbourhood the cache was filled with.
+    cached_for: Option<NdtNeighbours>,
+    /// Over the thread pool (the default) or on the calling thread alone:
+    /// for a scan of a few thousand points (a localiser's sweep, about a
+    /// millisecond a pass) the pool's hand-off and its idle workers'
+    /// spinning cost more CPU than a second core saves on a shared
+    /// machine, and the caller's thread CPU time is then the whole cost.
+    /// The sums are the same either way (fixed chunks, fixed order).
+    pub parallel: bool,
+}
+
+impl CpuNdtScorer {
+    pub fn new(grid: Arc<NdtGrid>) -> Self {
+        Self { grid, points: Vec::new(), cache: Vec::new(), cached_for: None, parallel: true }
+    }
+
+    pub fn set_points(&mut self, points: &[[f32; 3]]) {
+        self.points.clear();
+        self.points.extend_from_slice(points);
+        self.cache.clear();
+        self.cache.resize(points.len(), NeighbourSlot::EMPTY);
+    }
+
+    /// The cache emptied when the neighbourhood changed.
+    fn cache_for(&mut self, neighbours: NdtNeighbours) {
+        if self.cached_for != Some(neighbours) {
+            self.cache.iter_mut().for_each(|s| *s = NeighbourSlot::EMPTY);
+            self.cached_for = Some(neighbours);
+        }
+    }
+
+    pub fn score(&mut self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+        use rayon::prelude::*;
+        self.cache_for(config.neighbours);
+        let grid = &*self.grid;
+        let parts: Vec<NdtSums> = if self.parallel {
+            self.points.par_chunks(CPU_CHUNK).zip(self.cache.par_chunks_mut(CPU_CHUNK)).map(|(p, c)| score_chunk(grid, p, Some(c), pose, config, with_hessian)).collect()
+        } else {
+            self.points.chunks(CPU_CHUNK).zip(self.cache.chunks_mut(CPU_CHUNK)).map(|(p, c)| score_chunk(grid, p, Some(c), pose, config, with_hessian)).collect()
+        };
+        add_chunks(&parts)
+    }
+
+    /// Per point (in the order given to `set_points`) the best neighbour
+    /// voxel's score term `-d1 exp(-d2 q / 2)` at `pose`, None where the
+    /// point has no neighbour voxel: the terms of Autoware's NVTL, through
+    /// the same neighbour cache (after a Newton run at its last pose, no
+    /// probe at all).
+    pub fn best_terms(&mut self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, out: &mut Vec<Option<f64>>) {
+        self.cache_for(config.neighbours);
+        let grid = &*self.grid;
+        out.clear();
+        out.extend(self.points.iter().zip(self.cache.iter_mut()).map(|(p, slot)| {
+            let x = p.map(|v| v as f64);
+            let r = mat_vec(&pose.rotation, x);
+            let y = [r[0] + pose.translation[0], r[1] + pose.translation[1], r[2] + pose.translation[2]];
+            let found = neighbours_of(grid, grid.key_of(y), config.neighbours, Some(slot));
+            found.voxels().iter().map(|&v| {
+                let (m, ic) = (grid.means[v as usize], &grid.inv_covs[v as usize]);
+                let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
+                -config.d1 * (-config.d2 * dot(d, sym_vec(ic, d)) / 2.0).exp()
+            }).reduce(f64::max)
+        }));
+    }
+}
+
 /// The upper triangle of the Hessian only.
-fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+/// `cache`, when given, holds one slot per point of `points`.
+fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], mut cache: Option<&mut [NeighbourSlot]>, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+    if config.planar {
+        return score_chunk_planar(grid, points, cache, pose, config, with_hessian);
+    }
     let mut s = NdtSums::default();
-    for p in points.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+    for (i, p) in points.iter().enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())) {
         let x = p.map(|v| v as f64);
         let r = mat_vec(&pose.rotation, x);
         let y = [r[0] + pose.translation[0], r[1] + pose.translation[1], r[2] + pose.translation[2]];
@@ -197,9 +331,9 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, c
         // are made when a Hessian term first needs them.
         let ja: [[f64; 3]; 3] = [0, 1, 2].map(|a| mat_vec(&pose.d_rotation[a], x));
         let mut hab: Option<[[f64; 3]; 6]> = None;
-        let key = grid.key_of(y);
-        for off in config.neighbours.offsets() {
-            let Some(v) = grid.lookup([key[0] + off[0], key[1] + off[1], key[2] + off[2]]) else { continue };
+        let found = neighbours_of(grid, grid.key_of(y), config.neighbours, cache.as_deref_mut().map(|c| &mut c[i]));
+        for &v in found.voxels() {
+            let v = v as usize;
             let m = grid.means[v];
             let ic = &grid.inv_covs[v];
             let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
@@ -239,6 +373,57 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], pose: &NdtPoseDerivatives, c
             }
         }
     }
+    s
+}
+
+/// [`score_chunk`]'s terms for x, y and yaw alone (indices 0, 1, 5): the
+/// same closed forms with the yaw column of the point Jacobian and its
+/// second derivative only (`d_rotation[2]`, `d2_rotation[5]`); the other
+/// entries stay zero.
+fn score_chunk_planar(grid: &NdtGrid, points: &[[f32; 3]], mut cache: Option<&mut [NeighbourSlot]>, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> NdtSums {
+    let mut s = NdtSums::default();
+    let (mut g, mut h) = ([0.0f64; 3], [0.0f64; 6]);
+    for (i, p) in points.iter().enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())) {
+        let x = p.map(|v| v as f64);
+        let r = mat_vec(&pose.rotation, x);
+        let y = [r[0] + pose.translation[0], r[1] + pose.translation[1], r[2] + pose.translation[2]];
+        let jy = mat_vec(&pose.d_rotation[2], x);
+        let mut hyy: Option<[f64; 3]> = None;
+        let found = neighbours_of(grid, grid.key_of(y), config.neighbours, cache.as_deref_mut().map(|c| &mut c[i]));
+        for &v in found.voxels() {
+            let v = v as usize;
+            let m = grid.means[v];
+            let ic = &grid.inv_covs[v];
+            let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
+            let cd = sym_vec(ic, d);
+            let e = (-config.d2 * dot(d, cd) / 2.0).exp();
+            let e2 = config.d2 * e;
+            if !(0.0..=1.0).contains(&e2) {
+                continue;
+            }
+            s.score += -config.d1 * e;
+            let f = config.d1 * e2;
+            let a = [cd[0], cd[1], dot(cd, jy)];
+            g[0] += f * a[0];
+            g[1] += f * a[1];
+            g[2] += f * a[2];
+            if !with_hessian {
+                continue;
+            }
+            let hy = *hyy.get_or_insert_with(|| mat_vec(&pose.d2_rotation[5], x));
+            let cj = sym_vec(ic, jy);
+            let d2 = config.d2;
+            // (x,x) (x,y) (y,y) (x,yaw) (y,yaw) (yaw,yaw)
+            h[0] += f * (-d2 * a[0] * a[0] + ic[0]);
+            h[1] += f * (-d2 * a[0] * a[1] + ic[1]);
+            h[2] += f * (-d2 * a[1] * a[1] + ic[3]);
+            h[3] += f * (-d2 * a[0] * a[2] + cj[0]);
+            h[4] += f * (-d2 * a[1] * a[2] + cj[1]);
+            h[5] += f * (-d2 * a[2] * a[2] + dot(cd, hy) + dot(jy, cj));
+        }
+    }
+    (s.gradient[0], s.gradient[1], s.gradient[5]) = (g[0], g[1], g[2]);
+    (s.hessian[0][0], s.hessian[0][1], s.hessian[1][1], s.hessian[0][5], s.hessian[1][5], s.hessian[5][5]) = (h[0], h[1], h[2], h[3], h[4], h[5]);
     s
 }
 
@@ -434,23 +619,31 @@ impl GpuNdtScorer {
 /// NDT scoring on whatever backend a [`Device`] is.
 pub enum NdtScorerEngine {
     Gpu(Box<GpuNdtScorer>),
-    Cpu { grid: Arc<NdtGrid>, points: Vec<[f32; 3]> },
+    Cpu(CpuNdtScorer),
 }
 
 impl NdtScorerEngine {
     pub fn new(device: &Device, grid: Arc<NdtGrid>, max_points: usize) -> Result<Self> {
         Ok(match device {
             Device::Gpu(ctx) => NdtScorerEngine::Gpu(Box::new(GpuNdtScorer::new(ctx.clone(), &grid, max_points)?)),
-            Device::Cpu => NdtScorerEngine::Cpu { grid, points: Vec::new() },
+            Device::Cpu => NdtScorerEngine::Cpu(CpuNdtScorer::new(grid)),
         })
+    }
+
+    /// On the CPU backend: score over the thread pool (the default) or on
+    /// the calling thread alone (see [`CpuNdtScorer::parallel`]); the
+    /// GPU adapter ignores it.
+    pub fn set_parallel(&mut self, on: bool) {
+        if let NdtScorerEngine::Cpu(c) = self {
+            c.parallel = on;
+        }
     }
 
     pub fn set_points(&mut self, points: &[[f32; 3]]) -> Result<()> {
         match self {
             NdtScorerEngine::Gpu(g) => g.set_points(points),
-            NdtScorerEngine::Cpu { points: p, .. } => {
-                p.clear();
-                p.extend_from_slice(points);
+            NdtScorerEngine::Cpu(c) => {
+                c.set_points(points);
                 Ok(())
             }
         }
@@ -459,7 +652,15 @@ impl NdtScorerEngine {
     pub fn score(&mut self, pose: &NdtPoseDerivatives, config: &NdtScoreConfig, with_hessian: bool) -> Result<NdtSums> {
         match self {
             NdtScorerEngine::Gpu(g) => g.score(pose, config, with_hessian),
-            NdtScorerEngine::Cpu { grid, points } => Ok(ndt_score_cpu(grid, points, pose, config, with_hessian)),
+            NdtScorerEngine::Cpu(c) => Ok(c.score(pose, config, with_hessian)),
+        }
+    }
+
+    /// The CPU scorer, when this is one (the GPU adapter keeps no scan on the host).
+    pub fn cpu(&mut self) -> Option<&mut CpuNdtScorer> {
+        match self {
+            NdtScorerEngine::Cpu(c) => Some(c),
+            NdtScorerEngine::Gpu(_) => None,
         }
     }
 }

@@ -9,7 +9,7 @@ use std::mem::{offset_of, size_of};
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
-use sheepdog_engine::ndt::{ndt_score_cpu, NdtGpuVoxel, NdtGrid, NdtNeighbours, NdtParams, NdtPoseDerivatives, NdtScoreConfig, NdtScorerEngine, NdtSums};
+use sheepdog_engine::ndt::{ndt_score_cpu, CpuNdtScorer, NdtGpuVoxel, NdtGrid, NdtNeighbours, NdtParams, NdtPoseDerivatives, NdtScoreConfig, NdtScorerEngine, NdtSums};
 use sheepdog_engine::BackendKind;
 
 type M3 = [[f64; 3]; 3];
@@ -92,7 +92,7 @@ fn check_backend(kind: BackendKind) {
         let mut scorer = NdtScorerEngine::new(&dev, grid.clone(), 8000).unwrap();
         scorer.set_points(&points).unwrap();
         for neighbours in [NdtNeighbours::Direct7, NdtNeighbours::Direct1] {
-            let config = NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours };
+            let config = NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours, planar: false };
             let want = ndt_score_cpu(&grid, &points, &pose, &config, true);
             assert!(want.score > 100.0, "the case must exercise many voxels: {}", want.score);
             let got = scorer.score(&pose, &config, true).unwrap();
@@ -107,7 +107,7 @@ fn check_backend(kind: BackendKind) {
         }
         // An empty scan scores zero.
         scorer.set_points(&[]).unwrap();
-        let config = NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours: NdtNeighbours::Direct7 };
+        let config = NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours: NdtNeighbours::Direct7, planar: false };
         assert_eq!(scorer.score(&pose, &config, true).unwrap(), NdtSums::default());
     }
 }
@@ -120,6 +120,67 @@ fn gpu_scores_match_the_f64_reference() {
 #[test]
 fn cpu_backend_scores_match_the_f64_reference() {
     check_backend(BackendKind::Cpu);
+}
+
+/// The planar reference: x, y and yaw's entries are the full reference's
+/// (to rounding), every other entry zero, the score the same.
+#[test]
+fn the_planar_reference_keeps_the_full_references_x_y_yaw_terms() {
+    let (grid, points, pose) = case(5, [-50, 70, 0], 0.5, 6000);
+    for neighbours in [NdtNeighbours::Direct7, NdtNeighbours::Direct1] {
+        let full = ndt_score_cpu(&grid, &points, &pose, &NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours, planar: false }, true);
+        let planar = ndt_score_cpu(&grid, &points, &pose, &NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours, planar: true }, true);
+        assert!(full.score > 100.0 && (planar.score - full.score).abs() <= 1e-12 * full.score.abs(), "{} vs {}", planar.score, full.score);
+        let solved = [0usize, 1, 5];
+        for k in 0..6 {
+            let want = if solved.contains(&k) { full.gradient[k] } else { 0.0 };
+            assert!((planar.gradient[k] - want).abs() <= 1e-9 * full.gradient[k].abs().max(1.0), "gradient {k}: {} vs {want}", planar.gradient[k]);
+            for l in 0..6 {
+                let want = if solved.contains(&k) && solved.contains(&l) { full.hessian[k][l] } else { 0.0 };
+                assert!((planar.hessian[k][l] - want).abs() <= 1e-9 * full.hessian[k][l].abs().max(1.0), "hessian {k}{l}: {} vs {want}", planar.hessian[k][l]);
+            }
+        }
+        let lean = ndt_score_cpu(&grid, &points, &pose, &NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours, planar: true }, false);
+        assert_eq!((lean.score, lean.gradient), (planar.score, planar.gradient));
+        assert!(lean.hessian.iter().flatten().all(|v| *v == 0.0));
+    }
+}
+
+/// The CPU backend's scorer (each point's neighbour voxels kept from the
+/// last evaluation; over the pool or on one thread) gives the reference's
+/// sums bit for bit along a run of poses that moves points into other
+/// voxels, across a change of neighbourhood and of scan, planar or not.
+#[test]
+fn the_cached_cpu_scorer_equals_the_reference_bit_for_bit() {
+    let (grid, points, pose) = case(6, [-50, 70, 0], 0.5, 5000);
+    let grid = Arc::new(grid);
+    let moved = |k: usize| {
+        let mut p = pose;
+        // Up to 0.4 voxels along x and y: many points change voxel.
+        p.translation[0] += 0.02 * k as f64 * grid.resolution_m;
+        p.translation[1] -= 0.015 * k as f64 * grid.resolution_m;
+        p.rotation = mul(&rot_z(0.002 * k as f64), &pose.rotation);
+        p
+    };
+    for parallel in [false, true] {
+        let mut scorer = CpuNdtScorer::new(grid.clone());
+        scorer.parallel = parallel;
+        for (scan, half) in [(&points[..], false), (&points[..2500], true)] {
+            scorer.set_points(scan);
+            for neighbours in [NdtNeighbours::Direct7, NdtNeighbours::Direct1, NdtNeighbours::Direct7] {
+                for planar in [false, true] {
+                    let config = NdtScoreConfig { d1: -2.2, d2: 0.38, neighbours, planar };
+                    for k in 0..20 {
+                        let p = moved(k);
+                        let with_hessian = k % 3 != 1;
+                        let want = ndt_score_cpu(&grid, scan, &p, &config, with_hessian);
+                        assert!(want.score > 50.0, "the case must exercise many voxels: {}", want.score);
+                        assert_eq!(scorer.score(&p, &config, with_hessian), want, "parallel {parallel}, half scan {half}, {neighbours:?}, planar {planar}, pose {k}");
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[test]

@@ -147,12 +147,18 @@ pub fn run(args: LocalizeArgs) -> anyhow::Result<ExitCode> {
         if let Some(c) = &report.cpu_ms_per_scan {
             println!("  CPU time per scan (all threads): {:.1} ms median, {:.1} p99", c.median, c.p99);
         }
+        if let Some(c) = &report.thread_cpu_ms_per_scan {
+            println!("  CPU time per scan (the localiser's thread): {:.1} ms median, {:.1} p99", c.median, c.p99);
+        }
         println!("  mean error along track {:+.3} m, across {:+.3} m", report.along_track_mean_m, report.cross_track_mean_m);
         if let Some(p) = &report.points_on_people {
             println!("  returns on people: {:.1} % of a sweep on average, {:.1} % at most ({:?} masked)", 100.0 * p.mean, 100.0 * p.max, report.people);
         }
         if let Some(s) = &report.stage_ms {
-            println!("  per stage: prepare {:.1} ms median, align {:.1} ms median", s.prepare.median, s.align.median);
+            println!("  per stage (wall): prepare {:.1} ms median, align {:.1} ms median", s.prepare.median, s.align.median);
+            if let (Some(p), Some(a)) = (&s.prepare_cpu, &s.align_cpu) {
+                println!("  per stage (thread CPU): prepare {:.1} ms median, align {:.1} ms median", p.median, a.median);
+            }
         }
         println!("  {} divergences and {} lost outside the kidnaps", report.divergences_outside_kidnaps, report.lost_outside_kidnaps);
         println!("  {} sweeps, {} divergences; {:.1} ms per scan median, {:.1} p99 ({} on {})", report.sweeps, report.divergences, report.ms_per_scan.median, report.ms_per_scan.p99, report.backend, report.adapter);

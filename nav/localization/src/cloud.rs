@@ -3,6 +3,7 @@
 //! PCL's `VoxelGrid`) and cropping by range and height.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 
 use crate::error::{LocalizationError, Result};
@@ -49,6 +50,43 @@ impl PointCloud {
     }
 }
 
+/// A multiply-rotate hash (FxHash's) for integer voxel keys: the std
+/// SipHash, built against hash flooding, took a third of a sweep's voxel
+/// filter; the keys here are coordinates, never chosen by an adversary.
+#[derive(Default, Clone, Copy)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(*b as u64);
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+
+    fn write_i32(&mut self, v: i32) {
+        self.write_u64(v as u32 as u64);
+    }
+
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+/// The [`KeyHasher`] for std's `HashMap`.
+pub type VoxelHash = BuildHasherDefault<KeyHasher>;
+
 /// Downsamples to one point per occupied cube of edge `leaf_m`: the
 /// centroid of the points inside (intensity averaged too; a voxel keeps the
 /// ring of its first point). Voxels are the floor of `p / leaf_m` and come
@@ -65,7 +103,7 @@ pub fn voxel_grid(cloud: &PointCloud, leaf_m: f32) -> Result<PointCloud> {
         first: usize,
     }
     let inv = 1.0 / leaf_m as f64;
-    let mut voxels: HashMap<[i64; 3], Acc> = HashMap::new();
+    let mut voxels: HashMap<[i64; 3], Acc, VoxelHash> = HashMap::with_capacity_and_hasher(cloud.points.len() / 4, VoxelHash::default());
     for (i, p) in cloud.points.iter().enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())) {
         let key = p.map(|v| (v as f64 * inv).floor() as i64);
         let acc = voxels.entry(key).or_insert(Acc { sum: [0.0; 3], intensity: 0.0, n: 0, first: i });

@@ -3,7 +3,7 @@
 //! keyframes around the robot, from the odometry's increment as the prior;
 //! a sweep becomes a keyframe when the robot has moved about a metre or
 //! turned about ten degrees since the last one, and the local map is
-//! rebuilt with it. The map is every keyframe's cloud in the world frame,
+//! updated with it (running sums per voxel: `ndt_incremental`). The map is every keyframe's cloud in the world frame,
 //! voxel-filtered, written as PCD.
 //!
 //! Loop closure: when a new keyframe lies near a keyframe taken long
@@ -18,6 +18,7 @@ use nalgebra::Point3;
 
 use crate::cloud::{voxel_grid, PointCloud};
 use crate::error::Result;
+use crate::ndt_incremental::IncrementalNdtMap;
 use crate::ndt_map::{NdtMap, NdtMapConfig};
 use crate::ndt_optimize::{NdtAlignConfig, NdtAligner};
 use crate::ndt_score::{isometry_to_pose, pose_to_isometry, Pose6};
@@ -124,6 +125,11 @@ pub struct Mapper {
     pub sweeps: u64,
     pub loop_candidates: u64,
     pub loop_closures: u64,
+    /// The local map's running sums, which keyframes are in it, and
+    /// whether a loop closure moved them since they were added.
+    local: Option<IncrementalNdtMap>,
+    in_local: Vec<bool>,
+    local_stale: bool,
 }
 
 impl Mapper {
@@ -131,7 +137,9 @@ impl Mapper {
     pub fn new(device: &Device, start: Pose6, mut config: MappingConfig) -> Self {
         // A planar map is solved planar: see `NdtAlignConfig::planar`.
         config.align.planar = config.planar;
-        Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, graph: PoseGraph2::default(), failed_matches: 0, sweeps: 0, loop_candidates: 0, loop_closures: 0 }
+        // A bad map config is refused at the first keyframe (as building the map was).
+        let local = IncrementalNdtMap::new(&config.ndt).ok();
+        Self { device: device.clone(), config, keyframes: Vec::new(), aligner: None, pose: start, graph: PoseGraph2::default(), failed_matches: 0, sweeps: 0, loop_candidates: 0, loop_closures: 0, local, in_local: Vec::new(), local_stale: false }
     }
 
     pub fn keyframes(&self) -> &[Keyframe] {
@@ -191,6 +199,7 @@ impl Mapper {
             (q[0], q[1], q[5]) = (g[0], g[1], g[2]);
         }
         self.pose = self.keyframes[k].pose_world_from_robot;
+        self.local_stale = true;
         self.loop_closures += 1;
         Ok(true)
     }
@@ -243,14 +252,37 @@ impl Mapper {
         d.translation.vector.norm() >= self.config.keyframe_distance_m || d.rotation.angle() >= self.config.keyframe_angle_rad
     }
 
-    /// The NDT map of the keyframes near the robot, and its aligner.
+    /// The NDT map of the keyframes near the robot, and its aligner: the
+    /// keyframes that came within `local_radius_m` added to the running
+    /// map, those left behind taken away (all re-added after a loop
+    /// closure moved them).
     fn rebuild_local_map(&mut self) -> Result<()> {
         let (x, y) = (self.pose[0], self.pose[1]);
         let r2 = self.config.local_radius_m.powi(2);
-        let near: Vec<&Keyframe> = self.keyframes.iter().filter(|k| (k.pose_world_from_robot[0] - x).powi(2) + (k.pose_world_from_robot[1] - y).powi(2) <= r2).collect();
-        let points = world_points(near.into_iter());
-        let map = NdtMap::build(&points, &self.config.ndt)?;
-        self.aligner = Some(NdtAligner::new(&map, &self.device, 40_000, self.config.align)?);
+        let local = match self.local.as_mut() {
+            Some(l) => l,
+            None => return IncrementalNdtMap::new(&self.config.ndt).map(|_| ()),
+        };
+        if self.local_stale {
+            local.clear();
+            self.in_local.iter_mut().for_each(|v| *v = false);
+            self.local_stale = false;
+        }
+        self.in_local.resize(self.keyframes.len(), false);
+        for (k, kf) in self.keyframes.iter().enumerate() {
+            let near = (kf.pose_world_from_robot[0] - x).powi(2) + (kf.pose_world_from_robot[1] - y).powi(2) <= r2;
+            if near != self.in_local[k] {
+                let points = world_points(std::iter::once(kf));
+                if near {
+                    local.add(&points);
+                } else {
+                    local.remove(&points);
+                }
+                self.in_local[k] = near;
+            }
+        }
+        let map = local.map();
+        self.aligner = Some(NdtAligner::tracking(&map, &self.device, 40_000, self.config.align)?);
         Ok(())
     }
 

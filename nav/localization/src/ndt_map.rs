@@ -103,7 +103,7 @@ pub fn voxel_key(p: [f64; 3], resolution_m: f64) -> [i32; 3] {
 
 /// Mean and regularised covariance from the running sums, as PCL does; a
 /// voxel whose covariance has a negative or zero spectrum is dropped.
-fn voxel_from_sums(sum: Vector3<f64>, outer: Matrix3<f64>, n: u32, min_ratio: f64) -> Option<NdtVoxel> {
+pub(crate) fn voxel_from_sums(sum: Vector3<f64>, outer: Matrix3<f64>, n: u32, min_ratio: f64) -> Option<NdtVoxel> {
     let nf = n as f64;
     let mean = sum / nf;
     let cov = (outer - sum * mean.transpose()) / (nf - 1.0);

@@ -72,6 +72,13 @@ pub struct NdtAlignConfig {
     /// landed 0.5-2 cm ahead of the truth per keyframe, a drift of about
     /// 1 % of the distance in the map.
     pub planar: bool,
+    /// On the CPU backend, score over the thread pool (true) or on the
+    /// calling thread alone: a localiser's sweep of a few thousand points
+    /// costs less CPU on one thread (no hand-off, no idle workers spinning).
+    pub cpu_parallel: bool,
+    /// `NdtResult::nvtl_above` is the NVTL of the scan's points at least
+    /// this high in the scan frame (metres).
+    pub nvtl_above_z_m: f32,
 }
 
 impl Default for NdtAlignConfig {
@@ -95,6 +102,8 @@ impl Default for NdtAlignConfig {
             ground_z_m: 0.0,
             coarsest_resolution_m: f64::INFINITY,
             planar: false,
+            cpu_parallel: true,
+            nvtl_above_z_m: 0.3,
         }
     }
 }
@@ -112,6 +121,10 @@ pub struct NdtResult {
     pub score: f64,
     /// Autoware's nearest-voxel transformation likelihood at the finest resolution.
     pub nvtl: f64,
+    /// The same over the scan's points at least `NdtAlignConfig::nvtl_above_z_m`
+    /// high (scan frame): for a robot-frame scan its obstacles alone, which
+    /// stop fitting after a kidnap while the ground still fits.
+    pub nvtl_above: f64,
     /// Score Hessian at the pose (negative definite at a well-constrained optimum).
     pub hessian: [[f64; 6]; 6],
     /// Laplace approximation: the inverse of the negated Hessian (a
@@ -129,7 +142,7 @@ impl NdtResult {
             row[k] = f64::INFINITY;
         }
         let degenerate_directions = (0..6).map(|k| std::array::from_fn(|i| if i == k { 1.0 } else { 0.0 })).collect();
-        Self { pose: *init, converged: false, iterations: 0, layer_iterations: Vec::new(), score: 0.0, nvtl: 0.0, hessian: [[0.0; 6]; 6], covariance, degenerate_directions }
+        Self { pose: *init, converged: false, iterations: 0, layer_iterations: Vec::new(), score: 0.0, nvtl: 0.0, nvtl_above: 0.0, hessian: [[0.0; 6]; 6], covariance, degenerate_directions }
     }
 }
 
@@ -145,15 +158,24 @@ impl NdtAligner {
     /// Scorers on `device` (GPU adapter or CPU reference) for every layer of
     /// `map`, for scans of up to `max_points`.
     pub fn new(map: &NdtMap, device: &Device, max_points: usize, config: NdtAlignConfig) -> Result<Self> {
-        let scorers = map
-            .layers
-            .iter()
-            .map(|l| EngineScorer::new(device, l, config.outlier_ratio, config.neighbours, max_points).map(|s| Box::new(s) as Box<dyn NdtScorer>))
-            .collect::<Result<Vec<_>>>()?;
-        let mut aligner = Self::with_scorers(scorers, config)?;
+        let mut aligner = Self::tracking(map, device, max_points, config)?;
         // Built even when the coarse stage is off: re-localisation searches it.
         aligner.correlative = obstacle_field(map, &config);
         Ok(aligner)
+    }
+
+    /// As [`NdtAligner::new`] without the obstacle field of the correlative
+    /// stage and of re-localisation (an eigen-decomposition per voxel and a
+    /// multi-level grid): for a tracker whose config has the correlative
+    /// stage off and that never re-localises (the mapper, which rebuilds
+    /// its aligner at every keyframe).
+    pub fn tracking(map: &NdtMap, device: &Device, max_points: usize, config: NdtAlignConfig) -> Result<Self> {
+        let scorers = map
+            .layers
+            .iter()
+            .map(|l| EngineScorer::new(device, l, config.outlier_ratio, config.neighbours, max_points).map(|s| Box::new(s.with_planar(config.planar).with_parallel(config.cpu_parallel)) as Box<dyn NdtScorer>))
+            .collect::<Result<Vec<_>>>()?;
+        Self::with_scorers(scorers, config)
     }
 
     /// Any scorers, coarse to fine.
@@ -235,8 +257,8 @@ impl NdtAligner {
         let Some(run) = last else { return Ok(NdtResult::failed(init)) };
         pose[5] = wrap_angle(pose[5]);
         pose[3] = wrap_angle(pose[3]);
-        let finest = self.scorers.last_mut().map(|s| s.nvtl(&pose)).unwrap_or(0.0);
-        let health = Health::of(&run.sums, self.config.degenerate_ratio);
+        let (finest, above) = self.scorers.last_mut().map(|s| s.nvtl_split(&pose, self.config.nvtl_above_z_m)).unwrap_or((0.0, 0.0));
+        let health = if self.config.planar { Health::of_planar(&run.sums, self.config.degenerate_ratio) } else { Health::of(&run.sums, self.config.degenerate_ratio) };
         Ok(NdtResult {
             pose,
             converged: run.converged && run.sums.score > 0.0,
@@ -244,6 +266,7 @@ impl NdtAligner {
             layer_iterations,
             score: run.sums.score,
             nvtl: finest,
+            nvtl_above: above,
             hessian: run.sums.hessian,
             covariance: health.covariance,
             degenerate_directions: health.degenerate,
@@ -435,6 +458,50 @@ struct Health {
 }
 
 impl Health {
+    /// [`Health::of`] for a planar solve: z, roll and pitch were not
+    /// estimated (the planar scorer leaves their rows zero), so they carry
+    /// no variance and are not called degenerate; the solved x, y, yaw are
+    /// judged as `of` judges all six (x, y against yaw through the Schur
+    /// complement).
+    fn of_planar(sums: &NdtSums, ratio: f64) -> Self {
+        const SOLVED: [usize; 3] = [0, 1, 5];
+        let info = Matrix3::from_fn(|r, c| -sums.hessian[SOLVED[r]][SOLVED[c]]);
+        let eig = SymmetricEigen::new(info);
+        let top = eig.eigenvalues.max();
+        let inv = eig.eigenvalues.map(|l| if top > 0.0 && l > 1e-12 * top { 1.0 / l } else { 0.0 });
+        let cov = eig.eigenvectors * Matrix3::from_diagonal(&inv) * eig.eigenvectors.transpose();
+        let mut covariance = [[0.0; 6]; 6];
+        for r in 0..3 {
+            for c in 0..3 {
+                covariance[SOLVED[r]][SOLVED[c]] = cov[(r, c)];
+            }
+        }
+        let mut degenerate = Vec::new();
+        // Translation (x, y): marginal over yaw.
+        let a = nalgebra::Matrix2::new(info[(0, 0)], info[(0, 1)], info[(1, 0)], info[(1, 1)]);
+        let b = nalgebra::Vector2::new(info[(0, 2)], info[(1, 2)]);
+        let d = info[(2, 2)];
+        let marginal = if d > 0.0 { a - b * b.transpose() / d } else { a };
+        let e = SymmetricEigen::new(0.5 * (marginal + marginal.transpose()));
+        let best = e.eigenvalues.max();
+        for k in 0..2 {
+            if best.is_nan() || best <= 0.0 || e.eigenvalues[k] < ratio * best {
+                let v = e.eigenvectors.column(k);
+                degenerate.push([v[0], v[1], 0.0, 0.0, 0.0, 0.0]);
+            }
+        }
+        // Yaw: its marginal information against its own scale is one
+        // number; without information along it at all it is degenerate.
+        let yaw = match a.try_inverse() {
+            Some(ai) => d - (b.transpose() * ai * b)[(0, 0)],
+            None => d,
+        };
+        if yaw.is_nan() || yaw <= 0.0 {
+            degenerate.push([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        }
+        Self { covariance, degenerate }
+    }
+
     /// Covariance from the negated Hessian (pseudo-inverse over its positive
     /// eigenvalues), and the weak directions of the translation and the
     /// rotation, each judged on its marginal information (the Schur
@@ -522,6 +589,9 @@ mod tests {
         assert_eq!([r.pose[2], r.pose[3], r.pose[4]], [0.0; 3], "{:?}", r.pose);
         let (et, er) = error(&r.pose, &truth);
         assert!(et < 0.02 && er < 0.2f64.to_radians(), "error {et} m, {} deg: {:?}", er.to_degrees(), r.pose);
+        // The fixed z, roll, pitch: no variance, not degenerate; x, y, yaw well constrained.
+        assert!(r.degenerate_directions.is_empty(), "{:?}", r.degenerate_directions);
+        assert!([0, 1, 5].iter().all(|&k| r.covariance[k][k] > 0.0) && [2, 3, 4].iter().all(|&k| r.covariance[k][k] == 0.0), "{:?}", r.covariance);
     }
 
     #[test]

@@ -99,7 +99,13 @@ pub trait NdtScorer: Send {
     /// The nearest-voxel transformation likelihood of the scan at a pose:
     /// per point the best neighbour voxel's score term, averaged over the
     /// points that have one (0 when none has).
-    fn nvtl(&mut self, pose: &Pose6) -> f64;
+    fn nvtl(&mut self, pose: &Pose6) -> f64 {
+        self.nvtl_split(pose, f32::INFINITY).0
+    }
+    /// The NVTL of the whole scan, and of its points at least `min_z_m`
+    /// high in the scan frame (a robot-frame scan's obstacles, without the
+    /// ground that fits a planar match anywhere on a flat site).
+    fn nvtl_split(&mut self, pose: &Pose6, min_z_m: f32) -> (f64, f64);
     /// "cpu" or "gpu".
     fn backend(&self) -> &'static str;
 }
@@ -111,6 +117,8 @@ pub struct EngineScorer {
     grid: Arc<NdtGrid>,
     config: NdtScoreConfig,
     scan: Vec<[f32; 3]>,
+    /// Per point of the scan its NVTL term (reused buffer).
+    terms: Vec<Option<f64>>,
     backend: &'static str,
 }
 
@@ -119,7 +127,20 @@ impl EngineScorer {
         let grid = Arc::new(layer.engine_grid()?);
         let (d1, d2) = gauss_constants(outlier_ratio, layer.resolution_m);
         let engine = NdtScorerEngine::new(device, grid.clone(), max_points)?;
-        Ok(Self { engine, grid, config: NdtScoreConfig { d1, d2, neighbours }, scan: Vec::new(), backend: device.backend_name() })
+        Ok(Self { engine, grid, config: NdtScoreConfig { d1, d2, neighbours, planar: false }, scan: Vec::new(), terms: Vec::new(), backend: device.backend_name() })
+    }
+
+    /// Scores only x, y and yaw's derivatives (see `NdtScoreConfig::planar`).
+    pub fn with_planar(mut self, planar: bool) -> Self {
+        self.config.planar = planar;
+        self
+    }
+
+    /// On the CPU backend, scores over the thread pool or on the calling
+    /// thread alone (see `NdtScorerEngine::set_parallel`).
+    pub fn with_parallel(mut self, parallel: bool) -> Self {
+        self.engine.set_parallel(parallel);
+        self
     }
 
     pub fn config(&self) -> &NdtScoreConfig {
@@ -142,8 +163,24 @@ impl NdtScorer for EngineScorer {
         Ok(self.engine.score(&pose_derivatives(pose), &self.config, with_hessian)?)
     }
 
-    fn nvtl(&mut self, pose: &Pose6) -> f64 {
-        nvtl(&self.grid, &self.scan, pose, &self.config)
+    fn nvtl_split(&mut self, pose: &Pose6, min_z_m: f32) -> (f64, f64) {
+        let mut terms = std::mem::take(&mut self.terms);
+        match self.engine.cpu() {
+            // Through the CPU scorer's neighbour cache: the scan it holds is `self.scan`.
+            Some(cpu) => cpu.best_terms(&pose_derivatives(pose), &self.config, &mut terms),
+            None => best_terms(&self.grid, &self.scan, pose, &self.config, &mut terms),
+        }
+        let mean = |pick: &dyn Fn(&[f32; 3]) -> bool| {
+            let (sum, n) = self.scan.iter().zip(&terms).filter(|(p, _)| pick(p)).filter_map(|(_, t)| *t).fold((0.0, 0usize), |(s, n), t| (s + t, n + 1));
+            if n == 0 {
+                0.0
+            } else {
+                sum / n as f64
+            }
+        };
+        let split = (mean(&|_| true), mean(&|p| p[2] >= min_z_m));
+        self.terms = terms;
+        split
     }
 
     fn backend(&self) -> &'static str {
@@ -153,8 +190,21 @@ impl NdtScorer for EngineScorer {
 
 /// NVTL on the CPU (one pass over the scan, no derivatives).
 pub fn nvtl(grid: &NdtGrid, points: &[[f32; 3]], pose: &Pose6, config: &NdtScoreConfig) -> f64 {
+    let mut terms = Vec::new();
+    best_terms(grid, points, pose, config, &mut terms);
+    let (sum, n) = terms.iter().flatten().fold((0.0, 0usize), |(s, n), t| (s + t, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
+/// Per point its best neighbour voxel's score term (None without one), as
+/// `CpuNdtScorer::best_terms` computes them on the engine.
+pub fn best_terms(grid: &NdtGrid, points: &[[f32; 3]], pose: &Pose6, config: &NdtScoreConfig, out: &mut Vec<Option<f64>>) {
     let iso = pose_to_isometry(pose);
-    let (mut sum, mut n) = (0.0, 0usize);
+    out.clear();
     for p in points {
         let y = iso * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let key = grid.key_of([y.x, y.y, y.z]);
@@ -167,15 +217,7 @@ pub fn nvtl(grid: &NdtGrid, points: &[[f32; 3]], pose: &Pose6, config: &NdtScore
             let s = -config.d1 * (-config.d2 * q / 2.0).exp();
             best = Some(best.map_or(s, |b: f64| b.max(s)));
         }
-        if let Some(b) = best {
-            sum += b;
-            n += 1;
-        }
-    }
-    if n == 0 {
-        0.0
-    } else {
-        sum / n as f64
+        out.push(best);
     }
 }
 
@@ -307,6 +349,27 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    /// The split NVTL through the CPU scorer's neighbour cache (filled by
+    /// a derivative pass at another pose) against the plain reference over
+    /// the whole scan and over its points above the cut.
+    #[test]
+    fn the_split_nvtl_matches_the_reference_over_the_scan_and_its_upper_part() {
+        let layer = layer(0.5);
+        let truth: Pose6 = [0.4, -0.3, 0.0, 0.0, 0.0, 0.15];
+        let scan = scan_of(4, 3000, &truth);
+        let mut s = cpu_scorer(&layer, NdtNeighbours::Direct7, &scan);
+        let at: Pose6 = [0.45, -0.32, 0.0, 0.0, 0.0, 0.16];
+        s.derivatives(&[0.3, -0.2, 0.0, 0.0, 0.0, 0.1], true).unwrap();
+        let (all, above) = s.nvtl_split(&at, 1.0);
+        let grid = layer.engine_grid().unwrap();
+        let upper: Vec<[f32; 3]> = scan.iter().copied().filter(|p| p[2] >= 1.0).collect();
+        assert!(upper.len() > 300 && upper.len() < scan.len() - 300, "{}", upper.len());
+        let (want_all, want_above) = (nvtl(&grid, &scan, &at, s.config()), nvtl(&grid, &upper, &at, s.config()));
+        assert!(want_all > 0.1 && want_above > 0.1 && (want_all - want_above).abs() > 1e-3, "{want_all} {want_above}");
+        assert!((all - want_all).abs() < 1e-9 && (above - want_above).abs() < 1e-9, "{all} vs {want_all}, {above} vs {want_above}");
+        assert_eq!(s.nvtl(&at), all);
     }
 
     #[test]

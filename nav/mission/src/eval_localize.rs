@@ -17,7 +17,7 @@ use sheepdog_robot_io::sim::{Fault, FaultKind, Scenario, Sim};
 
 use crate::control::LoopParts;
 use crate::map_builder::MapBuilder;
-use crate::ndt_localiser::{process_cpu_ns, NdtLocaliser, NdtLocaliserConfig, SweepTrace};
+use crate::ndt_localiser::{thread_cpu_ns, NdtLocaliser, NdtLocaliserConfig, SweepTrace};
 use crate::stages::{wrap_angle, WaypointPatrol};
 use crate::{drive, ControlLoop, MissionError, RobotConfig};
 
@@ -130,6 +130,11 @@ pub struct LocalizeReport {
     /// machine's cores the localiser itself used; Linux).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu_ms_per_scan: Option<MsPerScan>,
+    /// The same on the localiser's thread alone (Linux): with the scorer on
+    /// that thread (the default) the sweep's whole cost, without the
+    /// simulator's and other threads' time that the process figure counts.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thread_cpu_ms_per_scan: Option<MsPerScan>,
     /// Wall time of the scan preparation (deskew, crop, people, voxel filter) and of the alignment.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stage_ms: Option<StageMs>,
@@ -362,6 +367,7 @@ pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_so
         sweeps: lr.sweeps,
         ms_per_scan: MsPerScan { median: lr.ms_quantile(0.5).unwrap_or(f64::NAN), p99: lr.ms_quantile(0.99).unwrap_or(f64::NAN) },
         cpu_ms_per_scan: quantiles(&st.cpu_ms_per_scan),
+        thread_cpu_ms_per_scan: quantiles(&st.thread_cpu_ms_per_scan),
         stage_ms: breakdown.stage_ms,
         people: options.people,
         points_on_people: breakdown.on_people,
@@ -383,7 +389,7 @@ pub fn evaluate(scn: &Scenario, map_points: &[[f32; 3]], device: &Device, map_so
 pub struct StageMs {
     pub prepare: MsPerScan,
     pub align: MsPerScan,
-    /// The same in CPU time over all threads (Linux).
+    /// The same in CPU time of the localiser's thread (Linux).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub prepare_cpu: Option<MsPerScan>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -431,7 +437,7 @@ impl Breakdown {
         let lost_outside = trace.windows(2).filter(|w| w[1].lost && !w[0].lost && !inside(w[0].time_s)).count() as u64;
         let col = |f: &dyn Fn(&SweepTrace) -> f64| -> Vec<f64> { trace.iter().map(f).collect() };
         let stage_ms = quantiles(&col(&|s| s.prepare_ms)).zip(quantiles(&col(&|s| s.align_ms))).map(|(prepare, align)| {
-            let cpu = process_cpu_ns().is_some();
+            let cpu = thread_cpu_ns().is_some();
             StageMs { prepare, align, prepare_cpu: quantiles(&col(&|s| s.prepare_cpu_ms)).filter(|_| cpu), align_cpu: quantiles(&col(&|s| s.align_cpu_ms)).filter(|_| cpu) }
         });
         let shares: Vec<f64> = trace.iter().filter(|s| s.in_range > 0).map(|s| s.on_people as f64 / s.in_range as f64).collect();

@@ -59,6 +59,15 @@ pub struct NdtLocaliserConfig {
     /// away); 0 turns the test off.
     pub nvtl_drop_ratio: f64,
     pub nvtl_memory: f64,
+    /// The same test on the NVTL of the sweep's obstacle points alone (at
+    /// least `obstacle_min_z_m` above the ground, robot frame): the ground
+    /// fits a planar match anywhere on a flat campus, so the whole sweep's
+    /// NVTL barely drops after a kidnap while its walls and posts no
+    /// longer fit. A match whose obstacle NVTL is below
+    /// `obstacle_nvtl_drop_ratio` of the recent matches' (running mean over
+    /// about `nvtl_memory` sweeps) is refused; 0 turns the test off.
+    pub obstacle_min_z_m: f32,
+    pub obstacle_nvtl_drop_ratio: f64,
     /// The taken corrections of the last `drift_window` sweeps, summed as
     /// world-frame vectors: beyond `drift_max_m` the matcher keeps pulling
     /// the estimate one way against the odometry (the robot was carried
@@ -91,6 +100,9 @@ pub struct NdtLocaliserConfig {
     /// the estimate keeps only those, and a free pitch pulls x along on a
     /// map taken from a single pass (see `NdtAlignConfig::planar`).
     pub align_planar: bool,
+    /// Score over the thread pool on the CPU backend (false: on the
+    /// localiser's own thread; see `NdtAlignConfig::cpu_parallel`).
+    pub align_cpu_parallel: bool,
 }
 
 impl NdtLocaliserConfig {
@@ -99,6 +111,8 @@ impl NdtLocaliserConfig {
         self.align.coarsest_resolution_m = self.align_coarsest_m;
         self.align.max_iterations = self.align_max_iterations;
         self.align.planar = self.align_planar;
+        self.align.cpu_parallel = self.align_cpu_parallel;
+        self.align.nvtl_above_z_m = self.obstacle_min_z_m;
         self.align.neighbours = if self.align_direct1 { sheepdog_engine::ndt::NdtNeighbours::Direct1 } else { sheepdog_engine::ndt::NdtNeighbours::Direct7 };
     }
 }
@@ -123,6 +137,8 @@ impl Default for NdtLocaliserConfig {
             odom_yaw_sigma_per_m: 0.5f64.to_radians(),
             nvtl_drop_ratio: 0.0,
             nvtl_memory: 20.0,
+            obstacle_min_z_m: 0.3,
+            obstacle_nvtl_drop_ratio: 0.0,
             drift_window: 10,
             drift_max_m: 0.25,
             lost_after: 1,
@@ -131,11 +147,12 @@ impl Default for NdtLocaliserConfig {
             reinit_yaw_step_rad: 0.5f64.to_radians(),
             reinit_hypotheses: 4,
             reinit_min_nvtl: 0.25,
-            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 0.5, planar: true, ..Default::default() },
+            align: NdtAlignConfig { yaw_search_rad: 0.0, correlative_xy_m: 0.0, correlative_yaw_rad: 0.0, max_iterations: 20, coarsest_resolution_m: 0.5, planar: true, cpu_parallel: false, nvtl_above_z_m: 0.3, ..Default::default() },
             align_coarsest_m: 0.5,
             align_max_iterations: 20,
             align_direct1: false,
             align_planar: true,
+            align_cpu_parallel: false,
         }
     }
 }
@@ -147,6 +164,8 @@ pub enum Rejection {
     LowNvtl,
     /// NVTL well below the recent matches'.
     NvtlDrop,
+    /// The obstacle points' NVTL well below the recent matches'.
+    ObstacleNvtlDrop,
     /// The recent corrections add up beyond `drift_max_m`.
     Drift,
     Jump,
@@ -168,6 +187,9 @@ pub struct RelocalisationStats {
     /// milliseconds (Linux; empty elsewhere): what a sweep costs without
     /// the other programs a shared machine runs beside it.
     pub cpu_ms_per_scan: Vec<f64>,
+    /// The same on the localiser's own thread alone (the whole cost when
+    /// the scorer runs on it, `align_cpu_parallel` off).
+    pub thread_cpu_ms_per_scan: Vec<f64>,
     /// One record per sweep: what the match saw and what it cost.
     pub trace: Vec<SweepTrace>,
 }
@@ -181,14 +203,17 @@ pub struct SweepTrace {
     pub in_range: usize,
     pub on_people: usize,
     pub matched_points: usize,
-    /// Finest-layer NVTL of the match (0 when none ran) and Newton iterations.
+    /// Finest-layer NVTL of the match (0 when none ran), the same over the
+    /// obstacle points alone, and Newton iterations.
     pub nvtl: f64,
+    pub obstacle_nvtl: f64,
     pub iterations: u32,
     /// Wall time of the scan preparation and of the alignment, milliseconds.
     pub prepare_ms: f64,
     pub align_ms: f64,
-    /// CPU time of the same two stages over all the process's threads,
-    /// milliseconds (Linux; 0 elsewhere): what they cost on a loaded machine.
+    /// CPU time of the same two stages on the localiser's thread,
+    /// milliseconds (Linux; 0 elsewhere): what they cost on a loaded
+    /// machine (with the scorer on that thread, all of it).
     pub prepare_cpu_ms: f64,
     pub align_cpu_ms: f64,
     pub rejected: Option<Rejection>,
@@ -208,6 +233,13 @@ pub fn process_cpu_ns() -> Option<u64> {
         total += text.split_ascii_whitespace().next()?.parse::<u64>().ok()?;
     }
     Some(total)
+}
+
+/// The CPU time the calling thread has used, nanoseconds
+/// (`/proc/thread-self/schedstat`, Linux); None where it cannot be read.
+pub fn thread_cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_ascii_whitespace().next()?.parse::<u64>().ok()
 }
 
 /// The odometry's travel since the last good match: what its uncertainty grows with.
@@ -233,8 +265,10 @@ pub struct NdtLocaliser {
     last_rejection: Option<Rejection>,
     refused_in_row: u32,
     lost: bool,
-    /// The NVTL of recent taken matches (running mean), once there is one.
+    /// The NVTL of recent taken matches (running mean), once there is
+    /// one; the same of their obstacle points.
     nvtl_recent: Option<f64>,
+    obstacle_nvtl_recent: Option<f64>,
     /// World-frame corrections of the last taken matches (newest last).
     corrections: std::collections::VecDeque<[f64; 2]>,
     stats: Arc<Mutex<RelocalisationStats>>,
@@ -263,6 +297,7 @@ impl NdtLocaliser {
             refused_in_row: 0,
             lost: false,
             nvtl_recent: None,
+            obstacle_nvtl_recent: None,
             corrections: std::collections::VecDeque::new(),
             stats: Arc::default(),
         })
@@ -314,18 +349,21 @@ impl NdtLocaliser {
 
     /// Aligns one sweep from the propagated estimate; takes the match when healthy.
     fn correct(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64) {
-        let cpu0 = process_cpu_ns();
-        self.match_sweep(sweep, people_world, time_s, cpu0);
-        if let (Some(a), Some(b)) = (cpu0, process_cpu_ns()) {
-            self.with_stats(|s| s.cpu_ms_per_scan.push(b.saturating_sub(a) as f64 * 1e-6));
-        }
+        let (cpu0, thread0) = (process_cpu_ns(), thread_cpu_ns());
+        self.match_sweep(sweep, people_world, time_s, thread0);
+        let ms = |a: Option<u64>, b: Option<u64>| a.zip(b).map(|(a, b)| b.saturating_sub(a) as f64 * 1e-6);
+        let (process, thread) = (ms(cpu0, process_cpu_ns()), ms(thread0, thread_cpu_ns()));
+        self.with_stats(|s| {
+            s.cpu_ms_per_scan.extend(process);
+            s.thread_cpu_ms_per_scan.extend(thread);
+        });
     }
 
     fn match_sweep(&mut self, sweep: &LidarSweep, people_world: &[[f64; 2]], time_s: f64, cpu0: Option<u64>) {
         let started = Instant::now();
         let scan = prepare_scan_counted(sweep, &self.robot_from_lidar, self.velocity, self.pose_world, people_world, &self.config);
         let mut trace = SweepTrace { time_s, in_range: scan.in_range, on_people: scan.on_people, matched_points: scan.points.len(), prepare_ms: started.elapsed().as_secs_f64() * 1e3, ..Default::default() };
-        let cpu_prepared = process_cpu_ns();
+        let cpu_prepared = thread_cpu_ns();
         if let (Some(a), Some(b)) = (cpu0, cpu_prepared) {
             trace.prepare_cpu_ms = b.saturating_sub(a) as f64 * 1e-6;
         }
@@ -349,10 +387,11 @@ impl NdtLocaliser {
             }
         };
         let matched = Pose2 { x: result.pose[0], y: result.pose[1], yaw: result.pose[5] };
-        (trace.nvtl, trace.iterations) = (result.nvtl, result.iterations);
+        let obstacle_nvtl = result.nvtl_above;
+        (trace.nvtl, trace.obstacle_nvtl, trace.iterations) = (result.nvtl, obstacle_nvtl, result.iterations);
         trace.correction_m = (matched.x - self.pose_world.x).hypot(matched.y - self.pose_world.y);
         trace.correction_rad = wrap_angle(matched.yaw - self.pose_world.yaw);
-        let verdict = self.judge(&result, matched);
+        let verdict = self.judge(&result, obstacle_nvtl, matched);
         trace.rejected = verdict;
         match verdict {
             None => {
@@ -363,6 +402,7 @@ impl NdtLocaliser {
                 self.pose_world = Pose2 { yaw: self.pose_world.yaw + wrap_angle(matched.yaw - self.pose_world.yaw), ..matched };
                 let w = 1.0 / self.config.nvtl_memory.max(1.0);
                 self.nvtl_recent = Some(self.nvtl_recent.map_or(result.nvtl, |m| m + w * (result.nvtl - m)));
+                self.obstacle_nvtl_recent = Some(self.obstacle_nvtl_recent.map_or(obstacle_nvtl, |m| m + w * (obstacle_nvtl - m)));
                 self.since_fix = DeadReckoning::default();
                 self.healthy = true;
                 self.last_rejection = None;
@@ -389,7 +429,7 @@ impl NdtLocaliser {
     /// The sweep's wall time into the report, its trace into the stats.
     fn finish_sweep(&mut self, mut trace: SweepTrace, started: Instant, aligned: Instant, cpu_prepared: Option<u64>) {
         trace.align_ms = aligned.elapsed().as_secs_f64() * 1e3;
-        if let (Some(a), Some(b)) = (cpu_prepared, process_cpu_ns()) {
+        if let (Some(a), Some(b)) = (cpu_prepared, thread_cpu_ns()) {
             trace.align_cpu_ms = b.saturating_sub(a) as f64 * 1e-6;
         }
         self.report.ms_per_scan.push(started.elapsed().as_secs_f64() * 1e3);
@@ -438,7 +478,7 @@ impl NdtLocaliser {
     }
 
     /// None when the match is healthy, else why not.
-    fn judge(&self, r: &NdtResult, matched: Pose2) -> Option<Rejection> {
+    fn judge(&self, r: &NdtResult, obstacle_nvtl: f64, matched: Pose2) -> Option<Rejection> {
         let c = &self.config;
         if !r.converged {
             return Some(Rejection::NotConverged);
@@ -448,6 +488,9 @@ impl NdtLocaliser {
         }
         if self.nvtl_recent.is_some_and(|m| r.nvtl < c.nvtl_drop_ratio * m) {
             return Some(Rejection::NvtlDrop);
+        }
+        if self.obstacle_nvtl_recent.is_some_and(|m| obstacle_nvtl < c.obstacle_nvtl_drop_ratio * m) {
+            return Some(Rejection::ObstacleNvtlDrop);
         }
         if c.drift_window > 0 {
             // This match's correction with those of the window's other sweeps.
