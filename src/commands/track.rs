@@ -18,7 +18,7 @@ use sheepdog_perception::draw::{draw_camera_overlay, OverlayBox};
 use sheepdog_perception::geometry::BoxXyxy;
 use sheepdog_perception::social_frame::{camera_only_frame, mot_lines};
 use sheepdog_perception::social_graph::{CrowdTracker, Person, SocialGraph, SocialGraphConfig};
-use sheepdog_perception::box_tracker::{BoxDetection, BoxTracker, BoxTrackerConfig};
+use sheepdog_perception::box_tracker::{BoxDetection, BoxTracker};
 use sheepdog_perception::Vec2;
 
 /// The height the monocular distance estimate assumes for a standing person.

@@ -47,9 +47,12 @@ pub struct CrowdMoveArgs {
     /// someone (its command differs from its free-space one).
     #[arg(long)]
     avoid_weight: Option<f32>,
-    /// Imitation learning rates of the first and the last DAgger round.
+    /// Imitation learning rate of the first DAgger round (and of every
+    /// round unless --imitation-lr-end is given).
     #[arg(long)]
     imitation_lr: Option<f64>,
+    /// Imitation learning rate of the last DAgger round; the rounds between
+    /// go geometrically from --imitation-lr to this.
     #[arg(long)]
     imitation_lr_end: Option<f64>,
     /// Samples per gradient step (imitation and PPO).

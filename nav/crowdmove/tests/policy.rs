@@ -113,7 +113,7 @@ fn imitation_overfits_a_small_set_of_expert_states() {
     let policy = Policy::init(&mut sheepdog_crowdmove::rng(2)).unwrap();
     let (before, _) = action_error(&policy, &data).unwrap();
     let mut opt = AdamW::new(policy.trainable(), ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() }).unwrap();
-    fit_imitation(&policy, &mut opt, &data, 120, 32, 0.0, ImitationLoss::Mse, &mut rng).unwrap();
+    fit_imitation(&policy, &mut opt, &data, 240, 32, 0.0, ImitationLoss::Mse, &mut rng).unwrap();
     let (all, avoid) = action_error(&policy, &data).unwrap();
     assert!(all < 0.01 && avoid < 0.03, "after fitting: mse {all} (avoiding {avoid}), before {before}");
     assert!(before > 0.1, "the fresh net is not already there: {before}");

@@ -51,7 +51,7 @@ type Meas = SVector<f64, 4>;
 type MeasCov = SMatrix<f64, 4, 4>;
 
 /// One detection in the image: a box, the detector's score, optionally a re-id embedding.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BoxDetection {
     pub box_px: BoxXyxy,
     pub score: f64,

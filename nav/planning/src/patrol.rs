@@ -4,8 +4,8 @@
 //! (a crowd seen and cued there just now is no reason to turn back; one
 //! that stands 1-4 minutes can have formed again after a few), plus how
 //! long ago it was last visited (so that cold junctions are still covered;
-//! at ends and corners the staleness counts a quarter: the coverage is of
-//! the junctions);
+//! at ends and corners the staleness of a visited node counts half: the
+//! coverage is of the junctions);
 //! a direction is worth the best node reached first through it, discounted
 //! by the walk there along the graph. Past a coverage
 //! deadline a node's staleness grows ten times faster, so that the heat
@@ -43,13 +43,14 @@ pub struct PatrolWeights {
     /// Staleness counts this fraction at nodes that are not junctions (the
     /// ends of dead-end spurs, corners): the coverage asked for is of the
     /// junctions, and a walk to the end of an empty spur and back is time
-    /// the hot spots do not get. Their heat counts in full.
+    /// the hot spots do not get. Their heat counts in full, and so does
+    /// the staleness of one never visited.
     pub non_junction_recency: f64,
 }
 
 impl Default for PatrolWeights {
     fn default() -> Self {
-        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, heat_refill_s: 150.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0, non_junction_recency: 0.25 }
+        Self { heat: 4.0, recency: 1.0, recency_horizon_s: 300.0, never_visited: 3.0, heat_refill_s: 150.0, distance_scale_m: 40.0, u_turn_factor: 0.3, coverage_deadline_s: 600.0, overdue_factor: 10.0, non_junction_recency: 0.5 }
     }
 }
 
@@ -65,8 +66,11 @@ fn node_value(graph: &PatrolGraph, heat: &HeatMap, max_heat: f64, visit_times_s:
         Some(age) if w.heat_refill_s > 0.0 => 1.0 - (-age / w.heat_refill_s).exp(),
         _ => 1.0,
     };
+    // A node never visited keeps its full staleness wherever it is: that
+    // staleness does not grow, so a quarter of it would leave an end that
+    // the robot has never been to below every junction for good.
     let junction = graph.nodes.get(node).is_some_and(|n| n.kind == NodeKind::Junction);
-    let recency = if junction { w.recency } else { w.recency * w.non_junction_recency };
+    let recency = if junction || age.is_none() { w.recency } else { w.recency * w.non_junction_recency };
     w.heat * h * refilled + recency * stale
 }
 
@@ -204,7 +208,9 @@ mod tests {
         // Every junction within 15 minutes (the coverage target), every node within 30, the hot one more often.
         // Measured (heat counted as far as a crowd can have formed again since the last visit, 150 s):
         // 86 visits in 4 h against 75 without the heat, junctions at most 14.1 min apart; 1.3x before the
-        // refill, when the heat pulled the robot straight back to the node it had just left.
+        // refill, when the heat pulled the robot straight back to the node it had just left. With the
+        // staleness of visited ends and corners at half: 75 against 63, junctions at most 12.8 min apart
+        // (at a quarter: 66 against 56 and 15.2 min, the target missed).
         assert!(junction_gap <= 15.0 * 60.0, "{junction_gap} s");
         assert!(worst_gap.iter().all(|&g| g <= 30.0 * 60.0));
         assert!(with_heat[hot] as f64 > 1.1 * without[hot] as f64, "{} visits with the heat, {} without", with_heat[hot], without[hot]);
