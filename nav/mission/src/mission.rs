@@ -44,8 +44,11 @@ pub struct CrowdMissionConfig {
     pub min_standing_s: f64,
     /// A crowd on the route stays on it through moving spells this long
     /// (the measured speeds of members 8-10 m away, half occluded, are
-    /// noisy: a route dropped on one such spell sent the patrol away from
-    /// a crowd that stood on), seconds.
+    /// noisy: a route dropped on one such spell sends the patrol away from
+    /// a crowd that stood on), seconds. Off (0) by default: on the tuning
+    /// seeds 11-13 (600 s, campus-localised) a 6 s grace reached 17 of 52
+    /// long-standing crowds, none 21 of 50 (the robot held on to groups
+    /// that had left).
     pub route_grace_s: f64,
     /// Route becomes approach within this of the crowd's nearest member, metres.
     pub approach_range_m: f64,
@@ -101,7 +104,7 @@ impl Default for CrowdMissionConfig {
             min_crowd_age_s: 3.0,
             standing_speed_mps: crate::voice::STANDING_SPEED_MPS,
             min_standing_s: 3.0,
-            route_grace_s: 6.0,
+            route_grace_s: 0.0,
             approach_range_m: 9.0,
             cue_stand_m: 2.5,
             standoff_m: 1.5,
@@ -847,8 +850,11 @@ mod tests {
     use sheepdog_robot_io::types::Pose2;
 
     fn mission() -> CrowdMission {
+        mission_with(CrowdMissionConfig::default())
+    }
+
+    fn mission_with(config: CrowdMissionConfig) -> CrowdMission {
         let cm = CostMap::from_grid(&plus_grid(), &CostMapConfig::default());
-        let config = CrowdMissionConfig::default();
         let map = MissionMap::new(&cm, &config);
         let heat = CrowdMission::fresh_heat(&map.graph, &config).unwrap();
         CrowdMission::new(map, heat, config)
@@ -980,7 +986,7 @@ mod tests {
 
     #[test]
     fn a_routed_crowd_stays_the_target_through_a_short_moving_spell() {
-        let mut m = mission();
+        let mut m = mission_with(CrowdMissionConfig { route_grace_s: 6.0, ..Default::default() });
         m.decide(&at(10.0, 10.0, true), 0.0);
         let targeted = |s: &State| matches!(s, State::Route { crowd: 5 } | State::Approach { crowd: 5 });
         // Standing for 3 s: the route; then its members' measured speeds jump
