@@ -21,6 +21,7 @@ use sheepdog_robot_io::mcap::fox::CloudOptions;
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{parse_faults, Scenario, ServeEndpoints, Sim};
 use sheepdog_safety::OperatorStop;
+use sheepdog_planning::SearchClock;
 
 use super::run_outputs::RunOutputs;
 use super::sim_mapping;
@@ -247,7 +248,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(localiser) = sim_mapping::localiser_of(&args.localiser, args.map.as_ref(), args.backend.as_deref(), &cfg)? {
         parts.localiser = localiser;
     }
-    let mission_setup = sim_mission::install(&args.mission, &mut parts, &scn, &cfg, args.backend.as_deref())?;
+    let clock = if speed.is_some() { SearchClock::Wall } else { SearchClock::Work };
+    let mission_setup = sim_mission::install(&args.mission, &mut parts, &scn, &cfg, args.backend.as_deref(), clock)?;
     let mut track = sim_mission::RobotTrack::default();
     let mut control = ControlLoop::new(parts);
     let mut map_builder = sim_mapping::map_builder_of(args.build_map.as_ref(), args.backend.as_deref(), &cfg)?;

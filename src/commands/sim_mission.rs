@@ -23,7 +23,7 @@ use sheepdog_mission::mission_report::{mission_report_with, CueTruth, ReportConf
 use sheepdog_mission::planners::{grid_of_map, LatticeGlobalPlanner, LatticePlannerConfig, PurePursuitLocal};
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, RobotConfig};
-use sheepdog_planning::{CostMap, HeatMap};
+use sheepdog_planning::{CostMap, HeatMap, RoutingConfig, SearchClock};
 use sheepdog_robot_io::robot::Robot;
 use sheepdog_robot_io::sim::{Scenario, Sim};
 
@@ -64,13 +64,17 @@ pub struct MissionSetup {
     crowds: bool,
 }
 
-/// Puts the planners (and the crowd mission) into the loop's parts.
-pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>) -> anyhow::Result<Option<MissionSetup>> {
+/// Puts the planners (and the crowd mission) into the loop's parts. Their
+/// anytime searches count their budgets by `clock`: work when the run is
+/// stepped as fast as the machine allows (so that a seed replays exactly
+/// under any load), wall-clock time when it is paced to real time.
+pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &RobotConfig, backend: Option<&str>, clock: SearchClock) -> anyhow::Result<Option<MissionSetup>> {
     if !args.wants_lattice()? {
         return Ok(None);
     }
     let grid = planning_grid(&args.planning_map, scn, cfg, backend)?;
-    let settings = LatticePlannerConfig::default();
+    let mut settings = LatticePlannerConfig::default();
+    settings.lattice.clock = clock;
     parts.global_planner = Box::new(LatticeGlobalPlanner::new(&grid, settings));
     parts.local_planner = Box::new(PurePursuitLocal::default());
     let crowds = args.mission == "crowds";
@@ -81,7 +85,7 @@ pub fn install(args: &MissionArgs, parts: &mut LoopParts, scn: &Scenario, cfg: &
         // mapping walk's) cruise speed; at 0.6 m/s a 26 m spoke from the
         // plaza to a square took 43 s instead of 33 s.
         let config = CrowdMissionConfig::default();
-        let config = CrowdMissionConfig { patrol_speed_mps: config.patrol_speed_mps.min(cfg.safety.max_forward_mps), ..config };
+        let config = CrowdMissionConfig { patrol_speed_mps: config.patrol_speed_mps.min(cfg.safety.max_forward_mps), routing: RoutingConfig { clock, ..config.routing }, ..config };
         let map = MissionMap::new(&CostMap::from_grid(&grid, &settings.map.costmap), &config);
         eprintln!("mission: patrol graph of {} nodes ({} junctions), {} edges", map.graph.nodes.len(), map.graph.count(sheepdog_planning::NodeKind::Junction), map.graph.edges.len());
         let heat = heat_map_for(args.heat_map.as_deref(), &map, &config)?;

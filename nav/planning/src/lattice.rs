@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::costmap::{dist2, CostMap, MinKey, LETHAL, MAX_INFLATED};
 use crate::PlanningError;
+use crate::search_budget::SearchClock;
 
 /// The 16 heading directions as grid vectors, counter-clockwise from +x.
 const DIRS: [(i32, i32); 16] = [(1, 0), (2, 1), (1, 1), (1, 2), (0, 1), (-1, 2), (-1, 1), (-2, 1), (-1, 0), (-2, -1), (-1, -1), (-1, -2), (0, -1), (1, -2), (1, -1), (2, -1)];
@@ -66,8 +67,12 @@ pub struct LatticeConfig {
     pub snap_m: f64,
     pub initial_epsilon: f64,
     pub epsilon_step: f64,
-    /// Wall-clock budget; the first solution is always waited for (bounded by `max_expansions`).
+    /// Wall-clock budget (with `clock` Wall); the first solution is always waited for (bounded by `max_expansions`).
     pub time_budget_s: f64,
+    /// What the budget counts: `time_budget_s` of wall-clock time, or `work_budget_expansions` expansions.
+    pub clock: SearchClock,
+    /// Expansions budget (with `clock` Work): about what `time_budget_s` allows on the robot's computer.
+    pub work_budget_expansions: usize,
     pub max_expansions: usize,
     /// The heuristic's Dijkstra runs on cells this many times coarser
     /// (coarser: faster to build, looser, less exact at epsilon 1).
@@ -88,9 +93,19 @@ impl Default for LatticeConfig {
             initial_epsilon: 2.5,
             epsilon_step: 0.3,
             time_budget_s: 0.05,
+            clock: SearchClock::Wall,
+            // bench route: about 20,000 expansions fit in 50 ms beside the heuristic on the 2-core machine
+            work_budget_expansions: 20_000,
             max_expansions: 2_000_000,
             heuristic_coarsening: 2,
         }
+    }
+}
+
+impl LatticeConfig {
+    /// The same settings with the budget counted by `clock`.
+    pub fn with_clock(self, clock: SearchClock) -> Self {
+        Self { clock, ..self }
     }
 }
 
@@ -607,7 +622,7 @@ impl<'a> AraStar<'a> {
                 solution = Some((goal, self.epsilon));
                 self.iterations.push(AraIteration { epsilon: self.epsilon, cost: self.nodes[goal as usize].g, elapsed_s: t0.elapsed().as_secs_f64(), expansions: self.expansions });
             }
-            let out_of_time = t0.elapsed().as_secs_f64() > self.config.time_budget_s;
+            let out_of_time = self.out_of_budget(t0);
             if !done || self.epsilon <= 1.0 || out_of_time || self.best_goal.is_none() {
                 return solution;
             }
@@ -630,6 +645,14 @@ impl<'a> AraStar<'a> {
         self.open = (0..self.nodes.len() as u32).filter(|&i| self.nodes[i as usize].flag == Flag::Open && self.nodes[i as usize].g.is_finite()).map(|i| self.key(i)).collect();
     }
 
+    /// Whether the refinement budget is spent (wall-clock time since `t0`, or expansions).
+    fn out_of_budget(&self, t0: Instant) -> bool {
+        match self.config.clock {
+            SearchClock::Wall => t0.elapsed().as_secs_f64() > self.config.time_budget_s,
+            SearchClock::Work => self.expansions >= self.config.work_budget_expansions,
+        }
+    }
+
     /// One weighted A* pass; false if stopped by the budget before it finished.
     fn improve_path(&mut self, t0: Instant, have_solution: bool) -> bool {
         while let Some(&OpenKey { f, id, .. }) = self.open.peek() {
@@ -645,7 +668,7 @@ impl<'a> AraStar<'a> {
             }
             self.nodes[id as usize].flag = Flag::Closed;
             self.expansions += 1;
-            if self.expansions >= self.config.max_expansions || (have_solution && self.expansions.is_multiple_of(64) && t0.elapsed().as_secs_f64() > self.config.time_budget_s) {
+            if self.expansions >= self.config.max_expansions || (have_solution && self.expansions.is_multiple_of(64) && self.out_of_budget(t0)) {
                 return false;
             }
             self.expand(id);
@@ -1009,6 +1032,32 @@ mod tests {
         assert!(t0.elapsed().as_secs_f64() < 0.5);
         assert!(matches!(planner.plan(&cm, [3.0, 3.0, 0.0], [25.0, 15.0]), Err(PlanningError::OutsideGrid { what: "lattice goal", .. })));
         assert!(matches!(planner.plan(&cm, [4.0, 10.0, 0.0], [3.0, 3.0]), Err(PlanningError::Blocked { what: "lattice start", .. })));
+    }
+
+    /// With the budget counted in expansions the answer does not depend
+    /// on the machine: a planner that is slowed down (a sleep between
+    /// plans stands in for load, which a wall-clock budget would see) gives
+    /// the same path, bit for bit, and stops at the budget.
+    #[test]
+    fn a_work_budget_makes_the_path_independent_of_the_machine() {
+        let grid = campus_like_grid();
+        let cm = CostMap::from_grid(&grid, &CostMapConfig::default());
+        let config = LatticeConfig { clock: SearchClock::Work, work_budget_expansions: 3_000, time_budget_s: 0.0, ..Default::default() };
+        let (start, goal) = ([15.0, 10.0, 0.0], [60.0, 40.0]);
+        let first = LatticePlanner::new(config).plan(&cm, start, goal).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let second = LatticePlanner::new(config).plan(&cm, start, goal).unwrap();
+        assert_eq!((first.poses_world.clone(), first.expansions, first.epsilon), (second.poses_world.clone(), second.expansions, second.epsilon));
+        assert_reaches(&first, start, goal, 0.3);
+        // A zero wall-clock budget would have stopped at the first solution;
+        // the work budget refines until 3,000 expansions (checked every 64)
+        // or epsilon 1, whichever comes first.
+        let first_solution = first.iterations[0].expansions;
+        assert!(first.iterations.len() > 1, "{:?}", first.iterations);
+        assert!(first.epsilon <= 1.0 || first.expansions >= 3_000, "{} expansions at epsilon {}", first.expansions, first.epsilon);
+        assert!(first.expansions <= first_solution.max(3_000 + 64), "{} expansions, first solution at {first_solution}", first.expansions);
+        let wall = LatticePlanner::new(LatticeConfig { time_budget_s: 0.0, ..config }.with_clock(SearchClock::Wall)).plan(&cm, start, goal).unwrap();
+        assert_eq!(wall.iterations.len(), 1, "a spent wall-clock budget stops at the first solution");
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! - [`patrol_graph`]: the topological graph of the free space, drawn.
 //! - [`heat_map`]: the crowd heat map over its nodes, learned, decaying, saved as JSON.
 //! - [`patrol`]: the choice of direction at each node.
+//! - [`search_budget`]: what the anytime searches' budgets count (wall clock or work).
 //! - [`follower`]: the pure-pursuit path follower.
 //! - [`test_maps`]: synthetic grids for tests and benchmarks.
 //! - [`bench`]: routing and lattice timings for `sheepdog bench route`.
@@ -21,6 +22,7 @@ pub mod lattice;
 pub mod patrol;
 pub mod patrol_graph;
 pub mod routing;
+pub mod search_budget;
 pub mod test_maps;
 
 pub use costmap::{grid_path_length, path_lengths_from, CostMap, CostMapConfig, DistanceField, UnknownCells};
@@ -30,4 +32,5 @@ pub use lattice::{LatticeConfig, LatticePath, LatticePlanner, Motion};
 pub use patrol_graph::{annotate, draw, draw_marker, draw_path, grid_legend, grid_px, NodeKind, PatrolEdge, PatrolGraph, PatrolGraphConfig, PatrolNode};
 pub use heat_map::{draw_heat, HeatMap};
 pub use patrol::{choose_next, PatrolWeights};
+pub use search_budget::SearchClock;
 pub use follower::{FollowCommand, PurePursuit, PurePursuitConfig};

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::costmap::{path_lengths_from, CostMap};
 use crate::PlanningError;
+use crate::search_budget::SearchClock;
 
 /// One crowd as routing sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -36,13 +37,17 @@ pub struct RoutingConfig {
     pub speed_m_s: f64,
     /// Time spent at each crowd before leaving for the next (the cue), seconds.
     pub dwell_s: f64,
-    /// Wall-clock budget of the search; past it the best route so far is returned.
+    /// Wall-clock budget of the search (with `clock` Wall); past it the best route so far is returned.
     pub time_budget_s: f64,
+    /// What the budget counts: `time_budget_s` of wall-clock time, or `work_budget_nodes` search nodes.
+    pub clock: SearchClock,
+    /// Search nodes budget (with `clock` Work).
+    pub work_budget_nodes: u64,
 }
 
 impl Default for RoutingConfig {
     fn default() -> Self {
-        Self { energy_per_m: 0.05, speed_m_s: 0.6, dwell_s: 10.0, time_budget_s: 0.05 }
+        Self { energy_per_m: 0.05, speed_m_s: 0.6, dwell_s: 10.0, time_budget_s: 0.05, clock: SearchClock::Wall, work_budget_nodes: 200_000 }
     }
 }
 
@@ -273,7 +278,11 @@ impl<'a> Search<'a> {
     /// far, crowds `used`); false if the time budget ran out.
     fn dfs(&mut self, at: usize, t: f64, cost: f64, used: u64, path: &mut Vec<usize>) -> bool {
         self.nodes += 1;
-        if self.nodes.is_multiple_of(256) && Instant::now() > self.deadline {
+        let spent = match self.config.clock {
+            SearchClock::Wall => self.nodes.is_multiple_of(256) && Instant::now() > self.deadline,
+            SearchClock::Work => self.nodes > self.config.work_budget_nodes,
+        };
+        if spent {
             self.out_of_time = true;
         }
         if self.out_of_time {
@@ -339,7 +348,7 @@ mod tests {
         // Random, asymmetric, not metric: the search must not rely on the triangle inequality.
         let raw: Vec<f64> = (0..(n + 1) * (n + 1)).map(|_| if rng.gen_bool(0.05) { f64::INFINITY } else { rng.gen_range(2.0..60.0) }).collect();
         let lengths = LengthMatrix::from_fn(n + 1, |a, b| raw[a * (n + 1) + b]);
-        let config = RoutingConfig { energy_per_m: rng.gen_range(0.02..0.3), speed_m_s: 0.7, dwell_s: rng.gen_range(0.0..15.0), time_budget_s: 10.0 };
+        let config = RoutingConfig { energy_per_m: rng.gen_range(0.02..0.3), speed_m_s: 0.7, dwell_s: rng.gen_range(0.0..15.0), time_budget_s: 10.0, ..RoutingConfig::default() };
         (RouteStart { position_world: [0.0, 0.0], time_s: 5.0 }, crowds, lengths, config)
     }
 
@@ -371,7 +380,7 @@ mod tests {
         // Two crowds on a line: A at 10 m, B at 20 m; speed 1 m/s, start at t = 0.
         let pos = [0.0f64, 10.0, 20.0];
         let lengths = LengthMatrix::from_fn(3, |a, b| (pos[a] - pos[b]).abs());
-        let config = RoutingConfig { energy_per_m: 0.1, speed_m_s: 1.0, dwell_s: 0.0, time_budget_s: 1.0 };
+        let config = RoutingConfig { energy_per_m: 0.1, speed_m_s: 1.0, dwell_s: 0.0, time_budget_s: 1.0, ..RoutingConfig::default() };
         let start = RouteStart { position_world: [0.0, 0.0], time_s: 0.0 };
         let mk = |id, w, end| Crowd { id, position_world: [0.0, 0.0], weight: w, window_end_s: end };
         // Both open: A then B, cost 0.1*10 - 2 + 0.1*10 - 2 = -2.
@@ -439,6 +448,22 @@ mod tests {
         let (cost, _) = evaluate_route(&start, &crowds, &lengths, &config, &r.order).unwrap();
         assert!((cost - r.cost).abs() < 1e-9 && r.cost <= 0.0);
         eprintln!("routing, 24 crowds, 5 ms budget: cost {:.3}, proven {}, {} nodes", r.cost, r.proven_optimal, r.nodes_expanded);
+    }
+
+    /// A budget in search nodes stops the search at the same route on any
+    /// machine: 24 crowds (too many to prove in 5,000 nodes), twice, with a
+    /// pause between standing in for load; not proven, no worse than greedy.
+    #[test]
+    fn a_work_budget_gives_the_same_route_whatever_the_load() {
+        let (start, crowds, lengths, config) = random_instance(7, 24);
+        let config = RoutingConfig { clock: SearchClock::Work, work_budget_nodes: 5_000, time_budget_s: 0.0, ..config };
+        let a = plan_route(&start, &crowds, &lengths, &config).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        let b = plan_route(&start, &crowds, &lengths, &config).unwrap();
+        assert_eq!((&a.order, a.nodes_expanded, a.cost.to_bits()), (&b.order, b.nodes_expanded, b.cost.to_bits()));
+        assert!(!a.proven_optimal && a.nodes_expanded <= 5_001, "{} nodes, proven {}", a.nodes_expanded, a.proven_optimal);
+        let (cost, _) = evaluate_route(&start, &crowds, &lengths, &config, &a.order).unwrap();
+        assert!((cost - a.cost).abs() < 1e-9 && a.cost <= 0.0);
     }
 
     /// Figures for the record: per crowd count, the worst of 20 random
