@@ -253,15 +253,20 @@ fn read_dump(path: &Path, first_frame: i64) -> anyhow::Result<Vec<FrameDetection
         .collect()
 }
 
-/// Writes the detections as a dump `read_dump` (and `track --detections`'s readers) take.
-fn write_dump(path: &Path, detections: &[FrameDetections]) -> anyhow::Result<()> {
-    let dump: Vec<_> = detections
+/// The detections as the dump `read_dump`, `track --detections` and the peer script read.
+fn dump_json(detections: &[FrameDetections]) -> serde_json::Value {
+    detections
         .iter()
         .map(|f| {
             let d: Vec<_> = f.boxes.iter().zip(&f.embeddings).map(|((b, s), e)| json!({ "box_xyxy": b, "score": s, "embedding": e })).collect();
             json!({ "frame": f.frame, "detections": d })
         })
-        .collect();
+        .collect()
+}
+
+/// Writes the detections as a dump `read_dump` (and `track --detections`'s readers) take.
+fn write_dump(path: &Path, detections: &[FrameDetections]) -> anyhow::Result<()> {
+    let dump = dump_json(detections);
     let mut w = std::io::BufWriter::new(super::create_out(path)?);
     serde_json::to_writer(&mut w, &dump).with_context(|| format!("{}: cannot write", path.display()))?;
     std::io::Write::flush(&mut w).with_context(|| format!("{}: cannot write", path.display()))
@@ -316,14 +321,7 @@ fn run_peer(detections: &[FrameDetections]) -> anyhow::Result<(String, Vec<MotRo
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peers/deepsort_peer.py");
     let stem = std::env::temp_dir().join(format!("sheepdog-eval-mot-{}", std::process::id()));
     let (input, tracks) = (stem.with_extension("json"), stem.with_extension("txt"));
-    let dump: Vec<_> = detections
-        .iter()
-        .map(|f| {
-            let d: Vec<_> = f.boxes.iter().zip(&f.embeddings).map(|((b, s), e)| json!({ "box_xyxy": b, "score": s, "embedding": e })).collect();
-            json!({ "frame": f.frame, "detections": d })
-        })
-        .collect();
-    std::fs::write(&input, serde_json::Value::Array(dump).to_string())?;
+    std::fs::write(&input, dump_json(detections).to_string())?;
     let out = std::process::Command::new("python3").arg(&script).arg(&input).arg("--tracks").arg(&tracks).output().context("python3")?;
     let _ = std::fs::remove_file(&input);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).with_context(|| format!("peer output: {}", String::from_utf8_lossy(&out.stderr)))?;
