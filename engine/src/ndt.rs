@@ -333,19 +333,8 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], mut cache: Option<&mut [Neig
         let mut hab: Option<[[f64; 3]; 6]> = None;
         let found = neighbours_of(grid, grid.key_of(y), config.neighbours, cache.as_deref_mut().map(|c| &mut c[i]));
         for &v in found.voxels() {
-            let v = v as usize;
-            let m = grid.means[v];
-            let ic = &grid.inv_covs[v];
-            let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
-            let cd = sym_vec(ic, d);
-            let e = (-config.d2 * dot(d, cd) / 2.0).exp();
-            let e2 = config.d2 * e;
-            // PCL's guard against a numerically broken term.
-            if !(0.0..=1.0).contains(&e2) {
-                continue;
-            }
-            s.score += -config.d1 * e;
-            let f = config.d1 * e2;
+            let Some(VoxelTerm { ic, cd, score, f }) = voxel_term(grid, v as usize, y, config) else { continue };
+            s.score += score;
             // a_k = (C d) . j_k; for the translation columns j_k = e_k.
             let a = [cd[0], cd[1], cd[2], dot(cd, ja[0]), dot(cd, ja[1]), dot(cd, ja[2])];
             for (g, ak) in s.gradient.iter_mut().zip(a) {
@@ -376,6 +365,28 @@ fn score_chunk(grid: &NdtGrid, points: &[[f32; 3]], mut cache: Option<&mut [Neig
     s
 }
 
+/// One voxel's Gaussian at a transformed point, shared by the full and the
+/// planar scorers: the voxel's inverse covariance, `C d`, the score term
+/// and the derivative factor `d1 d2 exp(-d2 d.C d / 2)`; `None` where
+/// PCL's guard drops a numerically broken term.
+struct VoxelTerm<'a> {
+    ic: &'a [f64; 6],
+    cd: [f64; 3],
+    score: f64,
+    f: f64,
+}
+
+#[inline]
+fn voxel_term<'a>(grid: &'a NdtGrid, v: usize, y: [f64; 3], config: &NdtScoreConfig) -> Option<VoxelTerm<'a>> {
+    let m = grid.means[v];
+    let ic = &grid.inv_covs[v];
+    let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
+    let cd = sym_vec(ic, d);
+    let e = (-config.d2 * dot(d, cd) / 2.0).exp();
+    let e2 = config.d2 * e;
+    (0.0..=1.0).contains(&e2).then(|| VoxelTerm { ic, cd, score: -config.d1 * e, f: config.d1 * e2 })
+}
+
 /// [`score_chunk`]'s terms for x, y and yaw alone (indices 0, 1, 5): the
 /// same closed forms with the yaw column of the point Jacobian and its
 /// second derivative only (`d_rotation[2]`, `d2_rotation[5]`); the other
@@ -391,18 +402,8 @@ fn score_chunk_planar(grid: &NdtGrid, points: &[[f32; 3]], mut cache: Option<&mu
         let mut hyy: Option<[f64; 3]> = None;
         let found = neighbours_of(grid, grid.key_of(y), config.neighbours, cache.as_deref_mut().map(|c| &mut c[i]));
         for &v in found.voxels() {
-            let v = v as usize;
-            let m = grid.means[v];
-            let ic = &grid.inv_covs[v];
-            let d = [y[0] - m[0], y[1] - m[1], y[2] - m[2]];
-            let cd = sym_vec(ic, d);
-            let e = (-config.d2 * dot(d, cd) / 2.0).exp();
-            let e2 = config.d2 * e;
-            if !(0.0..=1.0).contains(&e2) {
-                continue;
-            }
-            s.score += -config.d1 * e;
-            let f = config.d1 * e2;
+            let Some(VoxelTerm { ic, cd, score, f }) = voxel_term(grid, v as usize, y, config) else { continue };
+            s.score += score;
             let a = [cd[0], cd[1], dot(cd, jy)];
             g[0] += f * a[0];
             g[1] += f * a[1];

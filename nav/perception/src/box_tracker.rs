@@ -50,6 +50,17 @@ type Cov = SMatrix<f64, 8, 8>;
 type Meas = SVector<f64, 4>;
 type MeasCov = SMatrix<f64, 4, 4>;
 
+/// Takes an association stage's (track, detection) pairs out of the free
+/// sets and records them as hits (`high_score`: the detection's score was
+/// high, so its appearance may update the track).
+fn claim(pairs: &[(usize, usize)], high_score: bool, track_free: &mut [bool], det_free: &mut [bool], hits: &mut Vec<(usize, usize, bool)>) {
+    for &(t, d) in pairs {
+        track_free[t] = false;
+        det_free[d] = false;
+        hits.push((t, d, high_score));
+    }
+}
+
 /// One detection in the image: a box, the detector's score, optionally a re-id embedding.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoxDetection {
@@ -298,30 +309,19 @@ impl BoxTracker {
         let confirmed: Vec<usize> = (0..self.tracks.len()).filter(|&i| self.tracks[i].is_confirmed()).collect();
         let pairs = self.associate_first(&confirmed, &high, &dets);
         report.matched_first = pairs.len();
-        let mut hits: Vec<(usize, usize, bool)> = pairs.into_iter().map(|(t, d)| (t, d, true)).collect();
-        for &(t, d, _) in &hits {
-            track_free[t] = false;
-            det_free[d] = false;
-        }
+        let mut hits: Vec<(usize, usize, bool)> = Vec::new();
+        claim(&pairs, true, &mut track_free, &mut det_free, &mut hits);
         // Stage 4: ByteTrack's low-score association, by IoU.
         let recent: Vec<usize> = confirmed.iter().copied().filter(|&t| track_free[t] && seen_last[t]).collect();
         let pairs = self.associate_iou(&recent, &low, &dets, self.cfg.min_iou_low);
         report.matched_low = pairs.len();
-        for &(t, d) in &pairs {
-            track_free[t] = false;
-            det_free[d] = false;
-            hits.push((t, d, false));
-        }
+        claim(&pairs, false, &mut track_free, &mut det_free, &mut hits);
         // Stage 5: the unconfirmed and the leftover, by IoU.
         let rest: Vec<usize> = (0..self.tracks.len()).filter(|&t| track_free[t] && (seen_last[t] || !self.tracks[t].is_confirmed())).collect();
         let free_high: Vec<usize> = high.iter().copied().filter(|&d| det_free[d]).collect();
         let pairs = self.associate_iou(&rest, &free_high, &dets, self.cfg.min_iou_unconfirmed);
         report.matched_iou = pairs.len();
-        for &(t, d) in &pairs {
-            track_free[t] = false;
-            det_free[d] = false;
-            hits.push((t, d, true));
-        }
+        claim(&pairs, true, &mut track_free, &mut det_free, &mut hits);
         // Updates of the matched tracks.
         for &(t, d, high_score) in &hits {
             let det = dets[d].as_ref().expect("matched detections are valid");
