@@ -129,7 +129,7 @@ fn camera_boxes_follow_the_pinhole_model_and_occlusion() {
     let cfg = SimCameraConfig::ideal();
     let rig = default_camera_rig();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let frames = render(&cfg, 0.0, Pose2::default(), &rig, &bare_world(vec![]), &[ped(7, 5.0, 0.0)], &mut rng);
+    let frames = render(&cfg, 0.0, Pose2::default(), &rig, &bare_world(vec![]), &[ped(7, 5.0, 0.0)], None, &mut rng);
     assert_eq!(frames.len(), 4);
     assert_eq!(frames[0].truth_boxes.len(), 1, "front camera sees the person");
     assert!(frames[1..].iter().all(|f| f.truth_boxes.is_empty()));
@@ -142,10 +142,10 @@ fn camera_boxes_follow_the_pinhole_model_and_occlusion() {
     assert!((b[2] - b[0] - 2.0 * fx * 0.25 / 4.75).abs() < 3.0);
     // a wall in between hides the person
     let wall = bare_world(vec![ObstacleSpec::Box { kind: ObstacleKind::Wall, center: [2.5, 0.0], size: [0.2, 4.0, 3.0], yaw_deg: 0.0 }]);
-    let frames = render(&cfg, 0.0, Pose2::default(), &rig, &wall, &[ped(7, 5.0, 0.0)], &mut rng);
+    let frames = render(&cfg, 0.0, Pose2::default(), &rig, &wall, &[ped(7, 5.0, 0.0)], None, &mut rng);
     assert!(frames[0].truth_boxes.is_empty());
     // the robot turned left: now the right camera sees the person
-    let frames = render(&cfg, 0.0, Pose2 { x: 0.0, y: 0.0, yaw: std::f64::consts::FRAC_PI_2 }, &rig, &bare_world(vec![]), &[ped(7, 5.0, 0.0)], &mut rng);
+    let frames = render(&cfg, 0.0, Pose2 { x: 0.0, y: 0.0, yaw: std::f64::consts::FRAC_PI_2 }, &rig, &bare_world(vec![]), &[ped(7, 5.0, 0.0)], None, &mut rng);
     assert_eq!(frames[3].camera.name, "right");
     assert_eq!(frames[3].truth_boxes.len(), 1);
 }

@@ -158,7 +158,7 @@ fn the_sensors_see_each_body_at_its_own_size() {
     let boxed = |p: Pedestrian| {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let moved = Pedestrian { pos: [5.0, 0.0], ..p };
-        render(&cfg, 0.0, Pose2::default(), &rig, &open_world(50.0), &[moved], &mut rng)[0].truth_boxes[0].bbox_px
+        render(&cfg, 0.0, Pose2::default(), &rig, &open_world(50.0), &[moved], None, &mut rng)[0].truth_boxes[0].bbox_px
     };
     let fx = 320.0 / 40f64.to_radians().tan();
     for (h, r) in [(1.5, 0.2), (1.95, 0.3)] {

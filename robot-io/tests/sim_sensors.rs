@@ -38,7 +38,7 @@ fn false_boxes_come_at_the_configured_rate() {
     let frames = 500;
     let mut n = 0usize;
     for k in 0..frames {
-        for f in render(&cfg, k as f64 * 0.1, Pose2::default(), &rig, &w, &[], &mut rng) {
+        for f in render(&cfg, k as f64 * 0.1, Pose2::default(), &rig, &w, &[], None, &mut rng) {
             assert!(f.truth_boxes.iter().all(|b| b.person_id == FALSE_POSITIVE_ID && b.bbox_px[2] > b.bbox_px[0] && b.bbox_px[3] > b.bbox_px[1]));
             n += f.truth_boxes.len();
         }
@@ -55,7 +55,7 @@ fn edge_noise_is_proportional_to_the_box() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let (mut s, mut s2, mut h, n) = (0.0, 0.0, 0.0, 400);
         for _ in 0..n {
-            let f = render(&cfg, 0.0, Pose2::default(), &rig, &w, &[Pedestrian::at(1, [x, 0.0])], &mut rng);
+            let f = render(&cfg, 0.0, Pose2::default(), &rig, &w, &[Pedestrian::at(1, [x, 0.0])], None, &mut rng);
             let b = f[0].truth_boxes[0].bbox_px;
             s += b[0];
             s2 += b[0] * b[0];
@@ -76,7 +76,7 @@ fn a_low_wall_cuts_the_box_above_the_hidden_legs() {
     let wall = world(vec![ObstacleSpec::Box { kind: ObstacleKind::Wall, center: [4.0, 0.0], size: [0.1, 3.0, 0.6], yaw_deg: 0.0 }]);
     let boxed = |cfg: &SimCameraConfig, w: &World| {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        render(cfg, 0.0, Pose2::default(), &rig, w, &person, &mut rng)[0].truth_boxes[0].bbox_px
+        render(cfg, 0.0, Pose2::default(), &rig, w, &person, None, &mut rng)[0].truth_boxes[0].bbox_px
     };
     let cut = SimCameraConfig { truncate_occluded: true, ..SimCameraConfig::ideal() };
     let full = boxed(&cut, &open);

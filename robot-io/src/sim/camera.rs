@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::lidar::gaussian;
 use super::peds::{Pedestrian, PED_HEIGHT_M, PED_RADIUS_M};
+use super::sprites::PersonSprites;
 use super::world::World;
 use crate::types::{CameraFrame, CameraInfo, PersonBox, PixelFormat, Pose2};
 
@@ -44,6 +45,10 @@ pub struct SimCameraConfig {
     /// Boxes of people less visible than this are not reported.
     pub min_visible_fraction: f64,
     pub max_range_m: f64,
+    /// Draw a picture for every frame ([`super::pixels`]: people cut from
+    /// the PETS footage in the shared folder), for the real detector; the
+    /// boxes then stay as the truth the detections are scored against.
+    pub pixels: bool,
 }
 
 impl SimCameraConfig {
@@ -82,6 +87,7 @@ impl Default for SimCameraConfig {
             miss_probability: 0.05,
             min_visible_fraction: 0.4,
             max_range_m: 30.0,
+            pixels: false,
         }
     }
 }
@@ -100,6 +106,23 @@ impl SimCameraConfig {
             extrinsic_translation_error_m: 0.02,
             stamp_jitter_s: 0.005,
             ..Self::default()
+        }
+    }
+
+    /// Pictures for the detector, with the camera's own errors (a mount 1
+    /// degree and 2 cm off its calibration, 5 ms stamp jitter): the boxes
+    /// beside them are the exact visible parts of everyone at least partly
+    /// seen, the reference the detector is scored against (no noise,
+    /// misses or false boxes: those are the detector's to make).
+    pub fn rendered() -> Self {
+        Self {
+            noise_px: 0.0,
+            noise_fraction: 0.0,
+            miss_probability: 0.0,
+            false_positives_per_frame: 0.0,
+            min_visible_fraction: 0.2,
+            pixels: true,
+            ..Self::detector_like()
         }
     }
 
@@ -207,10 +230,12 @@ fn segment_hits_circle(a: [f64; 2], b: [f64; 2], c: [f64; 2], r: f64) -> bool {
     px * px + py * py < r * r
 }
 
-/// One frame per camera with the truth boxes it sees.
-pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], world: &World, peds: &[Pedestrian], rng: &mut ChaCha8Rng) -> Vec<CameraFrame> {
+/// One frame per camera with the truth boxes it sees, and its picture when
+/// `sprites` are given (the configuration's `pixels`).
+pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], world: &World, peds: &[Pedestrian], sprites: Option<&PersonSprites>, rng: &mut ChaCha8Rng) -> Vec<CameraFrame> {
     let world_from_robot = robot.to_isometry(0.0);
-    rig.iter()
+    let mut frames: Vec<(CameraFrame, Isometry3<f64>)> = rig
+        .iter()
         .enumerate()
         .map(|(index, cam)| {
             let cam_from_world = cfg.true_camera_from_robot(index, &cam.camera_from_robot) * world_from_robot.inverse();
@@ -302,7 +327,16 @@ pub fn render(cfg: &SimCameraConfig, t: f64, robot: Pose2, rig: &[CameraInfo], w
                 }
             }
             let stamp = if cfg.stamp_jitter_s > 0.0 { (t + gaussian(rng) * cfg.stamp_jitter_s).max(0.0) } else { t };
-            CameraFrame { stamp, camera: cam.clone(), format: PixelFormat::Rgb8, pixels: Vec::new(), truth_boxes: boxes }
+            (CameraFrame { stamp, camera: cam.clone(), format: PixelFormat::Rgb8, pixels: Vec::new(), truth_boxes: boxes }, cam_from_world)
         })
-        .collect()
+        .collect();
+    if let Some(sprites) = sprites {
+        // The pictures after the boxes, so that the random draws stay in
+        // one order; one camera per core.
+        use rayon::prelude::*;
+        frames.par_iter_mut().for_each(|(frame, cam_from_world)| {
+            frame.pixels = super::pixels::paint(cam_from_world, &frame.camera.intrinsics, world, peds, sprites, cfg.max_range_m);
+        });
+    }
+    frames.into_iter().map(|(frame, _)| frame).collect()
 }

@@ -12,10 +12,12 @@ pub mod lidar;
 pub mod no_robot;
 pub mod odometry;
 pub mod peds;
+pub mod pixels;
 pub mod population;
 pub mod render;
 pub mod robot;
 pub mod scenario;
+pub mod sprites;
 pub mod stepper;
 pub mod world;
 

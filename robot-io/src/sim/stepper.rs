@@ -24,6 +24,7 @@ use super::peds::{Group, Pedestrian};
 use super::population::Population;
 use super::robot::SimLaikago;
 use super::scenario::Scenario;
+use super::sprites::PersonSprites;
 use super::world::World;
 use crate::error::{Result, RobotIoError};
 use crate::laikago::LaikagoLink;
@@ -159,6 +160,8 @@ pub struct Sim {
     world: World,
     people: Population,
     rig: Vec<CameraInfo>,
+    /// The people the cameras draw, when they draw pictures.
+    sprites: Option<std::sync::Arc<PersonSprites>>,
     faults: Vec<Fault>,
     active_faults: ActiveFaults,
     laikago: SimLaikago,
@@ -224,6 +227,14 @@ impl Sim {
         laikago.seed_odometry(scn.seed);
         let world = World::new(scn.world.clone());
         let people = Population::new(scn, &world)?;
+        let sprites = if scn.camera.pixels {
+            if cameras_to.is_some() {
+                return Err(RobotIoError::Config("camera.pixels: the served cameras send box frames over UDP; pictures are for the simulator's own loop".into()));
+            }
+            Some(std::sync::Arc::new(PersonSprites::from_pets(&crate::shared_dir().join("data/vtest"))?))
+        } else {
+            None
+        };
         let n = people.crowd.peds.len();
         let report = SimReport::empty(scn.seed, n, true);
         Ok(Self {
@@ -233,6 +244,7 @@ impl Sim {
             world,
             people,
             rig: default_camera_rig(),
+            sprites,
             faults,
             active_faults: ActiveFaults::default(),
             laikago,
@@ -365,7 +377,7 @@ impl Sim {
             return Ok(());
         }
         self.next_cam_t += 1.0 / self.scenario.camera.rate_hz;
-        let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.people.crowd.peds, &mut self.rng);
+        let frames = camera::render(&self.scenario.camera, t, self.laikago.pose_world, &self.rig, &self.world, &self.people.crowd.peds, self.sprites.as_deref(), &mut self.rng);
         for f in frames {
             if self.active_faults.cameras_down.contains(&f.camera.name) {
                 continue;
