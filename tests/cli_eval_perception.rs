@@ -50,3 +50,30 @@ fn perception_chain_against_simulator_truth() {
         assert_eq!(cpu[key], gpu[key], "{key}");
     }
 }
+
+/// The detector in the loop: the cameras draw pictures (people cut from the
+/// PETS footage), YOLOv8n and OSNet run on them every cycle, and the
+/// detections are scored against the pictures' truth boxes. The bounds
+/// guard the figures measured over these 5 s of seed 1 (recall 0.876,
+/// precision 0.909; by band 0.839 / 0.869 / 0.967 / 0.753 recall; tracks:
+/// median error 0.150 m, coverage 0.662).
+#[test]
+fn detector_in_the_loop_finds_the_drawn_people() {
+    let out = Command::new(env!("CARGO_BIN_EXE_sheepdog"))
+        .args(["eval", "perception", "--detector", "--duration", "5", "--json", "--backend", "cpu"])
+        .output()
+        .expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json report");
+    let d = &r["detection"];
+    assert!(d["truth_boxes"].as_u64().unwrap_or(0) > 800, "{d}");
+    assert!(f(&d["recall"]) > 0.83 && f(&d["precision"]) > 0.86, "{d}");
+    let bands = d["by_range"].as_array().expect("bands");
+    let names: Vec<&str> = bands.iter().map(|b| b["band"].as_str().unwrap_or("")).collect();
+    assert_eq!(names, ["0-5m", "5-10m", "10-20m", "20m+"]);
+    for (b, least) in bands.iter().zip([0.78, 0.8, 0.9, 0.65]) {
+        assert!(f(&b["recall"]) > least && f(&b["precision"]) > 0.8, "{b}");
+    }
+    assert!(f(&r["position_error_m"]["median"]) < 0.2 && f(&r["coverage"]) > 0.6, "median {} coverage {}", r["position_error_m"]["median"], r["coverage"]);
+    assert!(r["cameras"].as_str().unwrap_or("").contains("PETS"), "{}", r["cameras"]);
+}

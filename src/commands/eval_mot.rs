@@ -22,7 +22,6 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use serde_json::json;
-use sheepdog_engine::detect::resolve_model;
 use sheepdog_engine::pipeline::detect_people;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
 use sheepdog_perception::geometry::BoxXyxy;
@@ -273,8 +272,8 @@ fn write_dump(path: &Path, detections: &[FrameDetections]) -> anyhow::Result<()>
 }
 
 fn detect_all(args: &MotArgs, device: Device, files: &[PathBuf]) -> anyhow::Result<Vec<FrameDetections>> {
-    let det_path = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
-    let reid_path = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
+    let det_path = args.nets.files.detector_path()?;
+    let reid_path = args.nets.files.reid_path()?;
     let mut detector = Detector::load(device.clone(), &det_path, DetectConfig::default())?;
     let mut embedder = Embedder::load(device, &reid_path)?;
     let mut out = Vec::with_capacity(files.len());

@@ -9,14 +9,17 @@
 //! the cycle itself builds (its social graph, its crowds, its confirmed
 //! tracks) is scored. This command parses and prints.
 //!
-//! Shortcut: the simulated cameras give boxes, not pixels, so the detector
-//! itself is not in this loop.
+//! With `--detector` the cameras draw pictures instead (`SimCameraConfig::
+//! rendered`: people cut from the PETS footage, the same mount error and
+//! stamp jitter) and the real detector and re-id network run on them in the
+//! loop; the detections are also scored against the pictures' truth boxes.
 
 use std::process::ExitCode;
 
 use sheepdog_engine::{BackendKind, Device};
-use sheepdog_mission::eval_perception::{evaluate, PerceptionEvalConfig, PerceptionReport};
+use sheepdog_mission::eval_perception::{evaluate_with, PerceptionEvalConfig, PerceptionReport};
 use sheepdog_perception::tracking::TrackerConfig;
+use sheepdog_robot_io::sim::camera::SimCameraConfig;
 use sheepdog_robot_io::sim::Scenario;
 use sheepdog_robot_io::types::Pose2;
 
@@ -34,9 +37,15 @@ pub struct PerceptionArgs {
     /// The robot stands instead of walking 4 m back and forth.
     #[arg(long)]
     stand: bool,
-    /// auto | gpu | cpu (the projection's backend).
+    /// auto | gpu | cpu (the projection's, and the networks' with --detector).
     #[arg(long)]
     backend: Option<String>,
+    /// The cameras draw pictures and the detector and re-id network find
+    /// the people in them (default: the cameras give boxes with a detector's errors).
+    #[arg(long)]
+    detector: bool,
+    #[command(flatten)]
+    nets: super::ModelFiles,
     /// Print the report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
@@ -63,8 +72,9 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
         duration_s: args.duration,
         start: Pose2 { x: 3.0, y: 3.0, yaw: 0.3 },
         crowd: sheepdog_robot_io::sim::peds::CrowdConfig { count: args.pedestrians, ..defaults.crowd.clone() },
-        // The harder sensors: a detector's box errors, the RS-16's datasheet noise.
-        camera: sheepdog_robot_io::sim::camera::SimCameraConfig::detector_like(),
+        // The harder sensors: a detector's box errors (or pictures for the
+        // detector itself), the RS-16's datasheet noise.
+        camera: if args.detector { SimCameraConfig::rendered() } else { SimCameraConfig::detector_like() },
         lidar: sheepdog_robot_io::sim::lidar::SimLidarConfig::rs16_datasheet(),
         ..defaults
     };
@@ -77,10 +87,21 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     if args.stand {
         cfg.walk_m = 0.0;
     }
-    let report = evaluate(&scn, &device, &robot_cfg, &cfg)?;
+    let (detector, embedder) = if args.detector {
+        let (d, e) = args.nets.load(&device)?;
+        (Some(d), Some(e))
+    } else {
+        (None, None)
+    };
+    let cameras = if args.detector {
+        format!("rendered pictures (people cut from the PETS S2.L1 footage), detector {}, re-id {}", args.nets.model, args.nets.reid)
+    } else {
+        "boxes with a detector's errors, no pixels (no detector in the loop)".to_string()
+    };
+    let report = evaluate_with(&scn, &device, &robot_cfg, &cfg, detector, embedder)?;
     let mut v = serde_json::to_value(&report)?;
     v["adapter"] = serde_json::json!(adapter);
-    v["shortcut"] = serde_json::json!("simulated cameras give boxes with a detector's errors, not pixels (no detector in the loop)");
+    v["cameras"] = serde_json::json!(cameras);
     let text = serde_json::to_string_pretty(&v)?;
     if let Some(out) = &args.out {
         std::fs::write(out, format!("{text}\n"))?;
@@ -105,4 +126,10 @@ fn print_report(r: &PerceptionReport) {
     }
     println!("too-close pairs: precision {:.3} recall {:.3} ({} true)", r.pairs.precision, r.pairs.recall, r.pairs.truth);
     println!("crowds: precision {:.3} recall {:.3} F1 {:.3} ({} true)", r.crowds.precision, r.crowds.recall, r.crowds.f1, r.crowds.truth);
+    if let Some(d) = &r.detection {
+        println!("detector on the pictures (IoU {}): recall {:.3}, precision {:.3} ({} truth boxes, {} detections)", d.iou_threshold, d.recall, d.precision, d.truth_boxes, d.detections);
+        for b in &d.by_range {
+            println!("  {:>6}: recall {:.3} precision {:.3} ({} truth boxes, {} false detections)", b.band, b.recall, b.precision, b.truth_boxes, b.false_detections);
+        }
+    }
 }

@@ -98,6 +98,14 @@ pub struct PerceptionModels {
     /// auto | gpu | cpu (default: $SHEEPDOG_BACKEND, else auto).
     #[arg(long)]
     pub backend: Option<String>,
+    #[command(flatten)]
+    pub files: ModelFiles,
+}
+
+/// The detector's and the re-id network's files (commands with their own
+/// `--backend` flatten this alone).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ModelFiles {
     /// Detector: a model file or a name looked up in --models, $SHEEPDOG_MODELS, the shared folder's models/.
     #[arg(long, default_value = "yolov8n")]
     pub model: String,
@@ -107,6 +115,25 @@ pub struct PerceptionModels {
     /// Directory of model files.
     #[arg(long)]
     pub models: Option<std::path::PathBuf>,
+}
+
+impl ModelFiles {
+    pub fn detector_path(&self) -> anyhow::Result<std::path::PathBuf> {
+        Ok(sheepdog_engine::detect::resolve_model(&self.model, self.models.as_deref())?)
+    }
+
+    pub fn reid_path(&self) -> anyhow::Result<std::path::PathBuf> {
+        Ok(sheepdog_engine::detect::resolve_model(&self.reid, self.models.as_deref())?)
+    }
+
+    /// Both networks on `device` (default detection settings), named on stderr.
+    pub fn load(&self, device: &sheepdog_engine::Device) -> anyhow::Result<(sheepdog_engine::Detector, sheepdog_engine::Embedder)> {
+        let (det, reid) = (self.detector_path()?, self.reid_path()?);
+        eprintln!("perception: detector {}, re-id {}", det.display(), reid.display());
+        let detector = sheepdog_engine::Detector::load(device.clone(), &det, sheepdog_engine::DetectConfig::default()).map_err(|e| anyhow::anyhow!("loading {}: {e}", det.display()))?;
+        let embedder = sheepdog_engine::Embedder::load(device.clone(), &reid).map_err(|e| anyhow::anyhow!("loading {}: {e}", reid.display()))?;
+        Ok((detector, embedder))
+    }
 }
 
 /// Significant digits kept in a JSON report: no measurement here is known

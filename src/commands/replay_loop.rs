@@ -9,8 +9,7 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use sheepdog_engine::detect::resolve_model;
-use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
+use sheepdog_engine::{BackendKind, Device};
 use sheepdog_mission::control::LoopParts;
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
@@ -55,11 +54,10 @@ fn perception_of(args: &LoopArgs, robot: &ReplayRobot<std::io::BufReader<std::fs
         pcfg.graph = cfg.social.clone();
         (pcfg, None, None)
     } else {
-        let det = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
-        let reid = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
-        eprintln!("perception: camera pictures recorded: detector {}, re-id {}", det.display(), reid.display());
+        eprintln!("perception: camera pictures recorded");
+        let (detector, embedder) = args.nets.files.load(&device)?;
         let pcfg = PerceptionConfig { graph: cfg.social.clone(), working_range_m: args.perception_range, ..PerceptionConfig::default() };
-        (pcfg, Some(Detector::load(device.clone(), &det, DetectConfig::default())?), Some(Embedder::load(device.clone(), &reid)?))
+        (pcfg, Some(detector), Some(embedder))
     };
     Ok(Some(PerceptionStage::new(&device, rig, robot_from_lidar, detector, embedder, pcfg)?))
 }

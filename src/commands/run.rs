@@ -14,8 +14,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use serde_json::json;
-use sheepdog_engine::detect::resolve_model;
-use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
+use sheepdog_engine::{BackendKind, Device};
 use sheepdog_mission::control::LoopParts;
 use sheepdog_mission::stages::WaypointPatrol;
 use sheepdog_mission::{drive, ControlLoop, PerceptionStage, RobotConfig};
@@ -80,10 +79,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let pcfg = PerceptionConfig { graph: cfg.social.clone(), working_range_m: args.perception_range, ..PerceptionConfig::default() };
         // Pictures need the networks; a rig of box cameras does without them.
         let (detector, embedder) = if setup.cameras.iter().any(|(_, s)| s.gives_pictures()) {
-            let det = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
-            let reid = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
-            eprintln!("perception: detector {}, re-id {}", det.display(), reid.display());
-            (Some(Detector::load(device.clone(), &det, DetectConfig::default())?), Some(Embedder::load(device.clone(), &reid)?))
+            let (detector, embedder) = args.nets.files.load(&device)?;
+            (Some(detector), Some(embedder))
         } else {
             (None, None)
         };

@@ -97,9 +97,16 @@ pub struct Args {
     /// social graph, metres; 0 turns the perception off.
     #[arg(long, default_value_t = 10.0)]
     pub perception_range: f64,
-    /// auto | gpu | cpu (the perception's LiDAR projection).
+    /// auto | gpu | cpu (the perception's LiDAR projection, and its networks with --detector).
     #[arg(long)]
     pub backend: Option<String>,
+    /// The cameras draw pictures (people cut from the PETS footage in the
+    /// shared folder) and the detector and re-id network find the people in
+    /// them (default: the cameras give their boxes directly).
+    #[arg(long)]
+    pub detector: bool,
+    #[command(flatten)]
+    pub nets: super::ModelFiles,
     /// Write the loop's pose estimate and the true pose (t, x, y, yaw,
     /// true x, true y, true yaw every 0.1 s) as CSV.
     #[arg(long)]
@@ -180,6 +187,11 @@ fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
         anyhow::ensure!(x.is_finite() && x > 0.0, "--speed must be positive");
     }
     anyhow::ensure!(args.perception_range.is_finite() && args.perception_range >= 0.0, "--perception-range must be a non-negative number of metres");
+    if args.detector {
+        anyhow::ensure!(args.perception_range > 0.0, "--detector needs the perception (--perception-range above 0)");
+        anyhow::ensure!(args.serve.is_none(), "--detector: the served cameras send boxes over UDP; pictures are for the simulator's own loop");
+        scn.camera.pixels = true;
+    }
     scn.validate().map_err(|e| anyhow::anyhow!("scenario: {e}"))?;
     Ok(scn)
 }
@@ -234,7 +246,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
         let mut pcfg = sim_config(args.perception_range);
         pcfg.graph = cfg.social.clone();
-        Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), None, None, pcfg)?)
+        let (detector, embedder) = if args.detector {
+            let (d, e) = args.nets.load(&device)?;
+            (Some(d), Some(e))
+        } else {
+            (None, None)
+        };
+        Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), detector, embedder, pcfg)?)
     } else {
         None
     };

@@ -11,7 +11,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use serde_json::json;
-use sheepdog_engine::detect::resolve_model;
 use sheepdog_engine::pipeline::detect_people;
 use sheepdog_engine::{BackendKind, DetectConfig, Detector, Device, Embedder};
 use sheepdog_perception::draw::{draw_camera_overlay, OverlayBox};
@@ -140,8 +139,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let device = Device::new(BackendKind::resolve(args.nets.backend.as_deref())?)?;
     let adapter = device.adapter_name();
     eprintln!("adapter: {adapter} (backend {})", device.backend_name());
-    let det_path = resolve_model(&args.nets.model, args.nets.models.as_deref())?;
-    let reid_path = resolve_model(&args.nets.reid, args.nets.models.as_deref())?;
+    let det_path = args.nets.files.detector_path()?;
+    let reid_path = args.nets.files.reid_path()?;
     let mut detector = Detector::load(device.clone(), &det_path, DetectConfig::default())?;
     let mut embedder = Embedder::load(device, &reid_path)?;
     let mut tracker = BoxTracker::new(super::tracker_config(args.tracker.as_deref())?);

@@ -109,6 +109,115 @@ pub struct PerceptionReport {
     pub by_range: BTreeMap<String, BandReport>,
     pub timings_ms_per_cycle: StageTimings,
     pub robot_walked_m: f64,
+    /// The detector against the rendered pictures' truth boxes (only when
+    /// the cameras draw pictures and the detector runs on them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detection: Option<DetectionReport>,
+}
+
+/// The detector's boxes against the truth boxes of the pictures it ran on:
+/// one-to-one at IoU >= [`DETECTION_IOU`]; a truth box of a person less than
+/// [`DETECTION_MIN_VISIBLE`] visible is don't-care (a detection on it counts
+/// neither way). By the person's true range from the robot; a false
+/// detection counts in the band of the range the cycle located it at, and
+/// in none when it was not located (it still counts in the totals).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DetectionReport {
+    pub recall: f64,
+    pub precision: f64,
+    pub truth_boxes: usize,
+    pub detections: usize,
+    pub iou_threshold: f64,
+    /// Nearest band first.
+    pub by_range: Vec<DetectionBand>,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct DetectionBand {
+    /// The band's true range from the robot, e.g. `5-10m`.
+    pub band: &'static str,
+    pub recall: f64,
+    pub precision: f64,
+    /// Scored truth boxes of people in the band, and detections matched to them.
+    pub truth_boxes: usize,
+    pub matched: usize,
+    /// Detections matched to no one, located in the band.
+    pub false_detections: usize,
+}
+
+/// A detection and a truth box are the same person at this overlap.
+pub const DETECTION_IOU: f64 = 0.5;
+/// Truth boxes of people less visible than this are don't-care.
+pub const DETECTION_MIN_VISIBLE: f64 = 0.4;
+const DETECTION_BANDS: [(f64, f64, &str); 4] = [(0.0, 5.0, "0-5m"), (5.0, 10.0, "5-10m"), (10.0, 20.0, "10-20m"), (20.0, f64::INFINITY, "20m+")];
+
+/// Running counts per detection band: (truth, matched, false).
+#[derive(Default)]
+struct DetectionScores {
+    bands: [(usize, usize, usize); 4],
+    false_unlocated: usize,
+    pictures: usize,
+}
+
+fn detection_band(range: f64) -> usize {
+    DETECTION_BANDS.iter().position(|b| range >= b.0 && range < b.1).unwrap_or(DETECTION_BANDS.len() - 1)
+}
+
+impl DetectionScores {
+    /// One cycle: every camera that gave the detector a picture.
+    fn add(&mut self, sim: &Sim, stage: &PerceptionStage, out: &CycleOutput, estimate: Pose2) {
+        let t = sim.truth();
+        let range_of = |id: u32| t.pedestrians.iter().find(|p| p.id == id).map(|p| (p.pos[0] - t.pose_world.x).hypot(p.pos[1] - t.pose_world.y));
+        for (cam, truth) in stage.last_picture_truth.iter().enumerate() {
+            let Some(truth) = truth else { continue };
+            self.pictures += 1;
+            let dets: Vec<&sheepdog_perception::perception::Observation> = out.observations.iter().filter(|o| o.camera == cam).collect();
+            let mut w = WeightMatrix::filled(dets.len(), truth.len(), f64::NEG_INFINITY);
+            for (i, d) in dets.iter().enumerate() {
+                for (j, g) in truth.iter().enumerate() {
+                    let [x0, y0, x1, y1] = g.bbox_px;
+                    let iou = d.box_px.iou(&sheepdog_perception::geometry::BoxXyxy::new(x0, y0, x1, y1));
+                    if iou >= DETECTION_IOU {
+                        w.set(i, j, iou);
+                    }
+                }
+            }
+            let assignment: Vec<Option<usize>> = max_weight_assignment(&w).into_iter().enumerate().map(|(i, j)| j.filter(|&j| w.get(i, j).is_finite())).collect();
+            let mut claimed = vec![false; truth.len()];
+            for (i, m) in assignment.iter().enumerate() {
+                match m {
+                    Some(j) => {
+                        claimed[*j] = true;
+                        if truth[*j].visible_fraction >= DETECTION_MIN_VISIBLE {
+                            let band = detection_band(range_of(truth[*j].person_id).unwrap_or(f64::INFINITY));
+                            self.bands[band].1 += 1;
+                        }
+                    }
+                    None => match &dets[i].position {
+                        Some(p) => self.bands[detection_band((p.position_world - Vec2::new(estimate.x, estimate.y)).norm())].2 += 1,
+                        None => self.false_unlocated += 1,
+                    },
+                }
+            }
+            for g in truth.iter().filter(|g| g.visible_fraction >= DETECTION_MIN_VISIBLE) {
+                self.bands[detection_band(range_of(g.person_id).unwrap_or(f64::INFINITY))].0 += 1;
+            }
+        }
+    }
+
+    fn report(&self) -> Option<DetectionReport> {
+        if self.pictures == 0 {
+            return None;
+        }
+        let ratio = |a: usize, b: usize| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        let by_range = DETECTION_BANDS
+            .iter()
+            .zip(&self.bands)
+            .map(|(b, &(truth, matched, fp))| DetectionBand { band: b.2, recall: ratio(matched, truth), precision: ratio(matched, matched + fp), truth_boxes: truth, matched, false_detections: fp })
+            .collect();
+        let (truth, matched, fp) = self.bands.iter().fold((0, 0, self.false_unlocated), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        Some(DetectionReport { recall: ratio(matched, truth), precision: ratio(matched, matched + fp), truth_boxes: truth, detections: matched + fp, iou_threshold: DETECTION_IOU, by_range })
+    }
 }
 
 const BANDS: [(f64, f64, &str); 2] = [(0.0, 5.0, "0-5m"), (5.0, 10.0, "5-10m")];
@@ -144,9 +253,26 @@ fn pr(tp: usize, fp: usize, fn_: usize) -> PrecisionRecall {
 
 /// Runs the loop on `scn` and scores it.
 pub fn evaluate(scn: &Scenario, device: &Device, robot_cfg: &RobotConfig, cfg: &PerceptionEvalConfig) -> Result<PerceptionReport, MissionError> {
+    evaluate_with(scn, device, robot_cfg, cfg, None, None)
+}
+
+/// [`evaluate`] with the networks for cameras that draw pictures
+/// (`scn.camera.pixels`): the detector finds the people, the re-id network
+/// describes them, and the detections are scored against the truth boxes.
+pub fn evaluate_with(
+    scn: &Scenario,
+    device: &Device,
+    robot_cfg: &RobotConfig,
+    cfg: &PerceptionEvalConfig,
+    detector: Option<sheepdog_engine::Detector>,
+    embedder: Option<sheepdog_engine::Embedder>,
+) -> Result<PerceptionReport, MissionError> {
+    if scn.camera.pixels && detector.is_none() {
+        return Err(MissionError::Robot(sheepdog_robot_io::RobotIoError::Config("the cameras draw pictures (camera.pixels) but no detector was given".into())));
+    }
     let mut sim = Sim::new(scn)?;
     let rig = sim.cameras().to_vec();
-    let stage = PerceptionStage::new(device, &rig, robot_cfg.robot_from_lidar(), None, None, cfg.cycle.clone())?;
+    let stage = PerceptionStage::new(device, &rig, robot_cfg.robot_from_lidar(), detector, embedder, cfg.cycle.clone())?;
     let mission: Box<dyn Mission> = if cfg.walk_m > 0.0 {
         let s = scn.start;
         let ahead = [s.x + cfg.walk_m * s.yaw.cos(), s.y + cfg.walk_m * s.yaw.sin()];
@@ -158,10 +284,11 @@ pub fn evaluate(scn: &Scenario, device: &Device, robot_cfg: &RobotConfig, cfg: &
     let steps = (scn.duration_s / scn.step_s).round() as u64;
     let mut cycles: Vec<CycleTruth> = Vec::new();
     let mut scores = Scores::default();
+    let mut detection = DetectionScores::default();
     let (mut timings, mut k) = (StageTimings::default(), 0u64);
     let (mut walked, mut last_pose): (f64, Option<Pose2>) = (0.0, None);
     let graph_cfg = cfg.cycle.graph.clone();
-    drive(&mut sim, &mut control, |sim, _control, _obs, step| {
+    drive(&mut sim, &mut control, |sim, control, _obs, step| {
         k += 1;
         let truth = sim.truth();
         if let Some(p) = last_pose {
@@ -173,11 +300,16 @@ pub fn evaluate(scn: &Scenario, device: &Device, robot_cfg: &RobotConfig, cfg: &
             let c = cycle_truth(sim, out, step.pose.pose_world_from_robot, cfg);
             scores.add_graph(&c, out, &graph_cfg);
             cycles.push(c);
+            if let Some(stage) = control.perception() {
+                detection.add(sim, stage, out, step.pose.pose_world_from_robot);
+            }
         }
         k < steps
     })?;
     let n = cycles.len();
-    Ok(finish(scn, cfg, cycles, scores, timings.scaled(1.0 / n.max(1) as f64), walked))
+    let mut report = finish(scn, cfg, cycles, scores, timings.scaled(1.0 / n.max(1) as f64), walked);
+    report.detection = detection.report();
+    Ok(report)
 }
 
 /// The truth of one cycle in the robot's world frame, and our people matched to it.
@@ -386,5 +518,6 @@ fn finish(scn: &Scenario, cfg: &PerceptionEvalConfig, cycles: Vec<CycleTruth>, s
         by_range,
         timings_ms_per_cycle: timings,
         robot_walked_m: walked,
+        detection: None,
     }
 }

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use sheepdog_engine::Device;
 use sheepdog_perception::perception::{CameraInput, CycleInput, CycleOutput, PerceptionConfig, PerceptionCycle, RigCamera};
 use sheepdog_perception::person_position::PinholeCamera;
-use sheepdog_robot_io::types::{CameraFrame, CameraInfo, LidarSweep, PixelFormat, Pose2};
+use sheepdog_robot_io::types::{CameraFrame, CameraInfo, LidarSweep, PersonBox, PixelFormat, Pose2};
 
 use crate::MissionError;
 
@@ -27,11 +27,12 @@ enum Latest {
 pub struct PerceptionStage {
     cycle: PerceptionCycle,
     latest: Vec<Latest>,
-    /// The person IDs (simulator truth) behind each camera's latest boxes,
-    /// in the cycle's input order: for evaluations only.
-    latest_owners: Vec<Vec<u32>>,
-    /// The box owners of the last cycle, camera by camera, in observation order.
-    pub last_owners: Vec<u32>,
+    /// The simulator's truth boxes of each camera's latest frame (empty
+    /// from a real camera): for evaluations only.
+    latest_truth: Vec<Vec<PersonBox>>,
+    /// Per camera, the truth boxes of the picture the last cycle ran the
+    /// detector on (`None`: that camera gave no picture to that cycle).
+    pub last_picture_truth: Vec<Option<Vec<PersonBox>>>,
 }
 
 /// The robot-io rig as the perception cycle sees it.
@@ -69,7 +70,7 @@ impl PerceptionStage {
         config: PerceptionConfig,
     ) -> Result<Self, MissionError> {
         let cycle = PerceptionCycle::new(device, rig_of(cameras), robot_from_lidar, detector, embedder, config, MAX_SWEEP_POINTS)?;
-        Ok(Self { cycle, latest: cameras.iter().map(|_| Latest::None).collect(), latest_owners: vec![Vec::new(); cameras.len()], last_owners: Vec::new() })
+        Ok(Self { cycle, latest: cameras.iter().map(|_| Latest::None).collect(), latest_truth: vec![Vec::new(); cameras.len()], last_picture_truth: vec![None; cameras.len()] })
     }
 
     pub fn cycle(&self) -> &PerceptionCycle {
@@ -94,29 +95,30 @@ impl PerceptionStage {
                 }
             }
         };
-        self.latest_owners[frame.camera.id as usize] = frame.truth_boxes.iter().map(|b| b.person_id).collect();
+        self.latest_truth[frame.camera.id as usize] = frame.truth_boxes.clone();
     }
 
     /// One cycle on a sweep with the cameras' latest frames.
     pub fn run(&mut self, sweep: &LidarSweep, now: f64, pose: Pose2) -> Result<CycleOutput, MissionError> {
         let fresh = |stamp: f64| now - stamp <= STALE_FRAME_S;
-        let mut owners = Vec::new();
+        let mut picture_truth = vec![None; self.latest.len()];
         let cameras: Vec<CameraInput<'_>> = self
             .latest
             .iter()
-            .zip(&self.latest_owners)
-            .map(|(l, o)| match l {
-                Latest::Picture { stamp, image } if fresh(*stamp) => CameraInput::Image(image),
-                Latest::Boxes { stamp, boxes } if fresh(*stamp) => {
-                    owners.extend_from_slice(o);
-                    CameraInput::Boxes(boxes)
+            .zip(&self.latest_truth)
+            .zip(&mut picture_truth)
+            .map(|((l, truth), picture_truth)| match l {
+                Latest::Picture { stamp, image } if fresh(*stamp) => {
+                    *picture_truth = Some(truth.clone());
+                    CameraInput::Image(image)
                 }
+                Latest::Boxes { stamp, boxes } if fresh(*stamp) => CameraInput::Boxes(boxes),
                 _ => CameraInput::Missing,
             })
             .collect();
         let points: Vec<[f32; 3]> = sweep.points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let out = self.cycle.run(&CycleInput { time_s: now, cameras, sweep_lidar: &points, pose_world_from_robot: isometry_of(pose) })?;
-        self.last_owners = owners;
+        self.last_picture_truth = picture_truth;
         Ok(out)
     }
 }

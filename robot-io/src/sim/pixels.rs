@@ -295,12 +295,31 @@ fn paint_person(view: &View<'_>, p: &Pedestrian, sprites: &PersonSprites, max_ra
             if !(0.0..1.0).contains(&s) || !(0.0..1.0).contains(&z) {
                 continue;
             }
-            let px = image.get_pixel(((s * iw) as u32).min(image.width() - 1), (((1.0 - z) * ih) as u32).min(image.height() - 1));
-            if px[3] < 128 {
-                continue;
-            }
-            canvas.rgb[i] = hazed([px[0] as f64, px[1] as f64, px[2] as f64], t);
+            let Some(colour) = sample(image, s * iw, (1.0 - z) * ih) else { continue };
+            canvas.rgb[i] = hazed(colour, t);
             canvas.depth[i] = t;
         }
     }
+}
+
+/// The cut-out's colour at image point (x, y), bilinear over the masked
+/// pixels (a person drawn larger than their cut-out stays smooth, not
+/// blocky); `None` where the mask says background.
+fn sample(image: &image::RgbaImage, x: f64, y: f64) -> Option<[f64; 3]> {
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let (fx, fy) = ((x - 0.5).max(0.0), (y - 0.5).max(0.0));
+    let (x0, y0) = (fx.floor() as i64, fy.floor() as i64);
+    let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
+    let (mut colour, mut weight, mut alpha) = ([0.0; 3], 0.0, 0.0);
+    for (dx, dy, k) in [(0, 0, (1.0 - ax) * (1.0 - ay)), (1, 0, ax * (1.0 - ay)), (0, 1, (1.0 - ax) * ay), (1, 1, ax * ay)] {
+        let p = image.get_pixel((x0 + dx).min(w - 1) as u32, (y0 + dy).min(h - 1) as u32);
+        if p[3] >= 128 {
+            for c in 0..3 {
+                colour[c] += k * p[c] as f64;
+            }
+            weight += k;
+            alpha += k;
+        }
+    }
+    (alpha >= 0.5).then(|| colour.map(|c| c / weight))
 }
