@@ -150,3 +150,21 @@ fn the_campus_picture_from_the_evaluation_start() {
     eprintln!("{ms:.1} ms per picture; written to {}", dir.display());
     assert_eq!(frames[0].truth_boxes.len(), 8, "people in the front camera");
 }
+
+#[test]
+fn a_missing_or_malformed_clip_is_an_error_naming_the_file() {
+    let missing = std::path::Path::new("/nonexistent/vtest");
+    let e = PersonSprites::from_pets(missing).unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/vtest/gt.txt"), "{e}");
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-vtest");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (text, says) in [("0,1,10,20,30\n", "line 1"), ("0,1,10,20,-30,40,1\n", "line 1"), ("0,1,10,20,30,40,1\n0,2,x,20,30,40,1\n", "line 2"), ("\u{0}\u{ff}garbage", "line 1")] {
+        std::fs::write(dir.join("gt.txt"), text).unwrap();
+        let e = PersonSprites::from_pets(&dir).unwrap_err().to_string();
+        assert!(e.contains("gt.txt") && e.contains(says), "{text:?}: {e}");
+    }
+    // A well-formed ground truth without its frames names the first missing frame.
+    std::fs::write(dir.join("gt.txt"), "0,1,10,20,30,80,1\n").unwrap();
+    let e = PersonSprites::from_pets(&dir).unwrap_err().to_string();
+    assert!(e.contains("0000.jpg"), "{e}");
+}

@@ -130,6 +130,11 @@ pub struct DetectionReport {
     pub iou_threshold: f64,
     /// Nearest band first.
     pub by_range: Vec<DetectionBand>,
+    /// Share of the scored true person-frames (within the working range,
+    /// outside the don't-care band) that some camera's picture of the cycle
+    /// shows at least [`DETECTION_MIN_VISIBLE`] visible: the most of
+    /// `coverage` that people hidden behind people leave to any detector.
+    pub camera_visible_share: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -157,6 +162,9 @@ struct DetectionScores {
     bands: [(usize, usize, usize); 4],
     false_unlocated: usize,
     pictures: usize,
+    /// Scored true person-frames, and those some picture shows.
+    scored_people: usize,
+    visible_people: usize,
 }
 
 fn detection_band(range: f64) -> usize {
@@ -164,6 +172,18 @@ fn detection_band(range: f64) -> usize {
 }
 
 impl DetectionScores {
+    /// How many of the cycle's scored true people some picture shows.
+    fn add_visibility(&mut self, c: &CycleTruth, stage: &PerceptionStage) {
+        let shown: BTreeSet<u32> = stage.last_picture_truth.iter().flatten().flatten().filter(|b| b.visible_fraction >= DETECTION_MIN_VISIBLE).map(|b| b.person_id).collect();
+        if stage.last_picture_truth.iter().all(Option::is_none) {
+            return;
+        }
+        for g in c.truth.iter().filter(|g| !g.3) {
+            self.scored_people += 1;
+            self.visible_people += shown.contains(&g.0) as usize;
+        }
+    }
+
     /// One cycle: every camera that gave the detector a picture.
     fn add(&mut self, sim: &Sim, stage: &PerceptionStage, out: &CycleOutput, estimate: Pose2) {
         let t = sim.truth();
@@ -216,7 +236,7 @@ impl DetectionScores {
             .map(|(b, &(truth, matched, fp))| DetectionBand { band: b.2, recall: ratio(matched, truth), precision: ratio(matched, matched + fp), truth_boxes: truth, matched, false_detections: fp })
             .collect();
         let (truth, matched, fp) = self.bands.iter().fold((0, 0, self.false_unlocated), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
-        Some(DetectionReport { recall: ratio(matched, truth), precision: ratio(matched, matched + fp), truth_boxes: truth, detections: matched + fp, iou_threshold: DETECTION_IOU, by_range })
+        Some(DetectionReport { recall: ratio(matched, truth), precision: ratio(matched, matched + fp), truth_boxes: truth, detections: matched + fp, iou_threshold: DETECTION_IOU, by_range, camera_visible_share: ratio(self.visible_people, self.scored_people) })
     }
 }
 
@@ -299,10 +319,11 @@ pub fn evaluate_with(
             timings.accumulate(&out.timings);
             let c = cycle_truth(sim, out, step.pose.pose_world_from_robot, cfg);
             scores.add_graph(&c, out, &graph_cfg);
-            cycles.push(c);
             if let Some(stage) = control.perception() {
                 detection.add(sim, stage, out, step.pose.pose_world_from_robot);
+                detection.add_visibility(&c, stage);
             }
+            cycles.push(c);
         }
         k < steps
     })?;
