@@ -193,11 +193,14 @@ mod cli_conventions {
     #[test]
     fn the_models_are_model_and_reid_everywhere() {
         // The re-id network is `--reid` in every command that takes one, the
-        // detector (or the one network a command runs) `--model`.
+        // detector (or the one network a command runs) `--model`; a switch
+        // may be called `--detector` (the detector in the loop: it names no file).
         for (name, cmd) in all_commands() {
             for a in user_args(&cmd) {
                 if let Some(long) = a.get_long() {
-                    assert!(!matches!(long, "reid-model" | "reid_model" | "detector" | "osnet" | "weights"), "{name}: --{long} (use --model / --reid)");
+                    let switch = matches!(a.get_action(), clap::ArgAction::SetTrue);
+                    let names_a_network = matches!(long, "reid-model" | "reid_model" | "osnet" | "weights") || (long == "detector" && !switch);
+                    assert!(!names_a_network, "{name}: --{long} (use --model / --reid)");
                 }
             }
         }
