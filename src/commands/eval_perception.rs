@@ -128,7 +128,7 @@ fn print_report(r: &PerceptionReport) {
     println!("crowds: precision {:.3} recall {:.3} F1 {:.3} ({} true)", r.crowds.precision, r.crowds.recall, r.crowds.f1, r.crowds.truth);
     if let Some(d) = &r.detection {
         println!("detector on the pictures (IoU {}): recall {:.3}, precision {:.3} ({} truth boxes, {} detections)", d.iou_threshold, d.recall, d.precision, d.truth_boxes, d.detections);
-        println!("  people within the working range some picture shows >= 40 % visible: {:.3} of the person-frames (the coverage left to any detector)", d.camera_visible_share);
+        println!("  people within the working range some picture shows >= 40 % visible: {:.3} of the person-frames (what any detector could find; tracks kept through occlusion cover more)", d.camera_visible_share);
         for b in &d.by_range {
             println!("  {:>6}: recall {:.3} precision {:.3} ({} truth boxes, {} false detections)", b.band, b.recall, b.precision, b.truth_boxes, b.false_detections);
         }

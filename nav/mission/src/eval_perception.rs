@@ -132,8 +132,9 @@ pub struct DetectionReport {
     pub by_range: Vec<DetectionBand>,
     /// Share of the scored true person-frames (within the working range,
     /// outside the don't-care band) that some camera's picture of the cycle
-    /// shows at least [`DETECTION_MIN_VISIBLE`] visible: the most of
-    /// `coverage` that people hidden behind people leave to any detector.
+    /// shows at least [`DETECTION_MIN_VISIBLE`] visible: what any detector
+    /// could find once people hide people and the cameras' gaps hide more
+    /// (tracks kept through an occlusion can cover beyond it).
     pub camera_visible_share: f64,
 }
 
