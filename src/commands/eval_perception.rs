@@ -87,12 +87,7 @@ pub fn run(args: PerceptionArgs) -> anyhow::Result<ExitCode> {
     if args.stand {
         cfg.walk_m = 0.0;
     }
-    let (detector, embedder) = if args.detector {
-        let (d, e) = args.nets.load(&device)?;
-        (Some(d), Some(e))
-    } else {
-        (None, None)
-    };
+    let (detector, embedder) = args.nets.load_if(args.detector, &device)?;
     let cameras = if args.detector {
         format!("rendered pictures (people cut from the PETS S2.L1 footage), detector {}, re-id {}", args.nets.model, args.nets.reid)
     } else {

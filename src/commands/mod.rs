@@ -126,6 +126,15 @@ impl ModelFiles {
         Ok(sheepdog_engine::detect::resolve_model(&self.reid, self.models.as_deref())?)
     }
 
+    /// Both networks when `wanted` (cameras that give pictures), else neither.
+    pub fn load_if(&self, wanted: bool, device: &sheepdog_engine::Device) -> anyhow::Result<(Option<sheepdog_engine::Detector>, Option<sheepdog_engine::Embedder>)> {
+        if !wanted {
+            return Ok((None, None));
+        }
+        let (detector, embedder) = self.load(device)?;
+        Ok((Some(detector), Some(embedder)))
+    }
+
     /// Both networks on `device` (default detection settings), named on stderr.
     pub fn load(&self, device: &sheepdog_engine::Device) -> anyhow::Result<(sheepdog_engine::Detector, sheepdog_engine::Embedder)> {
         let (det, reid) = (self.detector_path()?, self.reid_path()?);

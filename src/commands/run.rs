@@ -78,12 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
         let pcfg = PerceptionConfig { graph: cfg.social.clone(), working_range_m: args.perception_range, ..PerceptionConfig::default() };
         // Pictures need the networks; a rig of box cameras does without them.
-        let (detector, embedder) = if setup.cameras.iter().any(|(_, s)| s.gives_pictures()) {
-            let (detector, embedder) = args.nets.files.load(&device)?;
-            (Some(detector), Some(embedder))
-        } else {
-            (None, None)
-        };
+        let (detector, embedder) = args.nets.files.load_if(setup.cameras.iter().any(|(_, s)| s.gives_pictures()), &device)?;
         Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), detector, embedder, pcfg)?)
     } else {
         None

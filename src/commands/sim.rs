@@ -189,7 +189,6 @@ fn scenario_of(args: &Args) -> anyhow::Result<Scenario> {
     anyhow::ensure!(args.perception_range.is_finite() && args.perception_range >= 0.0, "--perception-range must be a non-negative number of metres");
     if args.detector {
         anyhow::ensure!(args.perception_range > 0.0, "--detector needs the perception (--perception-range above 0)");
-        anyhow::ensure!(args.serve.is_none(), "--detector: the served cameras send boxes over UDP; pictures are for the simulator's own loop");
         scn.camera.pixels = true;
     }
     scn.validate().map_err(|e| anyhow::anyhow!("scenario: {e}"))?;
@@ -246,12 +245,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("perception: adapter {} (backend {})", device.adapter_name(), device.backend_name());
         let mut pcfg = sim_config(args.perception_range);
         pcfg.graph = cfg.social.clone();
-        let (detector, embedder) = if args.detector {
-            let (d, e) = args.nets.load(&device)?;
-            (Some(d), Some(e))
-        } else {
-            (None, None)
-        };
+        let (detector, embedder) = args.nets.load_if(args.detector, &device)?;
         Some(PerceptionStage::new(&device, &rig, cfg.robot_from_lidar(), detector, embedder, pcfg)?)
     } else {
         None

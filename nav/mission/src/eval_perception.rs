@@ -175,10 +175,10 @@ fn detection_band(range: f64) -> usize {
 impl DetectionScores {
     /// How many of the cycle's scored true people some picture shows.
     fn add_visibility(&mut self, c: &CycleTruth, stage: &PerceptionStage) {
-        let shown: BTreeSet<u32> = stage.last_picture_truth.iter().flatten().flatten().filter(|b| b.visible_fraction >= DETECTION_MIN_VISIBLE).map(|b| b.person_id).collect();
         if stage.last_picture_truth.iter().all(Option::is_none) {
             return;
         }
+        let shown: BTreeSet<u32> = stage.last_picture_truth.iter().flatten().flatten().filter(|b| b.visible_fraction >= DETECTION_MIN_VISIBLE).map(|b| b.person_id).collect();
         for g in c.truth.iter().filter(|g| !g.3) {
             self.scored_people += 1;
             self.visible_people += shown.contains(&g.0) as usize;
@@ -204,11 +204,9 @@ impl DetectionScores {
                 }
             }
             let assignment: Vec<Option<usize>> = max_weight_assignment(&w).into_iter().enumerate().map(|(i, j)| j.filter(|&j| w.get(i, j).is_finite())).collect();
-            let mut claimed = vec![false; truth.len()];
             for (i, m) in assignment.iter().enumerate() {
                 match m {
                     Some(j) => {
-                        claimed[*j] = true;
                         if truth[*j].visible_fraction >= DETECTION_MIN_VISIBLE {
                             let band = detection_band(range_of(truth[*j].person_id).unwrap_or(f64::INFINITY));
                             self.bands[band].1 += 1;

@@ -224,12 +224,12 @@ fn surface_colour(o: &Obstacle, p: &Vector3<f64>, n: &Vector3<f64>) -> [f64; 3] 
 }
 
 fn paint_obstacle(view: &View<'_>, o: &Obstacle, canvas: &mut Canvas) {
+    // A cylinder's 12-gon lies inside its circle: pad to cover it.
+    let pad = if matches!(o.shape, ObstacleShape::Cylinder(_)) { 1.05 } else { 1.0 };
     let corners: Vec<Vector3<f64>> = o
         .footprint
         .iter()
         .flat_map(|c| {
-            // A cylinder's 12-gon lies inside its circle: pad to cover it.
-            let pad = if matches!(o.shape, ObstacleShape::Cylinder(_)) { 1.05 } else { 1.0 };
             let (x, y) = (o.center[0] + (c[0] - o.center[0]) * pad, o.center[1] + (c[1] - o.center[1]) * pad);
             [Vector3::new(x, y, 0.0), Vector3::new(x, y, o.height)]
         })
